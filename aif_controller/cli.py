@@ -1,0 +1,125 @@
+"""The ``aif-sumo`` command.
+
+    aif-sumo run SCENARIO.sumocfg --out DIR [--seed N] [--ego ID] [--controller NAME] [--set k=v ...]
+    aif-sumo params
+
+Each subcommand is a ``add_<name>_parser(subparsers)`` function that registers its arguments and
+sets ``func``, a function of the parsed arguments returning the exit code. Bad input
+(:class:`UserError`, exit 2) and a SUMO failure mid-run (:class:`SimulationError`, exit 3) become
+one line ``aif-sumo: error: ...`` on stderr, never a traceback; Ctrl-C exits with 130.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import SimulationError, UserError
+
+PROG = "aif-sumo"
+
+
+def _cmd_run(args) -> int:
+    from .cosim.controllers import CONTROLLERS
+    from .cosim.runner import run_scenario
+    from .model.params import parse_assignments
+
+    if args.controller not in CONTROLLERS:
+        raise UserError(f"--controller {args.controller}: unknown controller; "
+                        f"choose one of {', '.join(CONTROLLERS)}")
+    overrides = parse_assignments(args.set or [])
+    result = run_scenario(args.scenario, args.out, seed=args.seed, ego=args.ego,
+                          controller=args.controller, overrides=overrides)
+    s = result.summary
+    print(f"trace:   {result.trace_path}")
+    print(f"summary: {result.summary_path}")
+    line = f"{s['run_id']}: {s['outcome']}"
+    if s["outcome"] == "collision":
+        line += (f" at t={s['collision_time']:.2f} s with '{s['collision_with']}'"
+                 f" ({s['collision_speed']:.2f} m/s relative speed)")
+    else:
+        md = s["min_distance"]
+        line += f", min distance {md:.2f} m" if md is not None else ", no other vehicle"
+        line += f", ended by {s['end_reason']} at t={s['end_time']:.2f} s"
+    print(line)
+    return 0
+
+
+def add_run_parser(sub) -> None:
+    from .cosim.controllers import CONTROLLERS
+
+    p = sub.add_parser("run", help="run one scenario with one seed, write trace.csv and summary.csv",
+                       description="Run one SUMO scenario; the ego is driven by the chosen controller.")
+    p.add_argument("scenario", metavar="SCENARIO.sumocfg", help="SUMO configuration file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--seed", type=int, default=0, help="seed of SUMO and of the driver model (default 0)")
+    p.add_argument("--ego", metavar="ID", default=None,
+                   help="id of the ego vehicle (default: the vehicle with the aif.controller param)")
+    p.add_argument("--controller", default="active_inference", metavar="NAME",
+                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a model parameter (repeatable; see `aif-sumo params`)")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_params(args) -> int:
+    from .model.params import describe_parameters
+
+    rows = describe_parameters()
+    width = max(len(name) for name, _, _ in rows)
+    print(f"{'name':<{width}}  {'group':<7}  default")
+    for name, group, value in rows:
+        shown = ",".join(map(str, value)) if isinstance(value, tuple) else value
+        print(f"{name:<{width}}  {group:<7}  {shown}")
+    print("\nSet with --set name=value, or <param key=\"aif.name\" value=\"...\"/> on the ego's "
+          "<vehicle> or <vType>.")
+    return 0
+
+
+def add_params_parser(sub) -> None:
+    p = sub.add_parser("params", help="list every model parameter with its default",
+                       description="List every parameter --set and aif.* params accept.")
+    p.set_defaults(func=_cmd_params)
+
+
+def _experiment_parsers():
+    """Subcommands defined in aif_controller.experiments (batch, plot, reproduce), if present."""
+    try:
+        experiments_cli = importlib.import_module("aif_controller.experiments.cli")
+    except ModuleNotFoundError as exc:
+        if exc.name != "aif_controller.experiments.cli":
+            raise
+        return []
+    return list(getattr(experiments_cli, "PARSERS", ()))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description="Active inference driver with emotion, "
+                                     "co-simulated in SUMO.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    add_run_parser(sub)
+    for add in _experiment_parsers():
+        add(sub)
+    add_params_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, SimulationError) as exc:
+        message = " ".join(str(exc).split())
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,70 @@
+"""The active inference driver as a controller of the co-simulation (the default controller)."""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SimulationError, UserError
+from ..model.driver import BeliefError, Driver, Percept
+from ..model.road import Road
+from .controllers import Decision, Observation, RunContext
+
+
+class ActiveInferenceController:
+    """Drives the ego with :class:`~aif_controller.model.driver.Driver`.
+
+    The run's seeded generator is split in two: one stream samples the observation noise (the
+    simulated senses), the other is the model's own (particles, candidates, policy samples), so
+    changing a planner setting does not change what the driver sees.
+    """
+
+    name = "active_inference"
+    drives_ego = True
+
+    def start(self, context: RunContext) -> None:
+        try:
+            road = Road.from_net_file(context.net_file)
+        except ValueError as exc:
+            raise UserError(f"{exc}; the ego needs a network with lanes for passenger cars") from None
+        params = context.params
+        v_des = params.driver.v_des
+        if math.isnan(v_des):
+            v_des = context.ego_departure_speed
+        model_rng, obs_rng = context.rng.spawn(2)
+        self.driver = Driver(road, params, context.ego_length, context.ego_width, v_des,
+                             model_rng, obs_rng, route=tuple(context.ego_route))
+        self.save = params.driver.save_predictions
+        self.records: list[tuple] = []
+
+    def act(self, obs: Observation) -> Decision:
+        percepts = [Percept(o.id, o.state, o.length, o.width) for o in obs.others]
+        try:
+            r = self.driver.step(obs.step, obs.ego.state, percepts)
+        except BeliefError as exc:
+            raise SimulationError(f"the driver model failed at t = {obs.time:.2f} s: {exc}") from None
+        columns = dict(r.columns)
+        if r.other_id is not None:
+            columns["other_id"] = r.other_id
+        if self.save:
+            self.records.append((obs.time, r.ego_plan, r.other_prediction, r.other_weights))
+        return Decision(accel=r.accel, steer_rate=r.steer_rate, columns=columns)
+
+    def finish(self, out_dir: Path) -> None:
+        if not self.save or not self.records:
+            return
+        p = self.driver.p
+        n = len(self.records)
+        ego_plan = np.stack([rec[1] for rec in self.records]).astype(np.float32)
+        other = np.full((n, p.particles, p.horizon, 2), np.nan, dtype=np.float32)
+        weights = np.full((n, p.particles), np.nan, dtype=np.float32)
+        for k, rec in enumerate(self.records):
+            if rec[2] is not None:
+                other[k], weights[k] = rec[2], rec[3]
+        path = Path(out_dir) / "predictions.npz"
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez_compressed(tmp, time=np.array([rec[0] for rec in self.records]),
+                            ego_plan=ego_plan, other_pred=other, other_weights=weights)
+        os.replace(tmp, path)

@@ -1,0 +1,246 @@
+"""Reading a scenario before SUMO starts: the .sumocfg, its net and route files, the ego, its
+``aif.*`` params and the scripted manoeuvres of other vehicles.
+
+Everything a user can get wrong in these files is found here and reported as one
+:class:`~aif_controller.errors.UserError` line naming the file (and line) and the fix, so that
+SUMO is only started on input that loads.
+
+The ego is the ``<vehicle>`` (or ``<trip>``) carrying ``<param key="aif.controller" .../>``, or
+the id given with ``--ego``. Its model parameters are the ``aif.<name>`` params of its ``<vType>``,
+then of the vehicle itself (the vehicle wins); ``aif.controller`` and ``aif.maneuver*`` are not
+model parameters.
+"""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import UserError
+from .maneuvers import ManeuverSpec, is_maneuver_key, parse_maneuver
+
+EGO_KEY = "aif.controller"
+VEHICLE_TAGS = ("vehicle", "trip")
+SUMO_DEFAULT_STEP_LENGTH = 1.0
+MARK_EGO_HINT = ('mark the ego with <param key="aif.controller" value="active_inference"/> '
+                 'inside its <vehicle>, or pass --ego ID')
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the runner needs to know about a scenario before starting SUMO."""
+
+    sumocfg: Path
+    name: str  # the sumocfg's directory name, e.g. "lateral_incursion"
+    variant: str  # the sumocfg's stem, e.g. "noncompliant"
+    net_file: Path
+    route_files: tuple[Path, ...]
+    step_length: float | None  # None: not set in the sumocfg
+    begin: float
+    end: float | None  # None: not set in the sumocfg
+    ego_id: str
+    ego_depart: float | None  # None: not a fixed time ("triggered", ...)
+    ego_overrides: tuple[tuple[str, str, str], ...]  # (name, value, source) for resolve_params
+    maneuvers: dict[str, ManeuverSpec] = field(default_factory=dict)  # by vehicle or flow id
+    type_maneuvers: dict[str, ManeuverSpec] = field(default_factory=dict)  # by vType id
+    vehicle_types: dict[str, str] = field(default_factory=dict)  # vehicle / flow id -> vType id
+    config_options: frozenset[str] = frozenset()  # option names set in the sumocfg
+    net_boundary: tuple[float, float, float, float] = (-math.inf, -math.inf, math.inf, math.inf)
+
+    def maneuver_for(self, vehicle_id: str, type_id: str = "") -> ManeuverSpec | None:
+        """The manoeuvre of a vehicle in the simulation (flow vehicles are ``<flow id>.<n>``)."""
+        if vehicle_id in self.maneuvers:
+            return self.maneuvers[vehicle_id]
+        flow_id = vehicle_id.rpartition(".")[0]
+        if flow_id and flow_id in self.maneuvers:
+            return self.maneuvers[flow_id]
+        return self.type_maneuvers.get(type_id)
+
+
+def parse_xml(path: Path, what: str) -> ET.Element:
+    """The root element of an XML file, or a UserError naming the file and line."""
+    if not path.is_file():
+        raise UserError(f"{path}: {what} not found")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        line, col = getattr(exc, "position", (0, 0))
+        raise UserError(f"{path}:{line}: malformed XML in the {what} (column {col}): "
+                        f"{str(exc).split(':')[0]}") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1]
+
+
+def _params(elem: ET.Element) -> dict[str, str]:
+    return {p.get("key", ""): p.get("value", "") for p in elem if _local(p.tag) == "param"}
+
+
+def _config_options(root: ET.Element) -> dict[str, str]:
+    """Option name -> value of a sumocfg (sections do not matter to SUMO, so they don't here)."""
+    out = {}
+    for elem in root.iter():
+        if elem is root:
+            continue
+        value = elem.get("value")
+        if value is not None:
+            out[_local(elem.tag)] = value
+    return out
+
+
+def _time(text: str | None, what: str, cfg: Path) -> float | None:
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise UserError(f"{cfg}: option {what} expects seconds, got '{text}'") from None
+    return value
+
+
+def _file_list(text: str, cfg: Path) -> list[Path]:
+    return [(cfg.parent / part.strip()) for part in text.split(",") if part.strip()]
+
+
+def _read_net(path: Path):
+    """Parse the net with sumolib; its boundary (xmin, ymin, xmax, ymax)."""
+    import sumolib  # a file reader; imported here so loading this module stays cheap
+    from xml.sax import SAXParseException
+
+    if not path.is_file():
+        raise UserError(f"{path}: net file not found (named by net-file in the sumocfg)")
+    try:
+        net = sumolib.net.readNet(str(path), withInternal=True)
+    except SAXParseException as exc:
+        raise UserError(f"{path}:{exc.getLineNumber()}: malformed XML in the net file: "
+                        f"{exc.getMessage()}") from None
+    except Exception as exc:  # sumolib raises plain errors on nets it cannot make sense of
+        raise UserError(f"{path}: not a readable SUMO net ({type(exc).__name__}: {exc}); "
+                        f"rebuild it with netconvert") from None
+    if not net.getEdges():
+        raise UserError(f"{path}: the net has no edges; is this a .net.xml built by netconvert?")
+    xmin, ymin, xmax, ymax = net.getBoundary()
+    return float(xmin), float(ymin), float(xmax), float(ymax)
+
+
+def load_scenario(sumocfg, ego: str | None = None) -> Scenario:
+    """Read and check a scenario; see the module docstring. Raises UserError."""
+    cfg = Path(sumocfg)
+    root = parse_xml(cfg, "SUMO configuration")
+    if _local(root.tag) != "configuration":
+        raise UserError(f"{cfg}: not a SUMO configuration (root element <{_local(root.tag)}>, "
+                        f"expected <configuration>)")
+    options = _config_options(root)
+    if "net-file" not in options:
+        raise UserError(f"{cfg}: no <net-file value=...> in the configuration")
+    net_file = _file_list(options["net-file"], cfg)[0]
+    route_files = _file_list(options.get("route-files", ""), cfg)
+    additional = _file_list(options.get("additional-files", ""), cfg)
+    if not route_files and not additional:
+        raise UserError(f"{cfg}: no <route-files value=...> in the configuration")
+    step_length = _time(options.get("step-length"), "step-length", cfg)
+    if step_length is not None and not step_length > 0:
+        raise UserError(f"{cfg}: step-length must be positive, got {step_length:g}")
+    begin = _time(options.get("begin"), "begin", cfg) or 0.0
+    end = _time(options.get("end"), "end", cfg)
+    if end is not None and end < 0:  # SUMO's -1: no end
+        end = None
+    boundary = _read_net(net_file)
+
+    vtypes: dict[str, tuple[Path, dict[str, str]]] = {}
+    vehicles: dict[str, tuple[Path, ET.Element]] = {}
+    flows: dict[str, tuple[Path, ET.Element]] = {}
+    for path in route_files + additional:
+        what = "route file" if path in route_files else "additional file"
+        root_r = parse_xml(path, what)
+        for elem in root_r.iter():
+            tag = _local(elem.tag)
+            if tag == "vType" and elem.get("id"):
+                vtypes[elem.get("id")] = (path, _params(elem))
+            elif tag in VEHICLE_TAGS and elem.get("id"):
+                vehicles[elem.get("id")] = (path, elem)
+            elif tag == "flow" and elem.get("id"):
+                flows[elem.get("id")] = (path, elem)
+
+    # the ego
+    if ego is not None:
+        if ego not in vehicles:
+            where = ", ".join(str(p) for p in route_files + additional)
+            known = ", ".join(sorted(vehicles)[:10]) or "none"
+            raise UserError(f"--ego {ego}: no <vehicle> or <trip> with that id in {where} "
+                            f"(vehicles: {known})")
+        ego_id = ego
+    else:
+        marked = [vid for vid, (_, elem) in vehicles.items() if EGO_KEY in _params(elem)]
+        files = ", ".join(str(p) for p in route_files + additional)
+        if not marked:
+            marked_flows = [fid for fid, (_, elem) in flows.items() if EGO_KEY in _params(elem)]
+            if marked_flows:
+                raise UserError(f"{flows[marked_flows[0]][0]}: flow '{marked_flows[0]}' carries "
+                                f"{EGO_KEY}; the ego must be a single <vehicle> or <trip>")
+            raise UserError(f"{files}: no ego vehicle; {MARK_EGO_HINT}")
+        if len(marked) > 1:
+            raise UserError(f"{files}: {len(marked)} vehicles carry {EGO_KEY} "
+                            f"({', '.join(marked)}); mark exactly one, or choose one with --ego ID")
+        ego_id = marked[0]
+    ego_path, ego_elem = vehicles[ego_id]
+    depart_text = ego_elem.get("depart", "0")
+    try:
+        ego_depart = float(depart_text)
+    except ValueError:
+        ego_depart = None
+    if ego_depart is not None and end is not None and ego_depart > end:
+        raise UserError(f"{ego_path}: the ego '{ego_id}' departs at {ego_depart:g} s, after the "
+                        f"end of the simulation ({end:g} s in {cfg}); it would never depart")
+
+    # its model parameters: vType first, then the vehicle
+    overrides: list[tuple[str, str, str]] = []
+    type_id = ego_elem.get("type", "")
+    layers = []
+    if type_id in vtypes:
+        layers.append((vtypes[type_id][0], f"vType '{type_id}'", vtypes[type_id][1]))
+    layers.append((ego_path, f"vehicle '{ego_id}'", _params(ego_elem)))
+    for path, owner, params in layers:
+        for key, value in params.items():
+            if not key.startswith("aif.") or key == EGO_KEY or is_maneuver_key(key):
+                continue
+            overrides.append((key[len("aif."):], value, f"{path}: {owner} param '{key}'"))
+
+    # scripted manoeuvres: per vType, and per vehicle / flow on top of its vType's
+    type_maneuvers: dict[str, ManeuverSpec] = {}
+    type_maneuver_params: dict[str, dict[str, str]] = {}
+    for tid, (path, params) in vtypes.items():
+        mparams = {k: v for k, v in params.items() if is_maneuver_key(k)}
+        if mparams:
+            type_maneuver_params[tid] = mparams
+            spec = parse_maneuver(mparams, f"{path}: vType '{tid}'")
+            if spec is not None:
+                type_maneuvers[tid] = spec
+    maneuvers: dict[str, ManeuverSpec] = {}
+    vehicle_types: dict[str, str] = {}
+    for kind, table in (("vehicle", vehicles), ("flow", flows)):
+        for vid, (path, elem) in table.items():
+            tid = elem.get("type", "")
+            vehicle_types[vid] = tid
+            own = {k: v for k, v in _params(elem).items() if is_maneuver_key(k)}
+            if not own:
+                continue
+            merged = {**type_maneuver_params.get(tid, {}), **own}
+            spec = parse_maneuver(merged, f"{path}: {kind} '{vid}'")
+            if spec is not None:
+                if vid == ego_id:
+                    raise UserError(f"{path}: the ego '{ego_id}' carries {own and next(iter(own))}; "
+                                    f"a scripted manoeuvre is for other vehicles")
+                maneuvers[vid] = spec
+
+    return Scenario(
+        sumocfg=cfg, name=cfg.resolve().parent.name, variant=cfg.stem, net_file=net_file,
+        route_files=tuple(route_files), step_length=step_length, begin=begin, end=end,
+        ego_id=ego_id, ego_depart=ego_depart, ego_overrides=tuple(overrides),
+        maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
+        config_options=frozenset(options), net_boundary=boundary,
+    )

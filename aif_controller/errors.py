@@ -1,0 +1,16 @@
+"""Errors the command line turns into one clear line and an exit code, never a traceback."""
+
+
+class UserError(Exception):
+    """Bad input: a file, route, parameter or option the user can fix. Exit code 2.
+
+    The message names the file or parameter and says what to do.
+    """
+
+    exit_code = 2
+
+
+class SimulationError(Exception):
+    """SUMO (or the model) failed during a run that had started. Exit code 3."""
+
+    exit_code = 3

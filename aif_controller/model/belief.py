@@ -1,0 +1,185 @@
+"""Particle-filter belief about one other vehicle, and its norm-conditioned transition model.
+
+A particle is ``(x, y, theta, v, delta, a, omega)``: the bicycle state of
+:mod:`~aif_controller.model.kinematics` plus the controls that drive it. Observations are
+``o = (x, y, theta, v)`` with independent Gaussian noise.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import LIMITS, bicycle_step, wrap_angle
+from .norms import NormContext, compliance
+from .params import DriverParams
+from .road import Road
+
+#: below this log-likelihood of the best particle every weight underflows in double precision
+LOG_UNDERFLOW = -700.0
+
+
+@dataclass
+class Belief:
+    """``particles`` (P, 7), ``weights`` (P,) summing to 1, and the vehicle's size (m)."""
+
+    particles: np.ndarray
+    weights: np.ndarray
+    length: float
+    width: float
+
+    def mean_state(self) -> np.ndarray:
+        """Weighted mean (7,), the heading averaged on the circle."""
+        w = self.weights
+        m = w @ self.particles
+        m[2] = np.arctan2(w @ np.sin(self.particles[:, 2]), w @ np.cos(self.particles[:, 2]))
+        return m
+
+    def observation_cov(self) -> np.ndarray:
+        """Weighted covariance (4, 4) of the particles' observable part (x, y, theta, v)."""
+        return weighted_cov(self.particles[:, :4], self.weights)
+
+
+def obs_sigma(params: DriverParams) -> np.ndarray:
+    """(4,) observation noise standard deviations of (x, y, theta, v)."""
+    return np.array([params.obs_sigma_pos, params.obs_sigma_pos, params.obs_sigma_heading,
+                     params.obs_sigma_speed])
+
+
+def observe(true_state, params: DriverParams, rng: np.random.Generator) -> np.ndarray:
+    """Sample an observation (4,) of a true state (>= 4,) from the observation model."""
+    o = np.asarray(true_state[:4], float) + obs_sigma(params) * rng.standard_normal(4)
+    o[2] = wrap_angle(o[2])
+    o[3] = max(o[3], 0.0)
+    return o
+
+
+def init_belief(obs, params: DriverParams, rng: np.random.Generator, length: float,
+                width: float) -> Belief:
+    """Particles spread around an observation (4,) by the observation noise; controls near zero."""
+    n = params.particles
+    p = np.zeros((n, 7))
+    p[:, :4] = obs[None] + obs_sigma(params) * rng.standard_normal((n, 4))
+    p[:, 3] = np.maximum(p[:, 3], 0.0)
+    p[:, 5] = params.jitter_accel * rng.standard_normal(n)
+    p[:, 6] = params.jitter_steer_rate * rng.standard_normal(n)
+    return Belief(p, np.full(n, 1.0 / n), length, width)
+
+
+def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
+               sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator) -> np.ndarray:
+    """One norm-conditioned step of ``particles`` (P, 7) → (P, 7).
+
+    For each particle, ``M_n`` control candidates are drawn from the kinematic random walk
+    ``a' ~ N(a, sigma_accel^2)``, ``omega' ~ N(omega, sigma_steer_rate^2)`` and stepped with the
+    bicycle model; one is kept with probability proportional to ``min(p_n(s'), cap)``. A
+    candidate's compliance is that of the state it reaches and of the state it leads to within
+    ``norm_lookahead`` seconds with its acceleration and steering angle held: judged one step
+    ahead only, a vehicle drifting out of its lane cannot be told from one turning back into it.
+    """
+    n, m = len(particles), params.norm_candidates
+    a = np.clip(particles[:, 5, None] + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
+    w = np.clip(particles[:, 6, None] + sigma_steer_rate * rng.standard_normal((n, m)),
+                -LIMITS.steer_rate, LIMITS.steer_rate)
+    nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
+    score = compliance(road, ctx, nxt.reshape(-1, 5), params).reshape(n, m)
+    if params.norm_lookahead > 0:
+        # where the candidate leads: its acceleration and steering angle held for the look-ahead
+        ahead = nxt
+        for _ in range(2):
+            ahead = bicycle_step(ahead, a, 0.0, 0.5 * params.norm_lookahead, ctx.length)
+            score = np.minimum(score, compliance(road, ctx, ahead.reshape(-1, 5), params).reshape(n, m))
+    score = np.minimum(score, cap)
+    cum = np.cumsum(score, axis=1)
+    u = rng.random(n) * cum[:, -1]
+    pick = np.minimum((cum < u[:, None]).sum(axis=1), m - 1)
+    rows = np.arange(n)
+    out = np.empty((n, 7))
+    out[:, :5] = nxt[rows, pick]
+    out[:, 5] = a[rows, pick]
+    out[:, 6] = w[rows, pick]
+    return out
+
+
+def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params: DriverParams,
+           rng: np.random.Generator) -> tuple[Belief, bool]:
+    """Bayesian update of ``belief`` with observation ``obs`` (4,). Returns ``(belief, reset)``.
+
+    Predict one step, weight by ``p(o | s)``, resample systematically when the effective sample
+    size falls below ``P / 2``, then jitter. When every weight underflows (the observation is
+    impossible under the belief) the belief is reinitialised around ``obs`` and ``reset`` is True.
+    """
+    sa, sw = step_sigmas(params, 1.0)
+    pred = transition(road, ctx, belief.particles, cap, sa, sw, params, rng)
+    loglik = log_likelihood(obs, pred, params)
+    with np.errstate(divide="ignore"):
+        logw = np.log(belief.weights) + loglik
+    if not np.isfinite(logw).any() or np.nanmax(logw) < LOG_UNDERFLOW:
+        return init_belief(obs, params, rng, belief.length, belief.width), True
+    logw = np.where(np.isfinite(logw), logw, -np.inf)
+    w = np.exp(logw - logw.max())
+    w /= w.sum()
+    if 1.0 / np.sum(w * w) < 0.5 * len(w):
+        pred = pred[systematic_resample(w, rng)]
+        w = np.full(len(w), 1.0 / len(w))
+        pred = regularise(pred, params, rng)
+    return Belief(pred, w, belief.length, belief.width), False
+
+
+def step_sigmas(params: DriverParams, scale: float) -> tuple[float, float]:
+    """Per-step standard deviations of the controls' random walk.
+
+    ``belief_sigma_accel`` and ``belief_sigma_steer_rate`` are the spread the controls reach in
+    one second (a Wiener process), so one step of ``dt`` adds ``sigma * sqrt(dt)``: the belief
+    and the predictions do not change with the planning step.
+    """
+    root = scale * np.sqrt(params.dt / params.random_walk_time)
+    return params.belief_sigma_accel * root, params.belief_sigma_steer_rate * root
+
+
+def log_likelihood(obs, particles, params: DriverParams) -> np.ndarray:
+    """(P,) log p(o | s) up to a constant, the heading difference wrapped."""
+    d = np.asarray(obs, float)[None] - particles[:, :4]
+    d[:, 2] = wrap_angle(d[:, 2])
+    return -0.5 * np.sum((d / obs_sigma(params)) ** 2, axis=1)
+
+
+def systematic_resample(weights, rng: np.random.Generator) -> np.ndarray:
+    """Indices (P,) of a systematic resample of normalised ``weights`` (P,)."""
+    n = len(weights)
+    positions = (rng.random() + np.arange(n)) / n
+    cum = np.cumsum(weights)
+    cum[-1] = 1.0
+    return np.searchsorted(cum, positions, side="left")
+
+
+def regularise(particles, params: DriverParams, rng: np.random.Generator) -> np.ndarray:
+    """Add small Gaussian jitter so that resampled particles can leave the old support."""
+    sd = np.array([params.jitter_pos, params.jitter_pos, params.jitter_heading, params.jitter_speed,
+                   0.0, params.jitter_accel, params.jitter_steer_rate])
+    out = particles + sd * rng.standard_normal(particles.shape)
+    out[:, 3] = np.maximum(out[:, 3], 0.0)
+    return out
+
+
+def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: int,
+            params: DriverParams, rng: np.random.Generator) -> np.ndarray:
+    """Norm-conditioned predictions (P, H, 7) of every particle over the horizon.
+
+    The random walk is scaled by ``prediction_noise_scale``. Predictions do not depend on the
+    ego's policy, so one set serves every candidate policy of a planning step.
+    """
+    sa, sw = step_sigmas(params, params.prediction_noise_scale)
+    out = np.empty((len(belief.particles), horizon, 7))
+    p = belief.particles
+    for k in range(horizon):
+        p = transition(road, ctx, p, cap, sa, sw, params, rng)
+        out[:, k] = p
+    return out
+
+
+def weighted_cov(x, w) -> np.ndarray:
+    """Weighted covariance (d, d) of samples ``x`` (P, d) with weights ``w`` (P,) summing to 1."""
+    mu = w @ x
+    d = x - mu
+    return (d * w[:, None]).T @ d

@@ -1,0 +1,220 @@
+"""The active inference driver: holds the belief and the policy history, runs the planning step.
+
+One call of :meth:`Driver.step` is one planning step of SPEC section 2 and 3:
+
+1. observe every other vehicle in perception range and update its particle belief;
+2. predict every particle over the horizon (norm-conditioned, independent of the ego's policy);
+3. extend the reference policy by one action and accumulate the surprise against it;
+4. past the surprise threshold, replan fully by the cross-entropy method;
+5. compute valence, arousal and the circumplex label;
+6. return the first action of the chosen policy and the trace values.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import belief as bf
+from .emotion import ValenceTracker, arousal, circumplex, kinematic_arousal
+from .norms import compliance, norm_context
+from .params import Params
+from .planner import (EgoModel, Other, cem_replan, collision_terms, ego_terms, epistemic_value,
+                      evaluate, extend_reference)
+from .road import Road
+
+
+class BeliefError(RuntimeError):
+    """The belief or a planner value became non-finite."""
+
+
+@dataclass(frozen=True)
+class Percept:
+    """The true state of another vehicle, from which the driver samples its observation."""
+
+    id: str
+    state: np.ndarray  # (>= 4,) x, y, theta, v
+    length: float
+    width: float
+
+
+@dataclass
+class StepResult:
+    """The chosen action and the trace values of one planning step."""
+
+    accel: float
+    steer_rate: float
+    columns: dict
+    ego_plan: np.ndarray  # (H, 5) predicted ego states under the chosen policy
+    other_id: str | None
+    other_prediction: np.ndarray | None  # (P, H, 2) predicted positions of that vehicle
+    other_weights: np.ndarray | None
+
+
+@dataclass
+class _Tracked:
+    belief: bf.Belief
+    last_seen: int
+
+
+class Driver:
+    """The ego's generative model and its planning loop.
+
+    ``road``: the network; ``route``: the ego's route edges (empty: every lane counts as the
+    ego's); ``length``, ``width``: the ego's size (m); ``v_des``: desired speed (m/s);
+    ``rng``: the model's own random generator (particles, candidates, CEM samples);
+    ``obs_rng``: the generator of the observation noise (the simulated sensor).
+    """
+
+    def __init__(self, road: Road, params: Params, length: float, width: float, v_des: float,
+                 rng: np.random.Generator, obs_rng: np.random.Generator, route: tuple[str, ...] = ()):
+        self.road = road
+        self.params = params
+        self.p = params.driver
+        self.length, self.width, self.v_des = length, width, v_des
+        self.rng, self.obs_rng = rng, obs_rng
+        self.route_lanes = road.route_lanes(route) if route else np.zeros(0, dtype=int)
+        self.route_all = not route or len(self.route_lanes) == 0
+        self.ego_links = road.route_link(route) if route else {}
+        self.reference = np.zeros((self.p.horizon, 2))
+        self.surprise = 0.0
+        self.tracked: dict[str, _Tracked] = {}
+        self.valence = ValenceTracker(params.emotion, self.p.horizon, self.p.dt)
+        self.last_action = np.zeros(2)
+        self.prev_first_prediction: float | None = None
+        self._route_mask = np.zeros(len(road.seg_lane), dtype=bool)
+        if not self.route_all:
+            self._route_mask[np.isin(road.seg_lane, self.route_lanes)] = True
+        self.obs_var = bf.obs_sigma(self.p) ** 2
+
+    # -- the planning step -----------------------------------------------------------------------
+    def step(self, step: int, ego_state, percepts: list[Percept]) -> StepResult:
+        p = self.p
+        ego_state = np.asarray(ego_state, float)
+        reach = ego_state[3] * p.horizon * p.dt + 30.0
+        near = self.road.segments_near(ego_state[:2], reach)
+        route_segs = near if self.route_all else near[self._route_mask[near]]
+        if self.route_all:
+            route_segs = near
+        ego = EgoModel(self.road, self.length, self.width, self.v_des, route_segs, near)
+
+        others, resets = self._perceive(step, ego_state, percepts)
+        g_epist = epistemic_value(others, p, self.obs_var)
+
+        # reference policy: the previous chosen policy, shifted, with one new last action
+        if step == 0:
+            reference = self.reference
+        else:
+            reference = extend_reference(ego_state, self.reference, ego, others, p, self.rng)
+        ref = evaluate(ego_state, reference[None], ego, others, g_epist, p)
+        eps = -float(ref.g_prag[0].sum())  # H * max g_prag - sum g_prag, max g_prag = 0
+        self.surprise += p.surprise_rate * eps
+        surprise = self.surprise
+        replanned = self.surprise >= p.surprise_threshold
+        if replanned:
+            chosen, _ = cem_replan(ego_state, reference, ego, others, g_epist, p, self.rng,
+                                   p.cem_iterations_replan)
+            self.surprise = 0.0
+            ev = evaluate(ego_state, chosen[None], ego, others, g_epist, p)
+        else:
+            chosen, ev = reference, ref
+
+        # g_prag of the present: the ego as it is and the current belief
+        g_now = float(ego_terms(ego, ego_state[None], self.last_action[None], p)[0])
+        g_now += self._collision_now(ego_state, others)
+
+        values = self.valence.update(step, g_now, ref.g_prag[0], ev.g_prag[0])
+        p_each = [float(o.weights @ h[0]) for o, h in zip(others, ev.hit)]
+        p_coll = 1.0 - float(np.prod([1.0 - q for q in p_each])) if p_each else 0.0
+        p_coll = min(max(p_coll, 0.0), 1.0)
+        a_raw, a_norm = arousal(p_coll)
+        ex, ey, angle, label = circumplex(values["valence"], a_norm, self.params.emotion.valence_scale)
+
+        focus = self._focus(ego_state, others, p_each)
+        a_kin = np.nan
+        if focus is not None:
+            cov = self.tracked[others[focus].id].belief.observation_cov() + 1e-12 * np.eye(4)
+            a_kin = float(kinematic_arousal(cov))
+        efe = float(ev.efe[0])
+        columns = {
+            "g_prag": float(ev.g_prag[0].sum()),
+            "g_prag_collision": float(ev.g_collision[0].sum()),
+            "g_epist": float(g_epist.sum()),
+            "efe": efe,
+            "surprise": surprise,
+            "surprise_increment": p.surprise_rate * eps,
+            "replanned": int(replanned),
+            "belief_reset": int(resets > 0),
+            "p_collision": p_coll,
+            **values,
+            "arousal": float(a_raw),
+            "arousal_norm": float(a_norm),
+            "arousal_kinematic": a_kin,
+            "emotion_x": float(ex),
+            "emotion_y": float(ey),
+            "emotion_angle": float(angle),
+            "emotion": label,
+            "n_perceived": len(others),
+        }
+        bad = [k for k, v in columns.items()
+               if isinstance(v, float) and k != "arousal_kinematic" and not np.isfinite(v)]
+        if bad:
+            raise BeliefError(f"non-finite planner values at step {step}: {', '.join(bad)}")
+
+        self.reference = chosen
+        self.last_action = chosen[0].copy()
+        other = others[focus] if focus is not None else None
+        return StepResult(
+            accel=float(chosen[0, 0]), steer_rate=float(chosen[0, 1]), columns=columns,
+            ego_plan=ev.ego_traj[0], other_id=other.id if other else None,
+            other_prediction=other.traj[..., :2] if other else None,
+            other_weights=other.weights if other else None,
+        )
+
+    # -- parts -----------------------------------------------------------------------------------
+    def _perceive(self, step: int, ego_state, percepts: list[Percept]):
+        p = self.p
+        others: list[Other] = []
+        resets = 0
+        seen = set()
+        for pc in percepts:
+            if np.hypot(*(np.asarray(pc.state[:2]) - ego_state[:2])) > p.perception_range:
+                continue
+            seen.add(pc.id)
+            obs = bf.observe(pc.state, p, self.obs_rng)
+            reach = max(obs[3], 1.0) * p.horizon * p.dt + 20.0
+            ctx = norm_context(self.road, obs, pc.length, pc.width, ego_state, self.ego_links, reach)
+            cap = float(compliance(self.road, ctx, obs[None], p)[0])
+            tr = self.tracked.get(pc.id)
+            if tr is None:
+                b = bf.init_belief(obs, p, self.rng, pc.length, pc.width)
+            else:
+                b, reset = bf.update(tr.belief, obs, self.road, ctx, cap, p, self.rng)
+                resets += reset
+            if not np.all(np.isfinite(b.particles)) or not np.all(np.isfinite(b.weights)):
+                b = bf.init_belief(obs, p, self.rng, pc.length, pc.width)
+                resets += 1
+            self.tracked[pc.id] = _Tracked(b, step)
+            traj = bf.predict(b, self.road, ctx, cap, p.horizon, p, self.rng)
+            others.append(Other(pc.id, traj, b.weights, pc.length, pc.width))
+        for gone in set(self.tracked) - seen:
+            del self.tracked[gone]
+        return others, resets
+
+    def _collision_now(self, ego_state, others: list[Other]) -> float:
+        g = 0.0
+        for o in others:
+            b = self.tracked[o.id].belief
+            now = Other(o.id, b.particles[:, None], b.weights, o.length, o.width)
+            gc, _ = collision_terms(ego_state[None, None], self.length, self.width, [now], self.p)
+            g += float(gc.sum())
+        return g
+
+    def _focus(self, ego_state, others: list[Other], p_each: list[float]) -> int | None:
+        """The vehicle with the highest predicted collision probability, else the nearest."""
+        if not others:
+            return None
+        if max(p_each) > 0:
+            return int(np.argmax(p_each))
+        d = [np.hypot(*(self.tracked[o.id].belief.mean_state()[:2] - ego_state[:2])) for o in others]
+        return int(np.argmin(d))

@@ -1,0 +1,86 @@
+"""Kinematic bicycle model about the footprint centre.
+
+One vectorised step function serves the ego's motion, the belief update of the other vehicles and
+every prediction over the planning horizon.
+
+State arrays have a last axis ``(x, y, theta, v, delta)``: centre position (m), mathematical heading
+(rad, counter-clockwise from east), speed (m/s) and steering angle (rad). Any leading axes broadcast.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+X, Y, THETA, V, DELTA = range(5)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Actuation limits of a passenger car driven by a human."""
+
+    accel: float = 8.0  # |a| (m/s^2)
+    steer_rate: float = 1.22  # |omega| (rad/s)
+    steer: float = 0.6  # |delta| (rad)
+
+
+LIMITS = Limits()
+
+
+def clip_controls(accel, steer_rate, limits: Limits = LIMITS):
+    """Clip ``(accel, steer_rate)`` to the actuation limits (arrays broadcast)."""
+    return (np.clip(accel, -limits.accel, limits.accel),
+            np.clip(steer_rate, -limits.steer_rate, limits.steer_rate))
+
+
+def bicycle_step(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS):
+    """Advance ``state`` by one explicit Euler step of length ``dt`` (s).
+
+    ``state``: (..., 5); ``accel`` (m/s^2) and ``steer_rate`` (rad/s): broadcastable to (...);
+    ``length``: vehicle length (m), ``l_f = l_r = length / 2``. Controls are clipped to ``limits``,
+    the steering angle to ``±limits.steer`` and the speed to ``v >= 0`` (no reversing).
+
+        beta = atan(l_r / (l_f + l_r) tan delta)
+        x' = v cos(theta + beta),  y' = v sin(theta + beta),  theta' = v / l_r sin beta
+
+    Semi-implicit Euler: speed and steering angle are updated first and position and heading
+    move with the new values, so a control shows in the very next position and heading (which
+    lets an observed heading constrain the steering rate in the belief), and a step with constant
+    speed and steering angle is exact straight-line motion. Returns a new (..., 5) array.
+    """
+    state = np.asarray(state, dtype=float)
+    accel, steer_rate = clip_controls(accel, steer_rate, limits)
+    x, y, theta, v, delta = np.moveaxis(state, -1, 0)
+    l_r = 0.5 * np.asarray(length, dtype=float)
+    v1 = np.maximum(v + dt * accel, 0.0)
+    delta1 = np.clip(delta + dt * steer_rate, -limits.steer, limits.steer)
+    beta = np.arctan(0.5 * np.tan(delta1))
+    out = np.empty(np.broadcast_shapes(state.shape, np.shape(accel) + (5,), np.shape(steer_rate) + (5,)))
+    out[..., X] = x + dt * v1 * np.cos(theta + beta)
+    out[..., Y] = y + dt * v1 * np.sin(theta + beta)
+    out[..., THETA] = theta + dt * v1 / l_r * np.sin(beta)
+    out[..., V] = v1
+    out[..., DELTA] = delta1
+    return out
+
+
+def rollout(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS):
+    """Roll ``state`` (..., 5) forward under control sequences of shape (..., H).
+
+    Returns the (..., H, 5) states after each of the H steps (the start state excluded).
+    """
+    accel = np.asarray(accel, dtype=float)
+    steer_rate = np.asarray(steer_rate, dtype=float)
+    horizon = accel.shape[-1]
+    lead = np.broadcast_shapes(np.shape(state)[:-1], accel.shape[:-1], steer_rate.shape[:-1])
+    out = np.empty(lead + (horizon, 5))
+    s = np.broadcast_to(state, lead + (5,))
+    for k in range(horizon):
+        s = bicycle_step(s, accel[..., k], steer_rate[..., k], dt, length, limits)
+        out[..., k, :] = s
+    return out
+
+
+def wrap_angle(a):
+    """Wrap angles (rad) to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi

@@ -1,0 +1,121 @@
+"""Norm compliance of other vehicles' states, derived from the SUMO network.
+
+``p_n(s)`` takes one of three values: 1 (compliant), ``norm_p_marginal`` (a marginal violation) or
+``norm_p_gross`` (a gross violation). Two norms are scored and the stricter one counts
+(``p_n = min(p_lane, p_row)``):
+
+- lane keeping: the footprint inside a lane aligned with the vehicle → 1; the centre in such a lane
+  but the footprint across its boundary → marginal; the centre in no aligned lane (in a lane of the
+  opposite direction, or off the road) → gross;
+- right of way: on a lane whose link must yield (SUMO link states ``m``, ``s``, ``w``, or ``=``
+  with the foe coming from the right) while the ego approaches on a major link, the vehicle must be
+  able to stop before the stop line: required deceleration ``v^2 / (2 gap)`` ≤ ``row_comfort_decel``
+  → 1, ≤ ``row_max_decel`` → marginal, beyond, or front already past the line → gross.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import DriverParams
+from .road import ALIGNED, MAJOR_STATES, YIELD_STATES, Road, _wrap
+
+#: how close (m) the ego must be to a junction for a yielding vehicle to owe it the right of way
+ROW_RANGE = 120.0
+#: a vehicle stopped this close past its stop line (m) still counts as having stopped
+STOP_TOLERANCE = 0.5
+
+
+@dataclass(frozen=True)
+class NormContext:
+    """What the norms of one other vehicle depend on, fixed over one planning step.
+
+    ``segs``: lane segments near the vehicle; ``row_segs``: the segments of its approach lane when
+    it owes the ego the right of way (else empty); ``stop_s``: arc length of that lane's stop line.
+    """
+
+    segs: np.ndarray
+    row_segs: np.ndarray
+    stop_s: float
+    length: float
+    width: float
+
+
+def norm_context(road: Road, state, length: float, width: float, ego_state, ego_links: dict[int, str],
+                 reach: float) -> NormContext:
+    """Build the :class:`NormContext` of a vehicle at ``state`` (x, y, theta, v, ...).
+
+    ``ego_links``: junction index -> the state of the ego's link through it (see
+    :meth:`Road.route_link`); ``reach``: radius (m) around the vehicle that its predictions cover.
+    """
+    xy = np.asarray(state[:2], float)
+    segs = road.segments_near(xy, reach)
+    row_segs = np.zeros(0, dtype=int)
+    stop_s = 0.0
+    lane = road.lane_at(xy, float(state[2]))
+    if lane >= 0 and not road.lane_internal[lane]:
+        j = road.lane_to_junction[lane]
+        states = set(road.lane_links[lane])
+        ego_link = ego_links.get(j, "")
+        if j >= 0 and ego_link and _ego_approaches(road, j, ego_state):
+            must_yield = bool(states & YIELD_STATES) and ego_link in MAJOR_STATES
+            if not must_yield and "=" in states and ego_link == "=":
+                # right before left: yield to a foe coming from the right
+                rel = np.asarray(ego_state[:2], float) - xy
+                must_yield = np.cos(state[2]) * rel[1] - np.sin(state[2]) * rel[0] < 0
+            if must_yield:
+                row_segs = road.lane_segments(lane)
+                stop_s = road.lane_end(lane)
+    return NormContext(segs, row_segs, stop_s, length, width)
+
+
+def _ego_approaches(road: Road, j: int, ego_state) -> bool:
+    jn = road.junctions[j]
+    rel = jn.centre - np.asarray(ego_state[:2], float)
+    dist = float(np.hypot(*rel))
+    if dist > ROW_RANGE:
+        return False
+    heading = np.array([np.cos(ego_state[2]), np.sin(ego_state[2])])
+    # approaching while the junction is ahead; until the ego has cleared the junction area
+    return bool(rel @ heading > 0 or dist < jn.radius + 2.5)
+
+
+def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np.ndarray:
+    """``p_n`` of states (N, >=4) of one vehicle: (N,) values in {1, marginal, gross}."""
+    states = np.asarray(states, float)
+    pts = states[:, :2]
+    p_gross, p_marg = params.norm_p_gross, params.norm_p_marginal
+    if len(ctx.segs) == 0:
+        return np.full(len(states), p_gross)
+    dist, _ = road.frame(pts, ctx.segs)
+    half = road.seg_half_width[ctx.segs][None]
+    dtheta = _wrap(states[:, 2, None] - road.seg_heading[ctx.segs][None])
+    aligned = np.abs(dtheta) <= ALIGNED
+    centre_in = aligned & (dist <= half)
+    across = 0.5 * ctx.length * np.abs(np.sin(dtheta)) + 0.5 * ctx.width * np.abs(np.cos(dtheta))
+    foot_in = centre_in & (dist + across <= half)
+    p = np.where(foot_in.any(axis=1), 1.0, np.where(centre_in.any(axis=1), p_marg, p_gross))
+    if len(ctx.row_segs):
+        p = np.minimum(p, right_of_way(road, ctx, states, params))
+    return p
+
+
+def right_of_way(road: Road, ctx: NormContext, states, params: DriverParams) -> np.ndarray:
+    """Right-of-way compliance (N,) of states approaching a stop line they must respect."""
+    dist, s = road.frame(states[:, :2], ctx.row_segs)
+    k = np.argmin(dist, axis=1)
+    s = s[np.arange(len(states)), k]
+    # a point beyond the lane's end projects onto the end; add the distance beyond it
+    last = ctx.row_segs[-1]
+    end = road.seg_b[last]
+    beyond = np.maximum((states[:, :2] - end) @ road.seg_dir[last], 0.0)
+    s = np.where(s >= road.seg_s0[last] + road.seg_len[last] - 1e-9, s + beyond, s)
+    gap = ctx.stop_s - (s + 0.5 * ctx.length)
+    v = np.maximum(states[:, 3], 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        req = np.where(gap > 0, v * v / (2.0 * np.maximum(gap, 1e-9)), np.inf)
+    stopped = (v < 0.5) & (gap > -STOP_TOLERANCE)
+    p = np.where(req <= params.row_comfort_decel, 1.0,
+                 np.where(req <= params.row_max_decel, params.norm_p_marginal, params.norm_p_gross))
+    return np.where(stopped, 1.0, p)

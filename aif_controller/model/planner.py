@@ -1,0 +1,262 @@
+"""Pragmatic and epistemic value, expected free energy and the cross-entropy policy search.
+
+Sign conventions: ``g_prag`` is the log preference prior in residual form (its maximum is 0, so
+every term is ≤ 0); ``g_epist`` ≥ 0 is the expected information gain; ``efe`` is
+``G(pi) = -sum_tau [g_prag + alpha g_epist]`` and the policy with the LOWEST ``G`` wins.
+
+Array axes: ``M`` candidate policies, ``H`` horizon steps, ``P`` particles. A policy is (H, 2) of
+``(accel, steer_rate)``; ``policies`` (M, H, 2).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import obb_overlap
+from .kinematics import LIMITS, rollout, wrap_angle
+from .params import DriverParams
+from .road import ALIGNED, Road
+
+
+@dataclass(frozen=True)
+class Other:
+    """Predictions of one other vehicle: ``traj`` (P, H, 7), ``weights`` (P,), its size (m)."""
+
+    id: str
+    traj: np.ndarray
+    weights: np.ndarray
+    length: float
+    width: float
+
+
+@dataclass(frozen=True)
+class EgoModel:
+    """What the ego's preferences need: its size, desired speed and the lanes of its route.
+
+    ``route_segs``: the road segments of the ego's route lanes near it; ``road_segs``: every
+    segment near it (for the drivable area).
+    """
+
+    road: Road
+    length: float
+    width: float
+    v_des: float
+    route_segs: np.ndarray
+    road_segs: np.ndarray
+
+
+@dataclass
+class Evaluation:
+    """Per-step values of M policies: ``g_prag``, ``g_collision`` (M, H); ``efe`` (M,).
+
+    ``hit`` (per other vehicle, (M, P) bool): the particle's predicted footprint overlaps the
+    ego's at some step; ``ego_traj`` (M, H, 5).
+    """
+
+    g_prag: np.ndarray
+    g_collision: np.ndarray
+    efe: np.ndarray
+    ego_traj: np.ndarray
+    hit: list = field(default_factory=list)
+
+
+def ego_terms(ego: EgoModel, states, actions, params: DriverParams) -> np.ndarray:
+    """Ego-only log preferences (...,) of states (..., 5) reached under actions (..., 2).
+
+    Speed, acceleration and steering-rate residuals; the triangular lane-position term against
+    the route's lanes (0 on a lane centre, ``g_lane_change`` at its boundary, in an opposite lane or
+    off the route); ``g_off_road`` where the centre is on no lane and no junction.
+    """
+    shape = states.shape[:-1]
+    s = states.reshape(-1, 5)
+    u = actions.reshape(-1, 2)
+    g = -((s[:, 3] - ego.v_des) ** 2) / (2 * params.pref_sigma_speed ** 2)
+    g -= u[:, 0] ** 2 / (2 * params.pref_sigma_accel ** 2)
+    g -= u[:, 1] ** 2 / (2 * params.pref_sigma_steer_rate ** 2)
+    g += lane_term(ego, s, params)
+    return g.reshape(shape)
+
+
+def lane_term(ego: EgoModel, s, params: DriverParams) -> np.ndarray:
+    """Lane position and off-road terms (N,) for ego states (N, 5)."""
+    road = ego.road
+    out = np.zeros(len(s))
+    if len(ego.route_segs):
+        dist, _ = road.frame(s[:, :2], ego.route_segs)
+        aligned = np.abs(wrap_angle(s[:, 2, None] - road.seg_heading[ego.route_segs][None])) <= ALIGNED
+        half = road.seg_half_width[ego.route_segs][None]
+        frac = np.where(aligned, np.minimum(dist / half, 1.0), 1.0).min(axis=1)
+        out += params.g_lane_change * frac
+    else:
+        out += params.g_lane_change
+    if len(ego.road_segs):
+        on = road.on_road(s[:, :2], ego.road_segs)
+    else:
+        on = np.zeros(len(s), dtype=bool)
+    out += np.where(on, 0.0, params.g_off_road)
+    return out
+
+
+def ego_boxes(traj, length: float, width: float) -> np.ndarray:
+    """Footprint boxes (..., 5) of states (..., 5)."""
+    box = np.empty(traj.shape[:-1] + (5,))
+    box[..., :3] = traj[..., :3]
+    box[..., 3] = length
+    box[..., 4] = width
+    return box
+
+
+def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other],
+                    params: DriverParams, step_slice=slice(None), already=None):
+    """Collision part of ``g_prag`` (M, h) and per-vehicle hit masks (M, P).
+
+    ``ego_traj`` (M, h, 5) are the ego's states at the horizon steps ``step_slice`` of the
+    predictions. A particle counts once per trajectory, at its first overlap, with weight
+    ``w_i * g_C * severity``, ``severity = max(dv / severity_speed, severity_min)`` and ``dv`` the
+    relative speed at impact. ``already``: per vehicle (M, P) or (1, P) masks of particles that
+    collided at earlier steps (they are not counted again).
+    """
+    m, h = ego_traj.shape[:2]
+    g = np.zeros((m, h))
+    hits = []
+    ebox = ego_boxes(ego_traj, ego_len, ego_wid)[:, :, None, :]  # (M, h, 1, 5)
+    evel = ego_traj[..., 3, None] * np.stack([np.cos(ego_traj[..., 2]), np.sin(ego_traj[..., 2])], -1)
+    for j, o in enumerate(others):
+        traj = o.traj[:, step_slice]  # (P, h, 7)
+        pbox = np.empty((1, traj.shape[1], traj.shape[0], 5))
+        pbox[0, :, :, :3] = traj[:, :, :3].transpose(1, 0, 2)
+        pbox[..., 3] = o.length
+        pbox[..., 4] = o.width
+        overlap = obb_overlap(ebox, pbox)  # (M, h, P)
+        before = np.zeros((m, 1, overlap.shape[2]), dtype=bool) if already is None else already[j][:, None, :]
+        seen = np.logical_or.accumulate(overlap, axis=1)
+        first = overlap & ~before & ~np.concatenate([np.zeros_like(seen[:, :1]), seen[:, :-1]], axis=1)
+        ix = np.nonzero(first)
+        if len(ix[0]):
+            pv = traj[ix[2], ix[1]]
+            pvel = pv[:, 3, None] * np.stack([np.cos(pv[:, 2]), np.sin(pv[:, 2])], -1)
+            dv = np.hypot(*(evel[ix[0], ix[1]] - pvel).T)
+            sev = np.maximum(dv / params.severity_speed, params.severity_min)
+            np.add.at(g, (ix[0], ix[1]), params.g_collision * sev * o.weights[ix[2]])
+        hits.append(seen[:, -1] | before[:, 0])
+    return g, hits
+
+
+def epistemic_value(others: list[Other], params: DriverParams, obs_var: np.ndarray) -> np.ndarray:
+    """``g_epist`` (H,) summed over the other vehicles.
+
+    Closed form from a moment-matched Gaussian of the predicted observations:
+    ``1/2 ln det(Sigma_q + Sigma_obs) - 1/2 ln det(Sigma_obs)`` with ``Sigma_obs = diag(obs_var)``.
+    With the Gaussian observation model it does not depend on the ego's policy.
+    """
+    if not others:
+        return np.zeros(params.horizon)
+    out = np.zeros(others[0].traj.shape[1])
+    ld_obs = np.sum(np.log(obs_var))
+    for o in others:
+        x = o.traj[..., :4].transpose(1, 0, 2)  # (H, P, 4)
+        w = o.weights
+        mu = np.einsum("p,hpd->hd", w, x)
+        d = x - mu[:, None]
+        d[..., 2] = wrap_angle(d[..., 2])
+        cov = np.einsum("p,hpd,hpe->hde", w, d, d) + np.diag(obs_var)[None]
+        out += 0.5 * (np.linalg.slogdet(cov)[1] - ld_obs)
+    return out
+
+
+def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, params: DriverParams
+             ) -> Evaluation:
+    """Roll the ego out under ``policies`` (M, H, 2) and score them."""
+    traj = rollout(ego_state, policies[..., 0], policies[..., 1], params.dt, ego.length)  # (M, H, 5)
+    g_ego = ego_terms(ego, traj, policies, params)
+    g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
+    g_prag = g_ego + g_coll
+    efe = -(g_prag + params.epistemic_weight * g_epist[None]).sum(axis=1)
+    return Evaluation(g_prag, g_coll, efe, traj, hits)
+
+
+def interpolation_matrix(horizon: int, knots: int) -> np.ndarray:
+    """(H, K) linear interpolation from K evenly spaced knots to H steps."""
+    if knots == 1:
+        return np.ones((horizon, 1))
+    t = np.arange(horizon)
+    kt = np.linspace(0, horizon - 1, knots)
+    return np.clip(1.0 - np.abs(t[:, None] - kt[None]) / (kt[1] - kt[0]), 0.0, None)
+
+
+def clip_policy(p):
+    out = np.array(p, dtype=float, copy=True)
+    out[..., 0] = np.clip(out[..., 0], -LIMITS.accel, LIMITS.accel)
+    out[..., 1] = np.clip(out[..., 1], -LIMITS.steer_rate, LIMITS.steer_rate)
+    return out
+
+
+def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist,
+               params: DriverParams, rng: np.random.Generator, iterations: int):
+    """Cross-entropy search over whole policies around ``reference`` (H, 2).
+
+    Candidates are ``reference + W z`` with ``z`` (K, 2) knot offsets drawn from a Gaussian
+    whose mean starts at 0 (the reference itself is the first candidate) and whose standard
+    deviations start at ``cem_std_accel``, ``cem_std_steer_rate``; each iteration refits it to the
+    ``cem_elites`` lowest-G samples. Returns the best policy seen (H, 2) and its G.
+    """
+    h, k, m = params.horizon, params.cem_knots, params.cem_samples
+    W = interpolation_matrix(h, k)
+    mu = np.zeros((k, 2))
+    sd = np.tile([params.cem_std_accel, params.cem_std_steer_rate], (k, 1))
+    floor = 0.05 * sd
+    best, best_g = reference, np.inf
+    for it in range(iterations):
+        z = mu + sd * rng.standard_normal((m, k, 2))
+        if it == 0:
+            z[0] = 0.0
+        pol = clip_policy(reference[None] + np.einsum("hk,mkc->mhc", W, z))
+        ev = evaluate(ego_state, pol, ego, others, g_epist, params)
+        order = np.argsort(ev.efe, kind="stable")
+        if ev.efe[order[0]] < best_g:
+            best_g, best = float(ev.efe[order[0]]), pol[order[0]]
+        el = z[order[: params.cem_elites]]
+        mu = el.mean(axis=0)
+        sd = np.maximum(el.std(axis=0), floor)
+    return best, best_g
+
+
+def extend_reference(ego_state, previous, ego: EgoModel, others: list[Other], params: DriverParams,
+                     rng: np.random.Generator):
+    """The reference policy of this step: ``previous`` (H, 2) without its executed first action,
+    plus one new last action chosen by a cross-entropy search.
+
+    Only the last step depends on the new action, so the first H-1 steps are rolled out once and
+    the candidates are scored on the final step alone (its ego terms and the collisions of
+    particles that did not collide earlier), which gives the same ranking as scoring whole
+    policies. The search starts at the previous last action; the repeated last action is always
+    a candidate.
+    """
+    h = params.horizon
+    prefix = previous[1:]
+    pre_traj = rollout(ego_state, prefix[:, 0], prefix[:, 1], params.dt, ego.length)  # (H-1, 5)
+    _, hits = collision_terms(pre_traj[None], ego.length, ego.width, others, params,
+                              step_slice=slice(0, h - 1))
+    from .kinematics import bicycle_step
+
+    mu = previous[-1].copy()
+    sd = np.array([params.cem_std_accel, params.cem_std_steer_rate])
+    best, best_g = mu, np.inf
+    last = pre_traj[-1]
+    for it in range(params.cem_iterations):
+        cand = clip_policy(mu + sd * rng.standard_normal((params.cem_samples, 2)))
+        if it == 0:
+            cand[0] = previous[-1]
+        s = bicycle_step(last[None], cand[:, 0], cand[:, 1], params.dt, ego.length)  # (M, 5)
+        g = ego_terms(ego, s, cand, params)
+        gc, _ = collision_terms(s[:, None], ego.length, ego.width, others, params,
+                                step_slice=slice(h - 1, h), already=hits)
+        score = -(g + gc[:, 0])
+        order = np.argsort(score, kind="stable")
+        if score[order[0]] < best_g:
+            best_g, best = float(score[order[0]]), cand[order[0]]
+        el = cand[order[: params.cem_elites]]
+        mu = el.mean(axis=0)
+        sd = np.maximum(el.std(axis=0), 0.01 * np.array([params.cem_std_accel, params.cem_std_steer_rate]))
+    return np.vstack([prefix, best[None]])

@@ -1,0 +1,243 @@
+"""Road geometry and regulation, read from a SUMO network through sumolib.
+
+The driver model sees the world through this module only: lane centrelines, widths and directions,
+the drivable area, and the right of way at junctions (SUMO link states). Points are projected onto
+lane segments with numpy; shapely is used for the junction areas.
+
+Array conventions: ``points`` (N, 2) in metres, headings in rad (mathematical convention).
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+#: lanes whose ends have no connection are extended by this much (m), so that the road does not
+#: seem to end at the border of the network
+DEAD_END_EXTENSION = 500.0
+#: a lane is "aligned" with a vehicle whose heading differs from the lane's by at most this (rad)
+ALIGNED = math.radians(60.0)
+#: link states that must yield (SUMO: minor, stop, all-way stop); "=" yields to the right
+YIELD_STATES = frozenset("msw")
+MAJOR_STATES = frozenset("MO")
+
+
+@dataclass(frozen=True)
+class Junction:
+    id: str
+    centre: np.ndarray  # (2,)
+    radius: float  # radius of the junction area's bounding circle (m)
+    area: shapely.Polygon
+
+
+class Road:
+    """Lanes of a SUMO network as flat segment arrays.
+
+    Attributes: ``lane_ids`` (NL,), ``lane_width`` (NL,), ``lane_internal`` (NL,) bool,
+    ``lane_to_junction`` (NL,) index into ``junctions`` (-1 for internal lanes), ``lane_links``
+    (NL,) link-state strings of each lane's connections; segments ``seg_a``, ``seg_b`` (K, 2),
+    ``seg_lane`` (K,), ``seg_s0`` (K,) arc length of the segment start along its lane,
+    ``seg_dir`` (K, 2) unit vectors, ``seg_len`` (K,), ``seg_heading`` (K,).
+    """
+
+    def __init__(self, net, source: str = "<net>"):
+        self.source = source
+        self.lane_ids: list[str] = []
+        widths, internal, to_junction, links = [], [], [], []
+        seg_a, seg_b, seg_lane, seg_s0 = [], [], [], []
+        self.junctions: list[Junction] = []
+        junction_index: dict[str, int] = {}
+        for node in net.getNodes():
+            shape = node.getShape()
+            if len(shape) >= 3:
+                area = shapely.Polygon([p[:2] for p in shape]).buffer(0)
+            else:
+                area = shapely.Point(node.getCoord()[:2]).buffer(1.0)
+            if area.is_empty:
+                continue
+            shapely.prepare(area)
+            c = np.array(node.getCoord()[:2], dtype=float)
+            xy = np.asarray(area.exterior.coords) if area.geom_type == "Polygon" else c[None]
+            radius = float(np.max(np.hypot(*(xy - c).T))) if len(xy) else 1.0
+            junction_index[node.getID()] = len(self.junctions)
+            self.junctions.append(Junction(node.getID(), c, radius, area))
+        self._lane_index: dict[str, int] = {}
+        for edge in net.getEdges(withInternal=True):
+            is_internal = edge.getFunction() == "internal"
+            for lane in edge.getLanes():
+                if not lane.allows("passenger"):
+                    continue
+                shape = np.asarray([p[:2] for p in lane.getShape()], dtype=float)
+                if len(shape) < 2:
+                    continue
+                outgoing = lane.getOutgoing()
+                if not is_internal:
+                    if not outgoing:
+                        d = shape[-1] - shape[-2]
+                        shape = np.vstack([shape, shape[-1] + DEAD_END_EXTENSION * d / np.linalg.norm(d)])
+                    if not lane.getIncoming():
+                        d = shape[1] - shape[0]
+                        shape = np.vstack([shape[0] - DEAD_END_EXTENSION * d / np.linalg.norm(d), shape])
+                li = len(self.lane_ids)
+                self._lane_index[lane.getID()] = li
+                self.lane_ids.append(lane.getID())
+                widths.append(lane.getWidth())
+                internal.append(is_internal)
+                to_junction.append(-1 if is_internal else junction_index.get(edge.getToNode().getID(), -1))
+                links.append("".join(c.getState() or "" for c in outgoing))
+                s = 0.0
+                for a, b in zip(shape[:-1], shape[1:]):
+                    length = float(np.linalg.norm(b - a))
+                    if length < 1e-6:
+                        continue
+                    seg_a.append(a)
+                    seg_b.append(b)
+                    seg_lane.append(li)
+                    seg_s0.append(s)
+                    s += length
+        if not seg_a:
+            raise ValueError(f"{source}: the network has no lane a passenger car may use")
+        self.lane_width = np.asarray(widths, dtype=float)
+        self.lane_internal = np.asarray(internal, dtype=bool)
+        self.lane_to_junction = np.asarray(to_junction, dtype=int)
+        self.lane_links = links
+        self.seg_a = np.asarray(seg_a, dtype=float)
+        self.seg_b = np.asarray(seg_b, dtype=float)
+        self.seg_lane = np.asarray(seg_lane, dtype=int)
+        self.seg_s0 = np.asarray(seg_s0, dtype=float)
+        d = self.seg_b - self.seg_a
+        self.seg_len = np.hypot(d[:, 0], d[:, 1])
+        self.seg_dir = d / self.seg_len[:, None]
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        self.seg_half_width = 0.5 * self.lane_width[self.seg_lane]
+        self._net = net
+
+    @classmethod
+    def from_net_file(cls, path: str | Path) -> "Road":
+        return _load(str(Path(path).resolve()))
+
+    # -- queries ---------------------------------------------------------------------------------
+    def lane_index(self, lane_id: str) -> int:
+        return self._lane_index.get(lane_id, -1)
+
+    def segments_near(self, centre, radius: float) -> np.ndarray:
+        """Indices of the segments that come within ``radius`` (m) of ``centre`` (2,)."""
+        d = _point_segment_distance(np.asarray(centre, float)[None], self.seg_a, self.seg_b,
+                                    self.seg_dir, self.seg_len)[0]
+        return np.nonzero(d <= radius)[0]
+
+    def frame(self, points, segs: np.ndarray):
+        """Distance and arc length of ``points`` (N, 2) relative to segments ``segs`` (K,).
+
+        Returns ``dist`` (N, K), the distance to each segment (m), and ``s`` (N, K), the arc length
+        along the segment's lane of the point's projection, clamped to the segment.
+        """
+        a, d, length = self.seg_a[segs], self.seg_dir[segs], self.seg_len[segs]
+        rel = np.asarray(points, float)[:, None, :] - a[None]
+        t = np.clip(np.einsum("nkj,kj->nk", rel, d), 0.0, length)
+        foot = a[None] + t[..., None] * d[None]
+        diff = np.asarray(points, float)[:, None, :] - foot
+        return np.hypot(diff[..., 0], diff[..., 1]), self.seg_s0[segs][None] + t
+
+    def on_road(self, points, segs: np.ndarray, dist=None) -> np.ndarray:
+        """(N,) True where a point lies on a lane or a junction area."""
+        if dist is None:
+            dist, _ = self.frame(points, segs)
+        inside = (dist <= self.seg_half_width[segs][None]).any(axis=1)
+        points = np.asarray(points, float)
+        for j in self.junctions_near(points.mean(axis=0) if len(points) else np.zeros(2), 0.0,
+                                     spread=_spread(points)):
+            inside |= shapely.contains_xy(self.junctions[j].area, points[:, 0], points[:, 1])
+        return inside
+
+    def junctions_near(self, centre, radius: float, spread: float = 0.0) -> list[int]:
+        centre = np.asarray(centre, float)
+        return [i for i, j in enumerate(self.junctions)
+                if np.hypot(*(j.centre - centre)) <= j.radius + radius + spread]
+
+    def lane_at(self, point, heading: float) -> int:
+        """Index of the lane aligned with ``heading`` whose centreline is nearest ``point``, or -1."""
+        segs = self.segments_near(point, 10.0)
+        if len(segs) == 0:
+            return -1
+        dist, _ = self.frame(np.asarray(point, float)[None], segs)
+        aligned = np.abs(_wrap(heading - self.seg_heading[segs])) <= ALIGNED
+        dist = np.where(aligned, dist[0], np.inf)
+        k = int(np.argmin(dist))
+        if not np.isfinite(dist[k]) or dist[k] > self.seg_half_width[segs[k]] + 1.0:
+            return -1
+        return int(self.seg_lane[segs[k]])
+
+    def lane_segments(self, lane: int) -> np.ndarray:
+        return np.nonzero(self.seg_lane == lane)[0]
+
+    def lane_end(self, lane: int) -> float:
+        """Arc length of the lane's stop line (its end before the junction) (m)."""
+        segs = self.lane_segments(lane)
+        last = segs[-1]
+        ext = DEAD_END_EXTENSION if not self.lane_links[lane] and not self.lane_internal[lane] else 0.0
+        return float(self.seg_s0[last] + self.seg_len[last] - ext)
+
+    def route_lanes(self, edges: tuple[str, ...]) -> np.ndarray:
+        """Lane indices of the route's edges and of the junction lanes connecting them."""
+        lanes: list[int] = []
+        net = self._net
+        for k, eid in enumerate(edges):
+            if not net.hasEdge(eid):
+                continue
+            edge = net.getEdge(eid)
+            lanes += [self.lane_index(l.getID()) for l in edge.getLanes()]
+            if k + 1 < len(edges) and net.hasEdge(edges[k + 1]):
+                for conn in edge.getConnections(net.getEdge(edges[k + 1])):
+                    via = conn.getViaLaneID()
+                    for _ in range(4):
+                        if not via:
+                            break
+                        lanes.append(self.lane_index(via))
+                        nxt = [c for c in net.getLane(via).getOutgoing()]
+                        via = nxt[0].getViaLaneID() if nxt else ""
+        return np.asarray(sorted({l for l in lanes if l >= 0}), dtype=int)
+
+    def route_link(self, edges: tuple[str, ...]) -> dict[int, str]:
+        """Junction index -> the state of the link the route takes through it."""
+        out = {}
+        net = self._net
+        for k in range(len(edges) - 1):
+            if not (net.hasEdge(edges[k]) and net.hasEdge(edges[k + 1])):
+                continue
+            conns = net.getEdge(edges[k]).getConnections(net.getEdge(edges[k + 1]))
+            if conns:
+                j = next((i for i, jn in enumerate(self.junctions)
+                          if jn.id == net.getEdge(edges[k]).getToNode().getID()), -1)
+                if j >= 0:
+                    out[j] = conns[0].getState() or ""
+        return out
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: str) -> Road:
+    import sumolib  # a file reader: the model never talks to a running SUMO
+
+    net = sumolib.net.readNet(path, withInternal=True)
+    return Road(net, source=path)
+
+
+def _spread(points) -> float:
+    if len(points) == 0:
+        return 0.0
+    return float(np.max(np.hypot(*(points - points.mean(axis=0)).T)))
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _point_segment_distance(points, a, b, d, length):
+    rel = points[:, None, :] - a[None]
+    t = np.clip(np.einsum("nkj,kj->nk", rel, d), 0.0, length)
+    diff = rel - t[..., None] * d[None]
+    return np.hypot(diff[..., 0], diff[..., 1])

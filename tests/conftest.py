@@ -1,0 +1,67 @@
+"""Shared helpers. libsumo runs one simulation per process, so every test that runs SUMO does it
+in a subprocess through the command line (``python -m aif_controller ...``)."""
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = REPO / "scenarios"
+NETS = REPO / "sumo_nets"
+
+
+def run_cli(*args, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``python -m aif_controller ARGS`` in a fresh process; returns the completed process."""
+    full_env = dict(os.environ)
+    full_env["PYTHONPATH"] = str(REPO) + os.pathsep + full_env.get("PYTHONPATH", "")
+    full_env.update(env or {})
+    return subprocess.run([sys.executable, "-m", "aif_controller", *map(str, args)],
+                          capture_output=True, text=True, env=full_env, timeout=timeout)
+
+
+def read_csv(path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def run_ok(cfg, out, *extra, controller="constant", seed=0) -> tuple[list[dict], dict]:
+    """Run a scenario that must succeed; its trace rows and summary row."""
+    proc = run_cli("run", cfg, "--out", out, "--seed", seed, "--controller", controller, *extra)
+    assert proc.returncode == 0, proc.stderr
+    return read_csv(Path(out) / "trace.csv"), read_csv(Path(out) / "summary.csv")[0]
+
+
+@pytest.fixture
+def scenario_copy(tmp_path):
+    """A function copying a shipped scenario (and its net) into tmp_path, for editing in a test.
+
+    Returns the path of the copied sumocfg; the net is copied to the same relative location.
+    """
+    def copy(name: str, variant: str) -> Path:
+        src = SCENARIOS / name
+        dst = tmp_path / "scenarios" / name
+        shutil.copytree(src, dst)
+        shutil.copytree(NETS, tmp_path / "sumo_nets", dirs_exist_ok=True)
+        return dst / f"{variant}.sumocfg"
+    return copy
+
+
+def netconvert() -> str:
+    """Path of netconvert from the eclipse-sumo package (or on PATH)."""
+    try:
+        import sumo
+        candidate = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
+        if candidate.exists():
+            return str(candidate)
+    except ImportError:
+        pass
+    found = shutil.which("netconvert")
+    if not found:
+        pytest.skip("netconvert not available")
+    return found
