@@ -2,6 +2,7 @@
 
     aif-sumo run SCENARIO.sumocfg --out DIR [--seed N] [--ego ID] [--controller NAME] [--set k=v ...]
     aif-sumo params
+    aif-sumo batch | plot | reproduce   (aif_controller.experiments.commands)
 
 Each subcommand is a ``add_<name>_parser(subparsers)`` function that registers its arguments and
 sets ``func``, a function of the parsed arguments returning the exit code. Bad input
@@ -84,15 +85,17 @@ def add_params_parser(sub) -> None:
     p.set_defaults(func=_cmd_params)
 
 
-def _experiment_parsers():
-    """Subcommands defined in aif_controller.experiments (batch, plot, reproduce), if present."""
+def _add_experiment_commands(sub) -> None:
+    """``batch``, ``plot`` and ``reproduce``, registered by aif_controller.experiments.commands.
+
+    An installation without (some of) the experiments package still runs ``run`` and ``params``.
+    """
     try:
-        experiments_cli = importlib.import_module("aif_controller.experiments.cli")
+        commands = importlib.import_module("aif_controller.experiments.commands")
+        commands.add_experiment_commands(sub)
     except ModuleNotFoundError as exc:
-        if exc.name != "aif_controller.experiments.cli":
+        if not (exc.name or "").startswith("aif_controller.experiments"):
             raise
-        return []
-    return list(getattr(experiments_cli, "PARSERS", ()))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,8 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     add_run_parser(sub)
-    for add in _experiment_parsers():
-        add(sub)
+    _add_experiment_commands(sub)
     add_params_parser(sub)
     return parser
 

@@ -25,7 +25,8 @@ Outcome (summary ``outcome``):
 
 The run ends at the first collision, at the sumocfg's ``end`` time (one hour of simulated time if
 it has none), or when the ego leaves the net (its centre more than ``LEAVE_MARGIN`` m outside the
-net's bounding box) or SUMO lets it arrive.
+net's bounding box) or SUMO lets it arrive (``ego_arrived``) or removes it otherwise
+(``ego_removed``, e.g. with a sumocfg that sets ``collision.action remove``).
 
 Outputs in ``out_dir``: ``trace.csv`` (one row per planning step; a run that ends in a collision
 between two planning steps gets one last row at the collision instant, with ``collision = 1`` and
@@ -302,7 +303,8 @@ class _Run:
         ctrl.start(RunContext(net_file=self.scenario.net_file, params=self.params,
                               rng=np.random.default_rng(self.seed), dt=self.dt,
                               ego_length=ego.length, ego_width=ego.width,
-                              ego_departure_speed=float(first.v), out_dir=self.out_dir))
+                              ego_departure_speed=float(first.v), out_dir=self.out_dir,
+                              ego_route=sumo.route(self.ego_id)))
         others = self.read_others(sumo, sumo.vehicle_ids())
         self.update_maneuvers(sumo, t, ego, others)
         step = 0
@@ -333,7 +335,9 @@ class _Run:
                 t = sumo.state_time()
                 ids = sumo.vehicle_ids()
                 if self.ego_id not in ids:
-                    self.tally.end_reason, self.tally.end_time = "ego_arrived", t
+                    arrived = self.ego_id in sumo.arrived_ids()
+                    self.tally.end_reason = "ego_arrived" if arrived else "ego_removed"
+                    self.tally.end_time = t
                     return
                 if ctrl.drives_ego:
                     ego.lane_id = sumo.read(self.ego_id).lane_id

@@ -188,6 +188,13 @@ class SumoAdapter:
         except SUMO_ERRORS as exc:
             raise self.fail(exc, f"reading vehicle '{vid}'") from None
 
+    def route(self, vid: str) -> tuple[str, ...]:
+        """The edge ids of ``vid``'s route."""
+        try:
+            return tuple(libsumo.vehicle.getRoute(vid))
+        except SUMO_ERRORS as exc:
+            raise self.fail(exc, f"reading the route of vehicle '{vid}'") from None
+
     def take_control(self, vid: str) -> None:
         """Switch off SUMO's own speed and lane-change control of ``vid``."""
         try:

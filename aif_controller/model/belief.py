@@ -67,7 +67,8 @@ def init_belief(obs, params: DriverParams, rng: np.random.Generator, length: flo
 
 
 def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
-               sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator) -> np.ndarray:
+               sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
+               walk: bool = True) -> np.ndarray:
     """One norm-conditioned step of ``particles`` (P, 7) → (P, 7).
 
     For each particle, ``M_n`` control candidates are drawn from the kinematic random walk
@@ -78,9 +79,10 @@ def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel:
     ahead only, a vehicle drifting out of its lane cannot be told from one turning back into it.
     """
     n, m = len(particles), params.norm_candidates
-    a = np.clip(particles[:, 5, None] + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
-    w = np.clip(particles[:, 6, None] + sigma_steer_rate * rng.standard_normal((n, m)),
-                -LIMITS.steer_rate, LIMITS.steer_rate)
+    a0 = particles[:, 5, None] if walk else 0.0
+    w0 = particles[:, 6, None] if walk else 0.0
+    a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
+    w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
     nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
     score = compliance(road, ctx, nxt.reshape(-1, 5), params).reshape(n, m)
     if params.norm_lookahead > 0:
@@ -156,7 +158,7 @@ def systematic_resample(weights, rng: np.random.Generator) -> np.ndarray:
 def regularise(particles, params: DriverParams, rng: np.random.Generator) -> np.ndarray:
     """Add small Gaussian jitter so that resampled particles can leave the old support."""
     sd = np.array([params.jitter_pos, params.jitter_pos, params.jitter_heading, params.jitter_speed,
-                   0.0, params.jitter_accel, params.jitter_steer_rate])
+                   params.jitter_steer, params.jitter_accel, params.jitter_steer_rate])
     out = particles + sd * rng.standard_normal(particles.shape)
     out[:, 3] = np.maximum(out[:, 3], 0.0)
     return out
@@ -166,14 +168,18 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
             params: DriverParams, rng: np.random.Generator) -> np.ndarray:
     """Norm-conditioned predictions (P, H, 7) of every particle over the horizon.
 
-    The random walk is scaled by ``prediction_noise_scale``. Predictions do not depend on the
-    ego's policy, so one set serves every candidate policy of a planning step.
+    The random walk is scaled by ``prediction_noise_scale``. With ``prediction_controls =
+    "constant"`` (the default) the candidates' controls are drawn around zero rather than around
+    the particle's last controls: the prediction expects a vehicle to keep its speed and steering
+    angle, as a human driver does. Predictions do not depend on the ego's policy, so one set
+    serves every candidate policy of a planning step.
     """
     sa, sw = step_sigmas(params, params.prediction_noise_scale)
     out = np.empty((len(belief.particles), horizon, 7))
     p = belief.particles
+    walk = params.prediction_controls == "random_walk"
     for k in range(horizon):
-        p = transition(road, ctx, p, cap, sa, sw, params, rng)
+        p = transition(road, ctx, p, cap, sa, sw, params, rng, walk=walk)
         out[:, k] = p
     return out
 

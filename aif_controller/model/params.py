@@ -45,15 +45,15 @@ class DriverParams:
     obs_sigma_speed: float = 0.1  # observation noise of the speed (m/s)
     belief_sigma_accel: float = 3.0  # random walk of the acceleration per step, belief update (m/s^2)
     belief_sigma_steer_rate: float = 0.4575  # random walk of the steering rate, belief update (rad/s)
-    random_walk_time: float = 1.0  # the random walk's sigmas are reached after this time (s)
+    random_walk_time: float = 5.0  # the random walk's sigmas are reached after this time (s)
     prediction_noise_scale: float = 0.2  # the random walk's scale over the horizon
-    jitter_pos: float = 0.05  # regularisation jitter of x, y after resampling (m)
-    jitter_heading: float = 0.005  # (rad)
+    prediction_controls: str = "constant"  # predictions draw controls around 0 ("constant") or walk on ("random_walk")
+    jitter_pos: float = 0.1  # regularisation jitter of x, y after resampling (m)
+    jitter_heading: float = 0.02  # (rad)
     jitter_speed: float = 0.05  # (m/s)
+    jitter_steer: float = 0.01  # steering angle (rad)
     jitter_accel: float = 0.3  # (m/s^2)
     jitter_steer_rate: float = 0.03  # (rad/s)
-    perception: str = "gaussian"  # observation model: "gaussian" or "looming"
-    looming_threshold: float = 0.00215  # phi-dot_0 (1/s): slower visual expansion is not perceived
     # norms
     norm_candidates: int = 32  # M_n control candidates per particle and step
     norm_lookahead: float = 2.0  # a candidate's compliance is also judged this far ahead (s); 0: off
@@ -90,8 +90,8 @@ class DriverParams:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
-        if self.perception not in ("gaussian", "looming"):
-            raise ValueError("perception must be 'gaussian' or 'looming'")
+        if self.prediction_controls not in ("constant", "random_walk"):
+            raise ValueError("prediction_controls must be 'constant' or 'random_walk'")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,609 @@
+"""Seeded batches of runs, in parallel on this machine or on a dask.distributed cluster, resumable.
+
+A batch is every scenario (``.sumocfg``) crossed with the seeds ``0 .. runs-1``. Each run writes to
+its own directory ``OUT/runs/<scenario>/<variant>/seed<N>/`` (``<scenario>`` is the sumocfg's
+directory name, ``<variant>`` its stem, as in the trace's ``scenario`` and ``variant`` columns):
+``trace.csv``, ``summary.csv``, ``sumo.log`` and, with ``save_predictions``, ``predictions.npz``.
+
+Finished, failed, resumed
+    A run is *finished* when its ``summary.csv`` exists. The runner writes ``trace.csv`` first and
+    ``summary.csv`` last, each atomically (temporary file + ``os.replace``), so a finished run is
+    always complete, whenever the batch was interrupted. Re-running the same command skips the
+    finished runs and runs the others. A run that fails (bad input, SUMO failing, the process
+    dying) writes its error message to ``error.txt`` in its directory and the batch goes on; it has
+    no ``summary.csv``, so re-running the command retries it (after the input has been fixed). The
+    batch's settings (controller, ego, overrides) are kept in ``OUT/batch.json``; resuming with
+    other settings is refused, because the finished runs would no longer describe the command.
+
+Aggregates
+    ``OUT/summary.csv``: one row per run of the batch, finished or failed, in the order scenario
+    (as given), seed; the run's own summary row, and for a failed run a row with ``outcome =
+    error`` and the message in the ``error`` column (empty for the others). Rewritten after every
+    run that ends. ``OUT/traces.csv``: the trace rows of every finished run, same order; written
+    at the end of the batch and when it is interrupted (Ctrl-C). Both are atomic writes. Values are
+    copied as text, so the aggregates hold exactly the bytes of the per-run files.
+
+Process isolation (libsumo holds one simulation per process)
+    ``executor="local"``: a ``ProcessPoolExecutor`` with the ``spawn`` start method and
+    ``max_tasks_per_child=1``: every run gets a fresh interpreter, which calls
+    :func:`~aif_controller.cosim.runner.run_scenario` and writes straight into the run directory.
+    If a run's process dies (e.g. SUMO crashes), the pool is rebuilt and the runs in flight are
+    retried once; a run caught in a second crash is recorded as failed.
+
+    ``executor="dask"``: a dask worker process runs many tasks, and its processes are daemonic, so
+    they cannot use a process pool. Each task runs ``python -m aif_controller run ...`` as a
+    subprocess into a temporary directory on the worker and returns the files' bytes; the client
+    writes them into the run directory (summary last, atomically). The output directory therefore
+    need not be shared with the workers, but the scenario files must be readable at the same paths
+    on every worker and the workers need this package installed (or importable from the same
+    checkout). The dask import happens only for this executor.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import SimulationError, UserError
+
+RUNS_DIR = "runs"
+ERROR_FILE = "error.txt"
+STATE_FILE = "batch.json"
+EXECUTORS = ("local", "dask")
+# files of a run directory the dask path copies back from the worker; summary.csv goes last
+_RUN_FILES = ("trace.csv", "trace.incomplete.csv", "sumo.log", "predictions.npz")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a batch: what to run and where its files go. Picklable (sent to workers)."""
+
+    sumocfg: str  # absolute path
+    scenario: str
+    variant: str
+    seed: int
+    run_dir: str  # absolute path
+    controller: str
+    ego: str | None
+    overrides: tuple[tuple[str, str, str], ...]
+
+    @property
+    def run_id(self) -> str:
+        return f"{self.scenario}/{self.variant}/seed{self.seed}"
+
+
+# ---------------------------------------------------------------------------------------- runs
+
+def scenario_key(sumocfg: Path) -> tuple[str, str]:
+    """``(scenario, variant)`` of a sumocfg: its directory name and stem, as the runner names them."""
+    path = Path(sumocfg).resolve()
+    return path.parent.name, path.stem
+
+
+def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: str | None,
+              overrides: Sequence[tuple[str, str, str]]) -> list[RunSpec]:
+    """Every run of the batch, in order scenario (as given), seed."""
+    if runs < 1:
+        raise UserError(f"--runs {runs}: need at least one run per scenario")
+    if not scenarios:
+        raise UserError("batch: name at least one SCENARIO.sumocfg")
+    seen: dict[tuple[str, str], Path] = {}
+    specs = []
+    for cfg in scenarios:
+        cfg = Path(cfg).resolve()
+        key = scenario_key(cfg)
+        if key in seen:
+            if seen[key] == cfg:
+                continue  # named twice: run it once
+            raise UserError(f"{cfg}: same scenario/variant name '{key[0]}/{key[1]}' as {seen[key]}; "
+                            f"runs are stored by directory name and file stem, so rename one")
+        seen[key] = cfg
+        for seed in range(runs):
+            run_dir = Path(out).resolve() / RUNS_DIR / key[0] / key[1] / f"seed{seed}"
+            specs.append(RunSpec(str(cfg), key[0], key[1], seed, str(run_dir), controller, ego,
+                                 tuple(tuple(o) for o in overrides)))
+    return specs
+
+
+def is_finished(spec: RunSpec) -> bool:
+    return (Path(spec.run_dir) / "summary.csv").is_file()
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if text else type(exc).__name__
+
+
+def _record_error(spec: RunSpec, message: str) -> None:
+    run_dir = Path(spec.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _write_atomic(run_dir / ERROR_FILE, (message.rstrip() + "\n").encode())
+
+
+def execute_run(spec: RunSpec) -> dict:
+    """Run one simulation in this process and write its files; never raises for a failed run.
+
+    Meant to run in a fresh process (libsumo: one simulation per process). Returns
+    ``{"run_id", "ok", "error", "outcome"}``; a failure is also written to the run's ``error.txt``.
+    """
+    from ..cosim.runner import run_scenario
+
+    run_dir = Path(spec.run_dir)
+    for name in (ERROR_FILE, "predictions.npz"):  # the runner clears its own files
+        (run_dir / name).unlink(missing_ok=True)
+    try:
+        result = run_scenario(Path(spec.sumocfg), run_dir, seed=spec.seed, ego=spec.ego,
+                              controller=spec.controller, overrides=spec.overrides)
+    except (UserError, SimulationError) as exc:
+        message = _one_line(exc)
+    except Exception as exc:  # a bug or an unexpected SUMO error: keep the batch going
+        message = f"{type(exc).__name__}: {_one_line(exc)}"
+    else:
+        return {"run_id": spec.run_id, "ok": True, "error": None,
+                "outcome": result.summary.get("outcome")}
+    _record_error(spec, message)
+    return {"run_id": spec.run_id, "ok": False, "error": message, "outcome": "error"}
+
+
+def _package_root() -> Path:
+    return Path(__file__).resolve().parents[2]
+
+
+def run_cli_subprocess(spec: RunSpec) -> dict:
+    """The dask task: run one simulation as ``python -m aif_controller run`` and return its files.
+
+    Runs on a worker, into a temporary directory there. Returns ``{"run_id", "ok", "error",
+    "files": {name: bytes}}``; the caller writes the files (:func:`store_files`).
+    """
+    cmd = [sys.executable, "-m", "aif_controller", "run", spec.sumocfg, "--seed", str(spec.seed),
+           "--controller", spec.controller]
+    if spec.ego:
+        cmd += ["--ego", spec.ego]
+    for name, value, _source in spec.overrides:
+        cmd += ["--set", f"{name}={value}"]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(_package_root()), env.get("PYTHONPATH")) if p)
+    with tempfile.TemporaryDirectory(prefix="aif-run-") as tmp:
+        proc = subprocess.run(cmd + ["--out", tmp], capture_output=True, text=True, env=env)
+        files = {}
+        for name in _RUN_FILES + ("summary.csv",):
+            path = Path(tmp) / name
+            if path.is_file():
+                files[name] = path.read_bytes()
+    error = None
+    if proc.returncode != 0 or "summary.csv" not in files:
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        errors = [ln for ln in lines if ln.startswith("aif-sumo: error: ")]
+        if errors:
+            error = errors[-1][len("aif-sumo: error: "):]
+        elif proc.returncode < 0:
+            error = f"the run's process died with signal {-proc.returncode}"
+            if lines:
+                error += f": {lines[-1]}"
+        else:
+            error = f"the run's process exited with code {proc.returncode}"
+            if lines:
+                error += f": {lines[-1]}"
+        files.pop("summary.csv", None)
+    return {"run_id": spec.run_id, "ok": error is None, "error": error, "files": files}
+
+
+def store_files(spec: RunSpec, result: dict) -> dict:
+    """Write the files a dask task returned into the run directory (summary.csv last)."""
+    run_dir = Path(spec.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("summary.csv", ERROR_FILE) + _RUN_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    files = result.get("files", {})
+    for name in _RUN_FILES:
+        if name in files:
+            _write_atomic(run_dir / name, files[name])
+    if result["ok"]:
+        _write_atomic(run_dir / "summary.csv", files["summary.csv"])
+        outcome = _read_rows(run_dir / "summary.csv")[1][0].get("outcome")
+    else:
+        _record_error(spec, result["error"])
+        outcome = "error"
+    return {"run_id": spec.run_id, "ok": result["ok"], "error": result["error"], "outcome": outcome}
+
+
+# ---------------------------------------------------------------------------------- aggregates
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """Header and rows of a CSV file, every value kept as its text."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, [])
+        return header, [dict(zip(header, row)) for row in reader]
+
+
+def _csv_bytes(columns: Sequence[str], rows: Iterable[dict[str, str]]) -> bytes:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([row.get(c, "") for c in columns])
+    return buffer.getvalue().encode("utf-8")
+
+
+def _merge_columns(base: Sequence[str], headers: Iterable[Sequence[str]]) -> list[str]:
+    columns = list(base)
+    seen = set(columns)
+    for header in headers:
+        for c in header:
+            if c not in seen:
+                seen.add(c)
+                columns.append(c)
+    return columns
+
+
+def summary_row(spec: RunSpec) -> dict[str, str] | None:
+    """The aggregate summary row of a run: its summary.csv, an error row, or None (not run yet)."""
+    run_dir = Path(spec.run_dir)
+    path = run_dir / "summary.csv"
+    if path.is_file():
+        header, rows = _read_rows(path)
+        if rows:
+            return {**rows[0], "error": ""}
+    error = run_dir / ERROR_FILE
+    if error.is_file():
+        message = " ".join(error.read_text(encoding="utf-8").split())
+        return {"run_id": spec.run_id, "scenario": spec.scenario, "variant": spec.variant,
+                "seed": str(spec.seed), "outcome": "error", "controller": spec.controller,
+                "error": message}
+    return None
+
+
+def write_summary(out: Path, specs: Sequence[RunSpec], rows: dict[str, dict[str, str]]) -> Path:
+    """``OUT/summary.csv`` from the rows known so far (``run_id -> row``), in batch order."""
+    from ..cosim.outputs import SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS
+
+    ordered = [rows[s.run_id] for s in specs if s.run_id in rows]
+    columns = _merge_columns(SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS, (r.keys() for r in ordered))
+    columns = [c for c in columns if c != "error"] + ["error"]
+    path = Path(out) / "summary.csv"
+    _write_atomic(path, _csv_bytes(columns, ordered))
+    return path
+
+
+def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
+    """``OUT/traces.csv``: the trace rows of every finished run, in batch order."""
+    from ..cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS
+
+    headers, parts = [], []
+    for spec in specs:
+        if is_finished(spec):
+            header, rows = _read_rows(Path(spec.run_dir) / "trace.csv")
+            headers.append(header)
+            parts.append(rows)
+    columns = _merge_columns(TRACE_COLUMNS + TRACE_EXTRA_COLUMNS, headers)
+    path = Path(out) / "traces.csv"
+    _write_atomic(path, _csv_bytes(columns, (row for rows in parts for row in rows)))
+    return path
+
+
+def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str | None,
+                 overrides) -> None:
+    """Refuse to resume a batch directory made with other settings; record the settings."""
+    state = {"controller": controller, "ego": ego,
+             "overrides": [[name, value] for name, value, _ in overrides]}
+    path = Path(out) / STATE_FILE
+    old_scenarios: dict[str, str] = {}
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = {}
+        old_scenarios = old.get("scenarios", {})
+        previous = {k: old.get(k) for k in state}
+        if old and previous != state:
+            raise UserError(f"{out}: holds runs made with {previous}, not {state}; resuming would mix "
+                            f"them. Use another --out directory, or delete {out} to start again")
+    scenarios = dict(old_scenarios)
+    scenarios.update({f"{s.scenario}/{s.variant}": s.sumocfg for s in specs})
+    state["scenarios"] = scenarios
+    _write_atomic(path, (json.dumps(state, indent=2) + "\n").encode())
+
+
+def load_state(out: Path) -> dict:
+    """``OUT/batch.json`` (settings and ``scenarios``: ``"scenario/variant" -> sumocfg``), or {}."""
+    try:
+        return json.loads((Path(out) / STATE_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+# ------------------------------------------------------------------------------------ executors
+
+class _Progress:
+    def __init__(self, total: int, done: int, collisions: int, errors: int, enabled: bool):
+        from tqdm import tqdm
+
+        self.collisions, self.errors = collisions, errors
+        self.bar = tqdm(total=total, initial=done, unit="run", disable=not enabled,
+                        dynamic_ncols=True, desc="runs")
+        self._postfix()
+
+    def _postfix(self):
+        self.bar.set_postfix(collisions=self.collisions, errors=self.errors, refresh=False)
+
+    def update(self, outcome: str | None):
+        self.collisions += outcome == "collision"
+        self.errors += outcome == "error"
+        self._postfix()
+        self.bar.update(1)
+
+    def close(self):
+        self.bar.close()
+
+
+def _local_executor(jobs: int):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               max_tasks_per_child=1)
+
+
+def _stop_pool(pool) -> None:
+    """Stop a process pool now: drop the queued runs and end the running ones."""
+    processes = list(getattr(pool, "_processes", {}).values())  # no public API for this
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+
+
+def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
+    from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    crashes: dict[str, int] = {}
+    queue = list(todo)
+    while queue:
+        pool = _local_executor(jobs)
+        broken = False
+        try:
+            # feed the pool at most 2 x jobs runs ahead, so that a crash re-queues few
+            pending: dict = {}
+            while queue or pending:
+                while queue and len(pending) < 2 * jobs and not broken:
+                    spec = queue.pop(0)
+                    try:
+                        pending[pool.submit(execute_run, spec)] = spec
+                    except BrokenProcessPool:
+                        queue.insert(0, spec)
+                        broken = True
+                if not pending:
+                    break
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    spec = pending.pop(fut)
+                    try:
+                        on_done(spec, fut.result())
+                    except BrokenProcessPool:
+                        broken = True
+                        crashes[spec.run_id] = crashes.get(spec.run_id, 0) + 1
+                        if crashes[spec.run_id] >= 2:
+                            message = ("the run's process died unexpectedly, twice (SUMO or the "
+                                       "interpreter crashed); see sumo.log in the run directory")
+                            _record_error(spec, message)
+                            on_done(spec, {"run_id": spec.run_id, "ok": False, "error": message,
+                                           "outcome": "error"})
+                        else:
+                            queue.insert(0, spec)
+                if broken and not pending:
+                    break
+        except BaseException:
+            _stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> None:
+    try:
+        import distributed
+    except ModuleNotFoundError:
+        raise UserError("--executor dask needs dask.distributed: pip install 'dask[distributed]'") from None
+    own_client = client is None
+    if own_client:
+        if not scheduler:
+            raise UserError("--executor dask: give the cluster's scheduler with --scheduler "
+                            "tcp://HOST:PORT")
+        try:
+            client = distributed.Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as exc:
+            raise UserError(f"--scheduler {scheduler}: cannot reach the dask scheduler "
+                            f"({_one_line(exc)})") from None
+    futures = {}
+    try:
+        for spec in todo:
+            # pure=False: a re-run of a failed run must run again, not reuse a cached result
+            fut = client.submit(run_cli_subprocess, spec, pure=False,
+                                key=f"aif-run-{spec.run_id.replace('/', '-')}-{time.time_ns()}")
+            futures[fut] = spec
+        for fut in distributed.as_completed(futures):
+            spec = futures[fut]
+            try:
+                result = fut.result()
+            except Exception as exc:  # the task itself failed (worker lost, ...)
+                message = f"dask task failed: {type(exc).__name__}: {_one_line(exc)}"
+                result = {"run_id": spec.run_id, "ok": False, "error": message, "files": {}}
+            on_done(spec, store_files(spec, result))
+    except BaseException:
+        client.cancel(list(futures))
+        raise
+    finally:
+        if own_client:
+            client.close()
+
+
+# ------------------------------------------------------------------------------------------ API
+
+def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = "active_inference",
+              overrides: Sequence[tuple[str, str, str]] = (), executor: str = "local",
+              scheduler: str | None = None, client=None, ego: str | None = None,
+              progress: bool = True):
+    """Run seeds ``0 .. runs-1`` of every scenario; return the aggregated summary (DataFrame).
+
+    ``scenarios``: paths of ``.sumocfg`` files. ``jobs``: simulations at a time (local executor).
+    ``overrides``: ``(name, value, source)`` parameter overrides as from ``--set``. ``executor``:
+    ``"local"`` (process pool) or ``"dask"`` (``client``, a ``distributed.Client``, or a new one
+    connected to ``scheduler``). Finished runs in ``out`` are skipped (see the module docstring).
+    Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted.
+    """
+    import pandas as pd
+
+    from ..cosim.controllers import CONTROLLERS
+
+    if executor not in EXECUTORS:
+        raise UserError(f"--executor {executor}: choose one of {', '.join(EXECUTORS)}")
+    if controller not in CONTROLLERS:
+        raise UserError(f"--controller {controller}: unknown controller; "
+                        f"choose one of {', '.join(CONTROLLERS)}")
+    if jobs < 1:
+        raise UserError(f"--jobs {jobs}: need at least one")
+    for cfg in scenarios:
+        if not Path(cfg).is_file():
+            # a missing file is a typo on the command line, not a failing run
+            raise UserError(f"{cfg}: scenario not found (expected a .sumocfg file)")
+    out = Path(out)
+    overrides = tuple(tuple(o) for o in overrides)
+    specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_state(out, specs, controller, ego, overrides)
+
+    rows: dict[str, dict[str, str]] = {}
+    for spec in specs:
+        row = summary_row(spec)
+        if row is not None and is_finished(spec):
+            rows[spec.run_id] = row
+    todo = [s for s in specs if not is_finished(s)]
+    for spec in todo:  # an earlier failure stays recorded until the retry ends
+        row = summary_row(spec)
+        if row is not None:
+            rows[spec.run_id] = row
+    write_summary(out, specs, rows)
+
+    done_outcomes = [rows[s.run_id].get("outcome") for s in specs if is_finished(s)]
+    bar = _Progress(len(specs), len(specs) - len(todo), done_outcomes.count("collision"), 0, progress)
+
+    def on_done(spec: RunSpec, result: dict) -> None:
+        row = summary_row(spec)
+        if row is not None:
+            rows[spec.run_id] = row
+        write_summary(out, specs, rows)
+        bar.update(result.get("outcome"))
+
+    try:
+        if todo:
+            if executor == "local":
+                _run_local(todo, jobs, on_done)
+            else:
+                _run_dask(todo, scheduler, client, on_done)
+    finally:
+        bar.close()
+        write_summary(out, specs, rows)
+        write_traces(out, specs)
+    return pd.read_csv(out / "summary.csv", keep_default_na=True)
+
+
+# --------------------------------------------------------------------------------- command line
+
+def add_batch_parser(sub) -> None:
+    p = sub.add_parser(
+        "batch", help="run seeds 0..N-1 of each scenario in parallel; resumable",
+        description="Run seeds 0..N-1 of each scenario, one fresh process per simulation, into "
+                    "OUT/runs/<scenario>/<variant>/seed<N>/, and aggregate OUT/traces.csv and "
+                    "OUT/summary.csv. Re-running the same command skips finished runs.")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO.sumocfg", help="SUMO configuration files")
+    p.add_argument("--runs", type=int, required=True, metavar="N", help="seeds 0..N-1 of each scenario")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
+                   help="simulations at a time with the local executor (default: CPU count)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    add_run_options(p)
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local process pool (default) or an existing dask.distributed cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor dask)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_batch)
+
+
+def add_run_options(p) -> None:
+    """Options that choose how each run is configured (batch and reproduce)."""
+    from ..cosim.controllers import CONTROLLERS
+
+    p.add_argument("--controller", default="active_inference", metavar="NAME",
+                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
+    p.add_argument("--ego", metavar="ID", default=None,
+                   help="id of the ego vehicle (default: the vehicle with the aif.controller param)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a model parameter in every run (repeatable; see `aif-sumo params`)")
+    p.add_argument("--save-predictions", action="store_true",
+                   help="each run also writes predictions.npz (the planned ego path and the "
+                        "particle predictions; for the trajectory figures)")
+
+
+def overrides_from_args(args) -> list[tuple[str, str, str]]:
+    from ..model.params import parse_assignments
+
+    overrides = parse_assignments(args.set or [])
+    if args.save_predictions:
+        overrides.append(("save_predictions", "true", "--save-predictions"))
+    return overrides
+
+
+def summary_line(summary) -> str:
+    counts = summary["outcome"].value_counts()
+    parts = [f"{counts.get(k, 0)} {k}" for k in ("collision", "avoided", "no_conflict", "error")
+             if counts.get(k, 0) or k != "error"]
+    return f"{len(summary)} runs: " + ", ".join(parts)
+
+
+def _cmd_batch(args) -> int:
+    t0 = time.perf_counter()
+    if args.executor == "dask" and not args.scheduler:
+        raise UserError("--executor dask: give the cluster's scheduler with --scheduler tcp://HOST:PORT")
+    summary = run_batch(args.scenarios, args.runs, args.jobs, args.out, controller=args.controller,
+                        overrides=overrides_from_args(args), executor=args.executor,
+                        scheduler=args.scheduler, ego=args.ego, progress=not args.no_progress)
+    out = Path(args.out)
+    print(summary_line(summary))
+    print(f"summary: {out / 'summary.csv'}")
+    print(f"traces:  {out / 'traces.csv'}")
+    errors = summary[summary["outcome"] == "error"]
+    for _, row in errors.head(5).iterrows():
+        print(f"  {row['run_id']}: {row['error']}", file=sys.stderr)
+    print(f"wall time: {time.perf_counter() - t0:.1f} s")
+    return 1 if len(errors) else 0
+

@@ -1,0 +1,17 @@
+"""The experiment subcommands of ``aif-sumo``: ``batch``, ``plot`` and ``reproduce``.
+
+:func:`add_experiment_commands` registers them on the command line's subparsers; each sets
+``func``, a function of the parsed arguments returning the exit code, as ``aif-sumo run`` does.
+"""
+from __future__ import annotations
+
+
+def add_experiment_commands(subparsers) -> None:
+    """Register ``batch``, ``plot`` and ``reproduce`` on an argparse subparsers object."""
+    from .batch import add_batch_parser
+    from .plot import add_plot_parser
+    from .report import add_reproduce_parser
+
+    add_batch_parser(subparsers)
+    add_plot_parser(subparsers)
+    add_reproduce_parser(subparsers)

@@ -1,0 +1,394 @@
+"""Figures of a batch: ``aif-sumo plot DIR`` writes PNGs into ``DIR/figures/``.
+
+Per scenario (the trace's ``scenario`` column) and per *group*, a variant and an outcome
+(``noncompliant · avoided``), four figures:
+
+- ``<scenario>_trajectories.png``: top-down x–y paths of the ego and the other vehicle (equal
+  aspect, the road drawn from the net when ``DIR/batch.json`` names the scenario), one panel per
+  group; where the group's first run has ``predictions.npz`` (``--save-predictions``), its
+  planned ego path and the particle predictions of the other vehicle at up to three key moments
+  (first replans, peak arousal), particles shaded by weight.
+- ``<scenario>_kinematics.png``: the ego's speed and lateral position (m, left of its starting
+  pose positive) over time.
+- ``<scenario>_emotion.png``: valence, arousal (``arousal_norm``, in [0, 1]) and
+  ``g_prag_collision`` over time.
+- ``<scenario>_circumplex.png``: (``emotion_x``, ``emotion_y``) trajectories over the circumplex
+  with the eight octant labels, one panel per group.
+
+Time series: a thin line per run and a bold line for the group's mean (at each time, over the
+runs still running). Columns a controller does not fill (the ``constant`` controller has no
+emotion) are left out; a figure with nothing to show is not written.
+
+``predictions.npz`` keys: ``time`` (T,), ``ego_plan`` (T, H, 5) planned ego states,
+``other_pred`` (T, P, H, 2) particle positions of the trace's other vehicle, ``other_weights``
+(T, P); NaN where there was no other vehicle.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+from ..model.emotion import LABELS
+
+DPI = 90
+FIGURES_DIR = "figures"
+# octant of each label, in degrees: 0 happy, 45 excited, ..., 315 relaxed (SPEC section 3)
+LABEL_ANGLES = {label: 45.0 * k for k, label in enumerate(LABELS)}
+_OUTCOME_ORDER = ("no_conflict", "avoided", "collision", "error")
+_PALETTE = ("#1f77b4", "#2ca02c", "#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
+EGO_COLOUR, OTHER_COLOUR = "#1f4e9c", "#c0392b"
+
+
+# ------------------------------------------------------------------------------------- helpers
+
+def _has(df, column: str) -> bool:
+    return column in df.columns and df[column].notna().any()
+
+
+def _groups(runs):
+    """[(label, colour, run_ids)] of one scenario's summary rows, ordered by variant, outcome."""
+    keys = sorted({(r.variant, r.outcome) for r in runs.itertuples()},
+                  key=lambda k: (k[0], _OUTCOME_ORDER.index(k[1]) if k[1] in _OUTCOME_ORDER else 9))
+    out = []
+    for i, (variant, outcome) in enumerate(keys):
+        ids = list(runs[(runs.variant == variant) & (runs.outcome == outcome)].run_id)
+        out.append((f"{variant} · {outcome} (n={len(ids)})", _PALETTE[i % len(_PALETTE)], ids))
+    return out
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=DPI)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _figure(width: float, height: float):
+    from matplotlib.figure import Figure  # no pyplot: no global state, no GUI backend
+
+    return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+
+
+def _mean_series(traces, column: str):
+    """Mean of ``column`` over runs at each time (times on the planning grid)."""
+    t = traces["time"].round(6)
+    mean = traces.groupby(t)[column].mean()
+    return mean.index.to_numpy(), mean.to_numpy()
+
+
+def _lateral(trace) -> np.ndarray:
+    """Ego's lateral position (m) relative to its first pose, left positive."""
+    x0, y0, th0 = trace.ego_x.iloc[0], trace.ego_y.iloc[0], trace.ego_heading.iloc[0]
+    return (-(trace.ego_x - x0) * math.sin(th0) + (trace.ego_y - y0) * math.cos(th0)).to_numpy()
+
+
+def _road_patches(out: Path, scenario: str):
+    """Lane polygons and junction shapes ``[(x, y)]`` of the scenario's net, or [] if unknown."""
+    from .batch import load_state
+
+    cfgs = [cfg for key, cfg in load_state(out).get("scenarios", {}).items()
+            if key.split("/")[0] == scenario]
+    for cfg in cfgs:
+        try:
+            import sumolib
+            from shapely.geometry import LineString
+
+            from ..cosim.scenario import load_scenario
+
+            net = sumolib.net.readNet(str(load_scenario(Path(cfg)).net_file), withInternal=False)
+        except Exception:  # the road is decoration: a moved or changed scenario just loses it
+            continue
+        shapes = []
+        for edge in net.getEdges():
+            for lane in edge.getLanes():
+                poly = LineString(lane.getShape()).buffer(lane.getWidth() / 2, cap_style="flat")
+                if poly.geom_type == "Polygon":
+                    shapes.append(np.asarray(poly.exterior.coords))
+        for node in net.getNodes():
+            shape = node.getShape()
+            if len(shape) >= 3:
+                shapes.append(np.asarray(shape))
+        return shapes
+    return []
+
+
+def _load_predictions(run_dir: Path):
+    path = run_dir / "predictions.npz"
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path) as data:
+            pred = {k: data[k] for k in ("time", "ego_plan", "other_pred", "other_weights")}
+    except Exception:
+        return None
+    if pred["ego_plan"].ndim != 3 or pred["other_pred"].ndim != 4:
+        return None
+    return pred
+
+
+def key_moments(trace, limit: int = 3) -> list[float]:
+    """Times worth showing predictions at: the first replans and the arousal peak, else spread."""
+    times = []
+    if _has(trace, "replanned"):
+        times += list(trace.time[trace.replanned.fillna(0).astype(float) > 0][:2])
+    if _has(trace, "arousal_norm"):
+        times.append(float(trace.time[trace.arousal_norm.idxmax()]))
+    times = sorted({round(float(t), 6) for t in times})[:limit]
+    if not times:
+        span = trace.time.to_numpy()
+        times = [float(span[int(f * (len(span) - 1))]) for f in (0.2, 0.45, 0.7)][:limit]
+    return times
+
+
+# ------------------------------------------------------------------------------------- figures
+
+def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Path | None:
+    groups = _groups(runs)
+    if not groups:
+        return None
+    data = traces[traces.run_id.isin(runs.run_id)]
+    xs = np.concatenate([data.ego_x.dropna(), data.other_x.dropna()])
+    ys = np.concatenate([data.ego_y.dropna(), data.other_y.dropna()])
+    pad = 6.0
+    xlim = (xs.min() - pad, xs.max() + pad)
+    ylim = (ys.min() - pad, ys.max() + pad)
+    aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
+    wide = aspect < 0.35  # a long straight road: one panel per row
+    ncols = 1 if wide else min(3, len(groups))
+    nrows = math.ceil(len(groups) / ncols)
+    width = 11.0 if wide else 4.2 * ncols
+    panel_h = max(1.7, min(4.5, (width / ncols) * aspect + 0.9))
+    fig = _figure(width, panel_h * nrows + 0.5)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False).ravel())
+    road = _road_patches(out, scenario)
+    for ax, (label, colour, ids) in zip(axes, groups):
+        for shape in road:
+            ax.fill(shape[:, 0], shape[:, 1], color="#e4e4e4", lw=0.4, ec="#b8b8b8", zorder=0)
+        alpha = max(0.15, min(0.8, 3.0 / len(ids)))
+        for rid in ids:
+            tr = data[data.run_id == rid]
+            ax.plot(tr.ego_x, tr.ego_y, color=EGO_COLOUR, lw=0.8, alpha=alpha)
+            ax.plot(tr.other_x, tr.other_y, color=OTHER_COLOUR, lw=0.8, alpha=alpha)
+            hit = tr[tr.collision.fillna(0).astype(float) > 0]
+            if len(hit):
+                ax.plot(hit.ego_x.iloc[-1], hit.ego_y.iloc[-1], "kx", ms=7, mew=1.5, zorder=5)
+        first = data[data.run_id == ids[0]]
+        ax.plot(first.ego_x.iloc[0], first.ego_y.iloc[0], "o", color=EGO_COLOUR, ms=5)
+        if first.other_x.notna().any():
+            o = first[first.other_x.notna()].iloc[0]
+            ax.plot(o.other_x, o.other_y, "o", color=OTHER_COLOUR, ms=5)
+        title = label
+        pred = _load_predictions(out / "runs" / ids[0])
+        if pred is not None:
+            _draw_predictions(ax, pred, first)
+            title += f", predictions of seed {first.seed.iloc[0]}"
+        ax.set_title(title, fontsize=9)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.tick_params(labelsize=7)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("y (m)", fontsize=8)
+    for ax in axes[len(groups):]:
+        ax.set_visible(False)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=EGO_COLOUR, label="ego"),
+               Line2D([], [], color=OTHER_COLOUR, label="other vehicle"),
+               Line2D([], [], color="k", marker="x", ls="", label="collision")]
+    if any((out / "runs" / ids[0] / "predictions.npz").is_file() for _, _, ids in groups):
+        handles += [Line2D([], [], color=EGO_COLOUR, ls="--", label="planned ego path"),
+                    Line2D([], [], color=OTHER_COLOUR, ls=":", label="particle predictions")]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8,
+               frameon=False)
+    fig.suptitle(f"{scenario}: trajectories", fontsize=10)
+    return _save(fig, path)
+
+
+def _draw_predictions(ax, pred, trace) -> None:
+    times = pred["time"]
+    for t in key_moments(trace):
+        k = int(np.argmin(np.abs(times - t)))
+        plan = pred["ego_plan"][k]
+        ax.plot(plan[:, 0], plan[:, 1], "--", color=EGO_COLOUR, lw=1.2, zorder=4)
+        ax.plot(plan[0, 0], plan[0, 1], "^", color=EGO_COLOUR, ms=5, zorder=4)
+        ax.annotate(f"t={times[k]:.1f} s", (plan[0, 0], plan[0, 1]), fontsize=7,
+                    xytext=(2, 6), textcoords="offset points", color=EGO_COLOUR)
+        other, w = pred["other_pred"][k], pred["other_weights"][k]
+        if not np.isfinite(other).any():
+            continue
+        w = np.nan_to_num(w, nan=0.0)
+        wmax = w.max() if w.max() > 0 else 1.0
+        order = np.argsort(w)[-25:]  # the heaviest particles; all 75 only blur the picture
+        for i in order:
+            ax.plot(other[i, :, 0], other[i, :, 1], ":", color=OTHER_COLOUR, lw=0.7,
+                    alpha=0.15 + 0.6 * float(w[i] / wmax), zorder=3)
+
+
+def _time_series_figure(scenario: str, traces, runs, panels, title: str, path: Path) -> Path | None:
+    """One row per ``(column, label, transform)`` panel that has data."""
+    panels = [p for p in panels if p[0] == "lateral" or _has(traces, p[0])]
+    groups = _groups(runs)
+    if not panels or not groups:
+        return None
+    fig = _figure(8.5, 2.1 * len(panels) + 0.6)
+    axes = np.atleast_1d(fig.subplots(len(panels), 1, sharex=True, squeeze=False).ravel())
+    for ax, (column, ylabel, scale) in zip(axes, panels):
+        for label, colour, ids in groups:
+            sub = traces[traces.run_id.isin(ids)].copy()
+            if column == "lateral":
+                import pandas as pd
+
+                sub["lateral"] = pd.concat([pd.Series(_lateral(g), index=g.index)
+                                            for _, g in sub.groupby("run_id", sort=False)])
+            if not sub[column].notna().any():
+                continue
+            alpha = max(0.08, min(0.5, 2.0 / len(ids)))
+            for _, tr in sub.groupby("run_id", sort=False):
+                ax.plot(tr.time, tr[column], color=colour, lw=0.6, alpha=alpha)
+            t, m = _mean_series(sub, column)
+            ax.plot(t, m, color=colour, lw=2.2, label=label)
+        if scale == "symlog":
+            ax.set_yscale("symlog", linthresh=1.0)
+        ax.axhline(0.0, color="0.6", lw=0.6, zorder=0)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3, lw=0.5)
+    axes[-1].set_xlabel("time (s)", fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    if not handles:
+        for ax in axes[1:]:
+            handles, labels = ax.get_legend_handles_labels()
+            if handles:
+                break
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(3, len(labels)), fontsize=8,
+               frameon=False)
+    fig.suptitle(f"{scenario}: {title}", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_kinematics(scenario, traces, runs, path):
+    panels = [("ego_speed", "ego speed (m/s)", None), ("lateral", "ego lateral position (m)\nleft +", None)]
+    return _time_series_figure(scenario, traces, runs, panels, "ego speed and lateral position", path)
+
+
+def plot_emotion(scenario, traces, runs, path):
+    scale = None
+    if _has(traces, "valence"):
+        v = traces.valence.abs().dropna()
+        scale = "symlog" if len(v) and v.max() > 50 * max(v.median(), 1e-9) else None
+    panels = [("valence", "valence V", scale), ("arousal_norm", "arousal (normalised)", None),
+              ("g_prag_collision", "g_prag collision part", "symlog")]
+    return _time_series_figure(scenario, traces, runs, panels,
+                               "valence, arousal and the collision part of g_prag", path)
+
+
+def plot_circumplex(scenario, traces, runs, path) -> Path | None:
+    if not (_has(traces, "emotion_x") and _has(traces, "emotion_y")):
+        return None
+    groups = _groups(runs)
+    ncols = min(3, len(groups))
+    nrows = math.ceil(len(groups) / ncols)
+    fig = _figure(3.6 * ncols, 3.7 * nrows + 0.3)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False).ravel())
+    ring = np.linspace(0, 2 * math.pi, 200)
+    for ax, (label, colour, ids) in zip(axes, groups):
+        ax.plot(np.cos(ring), np.sin(ring), color="0.7", lw=0.7)
+        for name, deg in LABEL_ANGLES.items():
+            a = math.radians(deg)
+            b = math.radians(deg + 22.5)  # octant boundaries
+            ax.plot([0, 1.25 * math.cos(b)], [0, 1.25 * math.sin(b)], color="0.88", lw=0.6, zorder=0)
+            ax.text(1.17 * math.cos(a), 1.17 * math.sin(a), name, ha="center", va="center",
+                    fontsize=7.5, color="0.35")
+        sub = traces[traces.run_id.isin(ids)]
+        alpha = max(0.1, min(0.6, 2.5 / len(ids)))
+        for _, tr in sub.groupby("run_id", sort=False):
+            tr = tr[tr.emotion_x.notna() & tr.emotion_y.notna()]
+            if not len(tr):
+                continue
+            ax.plot(tr.emotion_x, tr.emotion_y, color=colour, lw=0.7, alpha=alpha)
+            ax.plot(tr.emotion_x.iloc[0], tr.emotion_y.iloc[0], "o", color=colour, ms=3, alpha=alpha)
+        tx, mx = _mean_series(sub, "emotion_x")
+        _, my = _mean_series(sub, "emotion_y")
+        ok = np.isfinite(mx) & np.isfinite(my)
+        if ok.any():
+            ax.plot(mx[ok], my[ok], color=colour, lw=2.2)
+            ax.plot(mx[ok][0], my[ok][0], "o", color="k", ms=5, label="start")
+            ax.plot(mx[ok][-1], my[ok][-1], "s", color="k", ms=5, label="end")
+        ax.set_xlim(-1.4, 1.4)
+        ax.set_ylim(-1.4, 1.4)
+        ax.set_aspect("equal")
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("valence  tanh(V / V_scale)", fontsize=7.5)
+        ax.set_ylabel("arousal  2 A_norm − 1", fontsize=7.5)
+        ax.tick_params(labelsize=7)
+    for ax in axes[len(groups):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{scenario}: circumplex (bold: mean; ● start, ■ end of the mean)", fontsize=10)
+    return _save(fig, path)
+
+
+# ------------------------------------------------------------------------------------------ API
+
+def load_batch(out: Path):
+    """``(traces, summary)`` DataFrames of a batch directory; UserError if it has none."""
+    import pandas as pd
+
+    out = Path(out)
+    missing = [n for n in ("traces.csv", "summary.csv") if not (out / n).is_file()]
+    if missing:
+        raise UserError(f"{out}: no {' or '.join(missing)}; run `aif-sumo batch ... --out {out}` first")
+    traces = pd.read_csv(out / "traces.csv", low_memory=False)
+    summary = pd.read_csv(out / "summary.csv", low_memory=False)
+    return traces, summary
+
+
+def plot_batch(out) -> list[Path]:
+    """Draw every figure of the batch in ``out`` into ``out/figures/``; returns the files written."""
+    out = Path(out)
+    traces, summary = load_batch(out)
+    fig_dir = out / FIGURES_DIR
+    written = []
+    finished = summary[summary.outcome != "error"]
+    for scenario in dict.fromkeys(finished.scenario):
+        runs = finished[finished.scenario == scenario]
+        tr = traces[traces.run_id.isin(runs.run_id)]
+        if not len(tr):
+            continue
+        for kind, draw in (("trajectories", lambda p: plot_trajectories(out, scenario, tr, runs, p)),
+                           ("kinematics", lambda p: plot_kinematics(scenario, tr, runs, p)),
+                           ("emotion", lambda p: plot_emotion(scenario, tr, runs, p)),
+                           ("circumplex", lambda p: plot_circumplex(scenario, tr, runs, p))):
+            path = draw(fig_dir / f"{scenario}_{kind}.png")
+            if path is not None:
+                written.append(path)
+    return written
+
+
+def add_plot_parser(sub) -> None:
+    p = sub.add_parser("plot", help="draw the figures of a batch into DIR/figures/",
+                       description="Draw PNG figures of a batch directory (traces.csv, summary.csv) "
+                                   "into DIR/figures/.")
+    p.add_argument("out", metavar="DIR", help="a batch output directory")
+    p.set_defaults(func=_cmd_plot)
+
+
+def _cmd_plot(args) -> int:
+    written = plot_batch(args.out)
+    for path in written:
+        print(path)
+    if not written:
+        print(f"{args.out}: no finished runs to plot")
+    return 0

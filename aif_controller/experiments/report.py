@@ -1,0 +1,667 @@
+"""The reproduction report (``DIR/report.md``) and ``aif-sumo reproduce``.
+
+:func:`write_report` reads a batch directory's ``summary.csv`` and ``traces.csv`` and writes
+``report.md``: outcome counts per variant, the distribution of the first replan time, the times of
+peak arousal and minimum valence, the circumplex labels visited, and every finding of the paper
+(SPEC section 4) as a row with the paper's statement, the criterion it is checked by, the measured
+number(s) and whether it holds. Everything in it is computed from the run outputs; a finding
+whose data is missing (a column the controller does not fill, no run of that kind) is marked
+``n/a``, never passed.
+
+Criteria (the constants below, written next to each row of the report):
+
+- a time "near" the paper's is within ``TIME_TOLERANCE`` of it, compared with the median over runs;
+- arousal has "risen" once ``arousal_norm`` reaches ``AROUSAL_ONSET``, and has "fallen" when its
+  last value is below ``FALL_FRACTION`` of the run's peak;
+- valence has "fallen" when ``emotion_x = tanh(V / V_scale)`` reaches ``-VALENCE_VISIBLE`` and
+  "turned positive" at ``+VALENCE_VISIBLE``; it has "recovered" when its last value is at least
+  half-way back from the run's minimum to 0; "neutral" is ``|emotion_x| <= VALENCE_VISIBLE``;
+- the ego "brakes" at the first planning step with ``ego_accel <= BRAKE_ACCEL``, "swerves left"
+  when it moves ``SWERVE`` to the left of its starting line, and shows "no evasive policy" when it
+  stays within ``LANE_KEEP`` of that line and within ``SPEED_KEEP`` of its start speed;
+- "most" runs means at least ``MOST``, "some" at least one, a label sequence "passes through"
+  labels when they appear in that order (not necessarily adjacent) in at least ``MAJORITY`` of
+  the runs.
+
+``aif-sumo reproduce --out DIR``: both scenarios of the paper, each variant with seeds
+``0 .. runs/2 - 1``, then the figures and the report; it prints the wall time and writes it into
+the report.
+"""
+from __future__ import annotations
+
+import math
+import os
+import platform
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+from ..model.emotion import LABELS
+
+TIME_TOLERANCE = 1.0  # s
+AROUSAL_ONSET = 0.1  # arousal_norm
+AROUSAL_NEGLIGIBLE = 0.05  # arousal_norm (p_collision below about 0.6 %)
+COLLISION_NEGLIGIBLE = 0.01  # fraction of |g_C|
+FALL_FRACTION = 0.5
+VALENCE_VISIBLE = 0.25  # emotion_x
+BRAKE_ACCEL = -1.0  # m/s^2
+SWERVE = 1.0  # m
+LANE_KEEP = 0.5  # m
+SPEED_KEEP = 1.0  # m/s
+MOST = 0.8
+MAJORITY = 0.5
+CALM_ROWS = 0.9
+PAPER_SCENARIOS = ("lateral_incursion", "intersection")
+PAPER_VARIANTS = ("compliant", "noncompliant")
+OUTCOMES = ("collision", "avoided", "no_conflict")
+
+
+# --------------------------------------------------------------------------- per-run measures
+
+def _first_time(tr, mask) -> float:
+    hit = tr.time[mask.fillna(False).astype(bool)]
+    return float(hit.iloc[0]) if len(hit) else math.nan
+
+
+def _has(tr, column) -> bool:
+    return column in tr.columns and tr[column].notna().any()
+
+
+def _label_sequence(tr) -> tuple[str, ...]:
+    if not _has(tr, "emotion"):
+        return ()
+    seq = []
+    for label in tr.emotion.dropna():
+        if not seq or seq[-1] != label:
+            seq.append(str(label))
+    return tuple(seq)
+
+
+def _passes_first(tr) -> float:
+    """1.0 if the ego passes the point where the two paths come closest before the other vehicle.
+
+    The crossing point is the pair of trace rows (any two times) where the ego's and the other's
+    positions are nearest; NaN without another vehicle.
+    """
+    sub = tr[tr.other_x.notna()]
+    if not len(sub):
+        return math.nan
+    ego = tr[["ego_x", "ego_y"]].to_numpy()
+    other = sub[["other_x", "other_y"]].to_numpy()
+    d = np.hypot(ego[:, None, 0] - other[None, :, 0], ego[:, None, 1] - other[None, :, 1])
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    return float(tr.time.iloc[i] < sub.time.iloc[j])
+
+
+def run_measures(traces, summary):
+    """One row per finished run: the summary's columns and the measures computed from its trace."""
+    import pandas as pd
+
+    rows = []
+    for run_id, tr in traces.groupby("run_id", sort=False):
+        tr = tr.sort_values("time")
+        plan = tr[tr.collision.fillna(0).astype(float) == 0] if "collision" in tr else tr
+        plan = plan if len(plan) else tr
+        m = {"run_id": run_id}
+        x0, y0, th0 = tr.ego_x.iloc[0], tr.ego_y.iloc[0], tr.ego_heading.iloc[0]
+        lateral = -(tr.ego_x - x0) * math.sin(th0) + (tr.ego_y - y0) * math.cos(th0)
+        v0 = float(tr.ego_speed.iloc[0])
+        m.update(v0=v0, min_speed=float(tr.ego_speed.min()), max_left=float(lateral.max()),
+                 max_abs_lateral=float(lateral.abs().max()),
+                 brake_time=_first_time(plan, plan.ego_accel <= BRAKE_ACCEL),
+                 ego_first=_passes_first(tr))
+        if _has(plan, "arousal_norm"):
+            a = plan.arousal_norm
+            peak = float(a.max())
+            m.update(peak_arousal=peak, peak_arousal_time=float(plan.time[a.idxmax()]),
+                     arousal_onset=_first_time(plan, a >= AROUSAL_ONSET),
+                     last_arousal=float(a.dropna().iloc[-1]),
+                     arousal_fell=float(a.dropna().iloc[-1] < FALL_FRACTION * peak) if peak > 0 else math.nan)
+        if _has(plan, "valence"):
+            v = plan.valence
+            vmin, vlast = float(v.min()), float(v.dropna().iloc[-1])
+            m.update(min_valence_time=float(plan.time[v.idxmin()]),
+                     max_valence_time=float(plan.time[v.idxmax()]), max_valence=float(v.max()),
+                     last_valence=vlast,
+                     valence_recovery=(vlast - vmin) / abs(vmin) if vmin < 0 else math.nan)
+        if _has(plan, "emotion_x"):
+            ex = plan.emotion_x
+            m.update(min_emotion_x=float(ex.min()), max_emotion_x=float(ex.max()),
+                     valence_fall_time=_first_time(plan, ex <= -VALENCE_VISIBLE),
+                     neutral_rows=float((ex.dropna().abs() <= VALENCE_VISIBLE).mean()))
+        if _has(plan, "replanned"):
+            fired = plan.time[plan.replanned.fillna(0).astype(float) > 0]
+            m["second_replan_time"] = float(fired.iloc[1]) if len(fired) > 1 else math.nan
+        if _has(plan, "g_prag_collision"):
+            m["max_abs_g_collision"] = float(plan.g_prag_collision.abs().max())
+        if _has(plan, "emotion"):
+            m["calm_rows"] = float((plan.emotion.dropna() == "calm").mean())
+        m["labels"] = _label_sequence(plan)
+        rows.append(m)
+    measures = pd.DataFrame(rows)
+    if not len(measures):
+        return summary.iloc[0:0]
+    return summary.merge(measures, on="run_id", how="inner")
+
+
+# ----------------------------------------------------------------------------------- findings
+
+@dataclass
+class Finding:
+    scenario: str
+    variant: str
+    statement: str
+    criterion: str
+    measured: str
+    holds: bool | None  # None: not measurable from these runs
+
+    @property
+    def verdict(self) -> str:
+        return "n/a" if self.holds is None else ("yes" if self.holds else "**no**")
+
+
+def _col(df, column):
+    return df[column].dropna() if column in df.columns else df.iloc[0:0, 0:0]
+
+
+def _median(df, column):
+    v = _col(df, column)
+    return (float(v.median()), len(v)) if len(v) else (math.nan, 0)
+
+
+def _fraction(df, mask_fn, column=None):
+    """Fraction of runs of ``df`` for which ``mask_fn(df)`` holds, over runs with ``column``."""
+    if column is not None:
+        if column not in df.columns:
+            return math.nan, 0
+        df = df[df[column].notna()]
+    if not len(df):
+        return math.nan, 0
+    return float(mask_fn(df).astype(bool).mean()), len(df)
+
+
+def _subsequence(seq, wanted) -> bool:
+    it = iter(seq)
+    return all(any(label == w for label in it) for w in wanted)
+
+
+def _near(df, column, target, what) -> tuple[str, bool | None]:
+    med, n = _median(df, column)
+    if n == 0:
+        return f"no {what} in any run", None if column not in df.columns else False
+    return f"median {med:.2f} s (n={n} of {len(df)})", abs(med - target) <= TIME_TOLERANCE
+
+
+def _pct(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{100 * x:.0f} %"
+
+
+def findings(m) -> list[Finding]:
+    """Each finding of SPEC section 4 checked on the run measures ``m`` (see :func:`run_measures`)."""
+    from ..model.params import DriverParams
+
+    out: list[Finding] = []
+
+    def sel(scenario, variant, outcome=None, exclude=None):
+        df = m[(m.scenario == scenario) & (m.variant == variant)]
+        if outcome is not None:
+            df = df[df.outcome == outcome]
+        if exclude is not None:
+            df = df[df.outcome != exclude]
+        return df
+
+    def add(scenario, variant, statement, criterion, df, measure):
+        if not len(df):
+            out.append(Finding(scenario, variant, statement, criterion, "no runs", None))
+            return
+        measured, holds = measure(df)
+        out.append(Finding(scenario, variant, statement, criterion, measured, holds))
+
+    def need(df, *columns):
+        return all(c in df.columns and df[c].notna().any() for c in columns)
+
+    def frac_check(df, fn, column, threshold, what):
+        if not need(df, column):
+            return f"no {column} data", None
+        f, n = _fraction(df, fn, column)
+        return f"{_pct(f)} of {n} runs {what}", f >= threshold
+
+    tol = f"± {TIME_TOLERANCE:g} s"
+
+    # --- lateral incursion, compliant
+    sc, va = "lateral_incursion", "compliant"
+    df = sel(sc, va)
+    add(sc, va, "no collision", "0 collisions", df,
+        lambda d: (f"{int((d.outcome == 'collision').sum())} of {len(d)} runs collided",
+                   bool((d.outcome == "collision").sum() == 0)))
+
+    def rise_peak_fall(d, target):
+        if not need(d, "peak_arousal"):
+            return "no arousal data", None
+        rose, n = _fraction(d, lambda x: x.peak_arousal >= AROUSAL_ONSET, "peak_arousal")
+        med, _ = _median(d, "peak_arousal_time")
+        fell, _ = _fraction(d, lambda x: x.arousal_fell > 0, "arousal_fell")
+        text = (f"rises in {_pct(rose)}; median peak at {med:.2f} s; falls after in {_pct(fell)} "
+                f"(n={n})")
+        return text, bool(rose >= MOST and abs(med - target) <= TIME_TOLERANCE and fell >= MOST)
+
+    add(sc, va, "arousal rises as the vehicles approach (peak near 1.4 s), then falls",
+        f"≥ {MOST:.0%} of runs reach arousal_norm ≥ {AROUSAL_ONSET:g}; median peak time 1.4 {tol}; "
+        f"≥ {MOST:.0%} end below {FALL_FRACTION:g} × their peak", df,
+        lambda d: rise_peak_fall(d, 1.4))
+
+    def turns_positive(d):
+        if not need(d, "max_emotion_x"):
+            return "no valence data", None
+        pos, n = _fraction(d, lambda x: x.max_emotion_x >= VALENCE_VISIBLE, "max_emotion_x")
+        med, _ = _median(d, "max_valence_time")
+        return (f"positive in {_pct(pos)} of {n} runs; median time of max valence {med:.2f} s",
+                bool(pos >= MOST and abs(med - 4.2) <= TIME_TOLERANCE))
+
+    add(sc, va, "valence turns positive (peak near 4.2 s)",
+        f"≥ {MOST:.0%} of runs reach emotion_x ≥ {VALENCE_VISIBLE:g}; median time of max valence "
+        f"4.2 {tol}", df, turns_positive)
+    add(sc, va, "no evasive policy",
+        f"≥ {MOST:.0%} of runs stay within {LANE_KEEP:g} m of the start line and {SPEED_KEEP:g} m/s "
+        f"of the start speed", df,
+        lambda d: frac_check(d, lambda x: (x.max_abs_lateral < LANE_KEEP)
+                             & (x.min_speed >= x.v0 - SPEED_KEEP), "max_abs_lateral", MOST,
+                             "keep lane and speed"))
+
+    # --- lateral incursion, non-compliant
+    va = "noncompliant"
+    df = sel(sc, va)
+    add(sc, va, "arousal rises from the incursion on (about 0.8 s)",
+        f"median first time of arousal_norm ≥ {AROUSAL_ONSET:g}: 0.8 {tol}", df,
+        lambda d: _near(d, "arousal_onset", 0.8, "arousal onset") if need(d, "peak_arousal")
+        else ("no arousal data", None))
+    add(sc, va, "valence falls", f"≥ {MOST:.0%} of runs reach emotion_x ≤ −{VALENCE_VISIBLE:g}", df,
+        lambda d: frac_check(d, lambda x: x.min_emotion_x <= -VALENCE_VISIBLE, "min_emotion_x", MOST,
+                             "fall"))
+    add(sc, va, "the ego replans near 3.4 s", f"median first_replan_time 3.4 {tol}", df,
+        lambda d: _near(d, "first_replan_time", 3.4, "replan") if "n_replans" in d and
+        d.n_replans.notna().any() else ("no replan data", None))
+    add(sc, va, "it brakes and swerves left",
+        f"≥ {MOST:.0%} of runs slow by ≥ {SPEED_KEEP:g} m/s and move ≥ {SWERVE:g} m left", df,
+        lambda d: frac_check(d, lambda x: (x.min_speed <= x.v0 - SPEED_KEEP) & (x.max_left >= SWERVE),
+                             "min_speed", MOST, "brake and swerve left"))
+    add(sc, va, "arousal peaks near 3.8 s", f"median time of peak arousal_norm 3.8 {tol}", df,
+        lambda d: _near(d, "peak_arousal_time", 3.8, "arousal") if need(d, "peak_arousal")
+        else ("no arousal data", None))
+
+    def second_replan(d):
+        if not need(d, "n_replans"):
+            return "no replan data", None
+        two, n = _fraction(d, lambda x: x.n_replans >= 2, "n_replans")
+        med, k = _median(d, "second_replan_time")
+        if k == 0:
+            return f"a second replan in {_pct(two)} of {n} runs", False
+        return (f"a second replan in {_pct(two)} of {n} runs, median at {med:.2f} s",
+                bool(two >= MAJORITY and abs(med - 4.6) <= TIME_TOLERANCE))
+
+    add(sc, va, "a second replan near 4.6 s",
+        f"≥ {MAJORITY:.0%} of runs replan twice; median second replan 4.6 {tol}", df, second_replan)
+
+    def recovers(d):
+        if not need(d, "arousal_fell", "valence_recovery"):
+            return "no emotion data", None
+        ok = d[d.outcome != "collision"]
+        if not len(ok):
+            return f"no run without a collision ({len(d)} of {len(d)} collided)", False
+        f, n = _fraction(ok, lambda x: (x.arousal_fell > 0) & (x.valence_recovery >= 0.5),
+                         "valence_recovery")
+        return f"{_pct(f)} of {n} runs without a collision", bool(f >= MOST)
+
+    add(sc, va, "afterwards arousal falls and valence recovers",
+        f"≥ {MOST:.0%} of the runs without a collision end with arousal below {FALL_FRACTION:g} × "
+        f"peak and valence at least half-way back from its minimum to 0", df, recovers)
+
+    def passes(d, labels, outcome_filter=None):
+        if not need(d, "peak_arousal") or not d.labels.map(len).any():
+            return "no label data", None
+        f = float(d.labels.map(lambda s: _subsequence(s, labels)).mean())
+        return f"{_pct(f)} of {len(d)} runs", f >= MAJORITY
+
+    add(sc, va, "circumplex: angry, then relaxed",
+        f"≥ {MAJORITY:.0%} of runs visit angry and later relaxed", df,
+        lambda d: passes(d, ("angry", "relaxed")))
+
+    # --- both scenarios: non-compliant vs compliant
+    for scn in PAPER_SCENARIOS:
+        c, n = sel(scn, "compliant"), sel(scn, "noncompliant")
+
+        def compare(_d, c=c, n=n):
+            if not len(c) or not len(n):
+                return "needs both variants", None
+            if not (need(c, "min_valence", "max_arousal") and need(n, "min_valence", "max_arousal")):
+                return "no emotion data", None
+            cv, nv = c.min_valence.median(), n.min_valence.median()
+            ca, na = c.max_arousal.median(), n.max_arousal.median()
+            return (f"median min valence {nv:.4g} vs {cv:.4g}; median max arousal {na:.3g} vs {ca:.3g}",
+                    bool(nv < cv and na > ca))
+
+        add(scn, "both", "non-compliant runs reach a lower minimum valence and a higher maximum "
+            "arousal than compliant runs", "medians over runs (summary min_valence, max_arousal): "
+            "non-compliant < compliant and non-compliant > compliant", m[m.scenario == scn], compare)
+
+    # --- intersection, compliant
+    sc, va = "intersection", "compliant"
+    df = sel(sc, va)
+    g_c = abs(DriverParams().g_collision)
+
+    def negligible(d):
+        if not need(d, "peak_arousal", "max_abs_g_collision"):
+            return "no arousal / g_prag_collision data", None
+        a95 = float(d.peak_arousal.quantile(0.95))
+        g95 = float(d.max_abs_g_collision.quantile(0.95))
+        return (f"95th percentile of run max: arousal_norm {a95:.3g}, |g_prag_collision| {g95:.3g}",
+                bool(a95 < AROUSAL_NEGLIGIBLE and g95 < COLLISION_NEGLIGIBLE * g_c))
+
+    add(sc, va, "arousal and the collision part of the pragmatic value stay negligible",
+        f"95th percentile over runs of the run's max arousal_norm < {AROUSAL_NEGLIGIBLE:g} and of "
+        f"max |g_prag_collision| < {COLLISION_NEGLIGIBLE:g} × |g_C| = {COLLISION_NEGLIGIBLE * g_c:g}",
+        df, negligible)
+    add(sc, va, "valence stays neutral",
+        f"median over runs of the fraction of steps with |emotion_x| ≤ {VALENCE_VISIBLE:g} is "
+        f"≥ {CALM_ROWS:.0%}", df,
+        lambda d: (f"median {_pct(_median(d, 'neutral_rows')[0])} of steps",
+                   bool(_median(d, "neutral_rows")[0] >= CALM_ROWS)) if need(d, "neutral_rows")
+        else ("no valence data", None))
+    add(sc, va, "the ego passes first",
+        f"≥ {MOST:.0%} of runs: no collision and the ego reaches the paths' closest point first", df,
+        lambda d: frac_check(d, lambda x: (x.ego_first > 0) & (x.outcome != "collision"),
+                             "ego_first", MOST, "ego first"))
+    add(sc, va, "the label stays calm",
+        f"median over runs of the fraction of steps labelled calm is ≥ {CALM_ROWS:.0%}", df,
+        lambda d: (f"median {_pct(_median(d, 'calm_rows')[0])} of steps calm; "
+                   f"{_pct(float((d.calm_rows >= 1.0).mean()))} of runs calm throughout",
+                   bool(_median(d, "calm_rows")[0] >= CALM_ROWS)) if need(d, "calm_rows")
+        else ("no label data", None))
+
+    # --- intersection, non-compliant
+    va = "noncompliant"
+    df = sel(sc, va)
+
+    def onset3(d):
+        if not need(d, "peak_arousal", "min_emotion_x"):
+            return "no emotion data", None
+        a, na = _median(d, "arousal_onset")
+        v, nv = _median(d, "valence_fall_time")
+        ok = na > 0 and nv > 0 and abs(a - 3.0) <= TIME_TOLERANCE and abs(v - 3.0) <= TIME_TOLERANCE
+        return (f"median arousal onset {a:.2f} s (n={na}), median valence fall {v:.2f} s (n={nv})",
+                bool(ok))
+
+    add(sc, va, "after about 3 s arousal rises and valence falls",
+        f"median first time of arousal_norm ≥ {AROUSAL_ONSET:g} and of emotion_x ≤ "
+        f"−{VALENCE_VISIBLE:g}: both 3 {tol}", df, onset3)
+    ok_df = sel(sc, va, exclude="collision")
+    add(sc, va, "near 5 s the ego brakes",
+        f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s², runs without a collision: 5 {tol}",
+        ok_df, lambda d: _near(d, "brake_time", 5.0, "braking"))
+    add(sc, va, "the ego gives up its priority",
+        f"≥ {MAJORITY:.0%} of runs without a collision: the other vehicle reaches the paths' closest "
+        f"point first", ok_df,
+        lambda d: frac_check(d, lambda x: x.ego_first == 0, "ego_first", MAJORITY, "yield"))
+    add(sc, va, "then arousal drops and valence rises",
+        f"≥ {MOST:.0%} of runs without a collision end with arousal below {FALL_FRACTION:g} × peak "
+        f"and valence at least half-way back from its minimum to 0", ok_df,
+        lambda d: frac_check(d, lambda x: (x.arousal_fell > 0) & (x.valence_recovery >= 0.5),
+                             "valence_recovery", MOST, "recover"))
+    add(sc, va, "some runs end in a collision", "at least one collision, and not every run", df,
+        lambda d: (f"{int((d.outcome == 'collision').sum())} of {len(d)} runs collided",
+                   bool(0 < (d.outcome == "collision").sum() < len(d))))
+    coll = sel(sc, va, outcome="collision")
+    add(sc, va, "with a collision: braking near 5.2 s",
+        f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s², collision runs: 5.2 {tol}", coll,
+        lambda d: _near(d, "brake_time", 5.2, "braking"))
+    add(sc, va, "with a collision: arousal falls before the impact (the collision has become certain)",
+        f"≥ {MAJORITY:.0%} of collision runs: arousal at the last planning step below "
+        f"{FALL_FRACTION:g} × the run's peak", coll,
+        lambda d: frac_check(d, lambda x: x.arousal_fell > 0, "arousal_fell", MAJORITY, "fall"))
+
+    def later_less(d):
+        ok = sel(sc, va, exclude="collision")
+        if not need(d, "valence_recovery") or not need(ok, "valence_recovery"):
+            return "needs valence data of runs with and without a collision", None
+        rc, ro = d.valence_recovery.median(), ok.valence_recovery.median()
+        return (f"median recovery {rc:.2f} (collision) vs {ro:.2f} (no collision) of the minimum",
+                bool(rc < ro))
+
+    add(sc, va, "with a collision: valence recovers later and less",
+        "median recovery (last valence − min) / |min| of collision runs < that of the other runs "
+        "(a run ends at its collision, so 'later' is not observable)", coll, later_less)
+    add(sc, va, "circumplex: angry → sad → relaxed", f"≥ {MAJORITY:.0%} of runs without a "
+        "collision visit angry, sad and relaxed in this order", ok_df,
+        lambda d: passes(d, ("angry", "sad", "relaxed")))
+    add(sc, va, "with a collision: sad → depressed", f"≥ {MAJORITY:.0%} of collision runs visit sad "
+        "then depressed", coll, lambda d: passes(d, ("sad", "depressed")))
+    return out
+
+
+# ------------------------------------------------------------------------------------- tables
+
+def _table(header, rows) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _fmt(x, digits=2) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def _quantile_row(values):
+    v = values.dropna()
+    if not len(v):
+        return [str(0), "", "", "", "", ""]
+    q = v.quantile([0.1, 0.25, 0.5, 0.75, 0.9])
+    return [str(len(v)), _fmt(v.mean())] + [_fmt(q[p]) for p in (0.1, 0.25, 0.5, 0.75, 0.9)]
+
+
+def outcome_table(summary) -> list[list[str]]:
+    rows = []
+    for (scenario, variant), g in summary.groupby(["scenario", "variant"], sort=False):
+        counts = g.outcome.value_counts()
+        rows.append([scenario, variant, str(len(g))] + [str(int(counts.get(k, 0)))
+                                                        for k in OUTCOMES + ("error",)])
+    return rows
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            names = [ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")]
+        if names:
+            cpu = names[0]
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return f"{cpu}, {cores} cores available, {platform.system()} {platform.release()}, Python {platform.python_version()}"
+
+
+def write_report(out, wall_seconds: float | None = None, command: str | None = None,
+                 resumed: int = 0) -> Path:
+    """Write ``out/report.md`` from the batch in ``out``; returns its path."""
+    from .batch import load_state
+    from .plot import load_batch
+
+    out = Path(out)
+    traces, summary = load_batch(out)
+    state = load_state(out)
+    finished = summary[summary.outcome != "error"]
+    m = run_measures(traces[traces.run_id.isin(finished.run_id)], finished)
+    per_variant = summary.groupby(["scenario", "variant"]).size()
+    lines = ["# Reproduction report", ""]
+    lines.append("Generated by `aif-sumo` from the run outputs in this directory "
+                 "(`summary.csv`, `traces.csv`); every number below is measured from them.")
+    lines.append("")
+    if command:
+        lines.append(f"- command: `{command}`")
+    lines.append(f"- controller: `{state.get('controller', '?')}`; overrides: "
+                 f"{', '.join(f'`{k}={v}`' for k, v in state.get('overrides', [])) or 'none'}")
+    lines.append(f"- runs: {len(summary)} ({', '.join(f'{s}/{v}: {n}' for (s, v), n in per_variant.items())}), "
+                 f"{int((summary.outcome == 'error').sum())} failed")
+    lines.append(f"- machine: {machine()}")
+    if wall_seconds is not None:
+        text = f"- wall time: {wall_seconds:.0f} s ({wall_seconds / 60:.1f} min), runs, figures and report"
+        if resumed:
+            text += f"; {resumed} runs were already finished and not redone in this invocation"
+        lines.append(text)
+    if "wall_seconds" in summary and summary.wall_seconds.notna().any():
+        lines.append(f"- simulation time summed over runs: {summary.wall_seconds.sum():.0f} s "
+                     f"(median {summary.wall_seconds.median():.1f} s per run)")
+    lines += ["", "## Outcomes", "",
+              _table(["scenario", "variant", "runs"] + list(OUTCOMES) + ["error"], outcome_table(summary)),
+              "", "`avoided`: a conflict (constant-velocity extrapolation overlapping within 3 s) "
+              "without a collision; `no_conflict`: neither.", ""]
+
+    qh = ["scenario", "variant", "n", "mean", "q10", "q25", "median", "q75", "q90"]
+    lines += ["## First replan time (s)", ""]
+    rows = []
+    for (s, v), g in finished.groupby(["scenario", "variant"], sort=False):
+        rows.append([s, v] + _quantile_row(g.first_replan_time))
+    lines += [_table(qh, rows), "",
+              "n: runs that replanned at least once. Replans per run: " +
+              "; ".join(f"{s}/{v} median {_fmt(g.n_replans.median(), 0) or 'n/a'}"
+                        for (s, v), g in finished.groupby(["scenario", "variant"], sort=False)), ""]
+
+    lines += ["## Times of peak arousal and minimum valence (s)", ""]
+    rows = []
+    if len(m):
+        for (s, v, o), g in m.groupby(["scenario", "variant", "outcome"], sort=False):
+            for column, what in (("peak_arousal_time", "peak arousal"), ("min_valence_time", "min valence")):
+                if column in g:
+                    rows.append([s, f"{v} · {o}", what] + _quantile_row(g[column]))
+    if rows:
+        lines += [_table(["scenario", "runs", "time of"] + qh[2:], rows), ""]
+    else:
+        lines += ["No arousal or valence in the traces (the controller does not compute them).", ""]
+
+    lines += ["## Circumplex labels visited", ""]
+    rows = []
+    if len(m) and m.labels.map(len).any():
+        for (s, v, o), g in m.groupby(["scenario", "variant", "outcome"], sort=False):
+            visits = [_pct(float(g.labels.map(lambda seq, lab=lab: lab in seq).mean())) for lab in LABELS]
+            common, count = Counter(" → ".join(seq) for seq in g.labels).most_common(1)[0]
+            rows.append([s, f"{v} · {o}", str(len(g))] + visits + [f"{common} ({count}/{len(g)})"])
+        lines += ["Fraction of runs that visit each label at least once, and the most common "
+                  "sequence of labels (consecutive repeats merged).", "",
+                  _table(["scenario", "runs", "n"] + list(LABELS) + ["most common sequence"], rows), ""]
+    else:
+        lines += ["No emotion labels in the traces (the controller does not compute them).", ""]
+
+    lines += ["## The paper's findings", ""]
+    found = findings(m) if len(m) else []
+    found = [f for f in found if f.scenario in set(finished.scenario)]
+    if found:
+        held = sum(f.holds is True for f in found)
+        failed = sum(f.holds is False for f in found)
+        lines += [f"{held} of {len(found)} hold, {failed} do not, {len(found) - held - failed} "
+                  f"cannot be checked from these runs (n/a).", "",
+                  _table(["scenario", "variant", "paper", "criterion", "measured", "holds"],
+                         [[f.scenario, f.variant, f.statement, f.criterion, f.measured, f.verdict]
+                          for f in found]), ""]
+    else:
+        lines += ["None of the paper's scenarios (lateral_incursion, intersection) is in this batch.", ""]
+
+    figures = sorted((out / "figures").glob("*.png"))
+    if figures:
+        lines += ["## Figures", ""]
+        for fig in figures:
+            lines += [f"![{fig.stem}](figures/{fig.name})", ""]
+    path = out / "report.md"
+    from .batch import _write_atomic
+
+    _write_atomic(path, ("\n".join(lines).rstrip() + "\n").encode("utf-8"))
+    return path
+
+
+# ---------------------------------------------------------------------------------- reproduce
+
+def paper_scenarios() -> list[Path]:
+    """The four sumocfgs of the paper's experiment, from the ``scenarios/`` beside the package."""
+    import aif_controller
+
+    root = Path(aif_controller.__file__).resolve().parents[1] / "scenarios"
+    cfgs = [root / s / f"{v}.sumocfg" for s in PAPER_SCENARIOS for v in PAPER_VARIANTS]
+    missing = [str(c) for c in cfgs if not c.is_file()]
+    if missing:
+        raise UserError(f"reproduce: the paper's scenarios are missing ({', '.join(missing)}); "
+                        f"run from a checkout of the repository, whose scenarios/ directory sits "
+                        f"beside the aif_controller package")
+    return cfgs
+
+
+def reproduce(out, runs: int = 128, jobs: int | None = None, controller: str = "active_inference",
+              overrides=(), executor: str = "local", scheduler: str | None = None,
+              save_predictions: bool = True, progress: bool = True, command: str | None = None):
+    """The paper's experiment: ``runs`` per scenario (half compliant), figures, report.
+
+    Returns ``(report_path, wall_seconds)``.
+    """
+    from .batch import is_finished, plan_runs, run_batch
+    from .plot import plot_batch
+
+    t0 = time.perf_counter()
+    if runs < 2 or runs % 2:
+        raise UserError(f"--runs {runs}: needs an even number ≥ 2 (half compliant, half non-compliant)")
+    cfgs = paper_scenarios()
+    overrides = list(overrides)
+    if save_predictions:
+        overrides.append(("save_predictions", "true", "reproduce"))
+    out = Path(out)
+    resumed = sum(is_finished(s) for s in plan_runs(cfgs, runs // 2, out, controller, None, overrides))
+    run_batch(cfgs, runs // 2, jobs or os.cpu_count() or 1, out, controller=controller,
+              overrides=overrides, executor=executor, scheduler=scheduler, progress=progress)
+    plot_batch(out)
+    wall = time.perf_counter() - t0
+    path = write_report(out, wall_seconds=wall, command=command, resumed=resumed)
+    return path, time.perf_counter() - t0
+
+
+def add_reproduce_parser(sub) -> None:
+    from ..cosim.controllers import CONTROLLERS
+    from .batch import EXECUTORS
+
+    p = sub.add_parser("reproduce", help="run the paper's experiment: batch, figures and report",
+                       description="Run both scenarios of the paper, half the runs compliant and half "
+                                   "non-compliant, then draw the figures and write DIR/report.md. "
+                                   "Resumable like `aif-sumo batch`.")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--runs", type=int, default=128, metavar="N",
+                   help="runs per scenario, an even number (default 128: 64 + 64)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
+                   help="simulations at a time (default: CPU count)")
+    p.add_argument("--controller", default="active_inference", metavar="NAME",
+                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a model parameter in every run (repeatable)")
+    p.add_argument("--no-predictions", action="store_true",
+                   help="do not save predictions.npz (about 1 MB per run); the trajectory figures "
+                        "then show no predicted paths")
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local process pool (default) or an existing dask.distributed cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="dask scheduler address (with --executor dask)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_reproduce)
+
+
+def _cmd_reproduce(args) -> int:
+    from ..model.params import parse_assignments
+
+    command = "aif-sumo " + " ".join(sys.argv[1:]) if sys.argv[1:] else None
+    path, wall = reproduce(args.out, runs=args.runs, jobs=args.jobs, controller=args.controller,
+                           overrides=parse_assignments(args.set or []), executor=args.executor,
+                           scheduler=args.scheduler, save_predictions=not args.no_predictions,
+                           progress=not args.no_progress, command=command)
+    print(f"report:  {path}")
+    print(f"figures: {Path(args.out) / 'figures'}")
+    print(f"wall time: {wall:.1f} s ({wall / 60:.1f} min)")
+    return 0

@@ -1,0 +1,219 @@
+"""The driver model on the shipped straight road, without SUMO: belief, norms, planner, surprise."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+from aif_controller.model import belief as bf
+from aif_controller.model.driver import Driver, Percept
+from aif_controller.model.geometry import obb_corners, obb_overlap
+from aif_controller.model.norms import compliance, norm_context
+from aif_controller.model.params import resolve_params
+from aif_controller.model.planner import (EgoModel, Other, collision_terms, evaluate,
+                                          extend_reference)
+from aif_controller.model.road import Road
+
+ROOT = Path(__file__).resolve().parents[1]
+ROAD_NET = ROOT / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"
+P = resolve_params().driver
+
+
+@pytest.fixture(scope="module")
+def road():
+    return Road.from_net_file(ROAD_NET)
+
+
+def oncoming(x, y=1.825):
+    return np.array([x, y, np.pi, 17.88])
+
+
+def test_particle_filter_tracks_constant_velocity(road):
+    rng = np.random.default_rng(1)
+    obs_rng = np.random.default_rng(2)
+    ego = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+    truth = oncoming(150.0)
+    b = None
+    errors = []
+    for k in range(25):
+        truth = truth + np.array([-17.88 * P.dt, 0, 0, 0])
+        obs = bf.observe(truth, P, obs_rng)
+        ctx = norm_context(road, obs, 4.2, 1.72, ego, {}, 130.0)
+        cap = float(compliance(road, ctx, obs[None], P)[0])
+        if b is None:
+            b = bf.init_belief(obs, P, rng, 4.2, 1.72)
+        else:
+            b, reset = bf.update(b, obs, road, ctx, cap, P, rng)
+            assert not reset
+        m = b.mean_state()
+        errors.append(np.hypot(*(m[:2] - truth[:2])))
+        assert abs(m[3] - truth[3]) < 1.0
+    # stated error: the posterior mean stays within 0.5 m of the truth after the first second
+    assert max(errors[5:]) < 0.5
+
+
+def test_all_weights_underflow_resets_without_nan(road):
+    rng = np.random.default_rng(0)
+    obs = oncoming(100.0)
+    ctx = norm_context(road, obs, 4.2, 1.72, np.zeros(5), {}, 130.0)
+    b = bf.init_belief(obs, P, rng, 4.2, 1.72)
+    far = oncoming(40.0)  # 60 m away from every particle: every weight underflows
+    b2, reset = bf.update(b, far, road, ctx, 1.0, P, rng)
+    assert reset
+    assert np.all(np.isfinite(b2.particles)) and np.all(np.isfinite(b2.weights))
+    assert abs(b2.mean_state()[0] - 40.0) < 1.0
+
+
+def _predict(road, obs, ego, seed=0):
+    rng = np.random.default_rng(seed)
+    ctx = norm_context(road, obs, 4.2, 1.72, ego, {}, 130.0)
+    cap = float(compliance(road, ctx, obs[None], P)[0])
+    b = bf.init_belief(obs, P, rng, 4.2, 1.72)
+    return cap, bf.predict(b, road, ctx, cap, P.horizon, P, rng)
+
+
+def test_compliant_predictions_stay_in_lane_and_violation_loses_trust(road):
+    ego = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+    cap_ok, in_lane = _predict(road, oncoming(150.0), ego)
+    assert cap_ok == 1.0
+    y = in_lane[:, :, 1]
+    # compliant: (almost) every predicted centre stays in the westbound lane over 6 s
+    assert np.mean((y > 0.0) & (y < 3.65)) > 0.95
+    # across the centre line (centre in the opposite lane): gross violation, kinematic predictions
+    cap_bad, crossed = _predict(road, np.array([150.0, -0.3, np.pi - 0.1, 17.88]), ego)
+    assert cap_bad == P.norm_p_gross
+    spread_ok = in_lane[:, -1, 1].std()
+    spread_bad = crossed[:, -1, 1].std()
+    assert spread_bad > 3 * spread_ok
+
+
+def test_compliance_matches_a_shapely_reference(road):
+    rng = np.random.default_rng(3)
+    states = np.c_[rng.uniform(0, 300, 400), rng.uniform(-6, 6, 400),
+                   rng.choice([0.0, np.pi], 400) + rng.normal(0, 0.2, 400), np.full(400, 10.0)]
+    ctx = norm_context(road, states[0], 4.2, 1.72, np.zeros(5), {}, 1000.0)
+    fast = compliance(road, ctx, states, P)
+    east = shapely.box(-600, -3.65, 1000, 0.0)
+    west = shapely.box(-600, 0.0, 1000, 3.65)
+    for s, f in zip(states, fast):
+        foot = shapely.Polygon(obb_corners(np.r_[s[:3], 4.2, 1.72]))
+        eastbound = np.cos(s[2]) > np.cos(np.radians(60))
+        westbound = np.cos(s[2]) < -np.cos(np.radians(60))
+        own = east if eastbound else west if westbound else None
+        centre = shapely.Point(s[:2])
+        if own is None or not own.covers(centre):
+            expected = P.norm_p_gross
+        elif own.covers(foot):
+            expected = 1.0
+        else:
+            expected = P.norm_p_marginal
+        assert f == expected, (s, f, expected)
+
+
+def _slow_collision(ego_traj, other, params):
+    m, h = ego_traj.shape[:2]
+    g = np.zeros((m, h))
+    for i in range(m):
+        for p in range(other.traj.shape[0]):
+            for k in range(h):
+                e = ego_traj[i, k]
+                q = other.traj[p, k]
+                a = shapely.Polygon(obb_corners(np.r_[e[:3], 4.2, 1.72]))
+                b = shapely.Polygon(obb_corners(np.r_[q[:3], other.length, other.width]))
+                if a.intersects(b):
+                    dv = np.hypot(e[3] * np.cos(e[2]) - q[3] * np.cos(q[2]),
+                                  e[3] * np.sin(e[2]) - q[3] * np.sin(q[2]))
+                    sev = max(dv / params.severity_speed, params.severity_min)
+                    g[i, k] += params.g_collision * sev * other.weights[p]
+                    break
+    return g
+
+
+def test_collision_terms_match_slow_reference():
+    rng = np.random.default_rng(4)
+    m, h, n = 6, 8, 20
+    ego = np.zeros((m, h, 5))
+    ego[..., 0] = np.linspace(0, 20, h)[None] + rng.normal(0, 1, (m, 1))
+    ego[..., 1] = rng.normal(0, 1, (m, 1))
+    ego[..., 2] = rng.normal(0, 0.3, (m, 1))
+    ego[..., 3] = 10.0
+    traj = np.zeros((n, h, 7))
+    traj[..., 0] = np.linspace(20, 0, h)[None] + rng.normal(0, 1, (n, 1))
+    traj[..., 1] = rng.normal(0, 1.5, (n, 1))
+    traj[..., 2] = np.pi + rng.normal(0, 0.3, (n, 1))
+    traj[..., 3] = 8.0
+    w = rng.random(n)
+    other = Other("o", traj, w / w.sum(), 4.2, 1.72)
+    fast, hits = collision_terms(ego, 4.2, 1.72, [other], P)
+    assert np.allclose(fast, _slow_collision(ego, other, P))
+    slow_hits = np.array([[any(obb_overlap(np.r_[ego[i, k, :3], 4.2, 1.72], np.r_[traj[p, k, :3], 4.2, 1.72])
+                                for k in range(h)) for p in range(n)] for i in range(m)])
+    assert np.array_equal(hits[0], slow_hits)
+
+
+def _ego_model(road, x):
+    near = road.segments_near([x, -1.825], 200.0)
+    route = near[[road.lane_ids[road.seg_lane[s]] == "east_0" for s in near]]
+    return EgoModel(road, 4.2, 1.72, 17.88, route, near)
+
+
+def test_extend_reference_scores_like_whole_policies(road):
+    # the appended action is chosen on the last step alone; check that ranking on whole policies
+    rng = np.random.default_rng(5)
+    ego_state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+    traj = np.zeros((30, P.horizon, 7))
+    traj[..., 0] = 110.0 - 17.88 * P.dt * np.arange(1, P.horizon + 1)[None] + rng.normal(0, 2, (30, 1))
+    traj[..., 1] = -1.825 + rng.normal(0, 1, (30, 1))
+    traj[..., 2] = np.pi
+    traj[..., 3] = 17.88
+    others = [Other("o", traj, np.full(30, 1 / 30), 4.2, 1.72)]
+    prev = np.zeros((P.horizon, 2))
+    prev[:, 0] = -1.0
+    ego = _ego_model(road, 0.0)
+    new = extend_reference(ego_state, prev, ego, others, P, rng)
+    assert np.allclose(new[:-1], prev[1:])
+    cands = np.repeat(new[None], 50, axis=0)
+    cands[1:, -1, 0] = rng.uniform(-8, 8, 49)
+    cands[1:, -1, 1] = rng.uniform(-1.2, 1.2, 49)
+    efe = evaluate(ego_state, cands, ego, others, np.zeros(P.horizon), P).efe
+    assert efe[0] <= efe.min() + 1e-6 * abs(efe.min())
+
+
+def test_policy_search_avoids_a_stopped_vehicle(road):
+    ego = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+    stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
+
+    def first_step(threshold):
+        params = resolve_params([("surprise_threshold", threshold, "test")])
+        d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
+                   np.random.default_rng(1), route=("east",))
+        return d.step(0, ego, [stopped])
+
+    keep = first_step("1e9")  # never replans: keeps speed and lane
+    r = first_step("1e-9")  # replans at once
+    assert keep.columns["replanned"] == 0 and keep.columns["p_collision"] > 0.9
+    assert r.columns["replanned"] == 1
+    assert r.accel < -0.5 or abs(r.steer_rate) > 0.01
+    assert r.columns["p_collision"] < keep.columns["p_collision"]
+    assert r.columns["efe"] < keep.columns["efe"]
+
+
+def test_surprise_triggers_a_replan_on_a_collision_course_but_not_on_an_empty_road(road):
+    ego0 = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+
+    def drive(percepts_at, steps):
+        d = Driver(road, resolve_params(), 4.2, 1.72, 17.88, np.random.default_rng(0),
+                   np.random.default_rng(1), route=("east",))
+        ego = ego0.copy()
+        for k in range(steps):
+            r = d.step(k, ego, percepts_at(k))
+            if r.columns["replanned"]:
+                return k
+            ego = ego + np.array([17.88 * P.dt, 0, 0, 0, 0])
+        return None
+
+    assert drive(lambda k: [], 30) is None
+    head_on = lambda k: [Percept("o", np.array([120.0 - 17.88 * P.dt * k, -1.825, np.pi, 17.88]), 4.2, 1.72)]
+    assert drive(head_on, 17) is not None
