@@ -20,6 +20,7 @@ from . import __version__
 from .errors import SimulationError, UserError
 
 PROG = "aif-sumo"
+_EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("commands", "batch", "plot", "report"))
 
 
 def _cmd_run(args) -> int:
@@ -94,7 +95,7 @@ def _add_experiment_commands(sub) -> None:
         commands = importlib.import_module("aif_controller.experiments.commands")
         commands.add_experiment_commands(sub)
     except ModuleNotFoundError as exc:
-        if not (exc.name or "").startswith("aif_controller.experiments"):
+        if exc.name not in _EXPERIMENT_MODULES:  # a missing module is absent, a bug is not
             raise
 
 
