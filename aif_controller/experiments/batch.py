@@ -24,11 +24,12 @@ Aggregates
     copied as text, so the aggregates hold exactly the bytes of the per-run files.
 
 Process isolation (libsumo holds one simulation per process)
-    ``executor="local"``: a ``ProcessPoolExecutor`` with the ``spawn`` start method and
-    ``max_tasks_per_child=1``: every run gets a fresh interpreter, which calls
-    :func:`~aif_controller.cosim.runner.run_scenario` and writes straight into the run directory.
-    If a run's process dies (e.g. SUMO crashes), the pool is rebuilt and the runs in flight are
-    retried once; a run caught in a second crash is recorded as failed.
+    ``executor="local"``: every run gets a new process, started with the ``spawn`` method (a
+    fresh interpreter, like ``ProcessPoolExecutor(mp_context=spawn, max_tasks_per_child=1)``), at
+    most ``jobs`` at a time; it calls :func:`~aif_controller.cosim.runner.run_scenario`, which
+    writes straight into the run directory, and sends a short result back through a pipe. A
+    process that dies without a result (SUMO crashing, a kill) is recorded as a failed run of
+    exactly that run, and the batch goes on. On Ctrl-C the runs in flight are terminated.
 
     ``executor="dask"``: a dask worker process runs many tasks, and its processes are daemonic, so
     they cannot use a process pool. Each task runs ``python -m aif_controller run ...`` as a
@@ -334,6 +335,16 @@ def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str 
     _write_atomic(path, (json.dumps(state, indent=2) + "\n").encode())
 
 
+def _remove_stale_temporaries(out: Path, specs: Sequence[RunSpec]) -> None:
+    """Temporary files a killed batch left behind (never read: a finished file is always whole)."""
+    dirs = [Path(out)] + [Path(s.run_dir) for s in specs if not is_finished(s)]
+    for d in dirs:
+        for tmp in d.glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+        for tmp in d.glob("*.tmp.npz"):
+            tmp.unlink(missing_ok=True)
+
+
 def load_state(out: Path) -> dict:
     """``OUT/batch.json`` (settings and ``scenarios``: ``"scenario/variant" -> sumocfg``), or {}."""
     try:
@@ -366,67 +377,59 @@ class _Progress:
         self.bar.close()
 
 
-def _local_executor(jobs: int):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               max_tasks_per_child=1)
-
-
-def _stop_pool(pool) -> None:
-    """Stop a process pool now: drop the queued runs and end the running ones."""
-    processes = list(getattr(pool, "_processes", {}).values())  # no public API for this
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in processes:
-        if proc.is_alive():
-            proc.terminate()
+def _child(spec: RunSpec, conn) -> None:
+    """Entry point of a run's process: run, send the result back, exit."""
+    result = execute_run(spec)
+    conn.send(result)
+    conn.close()
 
 
 def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
-    from concurrent.futures import FIRST_COMPLETED, wait
-    from concurrent.futures.process import BrokenProcessPool
+    """At most ``jobs`` runs at a time, each in a new ``spawn`` process (one simulation each)."""
+    import multiprocessing
+    from multiprocessing.connection import wait
 
-    crashes: dict[str, int] = {}
+    ctx = multiprocessing.get_context("spawn")
     queue = list(todo)
-    while queue:
-        pool = _local_executor(jobs)
-        broken = False
-        try:
-            # feed the pool at most 2 x jobs runs ahead, so that a crash re-queues few
-            pending: dict = {}
-            while queue or pending:
-                while queue and len(pending) < 2 * jobs and not broken:
-                    spec = queue.pop(0)
-                    try:
-                        pending[pool.submit(execute_run, spec)] = spec
-                    except BrokenProcessPool:
-                        queue.insert(0, spec)
-                        broken = True
-                if not pending:
-                    break
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    spec = pending.pop(fut)
-                    try:
-                        on_done(spec, fut.result())
-                    except BrokenProcessPool:
-                        broken = True
-                        crashes[spec.run_id] = crashes.get(spec.run_id, 0) + 1
-                        if crashes[spec.run_id] >= 2:
-                            message = ("the run's process died unexpectedly, twice (SUMO or the "
-                                       "interpreter crashed); see sumo.log in the run directory")
-                            _record_error(spec, message)
-                            on_done(spec, {"run_id": spec.run_id, "ok": False, "error": message,
-                                           "outcome": "error"})
-                        else:
-                            queue.insert(0, spec)
-                if broken and not pending:
-                    break
-        except BaseException:
-            _stop_pool(pool)
-            raise
-        pool.shutdown(wait=True)
+    running: dict = {}  # process sentinel -> (process, result pipe, spec)
+    try:
+        while queue or running:
+            while queue and len(running) < jobs:
+                spec = queue.pop(0)
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_child, args=(spec, send), daemon=True,
+                                   name=f"aif-run {spec.run_id}")
+                proc.start()
+                send.close()
+                running[proc.sentinel] = (proc, recv, spec)
+            for sentinel in wait(list(running)):
+                proc, recv, spec = running.pop(sentinel)
+                result = None
+                try:
+                    if recv.poll():
+                        result = recv.recv()
+                except (EOFError, OSError):
+                    pass
+                recv.close()
+                proc.join()
+                if result is None:  # died without reporting: a crash (of SUMO, say) or a kill
+                    code = proc.exitcode
+                    how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+                    message = (f"the run's process died ({how}) before finishing; see sumo.log in "
+                               f"the run directory")
+                    _record_error(spec, message)
+                    result = {"run_id": spec.run_id, "ok": False, "error": message, "outcome": "error"}
+                on_done(spec, result)
+    except BaseException:
+        # interrupted: end the runs in flight; their directories have no summary.csv, so a
+        # re-run redoes them
+        for proc, _, _ in running.values():
+            if proc.is_alive():
+                proc.terminate()
+        for proc, recv, _ in running.values():
+            proc.join(10)
+            recv.close()
+        raise
 
 
 def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> None:
@@ -502,6 +505,7 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     out.mkdir(parents=True, exist_ok=True)
     _check_state(out, specs, controller, ego, overrides)
 
+    _remove_stale_temporaries(out, specs)
     rows: dict[str, dict[str, str]] = {}
     for spec in specs:
         row = summary_row(spec)

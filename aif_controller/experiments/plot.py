@@ -40,6 +40,12 @@ FIGURES_DIR = "figures"
 # octant of each label, in degrees: 0 happy, 45 excited, ..., 315 relaxed (SPEC section 3)
 LABEL_ANGLES = {label: 45.0 * k for k, label in enumerate(LABELS)}
 _OUTCOME_ORDER = ("no_conflict", "avoided", "collision", "error")
+# colour of a (variant, outcome) group: compliant in cool, non-compliant in warm colours
+GROUP_COLOURS = {
+    ("compliant", "no_conflict"): "#1f77b4", ("compliant", "avoided"): "#17becf",
+    ("compliant", "collision"): "#9467bd", ("noncompliant", "no_conflict"): "#2ca02c",
+    ("noncompliant", "avoided"): "#ff7f0e", ("noncompliant", "collision"): "#d62728",
+}
 _PALETTE = ("#1f77b4", "#2ca02c", "#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 EGO_COLOUR, OTHER_COLOUR = "#1f4e9c", "#c0392b"
 
@@ -57,7 +63,8 @@ def _groups(runs):
     out = []
     for i, (variant, outcome) in enumerate(keys):
         ids = list(runs[(runs.variant == variant) & (runs.outcome == outcome)].run_id)
-        out.append((f"{variant} · {outcome} (n={len(ids)})", _PALETTE[i % len(_PALETTE)], ids))
+        colour = GROUP_COLOURS.get((variant, outcome), _PALETTE[i % len(_PALETTE)])
+        out.append((f"{variant} · {outcome} (n={len(ids)})", colour, ids))
     return out
 
 
@@ -124,6 +131,14 @@ def _road_patches(out: Path, scenario: str):
     return []
 
 
+def _span(lo: float, hi: float, pad: float, least: float) -> tuple[float, float]:
+    lo, hi = lo - pad, hi + pad
+    if hi - lo < least:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - least / 2, mid + least / 2
+    return lo, hi
+
+
 def _load_predictions(run_dir: Path):
     path = run_dir / "predictions.npz"
     if not path.is_file():
@@ -143,7 +158,7 @@ def key_moments(trace, limit: int = 3) -> list[float]:
     times = []
     if _has(trace, "replanned"):
         times += list(trace.time[trace.replanned.fillna(0).astype(float) > 0][:2])
-    if _has(trace, "arousal_norm"):
+    if _has(trace, "arousal_norm") and trace.arousal_norm.max() > 0:
         times.append(float(trace.time[trace.arousal_norm.idxmax()]))
     times = sorted({round(float(t), 6) for t in times})[:limit]
     if not times:
@@ -161,16 +176,15 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
     data = traces[traces.run_id.isin(runs.run_id)]
     xs = np.concatenate([data.ego_x.dropna(), data.other_x.dropna()])
     ys = np.concatenate([data.ego_y.dropna(), data.other_y.dropna()])
-    pad = 6.0
-    xlim = (xs.min() - pad, xs.max() + pad)
-    ylim = (ys.min() - pad, ys.max() + pad)
+    xlim = _span(xs.min(), xs.max(), pad=6.0, least=20.0)
+    ylim = _span(ys.min(), ys.max(), pad=6.0, least=20.0)
     aspect = (ylim[1] - ylim[0]) / (xlim[1] - xlim[0])
     wide = aspect < 0.35  # a long straight road: one panel per row
     ncols = 1 if wide else min(3, len(groups))
     nrows = math.ceil(len(groups) / ncols)
-    width = 11.0 if wide else 4.2 * ncols
-    panel_h = max(1.7, min(4.5, (width / ncols) * aspect + 0.9))
-    fig = _figure(width, panel_h * nrows + 0.5)
+    panel_w = 10.5 if wide else 4.2
+    panel_h = min(6.0, panel_w * aspect) + 0.9  # + title and axis labels
+    fig = _figure(max(6.5, panel_w * ncols), panel_h * nrows + 0.6)
     axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False).ravel())
     road = _road_patches(out, scenario)
     for ax, (label, colour, ids) in zip(axes, groups):
@@ -197,7 +211,7 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
         ax.set_title(title, fontsize=9)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.tick_params(labelsize=7)
         ax.set_xlabel("x (m)", fontsize=8)
         ax.set_ylabel("y (m)", fontsize=8)
@@ -211,7 +225,7 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
     if any((out / "runs" / ids[0] / "predictions.npz").is_file() for _, _, ids in groups):
         handles += [Line2D([], [], color=EGO_COLOUR, ls="--", label="planned ego path"),
                     Line2D([], [], color=OTHER_COLOUR, ls=":", label="particle predictions")]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8,
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(3, len(handles)), fontsize=8,
                frameon=False)
     fig.suptitle(f"{scenario}: trajectories", fontsize=10)
     return _save(fig, path)
@@ -219,13 +233,13 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
 
 def _draw_predictions(ax, pred, trace) -> None:
     times = pred["time"]
-    for t in key_moments(trace):
+    for n, t in enumerate(key_moments(trace)):
         k = int(np.argmin(np.abs(times - t)))
         plan = pred["ego_plan"][k]
         ax.plot(plan[:, 0], plan[:, 1], "--", color=EGO_COLOUR, lw=1.2, zorder=4)
         ax.plot(plan[0, 0], plan[0, 1], "^", color=EGO_COLOUR, ms=5, zorder=4)
         ax.annotate(f"t={times[k]:.1f} s", (plan[0, 0], plan[0, 1]), fontsize=7,
-                    xytext=(2, 6), textcoords="offset points", color=EGO_COLOUR)
+                    xytext=(2, 5 + 9 * n), textcoords="offset points", color=EGO_COLOUR)
         other, w = pred["other_pred"][k], pred["other_weights"][k]
         if not np.isfinite(other).any():
             continue

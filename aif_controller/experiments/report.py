@@ -82,20 +82,46 @@ def _label_sequence(tr) -> tuple[str, ...]:
     return tuple(seq)
 
 
-def _passes_first(tr) -> float:
-    """1.0 if the ego passes the point where the two paths come closest before the other vehicle.
+def _reach_time(xy: np.ndarray, times: np.ndarray, point: np.ndarray, within: float) -> float:
+    d = np.hypot(xy[:, 0] - point[0], xy[:, 1] - point[1])
+    hit = np.nonzero(d <= within)[0]
+    return float(times[hit[0]]) if hit.size else math.inf
 
-    The crossing point is the pair of trace rows (any two times) where the ego's and the other's
-    positions are nearest; NaN without another vehicle.
+
+def _passes_first(tr, reach: float = 2.5, extend: float = 50.0) -> float:
+    """1.0 if the ego reaches the crossing point of the two paths before the other vehicle, 0.0 if
+    the other does; NaN if the paths do not cross or neither vehicle reaches the crossing.
+
+    The crossing point is where the paths meet, each path extended by ``extend`` m along its last
+    heading (a vehicle that gave way and stopped short still defines the crossing). A vehicle
+    reaches it when its centre comes within ``reach`` m (a planning step at 10 m/s is 2 m).
     """
+    import shapely
+
     sub = tr[tr.other_x.notna()]
-    if not len(sub):
+    if len(sub) < 2:
         return math.nan
-    ego = tr[["ego_x", "ego_y"]].to_numpy()
-    other = sub[["other_x", "other_y"]].to_numpy()
-    d = np.hypot(ego[:, None, 0] - other[None, :, 0], ego[:, None, 1] - other[None, :, 1])
-    i, j = np.unravel_index(np.argmin(d), d.shape)
-    return float(tr.time.iloc[i] < sub.time.iloc[j])
+
+    def path(x, y, heading):
+        xy = np.column_stack([x, y]).astype(float)
+        end = xy[-1] + extend * np.array([math.cos(heading.iloc[-1]), math.sin(heading.iloc[-1])])
+        return xy, shapely.LineString(np.vstack([xy, end]))
+
+    ego_xy, ego_line = path(tr.ego_x, tr.ego_y, tr.ego_heading)
+    other_xy, other_line = path(sub.other_x, sub.other_y, sub.other_heading)
+    crossing = ego_line.intersection(other_line)
+    if crossing.is_empty:
+        return math.nan
+    points = [g for g in getattr(crossing, "geoms", [crossing]) if g.geom_type == "Point"]
+    if not points:
+        return math.nan
+    point = min(points, key=ego_line.project)
+    p = np.array([point.x, point.y])
+    t_ego = _reach_time(ego_xy, tr.time.to_numpy(), p, reach)
+    t_other = _reach_time(other_xy, sub.time.to_numpy(), p, reach)
+    if math.isinf(t_ego) and math.isinf(t_other):
+        return math.nan
+    return float(t_ego < t_other)
 
 
 def run_measures(traces, summary):
@@ -373,7 +399,7 @@ def findings(m) -> list[Finding]:
                    bool(_median(d, "neutral_rows")[0] >= CALM_ROWS)) if need(d, "neutral_rows")
         else ("no valence data", None))
     add(sc, va, "the ego passes first",
-        f"≥ {MOST:.0%} of runs: no collision and the ego reaches the paths' closest point first", df,
+        f"≥ {MOST:.0%} of runs: no collision and the ego reaches the crossing of the paths first", df,
         lambda d: frac_check(d, lambda x: (x.ego_first > 0) & (x.outcome != "collision"),
                              "ego_first", MOST, "ego first"))
     add(sc, va, "the label stays calm",
@@ -393,7 +419,8 @@ def findings(m) -> list[Finding]:
         a, na = _median(d, "arousal_onset")
         v, nv = _median(d, "valence_fall_time")
         ok = na > 0 and nv > 0 and abs(a - 3.0) <= TIME_TOLERANCE and abs(v - 3.0) <= TIME_TOLERANCE
-        return (f"median arousal onset {a:.2f} s (n={na}), median valence fall {v:.2f} s (n={nv})",
+        return (f"median arousal onset {_fmt(a) or 'none'} s (n={na}), median valence fall "
+                f"{_fmt(v) or 'none'} s (n={nv})",
                 bool(ok))
 
     add(sc, va, "after about 3 s arousal rises and valence falls",
@@ -404,8 +431,8 @@ def findings(m) -> list[Finding]:
         f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s², runs without a collision: 5 {tol}",
         ok_df, lambda d: _near(d, "brake_time", 5.0, "braking"))
     add(sc, va, "the ego gives up its priority",
-        f"≥ {MAJORITY:.0%} of runs without a collision: the other vehicle reaches the paths' closest "
-        f"point first", ok_df,
+        f"≥ {MAJORITY:.0%} of runs without a collision: the other vehicle reaches the crossing of the "
+        f"paths first", ok_df,
         lambda d: frac_check(d, lambda x: x.ego_first == 0, "ego_first", MAJORITY, "yield"))
     add(sc, va, "then arousal drops and valence rises",
         f"≥ {MOST:.0%} of runs without a collision end with arousal below {FALL_FRACTION:g} × peak "
@@ -445,9 +472,17 @@ def findings(m) -> list[Finding]:
 
 # ------------------------------------------------------------------------------------- tables
 
+def _cell(value) -> str:
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def _sequence_text(seq, limit: int = 8) -> str:
+    return " → ".join(seq[:limit]) + (f" → … ({len(seq)} in all)" if len(seq) > limit else "")
+
+
 def _table(header, rows) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
 
 
@@ -458,7 +493,7 @@ def _fmt(x, digits=2) -> str:
 def _quantile_row(values):
     v = values.dropna()
     if not len(v):
-        return [str(0), "", "", "", "", ""]
+        return ["0"] + [""] * 6
     q = v.quantile([0.1, 0.25, 0.5, 0.75, 0.9])
     return [str(len(v)), _fmt(v.mean())] + [_fmt(q[p]) for p in (0.1, 0.25, 0.5, 0.75, 0.9)]
 
@@ -514,7 +549,7 @@ def write_report(out, wall_seconds: float | None = None, command: str | None = N
             text += f"; {resumed} runs were already finished and not redone in this invocation"
         lines.append(text)
     if "wall_seconds" in summary and summary.wall_seconds.notna().any():
-        lines.append(f"- simulation time summed over runs: {summary.wall_seconds.sum():.0f} s "
+        lines.append(f"- run time (wall_seconds) summed over runs: {summary.wall_seconds.sum():.0f} s "
                      f"(median {summary.wall_seconds.median():.1f} s per run)")
     lines += ["", "## Outcomes", "",
               _table(["scenario", "variant", "runs"] + list(OUTCOMES) + ["error"], outcome_table(summary)),
@@ -548,7 +583,7 @@ def write_report(out, wall_seconds: float | None = None, command: str | None = N
     if len(m) and m.labels.map(len).any():
         for (s, v, o), g in m.groupby(["scenario", "variant", "outcome"], sort=False):
             visits = [_pct(float(g.labels.map(lambda seq, lab=lab: lab in seq).mean())) for lab in LABELS]
-            common, count = Counter(" → ".join(seq) for seq in g.labels).most_common(1)[0]
+            common, count = Counter(_sequence_text(seq) for seq in g.labels).most_common(1)[0]
             rows.append([s, f"{v} · {o}", str(len(g))] + visits + [f"{common} ({count}/{len(g)})"])
         lines += ["Fraction of runs that visit each label at least once, and the most common "
                   "sequence of labels (consecutive repeats merged).", "",

@@ -1,0 +1,178 @@
+"""Batches: aggregation, resume after an interruption, failing runs, the dask executor.
+
+Every batch here uses the ``constant`` controller (well under a second of simulation per run), so
+what is tested is the batch machinery, not the driver model.
+"""
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from aif_controller import cli
+from aif_controller.experiments.batch import run_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+LATERAL = ROOT / "scenarios" / "lateral_incursion" / "compliant.sumocfg"
+INTERSECTION = ROOT / "scenarios" / "intersection" / "noncompliant.sumocfg"
+
+
+def read_csv_rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def run_dirs(out):
+    return sorted(p.parent for p in (out / "runs").glob("*/*/seed*/summary.csv"))
+
+
+def batch_cmd(out, runs, jobs=1, scenarios=(LATERAL,)):
+    return [sys.executable, "-m", "aif_controller", "batch", *map(str, scenarios), "--runs", str(runs),
+            "--jobs", str(jobs), "--out", str(out), "--controller", "constant", "--no-progress"]
+
+
+def env():
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH")) if p)
+    return e
+
+
+def test_batch_writes_aggregates(tmp_path):
+    summary = run_batch([LATERAL, INTERSECTION], runs=2, jobs=2, out=tmp_path, controller="constant",
+                        progress=False)
+    expected = [f"{s}/{v}/seed{k}" for s, v in (("lateral_incursion", "compliant"),
+                                                ("intersection", "noncompliant")) for k in (0, 1)]
+    assert list(summary.run_id) == expected
+    assert list(summary.seed) == [0, 1, 0, 1]
+    # constant speed and heading: no conflict on the compliant road, a crash at the junction
+    assert list(summary.outcome) == ["no_conflict", "no_conflict", "collision", "collision"]
+    assert summary.error.isna().all()
+
+    rows = read_csv_rows(tmp_path / "summary.csv")
+    assert [r["run_id"] for r in rows] == expected
+    header = next(csv.reader(open(tmp_path / "summary.csv")))
+    assert header[:5] == ["run_id", "scenario", "variant", "seed", "outcome"] and header[-1] == "error"
+
+    traces = read_csv_rows(tmp_path / "traces.csv")
+    per_run = []
+    for rid in expected:
+        run_dir = tmp_path / "runs" / rid
+        assert (run_dir / "trace.csv").is_file() and (run_dir / "summary.csv").is_file()
+        per_run += read_csv_rows(run_dir / "trace.csv")
+    assert traces == per_run  # same rows, same text, batch order
+    assert [r["run_id"] for r in traces].count(expected[0]) == int(summary.n_steps[0])
+
+
+def _start_and_wait(out, runs):
+    proc = subprocess.Popen(batch_cmd(out, runs), env=env(), start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not run_dirs(out):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no run finished within 60 s"
+        time.sleep(0.02)
+    return proc
+
+
+def _mtimes(dirs):
+    return {d: ((d / "summary.csv").stat().st_mtime_ns, (d / "trace.csv").stat().st_mtime_ns)
+            for d in dirs}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_interrupted_batch_resumes_without_redoing_finished_runs(tmp_path, sig):
+    runs = 10
+    proc = _start_and_wait(tmp_path, runs)
+    os.killpg(proc.pid, sig)  # the whole process group, as Ctrl-C (SIGINT) or a hard kill would
+    _, err = proc.communicate(timeout=60)
+    finished = run_dirs(tmp_path)
+    assert 1 <= len(finished) < runs, "the interruption came too late to test a resume"
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130, err
+        # the aggregates were written on the way out and hold exactly the finished runs
+        traces = pd.read_csv(tmp_path / "traces.csv")
+        done = {f"lateral_incursion/compliant/{d.name}" for d in finished}
+        assert set(traces.run_id) == done
+    before = _mtimes(finished)
+    time.sleep(0.05)
+
+    summary = run_batch([LATERAL], runs=runs, jobs=2, out=tmp_path, controller="constant",
+                        progress=False)
+    assert _mtimes(finished) == before  # not redone
+    assert len(run_dirs(tmp_path)) == runs
+    assert list(summary.seed) == list(range(runs))
+    assert (summary.outcome == "no_conflict").all()
+    traces = pd.read_csv(tmp_path / "traces.csv")
+    reference = pd.read_csv(tmp_path / "runs" / "lateral_incursion" / "compliant" / "seed0" / "trace.csv")
+    for seed in range(runs):
+        tr = traces[traces.seed == seed].reset_index(drop=True)
+        assert len(tr) == summary.n_steps[seed]
+        # the same scenario with the constant controller: identical rows but for the ids
+        pd.testing.assert_frame_equal(tr.drop(columns=["run_id", "seed"]),
+                                      reference.drop(columns=["run_id", "seed"]))
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_failing_run_is_recorded_and_batch_goes_on(tmp_path, capsys):
+    broken = tmp_path / "broken_scenario"
+    broken.mkdir()
+    (broken / "bad.sumocfg").write_text(
+        '<configuration><input><net-file value="missing.net.xml"/>'
+        '<route-files value="missing.rou.xml"/></input></configuration>\n')
+    out = tmp_path / "out"
+    code = cli.main(["batch", str(broken / "bad.sumocfg"), str(LATERAL), "--runs", "2", "--jobs", "2",
+                     "--out", str(out), "--controller", "constant", "--no-progress"])
+    assert code == 1  # some runs failed
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary.run_id) == ["broken_scenario/bad/seed0", "broken_scenario/bad/seed1",
+                                    "lateral_incursion/compliant/seed0",
+                                    "lateral_incursion/compliant/seed1"]
+    assert list(summary.outcome) == ["error", "error", "no_conflict", "no_conflict"]
+    for seed in (0, 1):
+        message = (out / "runs" / "broken_scenario" / "bad" / f"seed{seed}" / "error.txt").read_text()
+        assert "missing.net.xml" in message
+        assert summary.error[seed] == message.strip()
+        assert not (out / "runs" / "broken_scenario" / "bad" / f"seed{seed}" / "summary.csv").exists()
+    assert summary.error[2:].isna().all()
+    traces = pd.read_csv(out / "traces.csv")
+    assert set(traces.run_id) == {"lateral_incursion/compliant/seed0", "lateral_incursion/compliant/seed1"}
+    assert "missing.net.xml" in capsys.readouterr().err
+
+    # a failed run is not finished: fixing the scenario and re-running retries it
+    (broken / "bad.sumocfg").write_text(LATERAL.read_text().replace(
+        '"../../sumo_nets/', f'"{ROOT}/sumo_nets/').replace('"compliant.rou.xml"',
+                                                              f'"{LATERAL.parent}/compliant.rou.xml"'))
+    summary = run_batch([broken / "bad.sumocfg", LATERAL], runs=2, jobs=2, out=out,
+                        controller="constant", progress=False)
+    assert list(summary.outcome) == ["no_conflict"] * 4, summary.error.tolist()
+    assert not (out / "runs" / "broken_scenario" / "bad" / "seed0" / "error.txt").exists()
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    run_batch([LATERAL], runs=1, jobs=1, out=tmp_path, controller="constant", progress=False)
+    with pytest.raises(cli.UserError, match="resuming would mix"):
+        run_batch([LATERAL], runs=1, jobs=1, out=tmp_path, controller="sumo", progress=False)
+
+
+def test_dask_executor_equals_local(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = run_batch([LATERAL, INTERSECTION], runs=2, jobs=2, out=tmp_path / "local",
+                      controller="constant", progress=False)
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = run_batch([LATERAL, INTERSECTION], runs=2, jobs=2, out=tmp_path / "dask",
+                           controller="constant", executor="dask", client=client, progress=False)
+    assert len(local) == 4
+    pd.testing.assert_frame_equal(local.drop(columns=["wall_seconds"]),
+                                  remote.drop(columns=["wall_seconds"]))
+    assert ((tmp_path / "local" / "traces.csv").read_bytes()
+            == (tmp_path / "dask" / "traces.csv").read_bytes())
+    for rid in local.run_id:
+        assert ((tmp_path / "local" / "runs" / rid / "trace.csv").read_bytes()
+                == (tmp_path / "dask" / "runs" / rid / "trace.csv").read_bytes())
