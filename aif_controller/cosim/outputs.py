@@ -108,6 +108,10 @@ def write_csv_atomic(path, rows_or_df, columns: Sequence[str] | None = None) -> 
             fh.write(buffer.getvalue())
             fh.flush()
             os.fsync(fh.fileno())
+        # mkstemp creates the file private (0600): give the result the permissions of any new file
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         try:
