@@ -256,17 +256,6 @@ def _csv_bytes(columns: Sequence[str], rows: Iterable[dict[str, str]]) -> bytes:
     return buffer.getvalue().encode("utf-8")
 
 
-def _merge_columns(base: Sequence[str], headers: Iterable[Sequence[str]]) -> list[str]:
-    columns = list(base)
-    seen = set(columns)
-    for header in headers:
-        for c in header:
-            if c not in seen:
-                seen.add(c)
-                columns.append(c)
-    return columns
-
-
 def summary_row(spec: RunSpec) -> dict[str, str] | None:
     """The aggregate summary row of a run: its summary.csv, an error row, or None (not run yet)."""
     run_dir = Path(spec.run_dir)
@@ -286,10 +275,10 @@ def summary_row(spec: RunSpec) -> dict[str, str] | None:
 
 def write_summary(out: Path, specs: Sequence[RunSpec], rows: dict[str, dict[str, str]]) -> Path:
     """``OUT/summary.csv`` from the rows known so far (``run_id -> row``), in batch order."""
-    from ..cosim.outputs import SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS
+    from ..cosim.outputs import SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, column_order
 
     ordered = [rows[s.run_id] for s in specs if s.run_id in rows]
-    columns = _merge_columns(SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS, (r.keys() for r in ordered))
+    columns = column_order(ordered, SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
     columns = [c for c in columns if c != "error"] + ["error"]
     path = Path(out) / "summary.csv"
     _write_atomic(path, _csv_bytes(columns, ordered))
@@ -298,7 +287,7 @@ def write_summary(out: Path, specs: Sequence[RunSpec], rows: dict[str, dict[str,
 
 def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
     """``OUT/traces.csv``: the trace rows of every finished run, in batch order."""
-    from ..cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS
+    from ..cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS, column_order
 
     headers, parts = [], []
     for spec in specs:
@@ -306,7 +295,7 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
             header, rows = _read_rows(Path(spec.run_dir) / "trace.csv")
             headers.append(header)
             parts.append(rows)
-    columns = _merge_columns(TRACE_COLUMNS + TRACE_EXTRA_COLUMNS, headers)
+    columns = column_order(headers, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
     path = Path(out) / "traces.csv"
     _write_atomic(path, _csv_bytes(columns, (row for rows in parts for row in rows)))
     return path
@@ -555,12 +544,17 @@ def add_batch_parser(sub) -> None:
                    help="simulations at a time with the local executor (default: CPU count)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     add_run_options(p)
+    add_executor_options(p)
+    p.set_defaults(func=_cmd_batch)
+
+
+def add_executor_options(p) -> None:
+    """Options that choose where the runs execute (batch and reproduce)."""
     p.add_argument("--executor", choices=EXECUTORS, default="local",
                    help="local process pool (default) or an existing dask.distributed cluster")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="dask scheduler address, e.g. tcp://10.0.0.5:8786 (with --executor dask)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_batch)
 
 
 def add_run_options(p) -> None:

@@ -662,7 +662,7 @@ def reproduce(out, runs: int = 128, jobs: int | None = None, controller: str = "
 
 def add_reproduce_parser(sub) -> None:
     from ..cosim.controllers import CONTROLLERS
-    from .batch import EXECUTORS
+    from .batch import add_executor_options
 
     p = sub.add_parser("reproduce", help="run the paper's experiment: batch, figures and report",
                        description="Run both scenarios of the paper, half the runs compliant and half "
@@ -680,11 +680,7 @@ def add_reproduce_parser(sub) -> None:
     p.add_argument("--no-predictions", action="store_true",
                    help="do not save predictions.npz (about 1 MB per run); the trajectory figures "
                         "then show no predicted paths")
-    p.add_argument("--executor", choices=EXECUTORS, default="local",
-                   help="local process pool (default) or an existing dask.distributed cluster")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="dask scheduler address (with --executor dask)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_executor_options(p)
     p.set_defaults(func=_cmd_reproduce)
 
 

@@ -94,8 +94,6 @@ class Driver:
         reach = ego_state[3] * p.horizon * p.dt + 30.0
         near = self.road.segments_near(ego_state[:2], reach)
         route_segs = near if self.route_all else near[self._route_mask[near]]
-        if self.route_all:
-            route_segs = near
         ego = EgoModel(self.road, self.length, self.width, self.v_des, route_segs, near)
 
         others, resets = self._perceive(step, ego_state, percepts)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .geometry import obb_overlap
-from .kinematics import LIMITS, rollout, wrap_angle
+from .kinematics import LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
 from .road import ALIGNED, Road
 
@@ -238,8 +238,6 @@ def extend_reference(ego_state, previous, ego: EgoModel, others: list[Other], pa
     pre_traj = rollout(ego_state, prefix[:, 0], prefix[:, 1], params.dt, ego.length)  # (H-1, 5)
     _, hits = collision_terms(pre_traj[None], ego.length, ego.width, others, params,
                               step_slice=slice(0, h - 1))
-    from .kinematics import bicycle_step
-
     mu = previous[-1].copy()
     sd = np.array([params.cem_std_accel, params.cem_std_steer_rate])
     best, best_g = mu, np.inf
