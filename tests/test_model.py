@@ -10,7 +10,7 @@ import shapely
 from aif_controller.model import belief as bf
 from aif_controller.model.driver import Driver, Percept
 from aif_controller.model.geometry import obb_corners, obb_overlap
-from aif_controller.model.norms import compliance, norm_context
+from aif_controller.model.norms import NormContext, compliance, norm_context
 from aif_controller.model.params import resolve_params
 from aif_controller.model.planner import (EgoModel, Other, collision_terms, evaluate,
                                           extend_reference)
@@ -93,7 +93,8 @@ def test_compliance_matches_a_shapely_reference(road):
     rng = np.random.default_rng(3)
     states = np.c_[rng.uniform(0, 300, 400), rng.uniform(-6, 6, 400),
                    rng.choice([0.0, np.pi], 400) + rng.normal(0, 0.2, 400), np.full(400, 10.0)]
-    ctx = norm_context(road, states[0], 4.2, 1.72, np.zeros(5), {}, 1000.0)
+    # every lane of the road scored (norm_context keeps only the lanes ahead of one vehicle)
+    ctx = NormContext(np.arange(len(road.seg_a)), np.zeros(0, dtype=int), 0.0, 4.2, 1.72)
     fast = compliance(road, ctx, states, P)
     east = shapely.box(-600, -3.65, 1000, 0.0)
     west = shapely.box(-600, 0.0, 1000, 3.65)

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import DriverParams
-from .road import ALIGNED, MAJOR_STATES, YIELD_STATES, Road, _wrap
+from .road import ALIGNED, MAJOR_STATES, YIELD_STATES, Road
 
+COS_ALIGNED = float(np.cos(ALIGNED))
 #: how close (m) the ego must be to a junction for a yielding vehicle to owe it the right of way
 ROW_RANGE = 120.0
 #: a vehicle stopped this close past its stop line (m) still counts as having stopped
@@ -50,7 +51,8 @@ def norm_context(road: Road, state, length: float, width: float, ego_state, ego_
     :meth:`Road.route_link`); ``reach``: radius (m) around the vehicle that its predictions cover.
     """
     xy = np.asarray(state[:2], float)
-    segs = road.segments_near(xy, reach)
+    # only lanes the vehicle may drive on can make it compliant: the others need not be scored
+    segs = road.segments_ahead(xy, float(state[2]), reach)
     row_segs = np.zeros(0, dtype=int)
     stop_s = 0.0
     lane = road.lane_at(xy, float(state[2]))
@@ -90,10 +92,14 @@ def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np
         return np.full(len(states), p_gross)
     dist, _ = road.frame(pts, ctx.segs)
     half = road.seg_half_width[ctx.segs][None]
-    dtheta = _wrap(states[:, 2, None] - road.seg_heading[ctx.segs][None])
-    aligned = np.abs(dtheta) <= ALIGNED
+    # sine and cosine of the heading relative to each segment, from unit vectors (no wrapping)
+    c, s = np.cos(states[:, 2, None]), np.sin(states[:, 2, None])
+    dx, dy = road.seg_dir[ctx.segs, 0][None], road.seg_dir[ctx.segs, 1][None]
+    cos_rel = c * dx + s * dy
+    sin_rel = s * dx - c * dy
+    aligned = cos_rel >= COS_ALIGNED
     centre_in = aligned & (dist <= half)
-    across = 0.5 * ctx.length * np.abs(np.sin(dtheta)) + 0.5 * ctx.width * np.abs(np.cos(dtheta))
+    across = 0.5 * ctx.length * np.abs(sin_rel) + 0.5 * ctx.width * np.abs(cos_rel)
     foot_in = centre_in & (dist + across <= half)
     p = np.where(foot_in.any(axis=1), 1.0, np.where(centre_in.any(axis=1), p_marg, p_gross))
     if len(ctx.row_segs):

@@ -66,6 +66,8 @@ class Road:
             junction_index[node.getID()] = len(self.junctions)
             self.junctions.append(Junction(node.getID(), c, radius, area))
         self._lane_index: dict[str, int] = {}
+        successors: list[list[str]] = []
+        edge_of: list[str] = []
         for edge in net.getEdges(withInternal=True):
             is_internal = edge.getFunction() == "internal"
             for lane in edge.getLanes():
@@ -89,6 +91,8 @@ class Road:
                 internal.append(is_internal)
                 to_junction.append(-1 if is_internal else junction_index.get(edge.getToNode().getID(), -1))
                 links.append("".join(c.getState() or "" for c in outgoing))
+                successors.append([c.getViaLaneID() or c.getToLane().getID() for c in outgoing])
+                edge_of.append(edge.getID())
                 s = 0.0
                 for a, b in zip(shape[:-1], shape[1:]):
                     length = float(np.linalg.norm(b - a))
@@ -114,6 +118,16 @@ class Road:
         self.seg_dir = d / self.seg_len[:, None]
         self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
         self.seg_half_width = 0.5 * self.lane_width[self.seg_lane]
+        self.lane_length = np.zeros(len(self.lane_ids))
+        np.maximum.at(self.lane_length, self.seg_lane, self.seg_s0 + self.seg_len)
+        #: lanes a vehicle may enter from each lane (junction lanes included), and the lanes of
+        #: the same edge (where a lane change leads)
+        self.lane_next = [[self._lane_index[t] for t in succ if t in self._lane_index] for succ in successors]
+        by_edge: dict[str, list[int]] = {}
+        for li, eid in enumerate(edge_of):
+            by_edge.setdefault(eid, []).append(li)
+        self.lane_siblings = [by_edge[eid] for eid in edge_of]
+        self._lane_segs = [np.nonzero(self.seg_lane == li)[0] for li in range(len(self.lane_ids))]
         self._net = net
 
     @classmethod
@@ -136,12 +150,15 @@ class Road:
         Returns ``dist`` (N, K), the distance to each segment (m), and ``s`` (N, K), the arc length
         along the segment's lane of the point's projection, clamped to the segment.
         """
+        pts = np.asarray(points, float)
         a, d, length = self.seg_a[segs], self.seg_dir[segs], self.seg_len[segs]
-        rel = np.asarray(points, float)[:, None, :] - a[None]
-        t = np.clip(np.einsum("nkj,kj->nk", rel, d), 0.0, length)
-        foot = a[None] + t[..., None] * d[None]
-        diff = np.asarray(points, float)[:, None, :] - foot
-        return np.hypot(diff[..., 0], diff[..., 1]), self.seg_s0[segs][None] + t
+        rx = pts[:, 0, None] - a[None, :, 0]  # (N, K)
+        ry = pts[:, 1, None] - a[None, :, 1]
+        proj = rx * d[None, :, 0] + ry * d[None, :, 1]
+        t = np.clip(proj, 0.0, length[None])
+        # |rel - t d|^2 = |rel|^2 - 2 t proj + t^2
+        dist2 = np.maximum(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0)
+        return np.sqrt(dist2), self.seg_s0[segs][None] + t
 
     def on_road(self, points, segs: np.ndarray, dist=None) -> np.ndarray:
         """(N,) True where a point lies on a lane or a junction area."""
@@ -173,7 +190,39 @@ class Road:
         return int(self.seg_lane[segs[k]])
 
     def lane_segments(self, lane: int) -> np.ndarray:
-        return np.nonzero(self.seg_lane == lane)[0]
+        return self._lane_segs[lane]
+
+    def lanes_ahead(self, lane: int, distance: float) -> list[int]:
+        """The lane, its neighbours on the same edge, and every lane reachable from them within
+        ``distance`` (m) along the lane graph: where a vehicle on ``lane`` may drive."""
+        best = {lane: -self.lane_length[lane]}
+        frontier = [lane]
+        while frontier:
+            nxt = []
+            for li in frontier:
+                start = best[li]
+                for sib in self.lane_siblings[li]:
+                    if sib not in best or best[sib] > start:
+                        best[sib] = start
+                        nxt.append(sib)
+                end = start + self.lane_length[li]
+                if end > distance:
+                    continue
+                for succ in self.lane_next[li]:
+                    if succ not in best or best[succ] > end:
+                        best[succ] = end
+                        nxt.append(succ)
+            frontier = nxt
+        return sorted(best)
+
+    def segments_ahead(self, point, heading: float, distance: float) -> np.ndarray:
+        """Segments of :meth:`lanes_ahead` from the lane at ``point``; where no lane is aligned
+        with ``heading`` there, the aligned segments within ``distance``."""
+        lane = self.lane_at(point, heading)
+        if lane < 0:
+            segs = self.segments_near(point, distance)
+            return segs[np.abs(_wrap(heading - self.seg_heading[segs])) <= ALIGNED]
+        return np.concatenate([self._lane_segs[li] for li in self.lanes_ahead(lane, distance)])
 
     def lane_end(self, lane: int) -> float:
         """Arc length of the lane's stop line (its end before the junction) (m)."""
