@@ -66,61 +66,84 @@ def init_belief(obs, params: DriverParams, rng: np.random.Generator, length: flo
     return Belief(p, np.full(n, 1.0 / n), length, width)
 
 
-def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
+def candidates(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
                sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
-               walk: bool = True) -> np.ndarray:
-    """One norm-conditioned step of ``particles`` (P, 7) → (P, 7).
+               steer_walk: bool = True):
+    """The ``M_n`` norm-scored control candidates of each particle (P, 7).
 
-    For each particle, ``M_n`` control candidates are drawn from the kinematic random walk
-    ``a' ~ N(a, sigma_accel^2)``, ``omega' ~ N(omega, sigma_steer_rate^2)`` and stepped with the
-    bicycle model; one is kept with probability proportional to ``min(p_n(s'), cap)``. A
-    candidate's compliance is that of the state it reaches and of the state it leads to within
-    ``norm_lookahead`` seconds with its acceleration and steering angle held: judged one step
-    ahead only, a vehicle drifting out of its lane cannot be told from one turning back into it.
+    Controls are drawn from the kinematic random walk ``a' ~ N(a, sigma_accel^2)``,
+    ``omega' ~ N(omega, sigma_steer_rate^2)`` (the steering rate around zero with
+    ``steer_walk=False``: a steering angle that is held rather than drifting) and stepped with
+    the bicycle model. A candidate's score is ``min(p_n, cap)``, its compliance being that of the
+    state it reaches and of the states it leads to within ``norm_lookahead`` seconds with its
+    acceleration and steering angle held: judged one step ahead only, a vehicle drifting out of
+    its lane cannot be told from one turning back into it.
+
+    Returns ``(states (P, M, 7), score (P, M))``.
     """
     n, m = len(particles), params.norm_candidates
-    a0 = particles[:, 5, None] if walk else 0.0
-    w0 = particles[:, 6, None] if walk else 0.0
+    a0 = particles[:, 5, None]
+    w0 = particles[:, 6, None] if steer_walk else 0.0
     a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
     w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
     nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
     score = compliance(road, ctx, nxt.reshape(-1, 5), params).reshape(n, m)
     if params.norm_lookahead > 0:
-        # where the candidate leads: its acceleration and steering angle held for the look-ahead
         ahead = nxt
         for _ in range(2):
             ahead = bicycle_step(ahead, a, 0.0, 0.5 * params.norm_lookahead, ctx.length)
             score = np.minimum(score, compliance(road, ctx, ahead.reshape(-1, 5), params).reshape(n, m))
-    score = np.minimum(score, cap)
-    cum = np.cumsum(score, axis=1)
-    u = rng.random(n) * cum[:, -1]
-    pick = np.minimum((cum < u[:, None]).sum(axis=1), m - 1)
-    rows = np.arange(n)
-    out = np.empty((n, 7))
-    out[:, :5] = nxt[rows, pick]
-    out[:, 5] = a[rows, pick]
-    out[:, 6] = w[rows, pick]
-    return out
+    states = np.concatenate([nxt, a[..., None], w[..., None]], axis=-1)
+    return states, np.minimum(score, cap)
+
+
+def _pick(weights, rng: np.random.Generator) -> np.ndarray:
+    """One column index per row of non-negative ``weights`` (P, M), in proportion to them."""
+    cum = np.cumsum(weights, axis=1)
+    u = rng.random(len(weights)) * cum[:, -1]
+    return np.minimum((cum < u[:, None]).sum(axis=1), weights.shape[1] - 1)
+
+
+def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
+               sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
+               steer_walk: bool = True) -> np.ndarray:
+    """One norm-conditioned step of ``particles`` (P, 7) → (P, 7): one of each particle's
+    :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)``."""
+    states, score = candidates(road, ctx, particles, cap, sigma_accel, sigma_steer_rate, params,
+                               rng, steer_walk)
+    return states[np.arange(len(states)), _pick(score, rng)]
 
 
 def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params: DriverParams,
            rng: np.random.Generator) -> tuple[Belief, bool]:
     """Bayesian update of ``belief`` with observation ``obs`` (4,). Returns ``(belief, reset)``.
 
-    Predict one step, weight by ``p(o | s)``, resample systematically when the effective sample
-    size falls below ``P / 2``, then jitter. When every weight underflows (the observation is
+    Each particle's ``M_n`` candidates are a Monte Carlo sample of the norm-conditioned
+    transition; the observation is applied to all of them (the candidates serve as the proposal):
+    a particle keeps one candidate with probability ``∝ min(p_n, cap) p(o | s')`` and its weight
+    is multiplied by the candidates' mean ``min(p_n, cap) p(o | s') / mean min(p_n, cap)``, the
+    estimate of ``p(o | particle)``. Weighting only the one candidate drawn by the norms would be
+    the same posterior in the limit, but with 75 particles it collapses onto a few ancestors and
+    loses track of the steering angle. Then resample systematically when the effective sample
+    size falls below ``P / 2``, and jitter. When every weight underflows (the observation is
     impossible under the belief) the belief is reinitialised around ``obs`` and ``reset`` is True.
     """
     sa, sw = step_sigmas(params, 1.0)
-    pred = transition(road, ctx, belief.particles, cap, sa, sw, params, rng)
-    loglik = log_likelihood(obs, pred, params)
-    with np.errstate(divide="ignore"):
-        logw = np.log(belief.weights) + loglik
-    if not np.isfinite(logw).any() or np.nanmax(logw) < LOG_UNDERFLOW:
+    n = len(belief.particles)
+    states, score = candidates(road, ctx, belief.particles, cap, sa, sw, params, rng)
+    loglik = log_likelihood(obs, states.reshape(-1, 7), params).reshape(score.shape)
+    top = loglik.max()
+    if not np.isfinite(top) or top < LOG_UNDERFLOW:
         return init_belief(obs, params, rng, belief.length, belief.width), True
-    logw = np.where(np.isfinite(logw), logw, -np.inf)
-    w = np.exp(logw - logw.max())
+    joint = score * np.exp(loglik - top)  # (P, M)
+    evidence = joint.sum(axis=1) / score.sum(axis=1)
+    w = belief.weights * evidence
+    if not w.sum() > 0:
+        return init_belief(obs, params, rng, belief.length, belief.width), True
     w /= w.sum()
+    rows = np.arange(n)
+    pick = _pick(np.where(joint.sum(axis=1, keepdims=True) > 0, joint, score), rng)
+    pred = states[rows, pick]
     if 1.0 / np.sum(w * w) < 0.5 * len(w):
         pred = pred[systematic_resample(w, rng)]
         w = np.full(len(w), 1.0 / len(w))
@@ -135,8 +158,8 @@ def step_sigmas(params: DriverParams, scale: float) -> tuple[float, float]:
     one second (a Wiener process), so one step of ``dt`` adds ``sigma * sqrt(dt)``: the belief
     and the predictions do not change with the planning step.
     """
-    root = scale * np.sqrt(params.dt / params.random_walk_time)
-    return params.belief_sigma_accel * root, params.belief_sigma_steer_rate * root
+    return (params.belief_sigma_accel * scale * np.sqrt(params.dt / params.accel_walk_time),
+            params.belief_sigma_steer_rate * scale * np.sqrt(params.dt / params.steer_walk_time))
 
 
 def log_likelihood(obs, particles, params: DriverParams) -> np.ndarray:
@@ -168,18 +191,19 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
             params: DriverParams, rng: np.random.Generator) -> np.ndarray:
     """Norm-conditioned predictions (P, H, 7) of every particle over the horizon.
 
-    The random walk is scaled by ``prediction_noise_scale``. With ``prediction_controls =
-    "constant"`` (the default) the candidates' controls are drawn around zero rather than around
-    the particle's last controls: the prediction expects a vehicle to keep its speed and steering
-    angle, as a human driver does. Predictions do not depend on the ego's policy, so one set
-    serves every candidate policy of a planning step.
+    The random walk is scaled by ``prediction_noise_scale``. With ``prediction_steering =
+    "hold"`` (the default) the steering rate is drawn around zero rather than walking on: the
+    prediction expects a vehicle to hold its steering angle, as a human driver does; the
+    acceleration keeps walking, so that the norms can make a prediction brake for a stop line.
+    Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
+    planning step.
     """
     sa, sw = step_sigmas(params, params.prediction_noise_scale)
     out = np.empty((len(belief.particles), horizon, 7))
     p = belief.particles
-    walk = params.prediction_controls == "random_walk"
+    steer_walk = params.prediction_steering == "walk"
     for k in range(horizon):
-        p = transition(road, ctx, p, cap, sa, sw, params, rng, walk=walk)
+        p = transition(road, ctx, p, cap, sa, sw, params, rng, steer_walk=steer_walk)
         out[:, k] = p
     return out
 

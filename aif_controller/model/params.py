@@ -41,17 +41,18 @@ class DriverParams:
     particles: int = 75  # N_p per other vehicle
     perception_range: float = 250.0  # other vehicles farther than this (m) are not perceived
     obs_sigma_pos: float = 0.1  # observation noise of x and y (m)
-    obs_sigma_heading: float = 0.02  # observation noise of the heading (rad)
+    obs_sigma_heading: float = 0.005  # observation noise of the heading (rad)
     obs_sigma_speed: float = 0.1  # observation noise of the speed (m/s)
     belief_sigma_accel: float = 3.0  # random walk of the acceleration per step, belief update (m/s^2)
     belief_sigma_steer_rate: float = 0.4575  # random walk of the steering rate, belief update (rad/s)
-    random_walk_time: float = 5.0  # the random walk's sigmas are reached after this time (s)
+    accel_walk_time: float = 1.0  # the acceleration's walk reaches belief_sigma_accel after this time (s)
+    steer_walk_time: float = 25.0  # the steering rate's walk reaches belief_sigma_steer_rate after this time (s)
     prediction_noise_scale: float = 0.2  # the random walk's scale over the horizon
-    prediction_controls: str = "constant"  # predictions draw controls around 0 ("constant") or walk on ("random_walk")
+    prediction_steering: str = "hold"  # predictions hold the steering angle ("hold") or walk its rate ("walk")
     jitter_pos: float = 0.1  # regularisation jitter of x, y after resampling (m)
-    jitter_heading: float = 0.02  # (rad)
+    jitter_heading: float = 0.003  # (rad)
     jitter_speed: float = 0.05  # (m/s)
-    jitter_steer: float = 0.01  # steering angle (rad)
+    jitter_steer: float = 0.003  # steering angle (rad)
     jitter_accel: float = 0.3  # (m/s^2)
     jitter_steer_rate: float = 0.03  # (rad/s)
     # norms
@@ -84,14 +85,14 @@ class DriverParams:
             raise ValueError("cem_elites must not exceed cem_samples")
         if self.cem_knots > self.horizon:
             raise ValueError("cem_knots must not exceed horizon")
-        positive = ("dt", "surprise_rate", "surprise_threshold", "perception_range", "obs_sigma_pos",
+        positive = ("dt", "accel_walk_time", "steer_walk_time", "surprise_rate", "surprise_threshold", "perception_range", "obs_sigma_pos",
                     "obs_sigma_heading", "obs_sigma_speed", "pref_sigma_speed", "pref_sigma_accel",
                     "pref_sigma_steer_rate", "severity_speed", "row_comfort_decel", "row_max_decel")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
-        if self.prediction_controls not in ("constant", "random_walk"):
-            raise ValueError("prediction_controls must be 'constant' or 'random_walk'")
+        if self.prediction_steering not in ("hold", "walk"):
+            raise ValueError("prediction_steering must be 'hold' or 'walk'")
 
 
 @dataclass(frozen=True)
