@@ -102,8 +102,10 @@ class Driver:
         # reference policy: the previous chosen policy, shifted, with one new last action
         if step == 0:
             reference = self.reference
-        else:
+        elif p.reference_extension == "search":
             reference = extend_reference(ego_state, self.reference, ego, others, p, self.rng)
+        else:  # "hold": keep speed and steering angle at the end of the horizon
+            reference = np.vstack([self.reference[1:], np.zeros((1, 2))])
         ref = evaluate(ego_state, reference[None], ego, others, g_epist, p)
         eps = -float(ref.g_prag[0].sum())  # H * max g_prag - sum g_prag, max g_prag = 0
         self.surprise += p.surprise_rate * eps

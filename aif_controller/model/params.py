@@ -34,6 +34,7 @@ class DriverParams:
     cem_std_accel: float = 2.0  # initial CEM std of the acceleration (m/s^2)
     cem_std_steer_rate: float = 0.15  # initial CEM std of the steering rate (rad/s)
     cem_knots: int = 6  # CEM samples a policy as this many piecewise-linear knots over H
+    reference_extension: str = "hold"  # the reference's new last action: CEM "search" or zero ("hold")
     surprise_rate: float = 10 ** -4.65  # lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: docs/model.md)
     surprise_threshold: float = 1.0  # replan fully when E_t reaches it
     epistemic_weight: float = 1.0  # alpha in G = -sum(g_prag + alpha * g_epist)
@@ -91,6 +92,8 @@ class DriverParams:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
+        if self.reference_extension not in ("search", "hold"):
+            raise ValueError("reference_extension must be 'search' or 'hold'")
         if self.prediction_steering not in ("hold", "walk"):
             raise ValueError("prediction_steering must be 'hold' or 'walk'")
 
