@@ -87,13 +87,17 @@ def candidates(road: Road, ctx: NormContext, particles, cap: float, sigma_accel:
     a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
     w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
     nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
-    score = compliance(road, ctx, nxt.reshape(-1, 5), params).reshape(n, m)
-    if params.norm_lookahead > 0:
-        ahead = nxt
-        for _ in range(2):
-            ahead = bicycle_step(ahead, a, 0.0, 0.5 * params.norm_lookahead, ctx.length)
-            score = np.minimum(score, compliance(road, ctx, ahead.reshape(-1, 5), params).reshape(n, m))
     states = np.concatenate([nxt, a[..., None], w[..., None]], axis=-1)
+    if cap <= params.norm_p_gross:
+        # trust is lost: every candidate scores the cap, whatever its compliance
+        return states, np.full((n, m), cap)
+    judged = [nxt]
+    if params.norm_lookahead > 0:
+        for _ in range(2):
+            judged.append(bicycle_step(judged[-1], a, 0.0, 0.5 * params.norm_lookahead, ctx.length))
+    # one call for the state and its look-ahead states: the same work, a third of the overhead
+    p_n = compliance(road, ctx, np.concatenate(judged).reshape(-1, 5), params)
+    score = p_n.reshape(len(judged), n, m).min(axis=0)
     return states, np.minimum(score, cap)
 
 
