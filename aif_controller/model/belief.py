@@ -68,12 +68,14 @@ def init_belief(obs, params: DriverParams, rng: np.random.Generator, length: flo
 
 def candidates(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
                sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
-               steer_walk: bool = True):
+               steer_walk: bool = True, accel_decay: float = 1.0):
     """The ``M_n`` norm-scored control candidates of each particle (P, 7).
 
     Controls are drawn from the kinematic random walk ``a' ~ N(a, sigma_accel^2)``,
     ``omega' ~ N(omega, sigma_steer_rate^2)`` (the steering rate around zero with
-    ``steer_walk=False``: a steering angle that is held rather than drifting) and stepped with
+    ``steer_walk=False``: a steering angle that is held rather than drifting; the acceleration's
+    walk starts from ``accel_decay * a``, which with ``accel_decay < 1`` pulls it back towards
+    constant speed unless the norms keep it) and stepped with
     the bicycle model. A candidate's score is ``min(p_n, cap)``, its compliance being that of the
     state it reaches and of the states it leads to within ``norm_lookahead`` seconds with its
     acceleration and steering angle held: judged one step ahead only, a vehicle drifting out of
@@ -82,7 +84,7 @@ def candidates(road: Road, ctx: NormContext, particles, cap: float, sigma_accel:
     Returns ``(states (P, M, 7), score (P, M))``.
     """
     n, m = len(particles), params.norm_candidates
-    a0 = particles[:, 5, None]
+    a0 = accel_decay * particles[:, 5, None]
     w0 = particles[:, 6, None] if steer_walk else 0.0
     a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
     w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
@@ -110,11 +112,11 @@ def _pick(weights, rng: np.random.Generator) -> np.ndarray:
 
 def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
                sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
-               steer_walk: bool = True) -> np.ndarray:
+               steer_walk: bool = True, accel_decay: float = 1.0) -> np.ndarray:
     """One norm-conditioned step of ``particles`` (P, 7) → (P, 7): one of each particle's
     :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)``."""
     states, score = candidates(road, ctx, particles, cap, sigma_accel, sigma_steer_rate, params,
-                               rng, steer_walk)
+                               rng, steer_walk, accel_decay)
     return states[np.arange(len(states)), _pick(score, rng)]
 
 
@@ -198,7 +200,9 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     The random walk is scaled by ``prediction_noise_scale``. With ``prediction_steering =
     "hold"`` (the default) the steering rate is drawn around zero rather than walking on: the
     prediction expects a vehicle to hold its steering angle, as a human driver does; the
-    acceleration keeps walking, so that the norms can make a prediction brake for a stop line.
+    acceleration keeps walking, so that the norms can make a prediction brake for a stop line,
+    but decays towards zero with the time constant ``prediction_accel_decay_time`` where nothing
+    holds it: a walk left alone would have a followed car stop or speed off within the horizon.
     Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
     planning step.
     """
@@ -206,8 +210,11 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     out = np.empty((len(belief.particles), horizon, 7))
     p = belief.particles
     steer_walk = params.prediction_steering == "walk"
+    tau = params.prediction_accel_decay_time
+    decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
     for k in range(horizon):
-        p = transition(road, ctx, p, cap, sa, sw, params, rng, steer_walk=steer_walk)
+        p = transition(road, ctx, p, cap, sa, sw, params, rng, steer_walk=steer_walk,
+                       accel_decay=decay)
         out[:, k] = p
     return out
 

@@ -49,6 +49,7 @@ class DriverParams:
     accel_walk_time: float = 1.0  # the acceleration's walk reaches belief_sigma_accel after this time (s)
     steer_walk_time: float = 25.0  # the steering rate's walk reaches belief_sigma_steer_rate after this time (s)
     prediction_noise_scale: float = 0.2  # the random walk's scale over the horizon
+    prediction_accel_decay_time: float = 2.0  # predicted accelerations decay with this time constant (s); 0: pure walk
     prediction_steering: str = "hold"  # predictions hold the steering angle ("hold") or walk its rate ("walk")
     jitter_pos: float = 0.1  # regularisation jitter of x, y after resampling (m)
     jitter_heading: float = 0.003  # (rad)

@@ -18,6 +18,8 @@ from .kinematics import LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
 from .road import ALIGNED, Road
 
+COS_ALIGNED = float(np.cos(ALIGNED))
+
 
 @dataclass(frozen=True)
 class Other:
@@ -196,17 +198,24 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
                params: DriverParams, rng: np.random.Generator, iterations: int):
     """Cross-entropy search over whole policies around ``reference`` (H, 2).
 
-    Candidates are ``reference + W z`` with ``z`` (K, 2) knot offsets drawn from a Gaussian
-    whose mean starts at 0 (the reference itself is the first candidate) and whose standard
+    Candidates are ``base + W z`` with ``z`` (K, 2) knot offsets drawn from a Gaussian whose
+    mean starts at 0; ``base`` is the better of the reference and :func:`route_following`, both
+    always candidates themselves. The standard
     deviations start at ``cem_std_accel``, ``cem_std_steer_rate``; each iteration refits it to the
     ``cem_elites`` lowest-G samples. Returns the best policy seen (H, 2) and its G.
     """
     h, k, m = params.horizon, params.cem_knots, params.cem_samples
     W = interpolation_matrix(h, k)
+    # anchor the search at the reference or at a policy that follows the route, whichever is
+    # better: offsets of a few knots around a straight reference rarely find a 90° turn
+    anchors = np.stack([reference, route_following(ego_state, ego, params)])
+    ev0 = evaluate(ego_state, anchors, ego, others, g_epist, params)
+    base = int(np.argmin(ev0.efe))
+    best, best_g = anchors[base], float(ev0.efe[base])
+    reference = anchors[base]
     mu = np.zeros((k, 2))
     sd = np.tile([params.cem_std_accel, params.cem_std_steer_rate], (k, 1))
     floor = 0.05 * sd
-    best, best_g = reference, np.inf
     for it in range(iterations):
         z = mu + sd * rng.standard_normal((m, k, 2))
         if it == 0:
@@ -220,6 +229,52 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
         mu = el.mean(axis=0)
         sd = np.maximum(el.std(axis=0), floor)
     return best, best_g
+
+
+#: the route-following policy closes a steering-angle error in about this time (s)
+STEER_TIME = 0.5
+
+
+def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float = 0.5) -> np.ndarray:
+    """A policy (H, 2) that tracks the route's lanes by pure pursuit at the desired speed.
+
+    At each predicted step the target is the point of the route's lane centrelines, sampled
+    every metre, ahead of the ego (within 90° of its heading, aligned with it within 60°) whose
+    distance is closest to the look-ahead ``max(6 m, 1.2 s * v)``; the steering angle that
+    reaches it on a circle is approached within ``STEER_TIME`` and the speed relaxes to ``v_des``
+    at ``gain`` (1/s), with |a| ≤ 1 m/s². Without route lanes nearby the policy is all zero.
+    """
+    road, h, dt = ego.road, params.horizon, params.dt
+    out = np.zeros((h, 2))
+    segs = ego.route_segs
+    if len(segs) == 0:
+        return out
+    n = np.maximum(np.ceil(road.seg_len[segs]).astype(int), 1)
+    t = np.concatenate([np.arange(k) / k for k in n])
+    idx = np.repeat(segs, n)
+    pts = road.seg_a[idx] + (t * road.seg_len[idx])[:, None] * road.seg_dir[idx]
+    dirs = road.seg_dir[idx]
+    l_r = 0.5 * ego.length
+    s = np.asarray(ego_state, float).copy()
+    for k in range(h):
+        c, sn = np.cos(s[2]), np.sin(s[2])
+        rel = pts - s[:2]
+        ahead = rel @ np.array([c, sn])
+        ok = (ahead > 0.5) & (dirs @ np.array([c, sn]) >= COS_ALIGNED)
+        if ok.any():
+            look = max(6.0, 1.2 * s[3])
+            dist = np.hypot(rel[:, 0], rel[:, 1])
+            lateral = -sn * rel[:, 0] + c * rel[:, 1]
+            # the point at the look-ahead distance, on the lane the ego is in rather than a
+            # neighbouring one of the same edge
+            j = np.argmin(np.where(ok, np.abs(dist - look) + 2.0 * np.abs(lateral), np.inf))
+            kappa = 2.0 * lateral[j] / max(dist[j] ** 2, 1e-6)  # pure pursuit
+            beta = np.arcsin(np.clip(kappa * l_r, -1.0, 1.0))
+            delta = np.clip(np.arctan(2.0 * np.tan(beta)), -LIMITS.steer, LIMITS.steer)
+            out[k, 1] = np.clip((delta - s[4]) / STEER_TIME, -LIMITS.steer_rate, LIMITS.steer_rate)
+        out[k, 0] = np.clip(gain * (ego.v_des - s[3]), -1.0, 1.0)
+        s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.length)
+    return out
 
 
 def extend_reference(ego_state, previous, ego: EgoModel, others: list[Other], params: DriverParams,
