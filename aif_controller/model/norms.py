@@ -88,13 +88,14 @@ def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np
     states = np.asarray(states, float)
     pts = states[:, :2]
     p_gross, p_marg = params.norm_p_gross, params.norm_p_marginal
-    if len(ctx.segs) == 0:
+    segs = road.segments_in_box(ctx.segs, pts.min(axis=0), pts.max(axis=0))
+    if len(segs) == 0:
         return np.full(len(states), p_gross)
-    dist, _ = road.frame(pts, ctx.segs)
-    half = road.seg_half_width[ctx.segs][None]
+    dist, _ = road.frame(pts, segs)
+    half = road.seg_half_width[segs][None]
     # sine and cosine of the heading relative to each segment, from unit vectors (no wrapping)
     c, s = np.cos(states[:, 2, None]), np.sin(states[:, 2, None])
-    dx, dy = road.seg_dir[ctx.segs, 0][None], road.seg_dir[ctx.segs, 1][None]
+    dx, dy = road.seg_dir[segs, 0][None], road.seg_dir[segs, 1][None]
     cos_rel = c * dx + s * dy
     sin_rel = s * dx - c * dy
     aligned = cos_rel >= COS_ALIGNED

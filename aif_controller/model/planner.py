@@ -232,49 +232,63 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
 
 
 #: the route-following policy closes a steering-angle error in about this time (s)
-STEER_TIME = 0.5
+STEER_TIME = 0.4
+#: natural frequency of its heading and lateral-offset correction (rad/s)
+TRACK_FREQ = 1.0
 
 
 def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float = 0.5) -> np.ndarray:
-    """A policy (H, 2) that tracks the route's lanes by pure pursuit at the desired speed.
+    """A policy (H, 2) that tracks the route's lanes at the desired speed.
 
-    At each predicted step the target is the point of the route's lane centrelines, sampled
-    every metre, ahead of the ego (within 90° of its heading, aligned with it within 60°) whose
-    distance is closest to the look-ahead ``max(6 m, 1.2 s * v)``; the steering angle that
-    reaches it on a circle is approached within ``STEER_TIME`` and the speed relaxes to ``v_des``
-    at ``gain`` (1/s), with |a| ≤ 1 m/s². Without route lanes nearby the policy is all zero.
+    At each predicted step the reference is the nearest point of the route's lane centrelines
+    (sampled every half metre) aligned with the ego within 60°. The desired yaw rate is the
+    path's (``v kappa``) plus a critically damped correction of the heading error ``psi`` and the
+    lateral offset ``e`` at ``TRACK_FREQ``; the steering angle that gives it is approached within
+    ``STEER_TIME``, and the speed relaxes to ``v_des`` at ``gain`` (1/s), with |a| ≤ 1 m/s².
+    Without route lanes nearby the policy is all zero.
     """
     road, h, dt = ego.road, params.horizon, params.dt
     out = np.zeros((h, 2))
     segs = ego.route_segs
     if len(segs) == 0:
         return out
-    n = np.maximum(np.ceil(road.seg_len[segs]).astype(int), 1)
-    t = np.concatenate([np.arange(k) / k for k in n])
-    idx = np.repeat(segs, n)
-    pts = road.seg_a[idx] + (t * road.seg_len[idx])[:, None] * road.seg_dir[idx]
-    dirs = road.seg_dir[idx]
+    pts, heading, kappa = _route_samples(road, segs)
+    dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     l_r = 0.5 * ego.length
+    beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
     s = np.asarray(ego_state, float).copy()
     for k in range(h):
         c, sn = np.cos(s[2]), np.sin(s[2])
-        rel = pts - s[:2]
-        ahead = rel @ np.array([c, sn])
-        ok = (ahead > 0.5) & (dirs @ np.array([c, sn]) >= COS_ALIGNED)
+        ok = dirs @ np.array([c, sn]) >= COS_ALIGNED
         if ok.any():
-            look = max(6.0, 1.2 * s[3])
-            dist = np.hypot(rel[:, 0], rel[:, 1])
-            lateral = -sn * rel[:, 0] + c * rel[:, 1]
-            # the point at the look-ahead distance, on the lane the ego is in rather than a
-            # neighbouring one of the same edge
-            j = np.argmin(np.where(ok, np.abs(dist - look) + 2.0 * np.abs(lateral), np.inf))
-            kappa = 2.0 * lateral[j] / max(dist[j] ** 2, 1e-6)  # pure pursuit
-            beta = np.arcsin(np.clip(kappa * l_r, -1.0, 1.0))
-            delta = np.clip(np.arctan(2.0 * np.tan(beta)), -LIMITS.steer, LIMITS.steer)
+            rel = s[:2] - pts
+            j = np.argmin(np.where(ok, rel[:, 0] ** 2 + rel[:, 1] ** 2, np.inf))
+            e = -dirs[j, 1] * rel[j, 0] + dirs[j, 0] * rel[j, 1]  # + when left of the path
+            psi = wrap_angle(s[2] - heading[j])
+            v = max(s[3], 1.0)
+            # yaw rate of the path plus a critically damped correction of heading and offset
+            rate = s[3] * kappa[j] - 2.0 * TRACK_FREQ * psi - TRACK_FREQ ** 2 * e / v
+            beta = np.arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
+            delta = np.arctan(2.0 * np.tan(beta))
             out[k, 1] = np.clip((delta - s[4]) / STEER_TIME, -LIMITS.steer_rate, LIMITS.steer_rate)
         out[k, 0] = np.clip(gain * (ego.v_des - s[3]), -1.0, 1.0)
         s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.length)
     return out
+
+
+def _route_samples(road: Road, segs: np.ndarray):
+    """Points (N, 2) every half metre along ``segs``, their heading (N,) and the curvature (N,)
+    of their lane there (heading change to the lane's next segment over the distance between
+    the segments' midpoints; 0 on a lane's last segment)."""
+    n = np.maximum(np.ceil(2.0 * road.seg_len[segs]).astype(int), 1)
+    t = np.concatenate([np.arange(k) / k for k in n])
+    idx = np.repeat(segs, n)
+    pts = road.seg_a[idx] + (t * road.seg_len[idx])[:, None] * road.seg_dir[idx]
+    nxt = np.minimum(segs + 1, len(road.seg_lane) - 1)
+    same = road.seg_lane[nxt] == road.seg_lane[segs]
+    turn = wrap_angle(road.seg_heading[nxt] - road.seg_heading[segs])
+    kappa = np.where(same, turn / (0.5 * (road.seg_len[segs] + road.seg_len[nxt])), 0.0)
+    return pts, road.seg_heading[idx], np.repeat(kappa, n)
 
 
 def extend_reference(ego_state, previous, ego: EgoModel, others: list[Other], params: DriverParams,

@@ -144,6 +144,15 @@ class Road:
                                     self.seg_dir, self.seg_len)[0]
         return np.nonzero(d <= radius)[0]
 
+    def segments_in_box(self, segs: np.ndarray, lo, hi) -> np.ndarray:
+        """The segments of ``segs`` that come within their lane's half width of the box
+        ``lo``-``hi`` (2,): the only ones that can contain a point inside it."""
+        lo = np.asarray(lo) - self.seg_half_width[segs, None]
+        hi = np.asarray(hi) + self.seg_half_width[segs, None]
+        a, b = self.seg_a[segs], self.seg_b[segs]
+        keep = ((np.maximum(a, b) >= lo) & (np.minimum(a, b) <= hi)).all(axis=1)
+        return segs[keep]
+
     def frame(self, points, segs: np.ndarray):
         """Distance and arc length of ``points`` (N, 2) relative to segments ``segs`` (K,).
 
