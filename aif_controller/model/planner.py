@@ -206,9 +206,11 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     """
     h, k, m = params.horizon, params.cem_knots, params.cem_samples
     W = interpolation_matrix(h, k)
-    # anchor the search at the reference or at a policy that follows the route, whichever is
-    # better: offsets of a few knots around a straight reference rarely find a 90° turn
-    anchors = np.stack([reference, route_following(ego_state, ego, params)])
+    # anchor the search at the best of the reference, a policy that follows the route and two
+    # swerves: offsets of a few knots around a straight reference rarely find a 90° turn or an
+    # evasive swerve
+    anchors = np.stack([reference, route_following(ego_state, ego, params)]
+                       + [route_following(ego_state, ego, params, offset=o) for o in swerves(ego, params)])
     ev0 = evaluate(ego_state, anchors, ego, others, g_epist, params)
     base = int(np.argmin(ev0.efe))
     best, best_g = anchors[base], float(ev0.efe[base])
@@ -237,7 +239,8 @@ STEER_TIME = 0.4
 TRACK_FREQ = 1.0
 
 
-def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float = 0.5) -> np.ndarray:
+def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float = 0.5,
+                    offset=0.0) -> np.ndarray:
     """A policy (H, 2) that tracks the route's lanes at the desired speed.
 
     At each predicted step the reference is the nearest point of the route's lane centrelines
@@ -245,9 +248,12 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
     path's (``v kappa``) plus a critically damped correction of the heading error ``psi`` and the
     lateral offset ``e`` at ``TRACK_FREQ``; the steering angle that gives it is approached within
     ``STEER_TIME``, and the speed relaxes to ``v_des`` at ``gain`` (1/s), with |a| ≤ 1 m/s².
-    Without route lanes nearby the policy is all zero.
+    ``offset`` (m, + to the left; a scalar or one value per step) shifts the tracked line
+    sideways: an evasive swerve that returns to the lane. Without route lanes nearby the policy
+    is all zero.
     """
     road, h, dt = ego.road, params.horizon, params.dt
+    offset = np.broadcast_to(np.asarray(offset, float), (h,))
     out = np.zeros((h, 2))
     segs = ego.route_segs
     if len(segs) == 0:
@@ -263,7 +269,7 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
         if ok.any():
             rel = s[:2] - pts
             j = np.argmin(np.where(ok, rel[:, 0] ** 2 + rel[:, 1] ** 2, np.inf))
-            e = -dirs[j, 1] * rel[j, 0] + dirs[j, 0] * rel[j, 1]  # + when left of the path
+            e = -dirs[j, 1] * rel[j, 0] + dirs[j, 0] * rel[j, 1] - offset[k]  # + when left
             psi = wrap_angle(s[2] - heading[j])
             v = max(s[3], 1.0)
             # yaw rate of the path plus a critically damped correction of heading and offset
@@ -274,6 +280,16 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
         out[k, 0] = np.clip(gain * (ego.v_des - s[3]), -1.0, 1.0)
         s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.length)
     return out
+
+
+def swerves(ego: EgoModel, params: DriverParams) -> list[np.ndarray]:
+    """Offset profiles (H,) of two evasive swerves, one lane width to the left and to the right
+    for the first half of the horizon, then back: seeds for the policy search, which would not
+    find a swerve by perturbing a lane-keeping policy before the collision is certain."""
+    h = params.horizon
+    width = float(np.median(ego.road.lane_width)) if len(ego.road.lane_width) else 3.5
+    profile = np.where(np.arange(h) < h // 2, 1.0, 0.0)
+    return [width * profile, -width * profile]
 
 
 def _route_samples(road: Road, segs: np.ndarray):
