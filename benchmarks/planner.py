@@ -50,6 +50,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=30)
     args = ap.parse_args()
     dt = resolve_params().driver.dt
+    measure("1e9", 20, 5)  # warm-up: first-use costs of numpy and the network must not count
     print(f"{'case':38s} {'median ms':>10s} {'p90 ms':>8s} {'real-time factor':>17s}")
     for name, threshold, iters in (("routine step (no replan)", "1e9", 20),
                                    ("full replan, CEM 100 x 10", "1e-12", 10),
