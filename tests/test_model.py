@@ -194,11 +194,11 @@ def test_policy_search_avoids_a_stopped_vehicle(road):
 
     keep = first_step("1e9")  # never replans: keeps speed and lane
     r = first_step("1e-9")  # replans at once
-    assert keep.columns["replanned"] == 0 and keep.columns["p_collision"] > 0.9
-    assert r.columns["replanned"] == 1
+    assert keep.values.replanned == 0 and keep.values.p_collision > 0.9
+    assert r.values.replanned == 1
     assert r.accel < -0.5 or abs(r.steer_rate) > 0.01
-    assert r.columns["p_collision"] < keep.columns["p_collision"]
-    assert r.columns["efe"] < keep.columns["efe"]
+    assert r.values.p_collision < keep.values.p_collision
+    assert r.values.efe < keep.values.efe
 
 
 def test_surprise_triggers_a_replan_on_a_collision_course_but_not_on_an_empty_road(road):
@@ -210,7 +210,7 @@ def test_surprise_triggers_a_replan_on_a_collision_course_but_not_on_an_empty_ro
         ego = ego0.copy()
         for k in range(steps):
             r = d.step(k, ego, percepts_at(k))
-            if r.columns["replanned"]:
+            if r.values.replanned:
                 return k
             ego = ego + np.array([17.88 * P.dt, 0, 0, 0, 0])
         return None

@@ -11,6 +11,7 @@ from ..errors import SimulationError, UserError
 from ..model.driver import BeliefError, Driver, Percept
 from ..model.road import Road
 from .controllers import Decision, Observation, RunContext
+from .outputs import driver_columns
 
 
 class ActiveInferenceController:
@@ -45,7 +46,7 @@ class ActiveInferenceController:
             r = self.driver.step(obs.step, obs.ego.state, percepts)
         except BeliefError as exc:
             raise SimulationError(f"the driver model failed at t = {obs.time:.2f} s: {exc}") from None
-        columns = dict(r.columns)
+        columns = driver_columns(r.values)
         if r.other_id is not None:
             columns["other_id"] = r.other_id
         if self.save:

@@ -46,7 +46,20 @@ SUMMARY_EXTRA_COLUMNS: tuple[str, ...] = (
     "collision_speed", "collision_x", "collision_y", "first_conflict_time", "sumo_collisions",
 )
 
+# The driver model's quantities (aif_controller.model.driver.StepValues fields) -> trace columns,
+# in the order they follow the contract columns.
+DRIVER_COLUMNS: tuple[tuple[str, str], ...] = tuple((name, name) for name in (
+    "g_prag", "g_prag_collision", "g_epist", "efe", "surprise", "surprise_increment", "replanned",
+    "belief_reset", "p_collision", "valence", "valence_actual", "valence_expected",
+    "valence_onestep", "arousal", "arousal_norm", "arousal_kinematic", "emotion_x", "emotion_y",
+    "emotion_angle", "emotion", "n_perceived"))
+
 FLOAT_FORMAT = "%.10g"
+
+
+def driver_columns(values) -> dict[str, Any]:
+    """Trace columns of one planning step's model quantities (a ``StepValues``)."""
+    return {column: getattr(values, name) for name, column in DRIVER_COLUMNS}
 
 
 def format_value(value: Any) -> str:

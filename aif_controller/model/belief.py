@@ -66,9 +66,28 @@ def init_belief(obs, params: DriverParams, rng: np.random.Generator, length: flo
     return Belief(p, np.full(n, 1.0 / n), length, width)
 
 
-def candidates(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
-               sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
-               steer_walk: bool = True, accel_decay: float = 1.0):
+@dataclass(frozen=True)
+class Transition:
+    """The norm-conditioned transition model of one vehicle over one planning step (pymdp's ``B``).
+
+    ``road``, ``ctx``: where the norms are scored; ``cap``: the trust cap on every candidate's
+    score; ``sigma_accel`` (m/s^2), ``sigma_steer_rate`` (rad/s): the per-step spread of the
+    controls' random walk (:func:`step_sigmas`); ``steer_walk``: the steering rate walks on
+    (True) or is drawn around zero (False); ``accel_decay``: factor on the acceleration the walk
+    starts from.
+    """
+
+    road: Road
+    ctx: NormContext
+    cap: float
+    sigma_accel: float
+    sigma_steer_rate: float
+    params: DriverParams
+    steer_walk: bool = True
+    accel_decay: float = 1.0
+
+
+def candidates(model: Transition, particles, rng: np.random.Generator):
     """The ``M_n`` norm-scored control candidates of each particle (P, 7).
 
     Controls are drawn from the kinematic random walk ``a' ~ N(a, sigma_accel^2)``,
@@ -83,6 +102,9 @@ def candidates(road: Road, ctx: NormContext, particles, cap: float, sigma_accel:
 
     Returns ``(states (P, M, 7), score (P, M))``.
     """
+    road, ctx, cap, params = model.road, model.ctx, model.cap, model.params
+    sigma_accel, sigma_steer_rate = model.sigma_accel, model.sigma_steer_rate
+    steer_walk, accel_decay = model.steer_walk, model.accel_decay
     n, m = len(particles), params.norm_candidates
     a0 = accel_decay * particles[:, 5, None]
     w0 = particles[:, 6, None] if steer_walk else 0.0
@@ -110,13 +132,10 @@ def _pick(weights, rng: np.random.Generator) -> np.ndarray:
     return np.minimum((cum < u[:, None]).sum(axis=1), weights.shape[1] - 1)
 
 
-def transition(road: Road, ctx: NormContext, particles, cap: float, sigma_accel: float,
-               sigma_steer_rate: float, params: DriverParams, rng: np.random.Generator,
-               steer_walk: bool = True, accel_decay: float = 1.0) -> np.ndarray:
+def transition(model: Transition, particles, rng: np.random.Generator) -> np.ndarray:
     """One norm-conditioned step of ``particles`` (P, 7) → (P, 7): one of each particle's
     :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)``."""
-    states, score = candidates(road, ctx, particles, cap, sigma_accel, sigma_steer_rate, params,
-                               rng, steer_walk, accel_decay)
+    states, score = candidates(model, particles, rng)
     return states[np.arange(len(states)), _pick(score, rng)]
 
 
@@ -136,7 +155,7 @@ def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params
     """
     sa, sw = step_sigmas(params, 1.0)
     n = len(belief.particles)
-    states, score = candidates(road, ctx, belief.particles, cap, sa, sw, params, rng)
+    states, score = candidates(Transition(road, ctx, cap, sa, sw, params), belief.particles, rng)
     loglik = log_likelihood(obs, states.reshape(-1, 7), params).reshape(score.shape)
     top = loglik.max()
     if not np.isfinite(top) or top < LOG_UNDERFLOW:
@@ -160,9 +179,10 @@ def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params
 def step_sigmas(params: DriverParams, scale: float) -> tuple[float, float]:
     """Per-step standard deviations of the controls' random walk.
 
-    ``belief_sigma_accel`` and ``belief_sigma_steer_rate`` are the spread the controls reach in
-    one second (a Wiener process), so one step of ``dt`` adds ``sigma * sqrt(dt)``: the belief
-    and the predictions do not change with the planning step.
+    ``belief_sigma_accel`` and ``belief_sigma_steer_rate`` are the spread the controls reach
+    after ``accel_walk_time`` and ``steer_walk_time`` seconds (1 s and 25 s by default) of a
+    Wiener process, so one step of ``dt`` adds ``sigma * sqrt(dt / walk_time)``: the belief and
+    the predictions do not change with the planning step.
     """
     return (params.belief_sigma_accel * scale * np.sqrt(params.dt / params.accel_walk_time),
             params.belief_sigma_steer_rate * scale * np.sqrt(params.dt / params.steer_walk_time))
@@ -212,9 +232,9 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     steer_walk = params.prediction_steering == "walk"
     tau = params.prediction_accel_decay_time
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
+    model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay)
     for k in range(horizon):
-        p = transition(road, ctx, p, cap, sa, sw, params, rng, steer_walk=steer_walk,
-                       accel_decay=decay)
+        p = transition(model, p, rng)
         out[:, k] = p
     return out
 

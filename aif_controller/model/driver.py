@@ -1,17 +1,17 @@
 """The active inference driver: holds the belief and the policy history, runs the planning step.
 
-One call of :meth:`Driver.step` is one planning step of SPEC section 2 and 3:
+One call of :meth:`Driver.step` is one planning step (``docs/model.md``, ``docs/emotion.md``):
 
 1. observe every other vehicle in perception range and update its particle belief;
 2. predict every particle over the horizon (norm-conditioned, independent of the ego's policy);
 3. extend the reference policy by one action and accumulate the surprise against it;
 4. past the surprise threshold, replan fully by the cross-entropy method;
 5. compute valence, arousal and the circumplex label;
-6. return the first action of the chosen policy and the trace values.
+6. return the first action of the chosen policy and the model quantities (:class:`StepValues`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -38,23 +38,49 @@ class Percept:
     width: float
 
 
+@dataclass(frozen=True)
+class StepValues:
+    """The model quantities of one planning step (``docs/model.md``, ``docs/emotion.md``).
+
+    Sign conventions as in :mod:`.planner`: ``g_prag`` ≤ 0 (summed over the chosen policy's
+    horizon), ``g_epist`` ≥ 0, ``efe`` = G, lower is better. Valence in 1/s, arousal in [0, 1]
+    once normalised; ``arousal_kinematic`` is NaN without a vehicle in focus.
+    """
+
+    g_prag: float
+    g_prag_collision: float
+    g_epist: float
+    efe: float
+    surprise: float  # E_t before a replan resets it
+    surprise_increment: float  # lambda * eps_t
+    replanned: bool
+    belief_reset: bool  # some belief was reinitialised at this step
+    p_collision: float
+    valence: float
+    valence_actual: float
+    valence_expected: float
+    valence_onestep: float
+    arousal: float
+    arousal_norm: float
+    arousal_kinematic: float
+    emotion_x: float
+    emotion_y: float
+    emotion_angle: float
+    emotion: str  # the circumplex label
+    n_perceived: int
+
+
 @dataclass
 class StepResult:
-    """The chosen action and the trace values of one planning step."""
+    """The chosen action and the model quantities of one planning step."""
 
     accel: float
     steer_rate: float
-    columns: dict
+    values: StepValues
     ego_plan: np.ndarray  # (H, 5) predicted ego states under the chosen policy
     other_id: str | None
     other_prediction: np.ndarray | None  # (P, H, 2) predicted positions of that vehicle
     other_weights: np.ndarray | None
-
-
-@dataclass
-class _Tracked:
-    belief: bf.Belief
-    last_seen: int
 
 
 class Driver:
@@ -78,10 +104,9 @@ class Driver:
         self.ego_links = road.route_link(route) if route else {}
         self.reference = np.zeros((self.p.horizon, 2))
         self.surprise = 0.0
-        self.tracked: dict[str, _Tracked] = {}
+        self.tracked: dict[str, bf.Belief] = {}
         self.valence = ValenceTracker(params.emotion, self.p.horizon, self.p.dt)
         self.last_action = np.zeros(2)
-        self.prev_first_prediction: float | None = None
         self._route_mask = np.zeros(len(road.seg_lane), dtype=bool)
         if not self.route_all:
             self._route_mask[np.isin(road.seg_lane, self.route_lanes)] = True
@@ -133,31 +158,31 @@ class Driver:
         focus = self._focus(ego_state, others, p_each)
         a_kin = np.nan
         if focus is not None:
-            cov = self.tracked[others[focus].id].belief.observation_cov() + 1e-12 * np.eye(4)
+            cov = self.tracked[others[focus].id].observation_cov() + 1e-12 * np.eye(4)
             a_kin = float(kinematic_arousal(cov))
         efe = float(ev.efe[0])
-        columns = {
-            "g_prag": float(ev.g_prag[0].sum()),
-            "g_prag_collision": float(ev.g_collision[0].sum()),
-            "g_epist": float(g_epist.sum()),
-            "efe": efe,
-            "surprise": surprise,
-            "surprise_increment": p.surprise_rate * eps,
-            "replanned": int(replanned),
-            "belief_reset": int(resets > 0),
-            "p_collision": p_coll,
+        result = StepValues(
+            g_prag=float(ev.g_prag[0].sum()),
+            g_prag_collision=float(ev.g_collision[0].sum()),
+            g_epist=float(g_epist.sum()),
+            efe=efe,
+            surprise=surprise,
+            surprise_increment=p.surprise_rate * eps,
+            replanned=bool(replanned),
+            belief_reset=resets > 0,
+            p_collision=p_coll,
             **values,
-            "arousal": float(a_raw),
-            "arousal_norm": float(a_norm),
-            "arousal_kinematic": a_kin,
-            "emotion_x": float(ex),
-            "emotion_y": float(ey),
-            "emotion_angle": float(angle),
-            "emotion": label,
-            "n_perceived": len(others),
-        }
-        bad = [k for k, v in columns.items()
-               if isinstance(v, float) and k != "arousal_kinematic" and not np.isfinite(v)]
+            arousal=float(a_raw),
+            arousal_norm=float(a_norm),
+            arousal_kinematic=a_kin,
+            emotion_x=float(ex),
+            emotion_y=float(ey),
+            emotion_angle=float(angle),
+            emotion=label,
+            n_perceived=len(others),
+        )
+        bad = [f.name for f in fields(result) if isinstance(getattr(result, f.name), float)
+               and f.name != "arousal_kinematic" and not np.isfinite(getattr(result, f.name))]
         if bad:
             raise BeliefError(f"non-finite planner values at step {step}: {', '.join(bad)}")
 
@@ -165,7 +190,7 @@ class Driver:
         self.last_action = chosen[0].copy()
         other = others[focus] if focus is not None else None
         return StepResult(
-            accel=float(chosen[0, 0]), steer_rate=float(chosen[0, 1]), columns=columns,
+            accel=float(chosen[0, 0]), steer_rate=float(chosen[0, 1]), values=result,
             ego_plan=ev.ego_traj[0], other_id=other.id if other else None,
             other_prediction=other.traj[..., :2] if other else None,
             other_weights=other.weights if other else None,
@@ -189,12 +214,12 @@ class Driver:
             if tr is None:
                 b = bf.init_belief(obs, p, self.rng, pc.length, pc.width)
             else:
-                b, reset = bf.update(tr.belief, obs, self.road, ctx, cap, p, self.rng)
+                b, reset = bf.update(tr, obs, self.road, ctx, cap, p, self.rng)
                 resets += reset
             if not np.all(np.isfinite(b.particles)) or not np.all(np.isfinite(b.weights)):
                 b = bf.init_belief(obs, p, self.rng, pc.length, pc.width)
                 resets += 1
-            self.tracked[pc.id] = _Tracked(b, step)
+            self.tracked[pc.id] = b
             traj = bf.predict(b, self.road, ctx, cap, p.horizon, p, self.rng)
             others.append(Other(pc.id, traj, b.weights, pc.length, pc.width))
         for gone in set(self.tracked) - seen:
@@ -204,7 +229,7 @@ class Driver:
     def _collision_now(self, ego_state, others: list[Other]) -> float:
         g = 0.0
         for o in others:
-            b = self.tracked[o.id].belief
+            b = self.tracked[o.id]
             now = Other(o.id, b.particles[:, None], b.weights, o.length, o.width)
             gc, _ = collision_terms(ego_state[None, None], self.length, self.width, [now], self.p)
             g += float(gc.sum())
@@ -216,5 +241,5 @@ class Driver:
             return None
         if max(p_each) > 0:
             return int(np.argmax(p_each))
-        d = [np.hypot(*(self.tracked[o.id].belief.mean_state()[:2] - ego_state[:2])) for o in others]
+        d = [np.hypot(*(self.tracked[o.id].mean_state()[:2] - ego_state[:2])) for o in others]
         return int(np.argmin(d))

@@ -34,7 +34,7 @@ def clip_controls(accel, steer_rate, limits: Limits = LIMITS):
 
 
 def bicycle_step(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS):
-    """Advance ``state`` by one explicit Euler step of length ``dt`` (s).
+    """Advance ``state`` by one semi-implicit Euler step of length ``dt`` (s).
 
     ``state``: (..., 5); ``accel`` (m/s^2) and ``steer_rate`` (rad/s): broadcastable to (...);
     ``length``: vehicle length (m), ``l_f = l_r = length / 2``. Controls are clipped to ``limits``,

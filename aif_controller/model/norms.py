@@ -19,9 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import DriverParams
-from .road import ALIGNED, MAJOR_STATES, YIELD_STATES, Road
+from .road import COS_ALIGNED, MAJOR_STATES, YIELD_STATES, Road
 
-COS_ALIGNED = float(np.cos(ALIGNED))
 #: how close (m) the ego must be to a junction for a yielding vehicle to owe it the right of way
 ROW_RANGE = 120.0
 #: a vehicle stopped this close past its stop line (m) still counts as having stopped

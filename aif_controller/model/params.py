@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -189,8 +189,3 @@ def describe_parameters(params: Params | None = None) -> list[tuple[str, str, An
     """``(name, group, value)`` rows for every parameter, for listing on the command line."""
     params = params or Params()
     return [(name, group, getattr(getattr(params, group), name)) for name, (group, _) in sorted(_fields().items())]
-
-
-def params_to_mapping(params: Params) -> Mapping[str, Any]:
-    """Flat ``name -> value`` view of ``params``."""
-    return {name: value for name, _, value in describe_parameters(params)}

@@ -16,9 +16,12 @@ import numpy as np
 from .geometry import obb_overlap
 from .kinematics import LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
-from .road import ALIGNED, Road
+from .road import ALIGNED, COS_ALIGNED, Road
 
-COS_ALIGNED = float(np.cos(ALIGNED))
+#: the standard deviations of a CEM search never fall below this fraction of their start: a full
+#: replan keeps searching (5 %), the one-action extension of the reference may settle (1 %)
+REPLAN_STD_FLOOR = 0.05
+EXTEND_STD_FLOOR = 0.01
 
 
 @dataclass(frozen=True)
@@ -204,7 +207,7 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     deviations start at ``cem_std_accel``, ``cem_std_steer_rate``; each iteration refits it to the
     ``cem_elites`` lowest-G samples. Returns the best policy seen (H, 2) and its G.
     """
-    h, k, m = params.horizon, params.cem_knots, params.cem_samples
+    h, k = params.horizon, params.cem_knots
     W = interpolation_matrix(h, k)
     # anchor the search at the best of the reference, a policy that follows the route and two
     # swerves: offsets of a few knots around a straight reference rarely find a 90° turn or an
@@ -215,18 +218,37 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     base = int(np.argmin(ev0.efe))
     best, best_g = anchors[base], float(ev0.efe[base])
     reference = anchors[base]
-    mu = np.zeros((k, 2))
     sd = np.tile([params.cem_std_accel, params.cem_std_steer_rate], (k, 1))
-    floor = 0.05 * sd
-    for it in range(iterations):
-        z = mu + sd * rng.standard_normal((m, k, 2))
-        if it == 0:
-            z[0] = 0.0
+
+    def score(z):
         pol = clip_policy(reference[None] + np.einsum("hk,mkc->mhc", W, z))
-        ev = evaluate(ego_state, pol, ego, others, g_epist, params)
-        order = np.argsort(ev.efe, kind="stable")
-        if ev.efe[order[0]] < best_g:
-            best_g, best = float(ev.efe[order[0]]), pol[order[0]]
+        return pol, evaluate(ego_state, pol, ego, others, g_epist, params).efe
+
+    return cem_search(score, np.zeros((k, 2)), sd, REPLAN_STD_FLOOR * sd, iterations, params, rng,
+                      first=np.zeros((k, 2)), best=best, best_g=best_g)
+
+
+def cem_search(score, mu, sd, floor, iterations: int, params: DriverParams,
+               rng: np.random.Generator, clip=None, first=None, best=None, best_g=np.inf):
+    """The cross-entropy loop shared by :func:`cem_replan` and :func:`extend_reference`.
+
+    Each of ``iterations`` draws ``cem_samples`` samples ``z ~ N(mu, sd^2)`` (``mu``, ``sd`` of
+    one sample's shape), passed through ``clip`` if given; in the first iteration sample 0 is
+    ``first`` (always a candidate). ``score(z)`` returns ``(candidates, G)`` with ``G`` (S,), lower
+    is better; the ``cem_elites`` lowest-G samples refit ``mu`` and ``sd``, ``sd`` never below
+    ``floor``. Returns the best candidate seen and its G, starting from ``best``, ``best_g`` (a
+    tie keeps the earlier one).
+    """
+    for it in range(iterations):
+        z = mu + sd * rng.standard_normal((params.cem_samples,) + np.shape(mu))
+        if clip is not None:
+            z = clip(z)
+        if it == 0 and first is not None:
+            z[0] = first
+        cand, g = score(z)
+        order = np.argsort(g, kind="stable")
+        if g[order[0]] < best_g:
+            best_g, best = float(g[order[0]]), cand[order[0]]
         el = z[order[: params.cem_elites]]
         mu = el.mean(axis=0)
         sd = np.maximum(el.std(axis=0), floor)
@@ -323,23 +345,17 @@ def extend_reference(ego_state, previous, ego: EgoModel, others: list[Other], pa
     pre_traj = rollout(ego_state, prefix[:, 0], prefix[:, 1], params.dt, ego.length)  # (H-1, 5)
     _, hits = collision_terms(pre_traj[None], ego.length, ego.width, others, params,
                               step_slice=slice(0, h - 1))
-    mu = previous[-1].copy()
     sd = np.array([params.cem_std_accel, params.cem_std_steer_rate])
-    best, best_g = mu, np.inf
     last = pre_traj[-1]
-    for it in range(params.cem_iterations):
-        cand = clip_policy(mu + sd * rng.standard_normal((params.cem_samples, 2)))
-        if it == 0:
-            cand[0] = previous[-1]
+
+    def score(cand):
         s = bicycle_step(last[None], cand[:, 0], cand[:, 1], params.dt, ego.length)  # (M, 5)
         g = ego_terms(ego, s, cand, params)
         gc, _ = collision_terms(s[:, None], ego.length, ego.width, others, params,
                                 step_slice=slice(h - 1, h), already=hits)
-        score = -(g + gc[:, 0])
-        order = np.argsort(score, kind="stable")
-        if score[order[0]] < best_g:
-            best_g, best = float(score[order[0]]), cand[order[0]]
-        el = cand[order[: params.cem_elites]]
-        mu = el.mean(axis=0)
-        sd = np.maximum(el.std(axis=0), 0.01 * np.array([params.cem_std_accel, params.cem_std_steer_rate]))
+        return cand, -(g + gc[:, 0])
+
+    best, _ = cem_search(score, previous[-1].copy(), sd, EXTEND_STD_FLOOR * sd,
+                         params.cem_iterations, params, rng, clip=clip_policy, first=previous[-1],
+                         best=previous[-1].copy())
     return np.vstack([prefix, best[None]])

@@ -16,11 +16,14 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from .kinematics import wrap_angle
+
 #: lanes whose ends have no connection are extended by this much (m), so that the road does not
 #: seem to end at the border of the network
 DEAD_END_EXTENSION = 500.0
 #: a lane is "aligned" with a vehicle whose heading differs from the lane's by at most this (rad)
 ALIGNED = math.radians(60.0)
+COS_ALIGNED = math.cos(ALIGNED)
 #: link states that must yield (SUMO: minor, stop, all-way stop); "=" yields to the right
 YIELD_STATES = frozenset("msw")
 MAJOR_STATES = frozenset("MO")
@@ -191,7 +194,7 @@ class Road:
         if len(segs) == 0:
             return -1
         dist, _ = self.frame(np.asarray(point, float)[None], segs)
-        aligned = np.abs(_wrap(heading - self.seg_heading[segs])) <= ALIGNED
+        aligned = np.abs(wrap_angle(heading - self.seg_heading[segs])) <= ALIGNED
         dist = np.where(aligned, dist[0], np.inf)
         k = int(np.argmin(dist))
         if not np.isfinite(dist[k]) or dist[k] > self.seg_half_width[segs[k]] + 1.0:
@@ -230,7 +233,7 @@ class Road:
         lane = self.lane_at(point, heading)
         if lane < 0:
             segs = self.segments_near(point, distance)
-            return segs[np.abs(_wrap(heading - self.seg_heading[segs])) <= ALIGNED]
+            return segs[np.abs(wrap_angle(heading - self.seg_heading[segs])) <= ALIGNED]
         return np.concatenate([self._lane_segs[li] for li in self.lanes_ahead(lane, distance)])
 
     def lane_end(self, lane: int) -> float:
@@ -288,10 +291,6 @@ def _spread(points) -> float:
     if len(points) == 0:
         return 0.0
     return float(np.max(np.hypot(*(points - points.mean(axis=0)).T)))
-
-
-def _wrap(a):
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _point_segment_distance(points, a, b, d, length):
