@@ -302,10 +302,13 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
 
 
 def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str | None,
-                 overrides) -> None:
-    """Refuse to resume a batch directory made with other settings; record the settings."""
+                 overrides, extra: dict | None = None) -> None:
+    """Refuse to resume a batch directory made with other settings; record the settings.
+
+    ``extra``: further settings that must match too (JSON-serialisable; a sweep's grid).
+    """
     state = {"controller": controller, "ego": ego,
-             "overrides": [[name, value] for name, value, _ in overrides]}
+             "overrides": [[name, value] for name, value, _ in overrides], **(extra or {})}
     path = Path(out) / STATE_FILE
     old_scenarios: dict[str, str] = {}
     if path.is_file():
@@ -473,8 +476,6 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     connected to ``scheduler``). Finished runs in ``out`` are skipped (see the module docstring).
     Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted.
     """
-    import pandas as pd
-
     from ..cosim.controllers import CONTROLLERS
 
     if executor not in EXECUTORS:
@@ -493,7 +494,21 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
     out.mkdir(parents=True, exist_ok=True)
     _check_state(out, specs, controller, ego, overrides)
+    return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
+                         progress=progress)
 
+
+def execute_specs(specs: Sequence[RunSpec], out, jobs: int, executor: str = "local",
+                  scheduler: str | None = None, client=None, progress: bool = True):
+    """Run every spec that is not finished yet and aggregate ``out/summary.csv`` and
+    ``out/traces.csv`` (see the module docstring); return the aggregated summary (DataFrame).
+
+    The part of a batch after planning, shared by ``batch`` and ``sweep``: ``specs`` have unique
+    ``run_id``s and their own run directories.
+    """
+    import pandas as pd
+
+    out = Path(out)
     _remove_stale_temporaries(out, specs)
     rows: dict[str, dict[str, str]] = {}
     for spec in specs:

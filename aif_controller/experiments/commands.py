@@ -1,4 +1,4 @@
-"""The experiment subcommands of ``aif-sumo``: ``batch``, ``plot`` and ``reproduce``.
+"""The experiment subcommands of ``aif-sumo``: ``batch``, ``sweep``, ``plot`` and ``reproduce``.
 
 :func:`add_experiment_commands` registers them on the command line's subparsers; each sets
 ``func``, a function of the parsed arguments returning the exit code, as ``aif-sumo run`` does.
@@ -7,11 +7,13 @@ from __future__ import annotations
 
 
 def add_experiment_commands(subparsers) -> None:
-    """Register ``batch``, ``plot`` and ``reproduce`` on an argparse subparsers object."""
+    """Register ``batch``, ``sweep``, ``plot`` and ``reproduce`` on an argparse subparsers object."""
     from .batch import add_batch_parser
     from .plot import add_plot_parser
     from .report import add_reproduce_parser
+    from .sweep import add_sweep_parser
 
     add_batch_parser(subparsers)
+    add_sweep_parser(subparsers)
     add_plot_parser(subparsers)
     add_reproduce_parser(subparsers)

@@ -1,0 +1,530 @@
+"""Parameter sweeps: the full grid of varied values, N seeds per grid point, on the batch executor.
+
+``aif-sumo sweep SCENARIO.sumocfg --vary NAME=V1,V2,... [--vary ...] --runs N --out DIR``
+
+A varied NAME is one of (``docs/authoring.md``, "Sweeps"):
+
+- a model parameter (``aif-sumo params``), e.g. ``surprise_threshold``: passed to every run of the
+  grid point as an override, as ``--set`` would;
+- ``aif.KEY``: an ``aif.*`` param in the route files. ``aif.maneuver.*`` keys go to every
+  ``<vehicle>``, ``<trip>``, ``<flow>`` or ``<vType>`` that declares ``aif.maneuver``; any other
+  ``aif.*`` key goes to the ego's ``<vehicle>``;
+- ``vType:ID:ATTR``: the attribute ``ATTR`` of the ``<vType id="ID">`` (e.g. ``jmIgnoreFoeProb``);
+- ``vehicle:ID:param:KEY``: the ``<param key="KEY">`` of the vehicle (or trip, flow) ``ID``,
+  added if it has none; ``vehicle:ID:ATTR``: one of its attributes (e.g. ``departSpeed``).
+
+Safe copies. The user's files are never edited. Each grid point gets a directory
+``DIR/runs/<point>/`` holding a copy of the sumocfg and modified copies of the route (or
+additional) files that hold a varied element; every other file the sumocfg names is referred to
+by its absolute path. ``<point>`` is ``name=value+name=value`` (not a comma: SUMO splits file lists at commas) with each name shortened to its last
+``.``- or ``:``-separated part (the full name when two would clash); it is also the runs'
+``scenario`` column, and seed ``k`` of the point runs in ``DIR/runs/<point>/<variant>/seed<k>/``,
+the layout of a batch. Every copy is loaded and checked (as ``aif-sumo run`` would) before
+anything runs, so a bad value is one error line, not a grid of failed runs.
+
+Runs and resume. The runs go to :func:`~aif_controller.experiments.batch.execute_specs`, the batch
+executor, with its options and its resume rule (a run with a ``summary.csv`` is finished and
+skipped); ``DIR/batch.json`` also records the grid, so resuming with another grid is refused.
+Seeds ``0 .. N-1`` are the same at every grid point (common random numbers: the difference
+between two points is the varied value, not the luck of the draw).
+
+Outputs, besides the batch's ``DIR/summary.csv`` and ``DIR/traces.csv``:
+
+- ``DIR/sweep.csv``: one row per run: ``point``, one column per varied NAME (as written on the
+  command line), then the run's summary row;
+- ``DIR/sweep_summary.csv``: one row per grid point: ``point``, the NAME columns, ``runs``
+  (finished runs), ``errors``, ``collision_rate``, ``mean_max_arousal``, ``mean_min_valence``,
+  ``replan_rate`` (share of runs that replanned at all), ``mean_first_replan_time`` (s, over the
+  runs that replanned), and ``visited_<label>`` for each circumplex label: the share of runs whose
+  trace shows that label at least once;
+- ``DIR/sweep.png``: collision rate, mean peak arousal and mean minimum valence per grid point,
+  as lines over the values for one varied name, as heat maps for two; no figure for more.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import os
+import sys
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import UserError
+from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, _write_atomic,
+                    execute_specs, is_finished, summary_row)
+
+SWEEP_CSV = "sweep.csv"
+SWEEP_SUMMARY_CSV = "sweep_summary.csv"
+SWEEP_FIGURE = "sweep.png"
+MANEUVER_PREFIX = "aif.maneuver"
+VEHICLE_TAGS = ("vehicle", "trip", "flow")
+# sumocfg options naming input files, resolved against the original sumocfg's directory
+FILE_OPTIONS = ("net-file", "route-files", "additional-files", "weight-files", "gui-settings-file",
+                "load-state")
+NAME_FORMS = ("a model parameter (aif-sumo params), aif.KEY, vType:ID:ATTR, "
+              "vehicle:ID:param:KEY or vehicle:ID:ATTR")
+
+
+@dataclass(frozen=True)
+class Varied:
+    """One ``--vary NAME=V1,V2,...``: what it addresses and its values (as text)."""
+
+    name: str  # as written
+    kind: str  # "model", "aif", "vtype", "vehicle_param", "vehicle_attr"
+    values: tuple[str, ...]
+    target: str = ""  # vType / vehicle id
+    key: str = ""  # attribute or param key (for "model": the parameter name)
+
+    @property
+    def short(self) -> str:
+        return self.name.replace(":", ".").rsplit(".", 1)[-1]
+
+
+def parse_vary(text: str, model_names) -> Varied:
+    """``NAME=V1,V2,...`` -> :class:`Varied`; UserError naming the option and the fix."""
+    name, sep, values_text = text.partition("=")
+    name = name.strip()
+    values = tuple(v.strip() for v in values_text.split(","))
+    if not sep or not name or not values_text.strip() or any(v == "" for v in values):
+        raise UserError(f"--vary {text!r}: expected NAME=V1,V2,... e.g. --vary "
+                        f"aif.maneuver.trigger_ttc=4,5,6")
+    if len(set(values)) != len(values):
+        raise UserError(f"--vary {text!r}: a value is listed twice")
+    parts = name.split(":")
+    if len(parts) == 1:
+        if name in model_names:
+            return Varied(name, "model", values, key=name)
+        if name.startswith("aif.") and len(name) > len("aif."):
+            if name[len("aif."):] in model_names and not name.startswith(MANEUVER_PREFIX):
+                return Varied(name, "aif", values, key=name)
+            if name.startswith(MANEUVER_PREFIX + "."):
+                return Varied(name, "aif", values, key=name)
+            raise UserError(f"--vary {name}: '{name[len('aif.'):]}' is not a model parameter "
+                            f"(aif-sumo params lists them) nor an aif.maneuver.* key")
+    elif parts[0] == "vType" and len(parts) == 3 and parts[1] and parts[2]:
+        return Varied(name, "vtype", values, target=parts[1], key=parts[2])
+    elif parts[0] == "vehicle" and len(parts) == 4 and parts[2] == "param" and parts[1] and parts[3]:
+        return Varied(name, "vehicle_param", values, target=parts[1], key=parts[3])
+    elif parts[0] == "vehicle" and len(parts) == 3 and parts[1] and parts[2]:
+        return Varied(name, "vehicle_attr", values, target=parts[1], key=parts[2])
+    raise UserError(f"--vary {name}: unknown name; use {NAME_FORMS}")
+
+
+def point_names(varied: list[Varied]) -> list[str]:
+    """The names used in point directory names: short where unambiguous."""
+    shorts = [v.short for v in varied]
+    return [v.short if shorts.count(v.short) == 1 else v.name.replace("/", "_") for v in varied]
+
+
+# ------------------------------------------------------------------------------- scenario copies
+
+def _parse_keeping_comments(path: Path) -> ET.ElementTree:
+    from ..cosim.scenario import parse_xml
+
+    parse_xml(path, "route file")  # the one place that turns a bad file into a UserError
+    parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
+    return ET.parse(path, parser)
+
+
+def _local(tag) -> str:
+    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
+
+
+def _params_of(elem: ET.Element) -> dict[str, ET.Element]:
+    return {p.get("key", ""): p for p in elem if _local(p.tag) == "param"}
+
+
+def _set_param(elem: ET.Element, key: str, value: str) -> None:
+    param = _params_of(elem).get(key)
+    if param is None:
+        param = ET.SubElement(elem, "param")
+        param.set("key", key)
+    param.set("value", value)
+
+
+class ScenarioFiles:
+    """The sumocfg and the route/additional files of the scenario a sweep varies (read once)."""
+
+    def __init__(self, sumocfg: Path, ego_id: str):
+        from ..cosim.scenario import parse_xml
+
+        self.sumocfg = Path(sumocfg).resolve()
+        self.ego_id = ego_id
+        self.cfg_root = parse_xml(self.sumocfg, "SUMO configuration")
+        self.inputs: list[Path] = []
+        for elem in self.cfg_root.iter():
+            if _local(elem.tag) in ("route-files", "additional-files") and elem.get("value"):
+                self.inputs += [(self.sumocfg.parent / p.strip()).resolve()
+                                for p in elem.get("value").split(",") if p.strip()]
+
+    def targets(self, v: Varied, trees: dict[Path, ET.ElementTree]) -> list[ET.Element]:
+        """The elements ``v`` modifies, in any of the input files (parsed into ``trees``)."""
+        found = []
+        for path in self.inputs:
+            tree = trees.setdefault(path, _parse_keeping_comments(path))
+            for elem in tree.getroot().iter():
+                tag = _local(elem.tag)
+                if v.kind == "vtype" and tag == "vType" and elem.get("id") == v.target:
+                    found.append(elem)
+                elif v.kind in ("vehicle_param", "vehicle_attr") and tag in VEHICLE_TAGS \
+                        and elem.get("id") == v.target:
+                    found.append(elem)
+                elif v.kind == "aif" and v.key.startswith(MANEUVER_PREFIX + ".") \
+                        and tag in VEHICLE_TAGS + ("vType",) and MANEUVER_PREFIX in _params_of(elem):
+                    found.append(elem)
+                elif v.kind == "aif" and not v.key.startswith(MANEUVER_PREFIX) \
+                        and tag in VEHICLE_TAGS and elem.get("id") == self.ego_id:
+                    found.append(elem)
+        if not found:
+            where = ", ".join(str(p) for p in self.inputs)
+            what = {"vtype": f"no <vType id=\"{v.target}\">",
+                    "vehicle_param": f"no <vehicle>, <trip> or <flow> with id \"{v.target}\"",
+                    "vehicle_attr": f"no <vehicle>, <trip> or <flow> with id \"{v.target}\"",
+                    "aif": f"no vehicle or vType declares {MANEUVER_PREFIX}"}[v.kind]
+            raise UserError(f"--vary {v.name}: {what} in {where}")
+        return found
+
+    def write_copy(self, point_dir: Path, assignment: list[tuple[Varied, str]], header: str) -> Path:
+        """Write the sumocfg and the modified input files of one grid point; the sumocfg's path."""
+        header = header.replace("--", "- -")  # not allowed inside an XML comment
+        trees: dict[Path, ET.ElementTree] = {}
+        changed: set[Path] = set()
+        for v, value in assignment:
+            if v.kind == "model":
+                continue
+            for path in self.inputs:
+                trees.setdefault(path, _parse_keeping_comments(path))
+            for elem in self.targets(v, trees):
+                if v.kind in ("vtype", "vehicle_attr"):
+                    elem.set(v.key, value)
+                else:
+                    _set_param(elem, v.key, value)
+                changed |= {p for p, t in trees.items() if elem in t.getroot().iter()}
+        point_dir.mkdir(parents=True, exist_ok=True)
+        names: dict[Path, str] = {}
+        for i, path in enumerate(p for p in self.inputs if p in changed):
+            name = path.name if [q.name for q in changed].count(path.name) == 1 else f"{i}_{path.name}"
+            names[path] = name
+            root = trees[path].getroot()
+            root.insert(0, ET.Comment(f" {header}; copy of {path} "))
+            ET.indent(root, space="    ")
+            _write_atomic(point_dir / name, _xml_bytes(root))
+        cfg_copy = ET.fromstring(ET.tostring(self.cfg_root))
+        for elem in cfg_copy.iter():
+            if _local(elem.tag) in FILE_OPTIONS and elem.get("value"):
+                parts = []
+                for part in elem.get("value").split(","):
+                    if not part.strip():
+                        continue
+                    original = (self.sumocfg.parent / part.strip()).resolve()
+                    parts.append(names.get(original, str(original)))
+                elem.set("value", ",".join(parts))
+        cfg_copy.insert(0, ET.Comment(f" {header}; copy of {self.sumocfg} "))
+        ET.indent(cfg_copy, space="    ")
+        cfg_path = point_dir / self.sumocfg.name
+        _write_atomic(cfg_path, _xml_bytes(cfg_copy))
+        return cfg_path
+
+
+def _xml_bytes(root: ET.Element) -> bytes:
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+# ------------------------------------------------------------------------------------- the grid
+
+@dataclass(frozen=True)
+class GridPoint:
+    name: str  # directory name and the runs' scenario column
+    values: tuple[tuple[str, str], ...]  # (varied NAME, value)
+    sumocfg: Path  # the copy
+    assignment: tuple[tuple[Varied, str], ...]
+    header: str  # the comment at the top of the copies
+
+
+def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: str,
+               ego: str | None, overrides) -> tuple[ScenarioFiles, list[GridPoint], list[RunSpec]]:
+    """Every grid point and its runs (point, then seed), each point's copy checked as
+    ``aif-sumo run`` would check it, in a scratch directory: nothing is written to ``out``."""
+    import tempfile
+
+    from ..cosim.scenario import load_scenario
+    from ..model.params import resolve_params
+
+    if runs < 1:
+        raise UserError(f"--runs {runs}: need at least one run per grid point")
+    if not varied:
+        raise UserError("sweep: give at least one --vary NAME=V1,V2,...")
+    names = [v.name for v in varied]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UserError(f"--vary {dup[0]}: given twice; list all its values in one --vary")
+    clash = sorted({v.key for v in varied if v.kind == "model"} & {n for n, _, _ in overrides})
+    if clash:
+        raise UserError(f"--set {clash[0]}: also varied with --vary; drop one")
+    base = load_scenario(Path(sumocfg), ego)
+    files = ScenarioFiles(Path(sumocfg), base.ego_id)
+    for v in varied:
+        if v.kind != "model":
+            files.targets(v, {})
+    short = point_names(varied)
+    points, specs = [], []
+    out = Path(out).resolve()
+    with tempfile.TemporaryDirectory(prefix="aif-sweep-") as scratch:
+        for k, combo in enumerate(itertools.product(*(v.values for v in varied))):
+            assignment = tuple(zip(varied, combo))
+            name = "+".join(f"{s}={value}" for s, value in zip(short, combo)).replace("/", "_")
+            header = "aif-sumo sweep grid point " + ", ".join(f"{v.name}={x}" for v, x in assignment)
+            check = load_scenario(files.write_copy(Path(scratch) / str(k), assignment, header), ego)
+            model = tuple((v.key, value, f"--vary {v.name}") for v, value in assignment
+                          if v.kind == "model")
+            resolve_params(list(check.ego_overrides) + list(overrides) + list(model))
+            point_dir = out / RUNS_DIR / name
+            cfg = point_dir / files.sumocfg.name
+            points.append(GridPoint(name, tuple((v.name, x) for v, x in assignment), cfg,
+                                    assignment, header))
+            for seed in range(runs):
+                specs.append(RunSpec(str(cfg), name, cfg.stem, seed,
+                                     str(point_dir / cfg.stem / f"seed{seed}"), controller, ego,
+                                     tuple(tuple(o) for o in overrides) + model))
+    return files, points, specs
+
+
+def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: str = "active_inference",
+              overrides=(), executor: str = "local", scheduler: str | None = None, client=None,
+              ego: str | None = None, progress: bool = True):
+    """Run the sweep (see the module docstring); return the per-point summary (DataFrame)."""
+    from ..cosim.controllers import CONTROLLERS
+    from ..model.params import describe_parameters
+
+    if controller not in CONTROLLERS:
+        raise UserError(f"--controller {controller}: unknown controller; "
+                        f"choose one of {', '.join(CONTROLLERS)}")
+    if jobs < 1:
+        raise UserError(f"--jobs {jobs}: need at least one")
+    if not Path(sumocfg).is_file():
+        raise UserError(f"{sumocfg}: scenario not found (expected a .sumocfg file)")
+    model_names = {name for name, _, _ in describe_parameters()}
+    varied = [parse_vary(text, model_names) for text in vary]
+    out = Path(out)
+    overrides = tuple(tuple(o) for o in overrides)
+    out.mkdir(parents=True, exist_ok=True)
+    files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides)
+    grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
+                      "vary": [[v.name, list(v.values)] for v in varied]}}
+    _check_state(out, specs, controller, ego, overrides, extra=grid)
+    for point in points:
+        files.write_copy(point.sumocfg.parent, list(point.assignment), point.header)
+    try:
+        execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
+                      progress=progress)
+    finally:
+        write_sweep_tables(out, points, specs, [v.name for v in varied])
+    summary = _read_frame(out / SWEEP_SUMMARY_CSV)
+    plot_sweep(summary, [v.name for v in varied], out / SWEEP_FIGURE)
+    return summary
+
+
+def _read_frame(path: Path):
+    import pandas as pd
+
+    return pd.read_csv(path, keep_default_na=True)
+
+
+# ------------------------------------------------------------------------------------- outputs
+
+def _labels_visited(trace: Path) -> set[str] | None:
+    """The circumplex labels in a run's trace; None if its controller reports no emotion."""
+    if not trace.is_file():
+        return None
+    _, rows = _read_rows(trace)
+    return ({r.get("emotion", "") for r in rows} - {""}) or None
+
+
+def _mean(values) -> float:
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return sum(values) / len(values) if values else math.nan
+
+
+def _float(text) -> float | None:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None
+
+
+def write_sweep_tables(out: Path, points: list[GridPoint], specs: list[RunSpec],
+                       names: list[str]) -> None:
+    """``sweep.csv`` and ``sweep_summary.csv`` from the runs' files (see the module docstring)."""
+    from ..cosim.outputs import SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, column_order
+    from ..model.emotion import LABELS
+
+    by_point: dict[str, list[RunSpec]] = {}
+    for spec in specs:
+        by_point.setdefault(spec.scenario, []).append(spec)
+    rows, point_rows = [], []
+    labels = list(LABELS)
+    for point in points:
+        values = dict(point.values)
+        finished = []
+        errors = 0
+        for spec in by_point[point.name]:
+            row = summary_row(spec)
+            if row is None:
+                continue
+            rows.append({"point": point.name, **values, **row})
+            if is_finished(spec):
+                visited = _labels_visited(Path(spec.run_dir) / "trace.csv")
+                labels += sorted((visited or set()) - set(labels))
+                finished.append((row, visited))
+            else:
+                errors += 1
+        n = len(finished)
+        # a controller without a planner leaves n_replans empty: no rate rather than 0
+        planned = [r for r, _ in finished if r.get("n_replans", "") != ""]
+        replans = [_float(r.get("first_replan_time")) for r in planned]
+        summary = {
+            "point": point.name, **values, "runs": n, "errors": errors,
+            "collision_rate": (sum(r.get("outcome") == "collision" for r, _ in finished) / n
+                               if n else math.nan),
+            "mean_max_arousal": _mean(_float(r.get("max_arousal")) for r, _ in finished),
+            "mean_min_valence": _mean(_float(r.get("min_valence")) for r, _ in finished),
+            "replan_rate": (sum(t is not None for t in replans) / len(planned)
+                            if planned else math.nan),
+            "mean_first_replan_time": _mean(replans),
+        }
+        summary["_visited"] = [v for _, v in finished if v is not None]
+        point_rows.append(summary)
+    for summary in point_rows:
+        visited = summary.pop("_visited")
+        for label in labels:
+            summary[f"visited_{label}"] = (sum(label in v for v in visited) / len(visited)
+                                           if visited else math.nan)
+    columns = ["point"] + names + [c for c in column_order(rows, SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
+                                   if c not in names and c not in ("point", "error")] + ["error"]
+    _write_atomic(out / SWEEP_CSV, _csv_bytes(columns, rows))
+    point_columns = list(point_rows[0]) if point_rows else ["point"] + names
+    _write_atomic(out / SWEEP_SUMMARY_CSV, _csv_bytes(point_columns, [
+        {k: _fmt(v) for k, v in r.items()} for r in point_rows]))
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(round(value, 6))
+    return str(value)
+
+
+# -------------------------------------------------------------------------------------- figure
+
+PANELS = (("collision_rate", "collision rate", "Reds", (0.0, 1.0)),
+          ("mean_max_arousal", "mean peak arousal", "Oranges", (0.0, 1.0)),
+          ("mean_min_valence", "mean minimum valence (1/s)", "Blues_r", None))
+
+
+def _tick(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _axis_values(values):
+    """Numbers when every value parses as one, else the text; in the order given."""
+    nums = [_float(v) for v in values]
+    return nums if all(n is not None for n in nums) else [str(v) for v in values]
+
+
+def plot_sweep(summary, names: list[str], path: Path) -> Path | None:
+    """Lines for one varied name, heat maps for two (see the module docstring); None for more."""
+    import numpy as np
+
+    from .plot import _figure, _save
+
+    if len(names) not in (1, 2) or summary.empty:
+        return None
+    fig = _figure(4.0 * len(PANELS), 3.4)
+    axes = fig.subplots(1, len(PANELS))
+    if len(names) == 1:
+        xs = list(dict.fromkeys(summary[names[0]]))
+        xv = _axis_values(xs)
+        for ax, (column, title, _, lim) in zip(axes, PANELS):
+            ys = [summary.loc[summary[names[0]] == x, column].iloc[0] for x in xs]
+            ax.plot(xv if isinstance(xv[0], float) else range(len(xv)), ys, marker="o")
+            if not isinstance(xv[0], float):
+                ax.set_xticks(range(len(xv)), xv)
+            ax.set_xlabel(names[0])
+            ax.set_title(title)
+            if lim:
+                ax.set_ylim(lim[0] - 0.03, lim[1] + 0.03)
+            ax.grid(alpha=0.3)
+    else:
+        a, b = names
+        xs, ys = list(dict.fromkeys(summary[a])), list(dict.fromkeys(summary[b]))
+        for ax, (column, title, cmap, lim) in zip(axes, PANELS):
+            grid = np.full((len(ys), len(xs)), np.nan)
+            for _, r in summary.iterrows():
+                grid[ys.index(r[b]), xs.index(r[a])] = r[column]
+            finite = grid[np.isfinite(grid)]
+            vmin, vmax = lim if lim else ((finite.min(), finite.max()) if finite.size else (0, 1))
+            im = ax.imshow(grid, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, aspect="auto")
+            for (i, j), value in np.ndenumerate(grid):
+                if np.isfinite(value):
+                    shade = (value - vmin) / ((vmax - vmin) or 1.0)
+                    dark = shade > 0.55 if not cmap.endswith("_r") else shade < 0.45
+                    ax.text(j, i, f"{value:.2f}" if abs(value) < 100 else f"{value:.0f}",
+                            ha="center", va="center", fontsize=8,
+                            color="white" if dark else "black")
+            ax.set_xticks(range(len(xs)), [_tick(x) for x in xs])
+            ax.set_yticks(range(len(ys)), [_tick(y) for y in ys])
+            ax.set_xlabel(a)
+            ax.set_ylabel(b)
+            ax.set_title(title)
+            fig.colorbar(im, ax=ax, shrink=0.8)
+    n = int(summary["runs"].max()) if "runs" in summary else 0
+    fig.suptitle(f"sweep: {n} runs per grid point", fontsize=10)
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------------- command line
+
+def add_sweep_parser(sub) -> None:
+    from .batch import add_executor_options, add_run_options
+
+    p = sub.add_parser(
+        "sweep", help="run a scenario over a grid of parameter values, N seeds each; resumable",
+        description="Run the full grid of the --vary values, seeds 0..N-1 at each grid point, on "
+                    "the batch executor; write DIR/sweep.csv, DIR/sweep_summary.csv and "
+                    "DIR/sweep.png. Re-running the same command skips finished runs.")
+    p.add_argument("scenario", metavar="SCENARIO.sumocfg", help="SUMO configuration file")
+    p.add_argument("--vary", action="append", required=True, metavar="NAME=V1,V2,...",
+                   help=f"a varied name and its values (repeatable): {NAME_FORMS}")
+    p.add_argument("--runs", type=int, required=True, metavar="N", help="seeds 0..N-1 per grid point")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
+                   help="simulations at a time with the local executor (default: CPU count)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    add_run_options(p)
+    add_executor_options(p)
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args) -> int:
+    from .batch import overrides_from_args
+
+    t0 = time.perf_counter()
+    if args.executor == "dask" and not args.scheduler:
+        raise UserError("--executor dask: give the cluster's scheduler with --scheduler tcp://HOST:PORT")
+    summary = run_sweep(args.scenario, args.vary, args.runs, args.jobs, args.out,
+                        controller=args.controller, overrides=overrides_from_args(args),
+                        executor=args.executor, scheduler=args.scheduler, ego=args.ego,
+                        progress=not args.no_progress)
+    out = Path(args.out)
+    cols = ["point", "runs", "errors", "collision_rate", "mean_max_arousal", "mean_min_valence"]
+    print(summary[cols].to_string(index=False))
+    print(f"sweep:   {out / SWEEP_CSV}")
+    print(f"summary: {out / SWEEP_SUMMARY_CSV}")
+    if (out / SWEEP_FIGURE).is_file():
+        print(f"figure:  {out / SWEEP_FIGURE}")
+    print(f"wall time: {time.perf_counter() - t0:.1f} s")
+    errors = int(summary["errors"].sum())
+    if errors:
+        print(f"{errors} runs failed; see error.txt in their run directories", file=sys.stderr)
+    return 1 if errors else 0

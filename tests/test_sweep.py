@@ -1,0 +1,139 @@
+"""Sweeps: the varied names, the scenario copies, a 2 x 2 grid whose values are read back from the
+runs, and resume."""
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from aif_controller.errors import UserError
+from aif_controller.experiments.sweep import ScenarioFiles, Varied, parse_vary
+from aif_controller.model.params import describe_parameters
+from conftest import read_csv, run_cli
+
+MODEL = {name for name, _, _ in describe_parameters()}
+
+
+def edit(path, pattern, replacement):
+    text, n = re.subn(pattern, replacement, path.read_text(), count=1)
+    assert n == 1, pattern
+    path.write_text(text)
+
+
+def test_parse_vary_forms():
+    assert parse_vary("v_des=10,12", MODEL) == Varied("v_des", "model", ("10", "12"), key="v_des")
+    v = parse_vary("aif.maneuver.trigger_ttc=4,5,6", MODEL)
+    assert (v.kind, v.key, v.values, v.short) == ("aif", "aif.maneuver.trigger_ttc", ("4", "5", "6"),
+                                                  "trigger_ttc")
+    v = parse_vary("vType:car:jmIgnoreFoeProb=0,1", MODEL)
+    assert (v.kind, v.target, v.key, v.short) == ("vtype", "car", "jmIgnoreFoeProb", "jmIgnoreFoeProb")
+    v = parse_vary("vehicle:other:param:junctionModel.ignoreIDs=ego,x", MODEL)
+    assert (v.kind, v.target, v.key) == ("vehicle_param", "other", "junctionModel.ignoreIDs")
+    v = parse_vary("vehicle:other:departSpeed=10,12", MODEL)
+    assert (v.kind, v.target, v.key) == ("vehicle_attr", "other", "departSpeed")
+    for bad, fragment in (("v_des", "expected NAME=V1,V2"), ("v_des=1,,2", "expected NAME=V1,V2"),
+                          ("v_des=1,1", "listed twice"), ("nosuch=1", "unknown name"),
+                          ("aif.nosuch=1", "not a model parameter"), ("vType:car=1", "unknown name")):
+        with pytest.raises(UserError, match=re.escape(fragment)):
+            parse_vary(bad, MODEL)
+
+
+def test_copies_modify_only_the_copy(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    route = cfg.with_name("noncompliant.rou.xml")
+    before = route.read_bytes(), cfg.read_bytes()
+    files = ScenarioFiles(cfg, "ego")
+    assignment = [(parse_vary("vType:car:accel=2", MODEL), "2"),
+                  (parse_vary("vehicle:other:param:foo=1", MODEL), "bar"),
+                  (parse_vary("vehicle:ego:departSpeed=15", MODEL), "15"),
+                  (parse_vary("aif.maneuver.lateral_offset=3", MODEL), "3"),
+                  (parse_vary("aif.v_des=12", MODEL), "12"),
+                  (parse_vary("v_des=1", MODEL), "1")]
+    copy = files.write_copy(tmp_path / "point", assignment, "test -- header")
+    assert (route.read_bytes(), cfg.read_bytes()) == before
+    text = (tmp_path / "point" / "noncompliant.rou.xml").read_text()
+    assert re.search(r'<vType id="car"[^>]* accel="2"', text)
+    assert re.search(r'<vehicle id="ego"[^>]* departSpeed="15"', text)
+    assert '<param key="foo" value="bar" />' in text
+    assert '<param key="aif.maneuver.lateral_offset" value="3" />' in text
+    assert '<param key="aif.v_des" value="12" />' in text
+    cfg_text = copy.read_text()
+    net = (cfg.parent / "../../sumo_nets/two_lane_road/two_lane_road.net.xml").resolve()
+    assert f'<net-file value="{net}"' in cfg_text
+    assert '<route-files value="noncompliant.rou.xml"' in cfg_text
+    with pytest.raises(UserError, match='no <vType id="truck">'):
+        files.write_copy(tmp_path / "p2", [(parse_vary("vType:truck:accel=1", MODEL), "1")], "h")
+    compliant = ScenarioFiles(cfg.with_name("compliant.sumocfg"), "ego")
+    with pytest.raises(UserError, match="no vehicle or vType declares aif.maneuver"):
+        compliant.write_copy(tmp_path / "p3", [(parse_vary("aif.maneuver.duration=1", MODEL), "1")], "h")
+
+
+def test_bad_value_is_one_error_line_before_any_run(tmp_path):
+    cfg = Path(__file__).resolve().parents[1] / "scenarios/lateral_incursion/noncompliant.sumocfg"
+    proc = run_cli("sweep", cfg, "--vary", "aif.maneuver.duration=1,-2", "--runs", "1",
+                   "--out", tmp_path / "s", "--controller", "constant", "--no-progress")
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "duration" in proc.stderr
+    assert not (tmp_path / "s" / "runs").exists()
+
+
+def sweep(cfg, out, *vary, runs=1, controller="active_inference", extra=()):
+    args = ["sweep", cfg, "--runs", runs, "--jobs", 2, "--out", out, "--controller", controller,
+            "--no-progress", *extra]
+    for v in vary:
+        args += ["--vary", v]
+    return run_cli(*args, timeout=300)
+
+
+def test_two_by_two_sweep_reaches_sumo_and_the_model_and_resumes(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "compliant")
+    edit(cfg, r'<end value="12"/>', '<end value="2"/>')  # ten planning steps are enough
+    out = tmp_path / "sweep"
+    vary = ("vehicle:other:departSpeed=12,17.88", "v_des=12,17.88")
+    quick = ("--set", "surprise_threshold=1e-6")  # replan as soon as the speed is not the desired
+    proc = sweep(cfg, out, *vary, extra=quick)
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(out / "sweep.csv")
+    assert [(r["vehicle:other:departSpeed"], r["v_des"]) for r in rows] == [
+        ("12", "12"), ("12", "17.88"), ("17.88", "12"), ("17.88", "17.88")]
+    assert all(r["outcome"] == "no_conflict" for r in rows)
+    speeds = {}
+    for r in rows:
+        trace = read_csv(out / "runs" / r["scenario"] / r["variant"] / f"seed{r['seed']}" / "trace.csv")
+        # SUMO inserted the other vehicle at the varied departSpeed ...
+        assert float(trace[0]["other_speed"]) == pytest.approx(float(r["vehicle:other:departSpeed"]))
+        speeds[(r["vehicle:other:departSpeed"], r["v_des"])] = float(trace[-1]["ego_speed"])
+    # ... and the driver model slowed down towards the varied desired speed
+    for dep in ("12", "17.88"):
+        assert speeds[(dep, "12")] < speeds[(dep, "17.88")] - 1.0, speeds
+    # the user's files are untouched: the copies carry the values
+    assert 'departSpeed="12"' not in cfg.with_name("compliant.rou.xml").read_text()
+    summary = pd.read_csv(out / "sweep_summary.csv")
+    assert list(summary["runs"]) == [1, 1, 1, 1] and list(summary["collision_rate"]) == [0, 0, 0, 0]
+    assert summary["mean_max_arousal"].notna().all() and "visited_happy" in summary
+    assert (out / "sweep.png").stat().st_size > 1000
+
+    # resume: nothing finished runs again; a lost run is redone
+    finished = sorted(out.glob("runs/*/*/seed*/summary.csv"))
+    assert len(finished) == 4
+    stamps = {p: p.stat().st_mtime_ns for p in finished}
+    finished[1].unlink()
+    proc = sweep(cfg, out, *vary, extra=quick)
+    assert proc.returncode == 0, proc.stderr
+    assert all(p.stat().st_mtime_ns == stamps[p] for p in finished if p != finished[1])
+    assert finished[1].is_file() and len(read_csv(out / "sweep.csv")) == 4
+    # another grid in the same directory is refused
+    proc = sweep(cfg, out, "v_des=12,15", extra=quick)
+    assert proc.returncode == 2 and "resuming would mix" in proc.stderr
+
+
+def test_maneuver_shorthand_reaches_the_cosimulation(tmp_path):
+    cfg = Path(__file__).resolve().parents[1] / "scenarios/lateral_incursion/noncompliant.sumocfg"
+    out = tmp_path / "s"
+    proc = sweep(cfg, out, "aif.maneuver.lateral_offset=3,4.3", controller="constant")
+    assert proc.returncode == 0, proc.stderr
+    for r in read_csv(out / "sweep.csv"):
+        trace = read_csv(out / "runs" / r["scenario"] / r["variant"] / "seed0" / "trace.csv")
+        # before the cars meet the incursion is complete: its centre is offset from y = +1.825
+        y = [float(t["other_y"]) for t in trace if 3.2 <= float(t["time"]) <= 3.4]
+        assert y and y[0] == pytest.approx(1.825 - float(r["aif.maneuver.lateral_offset"]), abs=0.05)
