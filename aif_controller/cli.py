@@ -18,20 +18,18 @@ from collections.abc import Sequence
 
 from . import __version__
 from .errors import SimulationError, UserError
+from .options import (add_controller_option, add_ego_option, add_set_option, check_controller_arg,
+                      overrides_from_args)
 
 PROG = "aif-sumo"
 _EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("commands", "batch", "plot", "report"))
 
 
 def _cmd_run(args) -> int:
-    from .cosim.controllers import CONTROLLERS
     from .cosim.runner import run_scenario
-    from .model.params import parse_assignments
 
-    if args.controller not in CONTROLLERS:
-        raise UserError(f"--controller {args.controller}: unknown controller; "
-                        f"choose one of {', '.join(CONTROLLERS)}")
-    overrides = parse_assignments(args.set or [])
+    check_controller_arg(args)
+    overrides = overrides_from_args(args)
     result = run_scenario(args.scenario, args.out, seed=args.seed, ego=args.ego,
                           controller=args.controller, overrides=overrides)
     s = result.summary
@@ -50,19 +48,14 @@ def _cmd_run(args) -> int:
 
 
 def add_run_parser(sub) -> None:
-    from .cosim.controllers import CONTROLLERS
-
     p = sub.add_parser("run", help="run one scenario with one seed, write trace.csv and summary.csv",
                        description="Run one SUMO scenario; the ego is driven by the chosen controller.")
     p.add_argument("scenario", metavar="SCENARIO.sumocfg", help="SUMO configuration file")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--seed", type=int, default=0, help="seed of SUMO and of the driver model (default 0)")
-    p.add_argument("--ego", metavar="ID", default=None,
-                   help="id of the ego vehicle (default: the vehicle with the aif.controller param)")
-    p.add_argument("--controller", default="active_inference", metavar="NAME",
-                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a model parameter (repeatable; see `aif-sumo params`)")
+    add_ego_option(p)
+    add_controller_option(p)
+    add_set_option(p)
     p.set_defaults(func=_cmd_run)
 
 

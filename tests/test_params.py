@@ -5,8 +5,8 @@ import pytest
 
 from aif_controller.cosim.scenario import load_scenario
 from aif_controller.errors import UserError
-from aif_controller.model.params import (Params, describe_parameters, parameter_names,
-                                         parse_assignments, resolve_params)
+from aif_controller.model.params import Params, describe_parameters, parameter_names, resolve_params
+from aif_controller.options import parse_assignments
 
 CFG = """<configuration><input><net-file value="{net}"/><route-files value="r.rou.xml"/></input>
 <time><step-length value="0.1"/><end value="5"/></time></configuration>"""

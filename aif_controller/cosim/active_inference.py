@@ -1,17 +1,17 @@
 """The active inference driver as a controller of the co-simulation (the default controller)."""
 from __future__ import annotations
 
+import io
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SimulationError, UserError
-from ..model.driver import BeliefError, Driver, Percept
+from ..model.driver import BeliefError, Driver
 from ..model.road import Road
-from .controllers import Decision, Observation, RunContext
-from .outputs import driver_columns
+from .interface import Decision, Observation, RunContext
+from .outputs import driver_columns, write_atomic
 
 
 class ActiveInferenceController:
@@ -41,9 +41,8 @@ class ActiveInferenceController:
         self.records: list[tuple] = []
 
     def act(self, obs: Observation) -> Decision:
-        percepts = [Percept(o.id, o.state, o.length, o.width) for o in obs.others]
-        try:
-            r = self.driver.step(obs.step, obs.ego.state, percepts)
+        try:  # a VehicleView is a Percept: id, state, length, width
+            r = self.driver.step(obs.step, obs.ego.state, list(obs.others))
         except BeliefError as exc:
             raise SimulationError(f"the driver model failed at t = {obs.time:.2f} s: {exc}") from None
         columns = driver_columns(r.values)
@@ -64,8 +63,7 @@ class ActiveInferenceController:
         for k, rec in enumerate(self.records):
             if rec[2] is not None:
                 other[k], weights[k] = rec[2], rec[3]
-        path = Path(out_dir) / "predictions.npz"
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(tmp, time=np.array([rec[0] for rec in self.records]),
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, time=np.array([rec[0] for rec in self.records]),
                             ego_plan=ego_plan, other_pred=other, other_weights=weights)
-        os.replace(tmp, path)
+        write_atomic(Path(out_dir) / "predictions.npz", buffer.getvalue())

@@ -1,7 +1,7 @@
-"""The CSV contract of a run: trace and summary columns, and atomic, byte-reproducible writing.
+"""The output layer of a run: trace and summary columns, rows, and atomic, byte-reproducible writing.
 
-``TRACE_COLUMNS`` and ``SUMMARY_COLUMNS`` are the columns of SPEC section 6 in that order; a file
-may carry further columns after them. A value that a run does not produce (a planner column of a
+``TRACE_COLUMNS`` and ``SUMMARY_COLUMNS`` are the columns of the README's "The CSV files" in that
+order; a file may carry further columns after them. A value that a run does not produce (a planner column of a
 controller without a planner, the other vehicle when there is none) is written as an empty field,
 never as a made-up number.
 
@@ -34,6 +34,12 @@ TRACE_COLUMNS: tuple[str, ...] = (
 
 # Columns the runner adds after the contract columns of the trace.
 TRACE_EXTRA_COLUMNS: tuple[str, ...] = ("ego_delta", "ego_lane", "other_gap", "conflict")
+
+# trace columns the runner owns; a controller's Decision.columns cannot overwrite them
+RUNNER_COLUMNS = frozenset(
+    ("run_id", "scenario", "variant", "seed", "step", "time", "ego_x", "ego_y", "ego_heading",
+     "ego_speed", "ego_accel", "ego_steer_rate", "other_x", "other_y", "other_heading",
+     "other_speed", "collision") + TRACE_EXTRA_COLUMNS)
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "run_id", "scenario", "variant", "seed", "outcome", "collision_time", "first_replan_time",
@@ -99,7 +105,7 @@ def write_csv_atomic(path, rows_or_df, columns: Sequence[str] | None = None) -> 
     ``rows_or_df``: a sequence of mappings (missing keys are empty fields) or a pandas DataFrame.
     ``columns``: the column order; by default the DataFrame's columns, or for rows the keys in
     order of first appearance. The text goes to a temporary file in the same directory, which then
-    replaces ``path`` (``os.replace`` is atomic on one file system). Returns ``path``.
+    replaces ``path`` (:func:`write_atomic`). Returns ``path``.
     """
     path = Path(path)
     if hasattr(rows_or_df, "to_dict") and hasattr(rows_or_df, "columns"):
@@ -114,22 +120,123 @@ def write_csv_atomic(path, rows_or_df, columns: Sequence[str] | None = None) -> 
     writer.writerow(columns)
     for row in rows:
         writer.writerow([format_value(row.get(c)) for c in columns])
+    return write_atomic(path, buffer.getvalue().encode("utf-8"))
+
+
+def write_atomic(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` so that a reader never sees a partial file; returns ``path``.
+
+    The bytes go to a temporary file ``.<name>.<random>.tmp`` in the same directory (created if
+    needed), are flushed to disk, and the file replaces ``path`` (``os.replace`` is atomic on one
+    file system). The result gets the permissions of any new file (``0666`` less the umask), not
+    the private ``0600`` of a temporary file. The only place in the package that writes a result.
+    """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(buffer.getvalue())
+        os.fchmod(fd, 0o666 & ~_umask())
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        # mkstemp creates the file private (0600): give the result the permissions of any new file
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def run_id(scenario: str, variant: str, seed: int) -> str:
+    """The id of a run, e.g. ``lateral_incursion/noncompliant/seed0``."""
+    return f"{scenario}/{variant}/seed{int(seed)}"
+
+
+def trace_row(identity: dict, step: int, t: float, ego, others, truth, steer_rate: float,
+              columns: dict, collision: bool, delta_known: bool) -> dict:
+    """One trace row (column -> value) of a planning step, or of the collision instant.
+
+    ``identity``: run_id, scenario, variant, seed; ``ego``, ``others``: true states
+    (:class:`~.interface.VehicleView`); ``truth``: their :class:`~.metrics.Truth`; ``columns``: the
+    controller's own columns (its choice of ``other_id`` among them; the runner's columns cannot be
+    overwritten); ``delta_known``: the ego's steering angle is the runner's (else left empty).
+    """
+    row: dict = {
+        **identity, "step": step, "time": t,
+        "ego_x": ego.state[0], "ego_y": ego.state[1], "ego_heading": ego.state[2],
+        "ego_speed": ego.state[3], "ego_accel": ego.accel, "ego_steer_rate": steer_rate,
+    }
+    chosen = None
+    wanted = columns.get("other_id")
+    if wanted not in (None, ""):
+        chosen = next((i for i, o in enumerate(others) if o.id == wanted), None)
+    elif others:
+        chosen = int(np.argmin(truth.gaps))
+    if chosen is not None:
+        o = others[chosen]
+        row.update({"other_id": o.id, "other_x": o.state[0], "other_y": o.state[1],
+                    "other_heading": o.state[2], "other_speed": o.state[3]})
+    elif wanted not in (None, ""):
+        row["other_id"] = wanted
+    for key, value in columns.items():
+        if key not in RUNNER_COLUMNS and key != "other_id":
+            row[key] = value
+    row["collision"] = collision
+    row["ego_delta"] = ego.state[4] if delta_known else None
+    row["ego_lane"] = ego.lane_id
+    row["other_gap"] = float(truth.gaps[chosen]) if chosen is not None else None
+    row["conflict"] = bool(truth.conflicts.any())
+    return row
+
+
+def summary_row(identity: dict, rows: Sequence[Mapping[str, Any]], tally, controller: str,
+                ego_id: str, wall_seconds: float) -> dict:
+    """The one summary row of a run from its trace ``rows`` and its :class:`~.metrics.Tally`."""
+    coll = tally.collision
+    if coll is not None:
+        outcome = "collision"
+    elif tally.first_conflict_time is not None:
+        outcome = "avoided"
+    else:
+        outcome = "no_conflict"
+
+    def values(column):
+        out = []
+        for r in rows:
+            v = r.get(column)
+            if v is None or (isinstance(v, float) and math.isnan(v)) or v == "":
+                continue
+            out.append((r["time"], v))
+        return out
+
+    replans = values("replanned")
+    fired = [t for t, v in replans if bool(v) and str(v).lower() not in ("0", "false")]
+    valence = [float(v) for _, v in values("valence")]
+    arousal = [float(v) for _, v in values("arousal")]
+    sumo_coll = "; ".join(f"t={c['time']:.2f} {c['collider']}->{c['victim']} ({c['type']})"
+                          for c in tally.sumo_collisions[:5])
+    if len(tally.sumo_collisions) > 5:
+        sumo_coll += f"; ... {len(tally.sumo_collisions)} records in all"
+    return {
+        **identity, "outcome": outcome,
+        "collision_time": coll["time"] if coll else None,
+        "first_replan_time": (fired[0] if fired else None) if replans else None,
+        "n_replans": len(fired) if replans else None,
+        "min_distance": tally.min_distance if math.isfinite(tally.min_distance) else None,
+        "min_valence": min(valence) if valence else None,
+        "max_arousal": max(arousal) if arousal else None,
+        "wall_seconds": wall_seconds,
+        "controller": controller, "ego_id": ego_id,
+        "end_reason": tally.end_reason, "end_time": tally.end_time, "n_steps": len(rows),
+        "collision_with": coll["with"] if coll else None,
+        "collision_speed": coll["speed"] if coll else None,
+        "collision_x": coll["x"] if coll else None, "collision_y": coll["y"] if coll else None,
+        "first_conflict_time": tally.first_conflict_time,
+        "sumo_collisions": sumo_coll,
+    }

@@ -4,23 +4,24 @@ One planning step of ``dt = params.driver.dt`` s spans ``k = dt / step_length`` 
 
 1. read every vehicle; the ego's state is the runner's own integrated state (SUMO would snap it
    to a lane), except under the ``sumo`` controller, where SUMO drives it and is read;
-2. hand the controller an :class:`~.controllers.Observation`, get a :class:`~.controllers.Decision`
-   and write the trace row;
+2. hand the controller an :class:`~.interface.Observation`, get a :class:`~.interface.Decision`
+   and write the trace row (:func:`~.outputs.trace_row`);
 3. for each of the ``k`` SUMO steps: integrate the ego with :func:`bicycle_step` under the held
    action and place it with ``moveToXY(keepRoute=2)``; place every vehicle in a scripted
-   manoeuvre; step SUMO; read the vehicles; trigger manoeuvres; check collisions.
+   manoeuvre; step SUMO; read the vehicles; trigger manoeuvres; measure the ground truth
+   (:mod:`.metrics`: gaps, conflicts, collisions, once per SUMO step).
 
 Ground truth of a collision: the true footprints (oriented rectangles) of the ego and another
-vehicle overlap (separating axis theorem, :func:`obb_overlap`), checked after every SUMO step; the
-first one ends the run. SUMO's own collision records are kept beside it (``sumo_collisions``); an
-ego off every lane is invisible to SUMO's check, so they are information, not the outcome.
+vehicle overlap, checked after every SUMO step; the first one ends the run. SUMO's own collision
+records are kept beside it (``sumo_collisions``); an ego off every lane is invisible to SUMO's
+check, so they are information, not the outcome.
 
 Outcome (summary ``outcome``):
 
 - ``collision``: a ground-truth collision happened;
 - ``avoided``: no collision, but a *conflict* happened: at some SUMO step, extrapolating the true
   states of the ego and of another vehicle at constant velocity (speed and heading held), their
-  footprints would overlap within ``CONFLICT_HORIZON`` = 3.0 s (sampled every 0.1 s);
+  footprints would overlap within ``metrics.CONFLICT_HORIZON`` = 3.0 s (sampled every 0.1 s);
 - ``no_conflict``: neither.
 
 The run ends at the first collision, at the sumocfg's ``end`` time (one hour of simulated time if
@@ -42,34 +43,27 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import shapely
 
 from ..errors import SimulationError, UserError
-from ..model.geometry import obb_corners, obb_overlap
 from ..model.kinematics import bicycle_step, clip_controls
 from ..model.params import resolve_params
-from .controllers import Decision, Observation, RunContext, VehicleView, make_controller
+from .controllers import make_controller
+from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
+from .metrics import Tally, Truth, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
-                      column_order, write_csv_atomic)
+                      column_order, run_id, summary_row, trace_row, write_csv_atomic)
 from .scenario import Scenario, load_scenario
-from .sumo import COLLISION_OPTIONS, SumoAdapter, SumoVehicle
+from .sumo import COLLISION_OPTIONS, SumoAdapter
 
-CONFLICT_HORIZON = 3.0  # s
-CONFLICT_SAMPLE = 0.1  # s
 LEAVE_MARGIN = 10.0  # m
 DEFAULT_END = 3600.0  # s of simulated time when the sumocfg sets no end
 _EPS = 1e-9
 _OUTPUT_FILES = ("trace.csv", "trace.incomplete.csv", "summary.csv")
-# trace columns the runner owns; a controller's Decision.columns cannot overwrite them
-_RUNNER_COLUMNS = frozenset(
-    ("run_id", "scenario", "variant", "seed", "step", "time", "ego_x", "ego_y", "ego_heading",
-     "ego_speed", "ego_accel", "ego_steer_rate", "other_x", "other_y", "other_heading",
-     "other_speed", "collision") + TRACE_EXTRA_COLUMNS)
 
 
 @dataclass
@@ -78,44 +72,6 @@ class RunResult:
     trace_path: Path
     summary_path: Path
     scenario: Scenario | None = None
-
-
-@dataclass
-class _Vehicle:
-    """A vehicle's true state at one instant (model conventions)."""
-
-    id: str
-    state: np.ndarray  # (5,) x, y, theta, v, delta
-    accel: float
-    length: float
-    width: float
-    lane_id: str
-    type_id: str = ""
-
-    @property
-    def box(self) -> np.ndarray:
-        return np.array([self.state[0], self.state[1], self.state[2], self.length, self.width])
-
-    def view(self) -> VehicleView:
-        return VehicleView(self.id, self.state.copy(), float(self.accel), self.length, self.width,
-                           self.lane_id)
-
-
-def _from_sumo(v: SumoVehicle) -> _Vehicle:
-    return _Vehicle(v.id, np.array([v.x, v.y, v.theta, v.v, 0.0]), v.accel, v.length, v.width,
-                    v.lane_id, v.type_id)
-
-
-@dataclass
-class _Tally:
-    """What the summary needs, accumulated over the run."""
-
-    collision: dict | None = None
-    first_conflict_time: float | None = None
-    min_distance: float = math.inf
-    sumo_collisions: list = field(default_factory=list)
-    end_reason: str = ""
-    end_time: float = math.nan
 
 
 def _planning_ratio(scenario: Scenario, dt: float, step_length: float) -> int:
@@ -128,43 +84,51 @@ def _planning_ratio(scenario: Scenario, dt: float, step_length: float) -> int:
     return k
 
 
-def _gaps(ego: _Vehicle, others: Sequence[_Vehicle]) -> np.ndarray:
-    """Footprint gaps (m) between the ego and each other vehicle; 0 where they overlap."""
-    if not others:
-        return np.zeros(0)
-    boxes = np.array([o.box for o in others])
-    polys = shapely.polygons(obb_corners(boxes))
-    return np.asarray(shapely.distance(shapely.polygons(obb_corners(ego.box)), polys), dtype=float)
+class _IntegratedEgo:
+    """The controller drives the ego: the runner integrates it and places it in SUMO."""
+
+    delta_known = True
+
+    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float):
+        self.sumo, self.ego_id, self.step_length = sumo, ego_id, step_length
+
+    def start(self, ego: VehicleView) -> VehicleView:
+        self.sumo.take_control(self.ego_id)
+        return replace(ego, accel=0.0)
+
+    def action(self, ego: VehicleView, decision: Decision) -> tuple[VehicleView, float, float]:
+        accel, steer_rate = (float(c) for c in clip_controls(decision.accel, decision.steer_rate))
+        return replace(ego, accel=accel), accel, steer_rate
+
+    def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
+        state = bicycle_step(ego.state, accel, steer_rate, self.step_length, ego.length)
+        self.sumo.place(self.ego_id, *state[:4], ego.length)
+        return replace(ego, state=state)
+
+    def after_step(self, ego: VehicleView) -> VehicleView:
+        # SUMO would snap the ego to a lane: only the lane it maps the ego to is read back
+        return replace(ego, lane_id=self.sumo.read(self.ego_id).lane_id)
 
 
-def _overlaps(ego: _Vehicle, others: Sequence[_Vehicle]) -> np.ndarray:
-    if not others:
-        return np.zeros(0, dtype=bool)
-    return obb_overlap(ego.box[None, :], np.array([o.box for o in others]))
+class _SumoEgo:
+    """SUMO's own driver model drives the ego (the ``sumo`` controller): the runner reads it."""
 
+    delta_known = False
 
-def _conflicts(ego: _Vehicle, others: Sequence[_Vehicle]) -> np.ndarray:
-    """Per other vehicle: would the footprints overlap within CONFLICT_HORIZON at constant velocity?"""
-    if not others:
-        return np.zeros(0, dtype=bool)
-    tau = np.arange(0.0, CONFLICT_HORIZON + _EPS, CONFLICT_SAMPLE)[:, None]  # (T, 1)
+    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float):
+        self.sumo, self.ego_id = sumo, ego_id
 
-    def extrapolate(vehicles):
-        s = np.array([v.state for v in vehicles])  # (n, 5)
-        size = np.array([[v.length, v.width] for v in vehicles])
-        x = s[:, 0] + tau * s[:, 3] * np.cos(s[:, 2])
-        y = s[:, 1] + tau * s[:, 3] * np.sin(s[:, 2])
-        theta = np.broadcast_to(s[:, 2], x.shape)
-        return np.stack([x, y, theta, np.broadcast_to(size[:, 0], x.shape),
-                         np.broadcast_to(size[:, 1], x.shape)], axis=-1)  # (T, n, 5)
+    def start(self, ego: VehicleView) -> VehicleView:
+        return ego
 
-    return obb_overlap(extrapolate([ego]), extrapolate(others)).any(axis=0)
+    def action(self, ego: VehicleView, decision: Decision) -> tuple[VehicleView, float, float]:
+        return ego, ego.accel, float(decision.steer_rate)
 
+    def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
+        return ego
 
-def _relative_speed(a: _Vehicle, b: _Vehicle) -> float:
-    va = a.state[3] * np.array([math.cos(a.state[2]), math.sin(a.state[2])])
-    vb = b.state[3] * np.array([math.cos(b.state[2]), math.sin(b.state[2])])
-    return float(np.hypot(*(va - vb)))
+    def after_step(self, ego: VehicleView) -> VehicleView:
+        return self.sumo.read(self.ego_id)
 
 
 class _Run:
@@ -175,7 +139,7 @@ class _Run:
         self.out_dir = out_dir
         self.seed = int(seed)
         self.params = resolve_params(list(scenario.ego_overrides) + list(overrides))
-        self.controller = make_controller(controller_name)
+        self.controller: Controller = make_controller(controller_name)
         self.dt = float(self.params.driver.dt)
         options = {k: v for k, v in COLLISION_OPTIONS.items() if k not in scenario.config_options}
         self.step_length = scenario.step_length
@@ -185,19 +149,21 @@ class _Run:
         self.k = _planning_ratio(scenario, self.dt, self.step_length)
         self.end = scenario.end if scenario.end is not None else scenario.begin + DEFAULT_END
         self.sumo_options = options
-        self.run_id = f"{scenario.name}/{scenario.variant}/seed{self.seed}"
+        self.identity = {"run_id": run_id(scenario.name, scenario.variant, self.seed),
+                         "scenario": scenario.name, "variant": scenario.variant, "seed": self.seed}
+        self.run_id = self.identity["run_id"]
         self.rows: list[dict] = []
-        self.tally = _Tally()
+        self.tally = Tally()
         self.maneuvers: dict[str, ScriptedManeuver | None] = {}
         self.ego_id = scenario.ego_id
         xmin, ymin, xmax, ymax = scenario.net_boundary
         self.bounds = (xmin - LEAVE_MARGIN, ymin - LEAVE_MARGIN, xmax + LEAVE_MARGIN, ymax + LEAVE_MARGIN)
 
     # -- reading -------------------------------------------------------------------------------
-    def read_others(self, sumo: SumoAdapter, ids) -> list[_Vehicle]:
-        return [_from_sumo(sumo.read(vid)) for vid in ids if vid != self.ego_id]
+    def read_others(self, sumo: SumoAdapter, ids) -> list[VehicleView]:
+        return [sumo.read(vid) for vid in ids if vid != self.ego_id]
 
-    def wait_for_ego(self, sumo: SumoAdapter) -> SumoVehicle:
+    def wait_for_ego(self, sumo: SumoAdapter) -> VehicleView:
         sc = self.scenario
         while True:
             sumo.step()
@@ -218,7 +184,8 @@ class _Run:
                                 f"blocks its start")
 
     # -- manoeuvres ----------------------------------------------------------------------------
-    def update_maneuvers(self, sumo: SumoAdapter, t: float, ego: _Vehicle, others: list[_Vehicle]):
+    def update_maneuvers(self, sumo: SumoAdapter, t: float, ego: VehicleView,
+                         others: list[VehicleView]):
         for o in others:
             if o.id not in self.maneuvers:
                 spec = self.scenario.maneuver_for(o.id, o.type_id)
@@ -228,178 +195,75 @@ class _Run:
                                                                   ego.length):
                 sumo.take_control(o.id)
 
-    def place_maneuvers(self, sumo: SumoAdapter, t_next: float, present: set[str], lengths: dict):
-        for vid, m in self.maneuvers.items():
-            if m is not None and m.active and vid in present:
+    def place_maneuvers(self, sumo: SumoAdapter, t_next: float, others: list[VehicleView]):
+        for o in others:
+            m = self.maneuvers.get(o.id)
+            if m is not None and m.active:
                 x, y, theta, v = m.state_at(t_next)
-                sumo.place(vid, x, y, theta, v, lengths[vid])
+                sumo.place(o.id, x, y, theta, v, o.length)
 
     # -- checks --------------------------------------------------------------------------------
-    def check(self, sumo: SumoAdapter, t: float, ego: _Vehicle, others: list[_Vehicle]) -> bool:
-        """Distance, conflict and collision bookkeeping at one SUMO step; True on a collision."""
+    def observe(self, sumo: SumoAdapter, t: float, ego: VehicleView, ids) -> tuple[list, Truth, bool]:
+        """Read the others, trigger manoeuvres, measure the ground truth once; True on a collision."""
+        others = self.read_others(sumo, ids)
+        self.update_maneuvers(sumo, t, ego, others)
         self.tally.sumo_collisions.extend(sumo.collisions())
-        if not others:
-            return False
-        gaps = _gaps(ego, others)
-        self.tally.min_distance = min(self.tally.min_distance, float(gaps.min()))
-        if self.tally.first_conflict_time is None and _conflicts(ego, others).any():
-            self.tally.first_conflict_time = t
-        hits = np.nonzero(_overlaps(ego, others))[0]
-        if hits.size:
-            o = others[int(hits[0])]
-            self.tally.collision = {"time": t, "with": o.id, "speed": _relative_speed(ego, o),
-                                    "x": float(ego.state[0]), "y": float(ego.state[1])}
-            return True
-        return False
+        truth = measure(ego, others)
+        return others, truth, self.tally.add(t, ego, others, truth)
 
-    def ego_left(self, ego: _Vehicle) -> bool:
+    def ego_left(self, ego: VehicleView) -> bool:
         x, y = ego.state[0], ego.state[1]
         xmin, ymin, xmax, ymax = self.bounds
         return not (xmin <= x <= xmax and ymin <= y <= ymax)
 
-    # -- rows ----------------------------------------------------------------------------------
-    def row(self, step: int, t: float, ego: _Vehicle, others: list[_Vehicle], decision: Decision | None,
-            steer_rate: float, collision: bool) -> dict:
-        row: dict = {
-            "run_id": self.run_id, "scenario": self.scenario.name, "variant": self.scenario.variant,
-            "seed": self.seed, "step": step, "time": t,
-            "ego_x": ego.state[0], "ego_y": ego.state[1], "ego_heading": ego.state[2],
-            "ego_speed": ego.state[3], "ego_accel": ego.accel, "ego_steer_rate": steer_rate,
-        }
-        columns = dict(decision.columns) if decision is not None else {}
-        gaps = _gaps(ego, others)
-        chosen = None
-        wanted = columns.get("other_id")
-        if wanted not in (None, ""):
-            chosen = next((i for i, o in enumerate(others) if o.id == wanted), None)
-        elif others:
-            chosen = int(np.argmin(gaps))
-        if chosen is not None:
-            o = others[chosen]
-            row.update({"other_id": o.id, "other_x": o.state[0], "other_y": o.state[1],
-                        "other_heading": o.state[2], "other_speed": o.state[3]})
-        elif wanted not in (None, ""):
-            row["other_id"] = wanted
-        for key, value in columns.items():
-            if key not in _RUNNER_COLUMNS and key != "other_id":
-                row[key] = value
-        row["collision"] = collision
-        row["ego_delta"] = ego.state[4] if self.controller.drives_ego else None
-        row["ego_lane"] = ego.lane_id
-        row["other_gap"] = float(gaps[chosen]) if chosen is not None else None
-        row["conflict"] = bool(_conflicts(ego, others).any()) if others else False
-        return row
-
     # -- the loop ------------------------------------------------------------------------------
     def run(self, sumo: SumoAdapter) -> None:
+        """Run the loop and record why and when it ended in the tally."""
+        self.tally.end_reason, self.tally.end_time = self._loop(sumo)
+
+    def _loop(self, sumo: SumoAdapter) -> tuple[str, float]:
         ctrl = self.controller
+        mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.step_length)
         first = self.wait_for_ego(sumo)
         t = sumo.state_time()
-        ego = _from_sumo(first)
-        ego_len = ego.length
-        if ctrl.drives_ego:
-            sumo.take_control(self.ego_id)
-            ego.accel = 0.0
+        ego = mode.start(first)
         ctrl.start(RunContext(net_file=self.scenario.net_file, params=self.params,
                               rng=np.random.default_rng(self.seed), dt=self.dt,
                               ego_length=ego.length, ego_width=ego.width,
-                              ego_departure_speed=float(first.v), out_dir=self.out_dir,
+                              ego_departure_speed=float(first.state[3]), out_dir=self.out_dir,
                               ego_route=sumo.route(self.ego_id)))
-        others = self.read_others(sumo, sumo.vehicle_ids())
-        self.update_maneuvers(sumo, t, ego, others)
         step = 0
-        if self.check(sumo, t, ego, others):
-            self.rows.append(self.row(step, t, ego, others, None, math.nan, True))
-            self.tally.end_reason, self.tally.end_time = "collision", t
-            return
-        while True:
-            obs = Observation(step=step, time=t, ego=ego.view(), others=tuple(o.view() for o in others))
-            decision = ctrl.act(obs)
-            if ctrl.drives_ego:
-                accel, steer_rate = (float(c) for c in clip_controls(decision.accel, decision.steer_rate))
-                ego.accel = accel
-            else:
-                accel, steer_rate = ego.accel, float(decision.steer_rate)
-            self.rows.append(self.row(step, t, ego, others, decision, steer_rate, False))
+        others, truth, collided = self.observe(sumo, t, ego, sumo.vehicle_ids())
+        while not collided:
+            decision = ctrl.act(Observation(step=step, time=t, ego=ego, others=tuple(others)))
+            ego, accel, steer_rate = mode.action(ego, decision)
+            self.rows.append(trace_row(self.identity, step, t, ego, others, truth, steer_rate,
+                                       decision.columns, False, mode.delta_known))
             if t >= self.end - _EPS:
-                self.tally.end_reason, self.tally.end_time = "end_time", t
-                return
+                return "end_time", t
+            step += 1
             for _ in range(self.k):
-                if ctrl.drives_ego:
-                    ego.state = bicycle_step(ego.state, accel, steer_rate, self.step_length, ego_len)
-                    sumo.place(self.ego_id, *ego.state[:4], ego_len)
-                present = {o.id for o in others}
-                self.place_maneuvers(sumo, t + self.step_length, present,
-                                     {o.id: o.length for o in others})
+                ego = mode.advance(ego, accel, steer_rate)
+                self.place_maneuvers(sumo, t + self.step_length, others)
                 sumo.step()
                 t = sumo.state_time()
                 ids = sumo.vehicle_ids()
                 if self.ego_id not in ids:
-                    arrived = self.ego_id in sumo.arrived_ids()
-                    self.tally.end_reason = "ego_arrived" if arrived else "ego_removed"
-                    self.tally.end_time = t
-                    return
-                if ctrl.drives_ego:
-                    ego.lane_id = sumo.read(self.ego_id).lane_id
-                else:
-                    ego = _from_sumo(sumo.read(self.ego_id))
-                others = self.read_others(sumo, ids)
-                self.update_maneuvers(sumo, t, ego, others)
-                if self.check(sumo, t, ego, others):
-                    self.rows.append(self.row(step + 1, t, ego, others, None, math.nan, True))
-                    self.tally.end_reason, self.tally.end_time = "collision", t
-                    return
+                    return ("ego_arrived" if self.ego_id in sumo.arrived_ids() else "ego_removed"), t
+                ego = mode.after_step(ego)
+                others, truth, collided = self.observe(sumo, t, ego, ids)
+                if collided:
+                    break
                 if self.ego_left(ego):
-                    self.tally.end_reason, self.tally.end_time = "ego_left_net", t
-                    return
-            step += 1
+                    return "ego_left_net", t
+        self.rows.append(trace_row(self.identity, step, t, ego, others, truth, math.nan, {}, True,
+                                   mode.delta_known))
+        return "collision", t
 
     # -- summary -------------------------------------------------------------------------------
     def summary(self, wall_seconds: float) -> dict:
-        tally = self.tally
-        coll = tally.collision
-        if coll is not None:
-            outcome = "collision"
-        elif tally.first_conflict_time is not None:
-            outcome = "avoided"
-        else:
-            outcome = "no_conflict"
-
-        def values(column):
-            out = []
-            for r in self.rows:
-                v = r.get(column)
-                if v is None or (isinstance(v, float) and math.isnan(v)) or v == "":
-                    continue
-                out.append((r["time"], v))
-            return out
-
-        replans = values("replanned")
-        fired = [t for t, v in replans if bool(v) and str(v).lower() not in ("0", "false")]
-        valence = [float(v) for _, v in values("valence")]
-        arousal = [float(v) for _, v in values("arousal")]
-        sumo_coll = "; ".join(f"t={c['time']:.2f} {c['collider']}->{c['victim']} ({c['type']})"
-                              for c in tally.sumo_collisions[:5])
-        if len(tally.sumo_collisions) > 5:
-            sumo_coll += f"; ... {len(tally.sumo_collisions)} records in all"
-        return {
-            "run_id": self.run_id, "scenario": self.scenario.name, "variant": self.scenario.variant,
-            "seed": self.seed, "outcome": outcome,
-            "collision_time": coll["time"] if coll else None,
-            "first_replan_time": (fired[0] if fired else None) if replans else None,
-            "n_replans": len(fired) if replans else None,
-            "min_distance": tally.min_distance if math.isfinite(tally.min_distance) else None,
-            "min_valence": min(valence) if valence else None,
-            "max_arousal": max(arousal) if arousal else None,
-            "wall_seconds": wall_seconds,
-            "controller": self.controller.name, "ego_id": self.ego_id,
-            "end_reason": tally.end_reason, "end_time": tally.end_time, "n_steps": len(self.rows),
-            "collision_with": coll["with"] if coll else None,
-            "collision_speed": coll["speed"] if coll else None,
-            "collision_x": coll["x"] if coll else None, "collision_y": coll["y"] if coll else None,
-            "first_conflict_time": tally.first_conflict_time,
-            "sumo_collisions": sumo_coll,
-        }
+        return summary_row(self.identity, self.rows, self.tally, self.controller.name, self.ego_id,
+                           wall_seconds)
 
 
 def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,

@@ -108,13 +108,14 @@ def _file_list(text: str, cfg: Path) -> list[Path]:
 
 def _read_net(path: Path):
     """Parse the net with sumolib; its boundary (xmin, ymin, xmax, ymax)."""
-    import sumolib  # a file reader; imported here so loading this module stays cheap
     from xml.sax import SAXParseException
+
+    from ..model.road import load_net  # the one reader of the net (cached for the model's Road)
 
     if not path.is_file():
         raise UserError(f"{path}: net file not found (named by net-file in the sumocfg)")
     try:
-        net = sumolib.net.readNet(str(path), withInternal=True)
+        net = load_net(path)
     except SAXParseException as exc:
         raise UserError(f"{path}:{exc.getLineNumber()}: malformed XML in the net file: "
                         f"{exc.getMessage()}") from None

@@ -22,15 +22,17 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import libsumo
+import numpy as np
 
 from ..errors import SimulationError, UserError
+from ..model.kinematics import wrap_angle
+from .interface import VehicleView
 
-# SPEC section 1: a collision is recorded (not a teleport), only touching counts, on junctions too,
-# and a vehicle standing still is never teleported away. Added when the sumocfg does not set them.
+# docs/architecture.md, "SUMO options": a collision is recorded (not a teleport), only touching
+# counts, on junctions too, and a vehicle standing still is never teleported away. Added when the sumocfg does not set them.
 COLLISION_OPTIONS: dict[str, str] = {
     "collision.action": "warn",
     "collision.mingap-factor": "0",
@@ -43,8 +45,7 @@ SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
 
 def front_to_centre(x, y, angle_deg, length):
     """SUMO front bumper (m) and navigational angle (deg) -> footprint centre (m), heading (rad)."""
-    theta = math.radians(90.0 - angle_deg)
-    theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
+    theta = float(wrap_angle(math.radians(90.0 - angle_deg)))
     return x - 0.5 * length * math.cos(theta), y - 0.5 * length * math.sin(theta), theta
 
 
@@ -52,22 +53,6 @@ def centre_to_front(x, y, theta, length):
     """Footprint centre (m) and heading (rad) -> SUMO front bumper (m), navigational angle (deg)."""
     angle = (90.0 - math.degrees(theta)) % 360.0
     return x + 0.5 * length * math.cos(theta), y + 0.5 * length * math.sin(theta), angle
-
-
-@dataclass(frozen=True)
-class SumoVehicle:
-    """A vehicle as SUMO reports it, converted to the model conventions (SI, rad)."""
-
-    id: str
-    x: float  # footprint centre (m)
-    y: float
-    theta: float  # mathematical heading (rad)
-    v: float  # speed (m/s)
-    accel: float  # (m/s^2)
-    length: float
-    width: float
-    lane_id: str
-    type_id: str
 
 
 class SumoAdapter:
@@ -172,7 +157,8 @@ class SumoAdapter:
         return tuple(libsumo.simulation.getArrivedIDList())
 
     # vehicles --------------------------------------------------------------------------------
-    def read(self, vid: str) -> SumoVehicle:
+    def read(self, vid: str) -> VehicleView:
+        """``vid``'s true state now (steering angle 0: SUMO has none)."""
         try:
             static = self._static.get(vid)
             if static is None:
@@ -182,9 +168,9 @@ class SumoAdapter:
             length, width, type_id = static
             fx, fy = libsumo.vehicle.getPosition(vid)
             x, y, theta = front_to_centre(fx, fy, libsumo.vehicle.getAngle(vid), length)
-            return SumoVehicle(vid, x, y, theta, float(libsumo.vehicle.getSpeed(vid)),
-                               float(libsumo.vehicle.getAcceleration(vid)), length, width,
-                               libsumo.vehicle.getLaneID(vid), type_id)
+            state = np.array([x, y, theta, float(libsumo.vehicle.getSpeed(vid)), 0.0])
+            return VehicleView(vid, state, float(libsumo.vehicle.getAcceleration(vid)), length,
+                               width, libsumo.vehicle.getLaneID(vid), type_id)
         except SUMO_ERRORS as exc:
             raise self.fail(exc, f"reading vehicle '{vid}'") from None
 

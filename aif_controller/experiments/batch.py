@@ -53,7 +53,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..cosim.outputs import run_id, write_atomic
 from ..errors import SimulationError, UserError
+from ..options import add_controller_option, add_ego_option, add_set_option, overrides_from_args
 
 RUNS_DIR = "runs"
 ERROR_FILE = "error.txt"
@@ -78,7 +80,7 @@ class RunSpec:
 
     @property
     def run_id(self) -> str:
-        return f"{self.scenario}/{self.variant}/seed{self.seed}"
+        return run_id(self.scenario, self.variant, self.seed)
 
 
 # ---------------------------------------------------------------------------------------- runs
@@ -126,7 +128,7 @@ def _one_line(exc: BaseException) -> str:
 def _record_error(spec: RunSpec, message: str) -> None:
     run_dir = Path(spec.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    _write_atomic(run_dir / ERROR_FILE, (message.rstrip() + "\n").encode())
+    write_atomic(run_dir / ERROR_FILE, (message.rstrip() + "\n").encode())
 
 
 def execute_run(spec: RunSpec) -> dict:
@@ -206,9 +208,9 @@ def store_files(spec: RunSpec, result: dict) -> dict:
     files = result.get("files", {})
     for name in _RUN_FILES:
         if name in files:
-            _write_atomic(run_dir / name, files[name])
+            write_atomic(run_dir / name, files[name])
     if result["ok"]:
-        _write_atomic(run_dir / "summary.csv", files["summary.csv"])
+        write_atomic(run_dir / "summary.csv", files["summary.csv"])
         outcome = _read_rows(run_dir / "summary.csv")[1][0].get("outcome")
     else:
         _record_error(spec, result["error"])
@@ -217,27 +219,6 @@ def store_files(spec: RunSpec, result: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------- aggregates
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
 
 def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     """Header and rows of a CSV file, every value kept as its text."""
@@ -281,7 +262,7 @@ def write_summary(out: Path, specs: Sequence[RunSpec], rows: dict[str, dict[str,
     columns = column_order(ordered, SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
     columns = [c for c in columns if c != "error"] + ["error"]
     path = Path(out) / "summary.csv"
-    _write_atomic(path, _csv_bytes(columns, ordered))
+    write_atomic(path, _csv_bytes(columns, ordered))
     return path
 
 
@@ -297,7 +278,7 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
             parts.append(rows)
     columns = column_order(headers, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
     path = Path(out) / "traces.csv"
-    _write_atomic(path, _csv_bytes(columns, (row for rows in parts for row in rows)))
+    write_atomic(path, _csv_bytes(columns, (row for rows in parts for row in rows)))
     return path
 
 
@@ -324,7 +305,7 @@ def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str 
     scenarios = dict(old_scenarios)
     scenarios.update({f"{s.scenario}/{s.variant}": s.sumocfg for s in specs})
     state["scenarios"] = scenarios
-    _write_atomic(path, (json.dumps(state, indent=2) + "\n").encode())
+    write_atomic(path, (json.dumps(state, indent=2) + "\n").encode())
 
 
 def _remove_stale_temporaries(out: Path, specs: Sequence[RunSpec]) -> None:
@@ -476,13 +457,11 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     connected to ``scheduler``). Finished runs in ``out`` are skipped (see the module docstring).
     Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted.
     """
-    from ..cosim.controllers import CONTROLLERS
+    from ..cosim.controllers import check_controller
 
     if executor not in EXECUTORS:
         raise UserError(f"--executor {executor}: choose one of {', '.join(EXECUTORS)}")
-    if controller not in CONTROLLERS:
-        raise UserError(f"--controller {controller}: unknown controller; "
-                        f"choose one of {', '.join(CONTROLLERS)}")
+    check_controller(controller)
     if jobs < 1:
         raise UserError(f"--jobs {jobs}: need at least one")
     for cfg in scenarios:
@@ -573,27 +552,13 @@ def add_executor_options(p) -> None:
 
 
 def add_run_options(p) -> None:
-    """Options that choose how each run is configured (batch and reproduce)."""
-    from ..cosim.controllers import CONTROLLERS
-
-    p.add_argument("--controller", default="active_inference", metavar="NAME",
-                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
-    p.add_argument("--ego", metavar="ID", default=None,
-                   help="id of the ego vehicle (default: the vehicle with the aif.controller param)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a model parameter in every run (repeatable; see `aif-sumo params`)")
+    """Options that choose how each run is configured (batch)."""
+    add_controller_option(p)
+    add_ego_option(p)
+    add_set_option(p, every_run=True)
     p.add_argument("--save-predictions", action="store_true",
                    help="each run also writes predictions.npz (the planned ego path and the "
                         "particle predictions; for the trajectory figures)")
-
-
-def overrides_from_args(args) -> list[tuple[str, str, str]]:
-    from ..model.params import parse_assignments
-
-    overrides = parse_assignments(args.set or [])
-    if args.save_predictions:
-        overrides.append(("save_predictions", "true", "--save-predictions"))
-    return overrides
 
 
 def summary_line(summary) -> str:

@@ -25,13 +25,13 @@ emotion) are left out; a figure with nothing to show is not written.
 """
 from __future__ import annotations
 
+import io
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..cosim.outputs import write_atomic
 from ..errors import UserError
 from ..model.emotion import LABELS
 
@@ -69,17 +69,9 @@ def _groups(runs):
 
 
 def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=DPI)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=DPI, format="png")
+    return write_atomic(path, buffer.getvalue())
 
 
 def _figure(width: float, height: float):
@@ -109,16 +101,16 @@ def _road_patches(out: Path, scenario: str):
             if key.split("/")[0] == scenario]
     for cfg in cfgs:
         try:
-            import sumolib
             from shapely.geometry import LineString
 
             from ..cosim.scenario import load_scenario
+            from ..model.road import load_net
 
-            net = sumolib.net.readNet(str(load_scenario(Path(cfg)).net_file), withInternal=False)
+            net = load_net(load_scenario(Path(cfg)).net_file)
         except Exception:  # the road is decoration: a moved or changed scenario just loses it
             continue
         shapes = []
-        for edge in net.getEdges():
+        for edge in net.getEdges(withInternal=False):
             for lane in edge.getLanes():
                 poly = LineString(lane.getShape()).buffer(lane.getWidth() / 2, cap_style="flat")
                 if poly.geom_type == "Polygon":

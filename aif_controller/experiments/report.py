@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cosim.outputs import write_atomic
 from ..errors import UserError
 from ..model.emotion import LABELS
 
@@ -611,9 +612,7 @@ def write_report(out, wall_seconds: float | None = None, command: str | None = N
         for fig in figures:
             lines += [f"![{fig.stem}](figures/{fig.name})", ""]
     path = out / "report.md"
-    from .batch import _write_atomic
-
-    _write_atomic(path, ("\n".join(lines).rstrip() + "\n").encode("utf-8"))
+    write_atomic(path, ("\n".join(lines).rstrip() + "\n").encode("utf-8"))
     return path
 
 
@@ -661,7 +660,7 @@ def reproduce(out, runs: int = 128, jobs: int | None = None, controller: str = "
 
 
 def add_reproduce_parser(sub) -> None:
-    from ..cosim.controllers import CONTROLLERS
+    from ..options import add_controller_option, add_set_option
     from .batch import add_executor_options
 
     p = sub.add_parser("reproduce", help="run the paper's experiment: batch, figures and report",
@@ -673,10 +672,8 @@ def add_reproduce_parser(sub) -> None:
                    help="runs per scenario, an even number (default 128: 64 + 64)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
                    help="simulations at a time (default: CPU count)")
-    p.add_argument("--controller", default="active_inference", metavar="NAME",
-                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a model parameter in every run (repeatable)")
+    add_controller_option(p)
+    add_set_option(p, every_run=True)
     p.add_argument("--no-predictions", action="store_true",
                    help="do not save predictions.npz (about 1 MB per run); the trajectory figures "
                         "then show no predicted paths")
@@ -685,11 +682,11 @@ def add_reproduce_parser(sub) -> None:
 
 
 def _cmd_reproduce(args) -> int:
-    from ..model.params import parse_assignments
+    from ..options import overrides_from_args
 
     command = "aif-sumo " + " ".join(sys.argv[1:]) if sys.argv[1:] else None
     path, wall = reproduce(args.out, runs=args.runs, jobs=args.jobs, controller=args.controller,
-                           overrides=parse_assignments(args.set or []), executor=args.executor,
+                           overrides=overrides_from_args(args), executor=args.executor,
                            scheduler=args.scheduler, save_predictions=not args.no_predictions,
                            progress=not args.no_progress, command=command)
     print(f"report:  {path}")

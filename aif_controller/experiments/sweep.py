@@ -52,9 +52,10 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..cosim.outputs import write_atomic
 from ..errors import UserError
-from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, _write_atomic,
-                    execute_specs, is_finished, summary_row)
+from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, execute_specs,
+                    is_finished, summary_row)
 
 SWEEP_CSV = "sweep.csv"
 SWEEP_SUMMARY_CSV = "sweep_summary.csv"
@@ -211,7 +212,7 @@ class ScenarioFiles:
             root = trees[path].getroot()
             root.insert(0, ET.Comment(f" {header}; copy of {path} "))
             ET.indent(root, space="    ")
-            _write_atomic(point_dir / name, _xml_bytes(root))
+            write_atomic(point_dir / name, _xml_bytes(root))
         cfg_copy = ET.fromstring(ET.tostring(self.cfg_root))
         for elem in cfg_copy.iter():
             if _local(elem.tag) in FILE_OPTIONS and elem.get("value"):
@@ -225,7 +226,7 @@ class ScenarioFiles:
         cfg_copy.insert(0, ET.Comment(f" {header}; copy of {self.sumocfg} "))
         ET.indent(cfg_copy, space="    ")
         cfg_path = point_dir / self.sumocfg.name
-        _write_atomic(cfg_path, _xml_bytes(cfg_copy))
+        write_atomic(cfg_path, _xml_bytes(cfg_copy))
         return cfg_path
 
 
@@ -296,12 +297,10 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
               overrides=(), executor: str = "local", scheduler: str | None = None, client=None,
               ego: str | None = None, progress: bool = True):
     """Run the sweep (see the module docstring); return the per-point summary (DataFrame)."""
-    from ..cosim.controllers import CONTROLLERS
+    from ..cosim.controllers import check_controller
     from ..model.params import describe_parameters
 
-    if controller not in CONTROLLERS:
-        raise UserError(f"--controller {controller}: unknown controller; "
-                        f"choose one of {', '.join(CONTROLLERS)}")
+    check_controller(controller)
     if jobs < 1:
         raise UserError(f"--jobs {jobs}: need at least one")
     if not Path(sumocfg).is_file():
@@ -404,9 +403,9 @@ def write_sweep_tables(out: Path, points: list[GridPoint], specs: list[RunSpec],
                                            if visited else math.nan)
     columns = ["point"] + names + [c for c in column_order(rows, SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
                                    if c not in names and c not in ("point", "error")] + ["error"]
-    _write_atomic(out / SWEEP_CSV, _csv_bytes(columns, rows))
+    write_atomic(out / SWEEP_CSV, _csv_bytes(columns, rows))
     point_columns = list(point_rows[0]) if point_rows else ["point"] + names
-    _write_atomic(out / SWEEP_SUMMARY_CSV, _csv_bytes(point_columns, [
+    write_atomic(out / SWEEP_SUMMARY_CSV, _csv_bytes(point_columns, [
         {k: _fmt(v) for k, v in r.items()} for r in point_rows]))
 
 
@@ -507,7 +506,7 @@ def add_sweep_parser(sub) -> None:
 
 
 def _cmd_sweep(args) -> int:
-    from .batch import overrides_from_args
+    from ..options import overrides_from_args
 
     t0 = time.perf_counter()
     if args.executor == "dask" and not args.scheduler:

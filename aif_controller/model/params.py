@@ -174,17 +174,6 @@ def resolve_params(overrides: Iterable[tuple[str, Any, str]] = (), base: Params 
     return Params(driver=driver, emotion=emotion)
 
 
-def parse_assignments(items: Iterable[str], source: str = "--set") -> list[tuple[str, str, str]]:
-    """Parse ``name=value`` strings from the command line into override triples."""
-    out = []
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise UserError(f"{source} {item!r}: expected name=value, e.g. --set horizon=30")
-        out.append((name.strip(), value, source))
-    return out
-
-
 def describe_parameters(params: Params | None = None) -> list[tuple[str, str, Any]]:
     """``(name, group, value)`` rows for every parameter, for listing on the command line."""
     params = params or Params()

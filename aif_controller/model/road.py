@@ -279,12 +279,21 @@ class Road:
         return out
 
 
+def load_net(path: str | Path):
+    """The sumolib net of ``path`` with its internal lanes, read once per process."""
+    return _read_net(str(Path(path).resolve()))
+
+
 @functools.lru_cache(maxsize=8)
-def _load(path: str) -> Road:
+def _read_net(path: str):
     import sumolib  # a file reader: the model never talks to a running SUMO
 
-    net = sumolib.net.readNet(path, withInternal=True)
-    return Road(net, source=path)
+    return sumolib.net.readNet(path, withInternal=True)
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: str) -> Road:
+    return Road(load_net(path), source=path)
 
 
 def _spread(points) -> float:

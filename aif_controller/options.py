@@ -1,0 +1,57 @@
+"""Command-line options shared by the subcommands of ``aif-sumo``, defined once.
+
+``--controller``, ``--ego`` and ``--set`` choose how a run is configured (``run``, ``batch``,
+``reproduce``); :func:`overrides_from_args` turns ``--set name=value`` into the
+``(name, value, source)`` overrides that :func:`~aif_controller.model.params.resolve_params`
+validates, and :func:`check_controller_arg` checks the controller name before anything runs.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from .errors import UserError
+
+
+def add_controller_option(p) -> None:
+    from .cosim.controllers import CONTROLLERS
+
+    p.add_argument("--controller", default="active_inference", metavar="NAME",
+                   help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
+
+
+def add_ego_option(p) -> None:
+    p.add_argument("--ego", metavar="ID", default=None,
+                   help="id of the ego vehicle (default: the vehicle with the aif.controller param)")
+
+
+def add_set_option(p, every_run: bool = False) -> None:
+    where = " in every run" if every_run else ""
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help=f"override a model parameter{where} (repeatable; see `aif-sumo params` "
+                        f"for names and valid ranges)")
+
+
+def check_controller_arg(args) -> None:
+    """UserError naming ``--controller`` if it names no controller."""
+    from .cosim.controllers import check_controller
+
+    check_controller(args.controller)
+
+
+def parse_assignments(items: Iterable[str], source: str = "--set") -> list[tuple[str, str, str]]:
+    """Parse ``name=value`` strings from the command line into override triples."""
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UserError(f"{source} {item!r}: expected name=value, e.g. --set horizon=30")
+        out.append((name.strip(), value, source))
+    return out
+
+
+def overrides_from_args(args) -> list[tuple[str, str, str]]:
+    """The ``--set`` overrides of parsed arguments (and ``--save-predictions`` where it exists)."""
+    overrides = parse_assignments(getattr(args, "set", None) or [])
+    if getattr(args, "save_predictions", False):
+        overrides.append(("save_predictions", "true", "--save-predictions"))
+    return overrides
