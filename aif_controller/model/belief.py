@@ -6,14 +6,16 @@ A particle is ``(x, y, theta, v, delta, a, omega)``: the bicycle state of
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import LIMITS, bicycle_step, wrap_angle
-from .norms import NormContext, compliance
+from . import kernels
+from .kinematics import LIMITS, wrap_angle
+from .norms import NormContext
 from .params import DriverParams
-from .road import Road
+from .road import COS_ALIGNED, Road
 
 #: below this log-likelihood of the best particle every weight underflows in double precision
 LOG_UNDERFLOW = -700.0
@@ -86,6 +88,23 @@ class Transition:
     steer_walk: bool = True
     accel_decay: float = 1.0
 
+    @functools.cached_property
+    def kernel_args(self) -> tuple:
+        """The arguments of :mod:`.kernels` that do not change over the planning step: the
+        norm context as flat arrays (its lane segments, its stop-line lane) and the parameters."""
+        road, ctx, p = self.road, self.ctx, self.params
+        segs, row = ctx.segs, ctx.row_segs
+        seg = np.column_stack([road.seg_a[segs], road.seg_dir[segs], road.seg_len[segs],
+                               road.seg_half_width[segs]]).reshape(-1, 6)
+        row_arr = np.column_stack([road.seg_a[row], road.seg_dir[row], road.seg_len[row],
+                                   road.seg_b[row]]).reshape(-1, 7)
+        n_la = 2 if p.norm_lookahead > 0 else 0
+        return (p.dt, 0.5 * p.norm_lookahead, n_la, float(ctx.length), float(ctx.width),
+                np.ascontiguousarray(seg), np.ascontiguousarray(row_arr),
+                np.ascontiguousarray(road.seg_s0[row], dtype=float), float(ctx.stop_s),
+                COS_ALIGNED, p.row_comfort_decel, p.row_max_decel, p.norm_p_marginal,
+                p.norm_p_gross, float(self.cap))
+
 
 def candidates(model: Transition, particles, rng: np.random.Generator):
     """The ``M_n`` norm-scored control candidates of each particle (P, 7).
@@ -100,29 +119,26 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     acceleration and steering angle held: judged one step ahead only, a vehicle drifting out of
     its lane cannot be told from one turning back into it.
 
-    Returns ``(states (P, M, 7), score (P, M))``.
+    Returns ``(states (P, M, 7), score (P, M))``. The work is done by
+    :func:`.kernels.candidate_step`.
     """
-    road, ctx, cap, params = model.road, model.ctx, model.cap, model.params
-    sigma_accel, sigma_steer_rate = model.sigma_accel, model.sigma_steer_rate
-    steer_walk, accel_decay = model.steer_walk, model.accel_decay
+    a, w, d1, beta = _controls(model, particles, rng)
+    return kernels.candidate_step(particles, a, w, d1, beta, *model.kernel_args)
+
+
+def _controls(model: Transition, particles, rng: np.random.Generator):
+    """The candidates' clipped controls ``a``, ``w`` (P, M), their new steering angle ``d1`` and
+    slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them (in numpy:
+    its ``tan`` and ``arctan`` differ from the C library's in the last bit)."""
+    params = model.params
     n, m = len(particles), params.norm_candidates
-    a0 = accel_decay * particles[:, 5, None]
-    w0 = particles[:, 6, None] if steer_walk else 0.0
-    a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
-    w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
-    nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
-    states = np.concatenate([nxt, a[..., None], w[..., None]], axis=-1)
-    if cap <= params.norm_p_gross:
-        # trust is lost: every candidate scores the cap, whatever its compliance
-        return states, np.full((n, m), cap)
-    judged = [nxt]
-    if params.norm_lookahead > 0:
-        for _ in range(2):
-            judged.append(bicycle_step(judged[-1], a, 0.0, 0.5 * params.norm_lookahead, ctx.length))
-    # one call for the state and its look-ahead states: the same work, a third of the overhead
-    p_n = compliance(road, ctx, np.concatenate(judged).reshape(-1, 5), params)
-    score = p_n.reshape(len(judged), n, m).min(axis=0)
-    return states, np.minimum(score, cap)
+    a0 = model.accel_decay * particles[:, 5, None]
+    w0 = particles[:, 6, None] if model.steer_walk else 0.0
+    a = np.clip(a0 + model.sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
+    w = np.clip(w0 + model.sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate,
+                LIMITS.steer_rate)
+    d1 = np.clip(particles[:, 4, None] + params.dt * w, -LIMITS.steer, LIMITS.steer)
+    return a, w, d1, np.arctan(0.5 * np.tan(d1))
 
 
 def _pick(weights, rng: np.random.Generator) -> np.ndarray:
@@ -134,9 +150,13 @@ def _pick(weights, rng: np.random.Generator) -> np.ndarray:
 
 def transition(model: Transition, particles, rng: np.random.Generator) -> np.ndarray:
     """One norm-conditioned step of ``particles`` (P, 7) → (P, 7): one of each particle's
-    :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)``."""
-    states, score = candidates(model, particles, rng)
-    return states[np.arange(len(states)), _pick(score, rng)]
+    :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)`` as
+    :func:`_pick` draws it. One call of :func:`.kernels.transition_step`, which computes the
+    state of the drawn candidate only, and scores the others without their states where they
+    provably stay in their lane."""
+    a, w, d1, beta = _controls(model, particles, rng)
+    u = rng.random(len(particles))
+    return kernels.transition_step(particles, a, w, d1, beta, u, *model.kernel_args)
 
 
 def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params: DriverParams,

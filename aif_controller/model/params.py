@@ -93,6 +93,8 @@ class DriverParams:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
+        if not 0 < self.norm_p_gross <= self.norm_p_marginal <= 1:
+            raise ValueError("norm compliances must satisfy 0 < norm_p_gross <= norm_p_marginal <= 1")
         if self.reference_extension not in ("search", "hold"):
             raise ValueError("reference_extension must be 'search' or 'hold'")
         if self.prediction_steering not in ("hold", "walk"):

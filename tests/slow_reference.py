@@ -1,0 +1,89 @@
+"""Slow references: the plain numpy implementations that the compiled kernels of
+``aif_controller.model.kernels`` replaced, kept as they were, to test the kernels against."""
+from __future__ import annotations
+
+import numpy as np
+
+from aif_controller.model.belief import Belief, Transition, step_sigmas
+from aif_controller.model.kinematics import LIMITS, bicycle_step
+from aif_controller.model.norms import NormContext, compliance
+from aif_controller.model.params import DriverParams
+from aif_controller.model.road import Road
+
+
+def candidates(model: Transition, particles, rng: np.random.Generator):
+    """The ``M_n`` norm-scored control candidates of each particle (P, 7).
+
+    Controls are drawn from the kinematic random walk ``a' ~ N(a, sigma_accel^2)``,
+    ``omega' ~ N(omega, sigma_steer_rate^2)`` (the steering rate around zero with
+    ``steer_walk=False``: a steering angle that is held rather than drifting; the acceleration's
+    walk starts from ``accel_decay * a``, which with ``accel_decay < 1`` pulls it back towards
+    constant speed unless the norms keep it) and stepped with
+    the bicycle model. A candidate's score is ``min(p_n, cap)``, its compliance being that of the
+    state it reaches and of the states it leads to within ``norm_lookahead`` seconds with its
+    acceleration and steering angle held: judged one step ahead only, a vehicle drifting out of
+    its lane cannot be told from one turning back into it.
+
+    Returns ``(states (P, M, 7), score (P, M))``.
+    """
+    road, ctx, cap, params = model.road, model.ctx, model.cap, model.params
+    sigma_accel, sigma_steer_rate = model.sigma_accel, model.sigma_steer_rate
+    steer_walk, accel_decay = model.steer_walk, model.accel_decay
+    n, m = len(particles), params.norm_candidates
+    a0 = accel_decay * particles[:, 5, None]
+    w0 = particles[:, 6, None] if steer_walk else 0.0
+    a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
+    w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
+    nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
+    states = np.concatenate([nxt, a[..., None], w[..., None]], axis=-1)
+    if cap <= params.norm_p_gross:
+        # trust is lost: every candidate scores the cap, whatever its compliance
+        return states, np.full((n, m), cap)
+    judged = [nxt]
+    if params.norm_lookahead > 0:
+        for _ in range(2):
+            judged.append(bicycle_step(judged[-1], a, 0.0, 0.5 * params.norm_lookahead, ctx.length))
+    # one call for the state and its look-ahead states: the same work, a third of the overhead
+    p_n = compliance(road, ctx, np.concatenate(judged).reshape(-1, 5), params)
+    score = p_n.reshape(len(judged), n, m).min(axis=0)
+    return states, np.minimum(score, cap)
+
+
+def _pick(weights, rng: np.random.Generator) -> np.ndarray:
+    """One column index per row of non-negative ``weights`` (P, M), in proportion to them."""
+    cum = np.cumsum(weights, axis=1)
+    u = rng.random(len(weights)) * cum[:, -1]
+    return np.minimum((cum < u[:, None]).sum(axis=1), weights.shape[1] - 1)
+
+
+def transition(model: Transition, particles, rng: np.random.Generator) -> np.ndarray:
+    """One norm-conditioned step of ``particles`` (P, 7) → (P, 7): one of each particle's
+    :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)``."""
+    states, score = candidates(model, particles, rng)
+    return states[np.arange(len(states)), _pick(score, rng)]
+
+
+def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: int,
+            params: DriverParams, rng: np.random.Generator) -> np.ndarray:
+    """Norm-conditioned predictions (P, H, 7) of every particle over the horizon.
+
+    The random walk is scaled by ``prediction_noise_scale``. With ``prediction_steering =
+    "hold"`` (the default) the steering rate is drawn around zero rather than walking on: the
+    prediction expects a vehicle to hold its steering angle, as a human driver does; the
+    acceleration keeps walking, so that the norms can make a prediction brake for a stop line,
+    but decays towards zero with the time constant ``prediction_accel_decay_time`` where nothing
+    holds it: a walk left alone would have a followed car stop or speed off within the horizon.
+    Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
+    planning step.
+    """
+    sa, sw = step_sigmas(params, params.prediction_noise_scale)
+    out = np.empty((len(belief.particles), horizon, 7))
+    p = belief.particles
+    steer_walk = params.prediction_steering == "walk"
+    tau = params.prediction_accel_decay_time
+    decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
+    model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay)
+    for k in range(horizon):
+        p = transition(model, p, rng)
+        out[:, k] = p
+    return out

@@ -1,0 +1,85 @@
+"""The compiled prediction kernels against the plain numpy code they replaced
+(``slow_reference``), on random particles around both shipped nets, with and without a stop line
+to respect, with trust lost, and without look-ahead. Same generator seed, same draws: the
+results must agree to floating-point noise (in practice they agree to the last bit)."""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import slow_reference as ref
+from aif_controller.model import belief as bf
+from aif_controller.model.norms import NormContext
+from aif_controller.model.params import resolve_params
+from aif_controller.model.road import Road
+
+ROOT = Path(__file__).resolve().parents[1]
+NETS = {"road": ROOT / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml",
+        "crossing": ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml"}
+P = resolve_params().driver
+
+
+def random_case(road: Road, rng: np.random.Generator, row: bool, n: int = 40):
+    """Particles (n, 7) spread around a random point of a random lane, heading along it or
+    not, and the norm context of that lane (its stop line to respect when ``row``)."""
+    lanes = [li for li in range(len(road.lane_ids)) if not road.lane_internal[li]]
+    lane = int(rng.choice(lanes))
+    segs = road.lane_segments(lane)
+    k = int(rng.choice(segs))
+    t = rng.uniform(0, road.seg_len[k])
+    centre = road.seg_a[k] + t * road.seg_dir[k]
+    heading = road.seg_heading[k] + rng.choice([0.0, 0.0, np.pi, 1.2])
+    p = np.zeros((n, 7))
+    p[:, :2] = centre + rng.normal(0, rng.choice([0.2, 1.0, 3.0]), (n, 2))
+    p[:, 2] = heading + rng.normal(0, 0.1, n)
+    p[:, 3] = np.abs(rng.normal(rng.choice([0.2, 8.0, 18.0]), 2.0, n))
+    p[:, 4] = rng.normal(0, 0.05, n)
+    p[:, 5] = rng.normal(0, 1.0, n)
+    p[:, 6] = rng.normal(0, 0.1, n)
+    near = road.segments_near(centre, 80.0)
+    ctx = NormContext(near, road.lane_segments(lane) if row else np.zeros(0, dtype=int),
+                      road.lane_end(lane) if row else 0.0, 4.2, 1.72)
+    return p, ctx
+
+
+CASES = [(net, row, cap, lookahead) for net in NETS for row in (False, True)
+         for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for lookahead in (2.0, 0.0)]
+
+
+@pytest.mark.parametrize("net,row,cap,lookahead", CASES)
+def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead):
+    road = Road.from_net_file(NETS[net])
+    params = replace(P, norm_lookahead=lookahead)
+    rng = np.random.default_rng(hash((net, row, cap, lookahead)) % 2**32)
+    scores = set()
+    for trial in range(6):
+        p, ctx = random_case(road, rng, row)
+        model = bf.Transition(road, ctx, cap, 1.5, 0.3, params, steer_walk=bool(trial % 2),
+                              accel_decay=0.9)
+        seed = int(rng.integers(2**32))
+        s_ref, sc_ref = ref.candidates(model, p, np.random.default_rng(seed))
+        s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
+        np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(sc_new, sc_ref)
+        t_ref = ref.transition(model, p, np.random.default_rng(seed))
+        t_new = bf.transition(model, p, np.random.default_rng(seed))
+        np.testing.assert_allclose(t_new, t_ref, rtol=1e-12, atol=1e-12)
+        scores |= set(np.unique(sc_ref))
+    if cap == 1.0:
+        # the cases exercise every branch: compliant, marginal and gross candidates
+        assert scores == {1.0, P.norm_p_marginal, P.norm_p_gross}
+
+
+@pytest.mark.parametrize("net", list(NETS))
+def test_predict_matches_the_reference(net):
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(7)
+    for row in (False, True):
+        p, ctx = random_case(road, rng, row, n=P.particles)
+        belief = bf.Belief(p, np.full(len(p), 1.0 / len(p)), 4.2, 1.72)
+        a = ref.predict(belief, road, ctx, 1.0, 12, P, np.random.default_rng(3))
+        b = bf.predict(belief, road, ctx, 1.0, 12, P, np.random.default_rng(3))
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
