@@ -1,6 +1,7 @@
 """The ``aif-sumo`` command.
 
     aif-sumo run SCENARIO.sumocfg --out DIR [--seed N] [--ego ID] [--controller NAME] [--set k=v ...]
+                 [--gui] [--gui-screenshots DIR]
     aif-sumo params
     aif-sumo batch | plot | reproduce   (aif_controller.experiments.commands)
 
@@ -31,7 +32,9 @@ def _cmd_run(args) -> int:
     check_controller_arg(args)
     overrides = overrides_from_args(args)
     result = run_scenario(args.scenario, args.out, seed=args.seed, ego=args.ego,
-                          controller=args.controller, overrides=overrides)
+                          controller=args.controller, overrides=overrides,
+                          gui=args.gui or args.gui_screenshots is not None,
+                          screenshots=args.gui_screenshots)
     s = result.summary
     print(f"trace:   {result.trace_path}")
     print(f"summary: {result.summary_path}")
@@ -56,6 +59,12 @@ def add_run_parser(sub) -> None:
     add_ego_option(p)
     add_controller_option(p)
     add_set_option(p)
+    p.add_argument("--gui", action="store_true",
+                   help="watch the run in sumo-gui: the ego coloured by its emotion, its planned "
+                        "path, the predicted particles (same trace as without --gui)")
+    p.add_argument("--gui-screenshots", metavar="DIR", default=None,
+                   help="with the live view, save DIR/step<N>.png at every planning step "
+                        "(implies --gui)")
     p.set_defaults(func=_cmd_run)
 
 

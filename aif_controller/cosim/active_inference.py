@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import SimulationError, UserError
 from ..model.driver import BeliefError, Driver
 from ..model.road import Road
-from .interface import Decision, Observation, RunContext
+from .interface import Decision, DriverView, Observation, RunContext
 from .outputs import driver_columns, write_atomic
 
 
@@ -50,7 +50,9 @@ class ActiveInferenceController:
             columns["other_id"] = r.other_id
         if self.save:
             self.records.append((obs.time, r.ego_plan, r.other_prediction, r.other_weights))
-        return Decision(accel=r.accel, steer_rate=r.steer_rate, columns=columns)
+        v = r.values
+        view = DriverView(r.ego_plan[:, :2], r.predictions, v.valence, v.arousal_norm, v.emotion)
+        return Decision(accel=r.accel, steer_rate=r.steer_rate, columns=columns, view=view)
 
     def finish(self, out_dir: Path) -> None:
         if not self.save or not self.records:

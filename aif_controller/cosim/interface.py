@@ -10,6 +10,7 @@ registry are in :mod:`.controllers`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -71,17 +72,37 @@ class RunContext:
     ego_route: tuple[str, ...] = ()  # the ego's route edges (SUMO edge ids)
 
 
+@dataclass(frozen=True)
+class DriverView:
+    """What a controller with a model of the world shows of it in the live view (``--gui``).
+
+    ``planned_path``: (H, 2) the ego's predicted footprint centres (m) under the chosen policy;
+    ``predictions``: the model's belief about each perceived vehicle
+    (:class:`~aif_controller.model.driver.OtherPrediction`: particle positions (P, H, 2), weights,
+    compliance ``c_t``, trust lost); ``valence`` (1/s), ``arousal_norm`` in [0, 1] and the
+    circumplex ``label`` of this step (``docs/emotion.md``).
+    """
+
+    planned_path: np.ndarray
+    predictions: tuple = ()
+    valence: float = math.nan
+    arousal_norm: float = math.nan
+    label: str = ""
+
+
 @dataclass
 class Decision:
     """The action held until the next planning step, and the trace columns the controller fills.
 
     ``accel`` (m/s^2) and ``steer_rate`` (rad/s) are clipped to the limits by the bicycle model.
     ``columns``: trace column name -> value; unknown names become extra trace columns.
+    ``view``: what the live view draws of the controller's model, None for a controller without one.
     """
 
     accel: float
     steer_rate: float
     columns: dict[str, object] = field(default_factory=dict)
+    view: DriverView | None = None
 
 
 class Controller(Protocol):

@@ -158,6 +158,7 @@ class _Run:
         self.ego_id = scenario.ego_id
         xmin, ymin, xmax, ymax = scenario.net_boundary
         self.bounds = (xmin - LEAVE_MARGIN, ymin - LEAVE_MARGIN, xmax + LEAVE_MARGIN, ymax + LEAVE_MARGIN)
+        self.view = None  # the live view (cosim.gui.LiveView) of a --gui run
 
     # -- reading -------------------------------------------------------------------------------
     def read_others(self, sumo: SumoAdapter, ids) -> list[VehicleView]:
@@ -234,8 +235,12 @@ class _Run:
                               ego_route=sumo.route(self.ego_id)))
         step = 0
         others, truth, collided = self.observe(sumo, t, ego, sumo.vehicle_ids())
+        if self.view is not None:
+            self.view.start()
         while not collided:
             decision = ctrl.act(Observation(step=step, time=t, ego=ego, others=tuple(others)))
+            if self.view is not None:
+                self.view.update(step, ego.state, decision)
             ego, accel, steer_rate = mode.action(ego, decision)
             self.rows.append(trace_row(self.identity, step, t, ego, others, truth, steer_rate,
                                        decision.columns, False, mode.delta_known))
@@ -268,12 +273,15 @@ class _Run:
 
 def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
                  controller: str = "active_inference",
-                 overrides: Sequence[tuple[str, str, str]] = ()) -> RunResult:
+                 overrides: Sequence[tuple[str, str, str]] = (), gui: bool = False,
+                 screenshots: Path | None = None) -> RunResult:
     """Run one scenario with one seed and write ``out_dir/trace.csv`` and ``out_dir/summary.csv``.
 
     ``overrides``: ``(name, value, source)`` parameter overrides (``--set``), applied after the
-    ego's ``aif.*`` params. Raises :class:`UserError` for bad input (before SUMO starts wherever it
-    can) and :class:`SimulationError` if SUMO fails mid-run. See the module docstring.
+    ego's ``aif.*`` params. ``gui``: run in sumo-gui with the live view of :mod:`.gui` (same
+    trace), saving a PNG per planning step into ``screenshots`` if given. Raises
+    :class:`UserError` for bad input (before SUMO starts wherever it can) and
+    :class:`SimulationError` if SUMO fails mid-run. See the module docstring.
     """
     wall0 = _time.perf_counter()
     scenario = load_scenario(Path(sumocfg), ego)
@@ -283,10 +291,21 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     for name in _OUTPUT_FILES:
         (out_dir / name).unlink(missing_ok=True)
     trace_columns = None
-    sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options)
+    if gui:
+        from .gui import LiveView, check_display, gui_options
+
+        check_display()
+        options, follow = gui_options(scenario, out_dir)
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
+                           backend="traci", gui_options=options)
+        run.view = LiveView(sumo, run.ego_id, follow, scenario.net_boundary, screenshots)
+    else:
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options)
     try:
         sumo.start()
         run.run(sumo)
+        if run.view is not None:
+            run.view.finish(flush=True)
     except BaseException as exc:
         if run.rows and not isinstance(exc, UserError):
             trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)

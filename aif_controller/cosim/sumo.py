@@ -1,4 +1,13 @@
-"""The one module that talks to SUMO (through libsumo, in this process).
+"""The one module that talks to SUMO: through libsumo, in this process, or through traci to a
+``sumo-gui`` process for the live view.
+
+Backends. ``libsumo`` (the default, and the only one batches use) runs the simulation in this
+process. ``traci`` starts the ``sumo-gui`` binary the ``eclipse-sumo`` wheel ships
+(``sumo.SUMO_HOME/bin/sumo-gui``) and talks to it over a socket; traci has libsumo's API and sends
+doubles as doubles, so the same seed gives the same simulation, and the same ``trace.csv``, with
+either backend. Only the traci backend draws (:meth:`SumoAdapter.draw_polygon`,
+:meth:`SumoAdapter.draw_poi`, :meth:`SumoAdapter.set_color`, :meth:`SumoAdapter.track`,
+:meth:`SumoAdapter.screenshot`); what it draws is chosen in :mod:`.gui`.
 
 libsumo runs one simulation per process, and a simulation that failed or was not closed leaves the
 process unusable for another: :class:`SumoAdapter` is a context manager that always closes it.
@@ -20,6 +29,8 @@ fails as if SUMO had raised an error, so the handling of a SUMO failure mid-run 
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
 from pathlib import Path
@@ -41,6 +52,27 @@ COLLISION_OPTIONS: dict[str, str] = {
 }
 FAULT_ENV = "AIF_SUMO_FAULT_AT_STEP"
 SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
+BACKENDS = ("libsumo", "traci")
+VIEW = "View #0"  # sumo-gui's main view
+
+
+def gui_binary() -> str:
+    """The ``sumo-gui`` of the ``eclipse-sumo`` wheel, else the one on PATH; UserError if none."""
+    import shutil
+
+    try:
+        import sumo
+
+        candidate = Path(sumo.SUMO_HOME) / "bin" / "sumo-gui"
+        if candidate.is_file():
+            return str(candidate)
+    except ImportError:
+        pass
+    found = shutil.which("sumo-gui")
+    if not found:
+        raise UserError("--gui: no sumo-gui binary found (it comes with the eclipse-sumo package: "
+                        "pip install eclipse-sumo)")
+    return found
 
 
 def front_to_centre(x, y, angle_deg, length):
@@ -60,47 +92,77 @@ class SumoAdapter:
 
     ``options``: extra SUMO command-line options (name without dashes -> value), appended after
     ``-c sumocfg``, so they win over the file. SUMO's warnings and errors go to ``log_file``, not
-    to the console.
+    to the console. ``backend``: ``libsumo`` or ``traci`` (``sumo-gui``; see the module docstring);
+    ``gui_options`` are appended for ``sumo-gui`` only (window size, settings file).
     """
 
-    def __init__(self, sumocfg: Path, seed: int, log_file: Path, options: dict[str, str] | None = None):
+    def __init__(self, sumocfg: Path, seed: int, log_file: Path, options: dict[str, str] | None = None,
+                 backend: str = "libsumo", gui_options: dict[str, str] | None = None):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.sumocfg = Path(sumocfg)
         self.seed = int(seed)
         self.log_file = Path(log_file)
         self.options = dict(options or {})
+        self.backend = backend
+        self.gui_options = dict(gui_options or {})
         self.step_length = math.nan
         self._running = False
         self._steps = 0
         self._fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
         self._static: dict[str, tuple[float, float, str]] = {}
+        self._drawn_polygons: set[str] = set()
+        self._drawn_pois: set[str] = set()
+        self._devnull = None
+        self._api = libsumo
+        self._errors: tuple[type[BaseException], ...] = SUMO_ERRORS
+        if backend == "traci":
+            import traci  # only the live view needs it
+
+            self._api = traci
+            self._errors = SUMO_ERRORS + (traci.TraCIException, traci.FatalTraCIError)
 
     # lifecycle -------------------------------------------------------------------------------
     def command(self) -> list[str]:
-        cmd = ["sumo", "-c", str(self.sumocfg), "--seed", str(self.seed),
+        binary = "sumo" if self.backend == "libsumo" else gui_binary()
+        cmd = [binary, "-c", str(self.sumocfg), "--seed", str(self.seed),
                "--no-warnings", "true", "--error-log", str(self.log_file),
                "--no-step-log", "true", "--duration-log.disable", "true"]
         for name, value in self.options.items():
             cmd += [f"--{name}", str(value)]
+        if self.backend == "traci":
+            cmd += ["--start", "true", "--quit-on-end", "true"]
+            for name, value in self.gui_options.items():
+                cmd += [f"--{name}", str(value)]
         return cmd
 
     def start(self) -> None:
         try:
-            libsumo.start(self.command())
-        except SUMO_ERRORS as exc:
+            if self.backend == "traci":
+                # traci prints its connection retries; sumo-gui's own console output is not ours
+                self._devnull = open(os.devnull, "w")
+                with contextlib.redirect_stdout(io.StringIO()):
+                    self._api.start(self.command(), stdout=self._devnull)
+            else:
+                self._api.start(self.command())
+        except self._errors as exc:
             self._running = True  # a half-started simulation must still be closed
             self.close()
             raise UserError(f"{self.sumocfg}: SUMO could not load the scenario: "
                             f"{self._message(exc)}") from None
         self._running = True
-        self.step_length = float(libsumo.simulation.getDeltaT())
+        self.step_length = float(self._api.simulation.getDeltaT())
 
     def close(self) -> None:
         if self._running:
             self._running = False
             try:
-                libsumo.close()
-            except SUMO_ERRORS:
+                self._api.close()
+            except self._errors:
                 pass
+        if getattr(self, "_devnull", None) is not None:
+            self._devnull.close()
+            self._devnull = None
 
     def __enter__(self) -> "SumoAdapter":
         self.start()
@@ -135,26 +197,26 @@ class SumoAdapter:
         self._steps += 1
         try:
             if self._fault_at and self._steps == self._fault_at:
-                raise libsumo.TraCIException(f"fault injected at step {self._steps} by {FAULT_ENV}")
-            libsumo.simulationStep()
-        except SUMO_ERRORS as exc:
+                raise self._api.TraCIException(f"fault injected at step {self._steps} by {FAULT_ENV}")
+            self._api.simulationStep()
+        except self._errors as exc:
             raise self.fail(exc, "stepping") from None
 
     def state_time(self) -> float:
         """Time (s) of the vehicle states SUMO reports now (see the module docstring)."""
         if not self._running:
             return math.nan
-        return float(libsumo.simulation.getTime()) - self.step_length
+        return float(self._api.simulation.getTime()) - self.step_length
 
     def vehicle_ids(self) -> tuple[str, ...]:
-        return tuple(libsumo.vehicle.getIDList())
+        return tuple(self._api.vehicle.getIDList())
 
     def pending_ids(self) -> tuple[str, ...]:
         """Vehicles whose depart time has passed but that SUMO has not inserted yet."""
-        return tuple(libsumo.simulation.getPendingVehicles())
+        return tuple(self._api.simulation.getPendingVehicles())
 
     def arrived_ids(self) -> tuple[str, ...]:
-        return tuple(libsumo.simulation.getArrivedIDList())
+        return tuple(self._api.simulation.getArrivedIDList())
 
     # vehicles --------------------------------------------------------------------------------
     def read(self, vid: str) -> VehicleView:
@@ -162,31 +224,31 @@ class SumoAdapter:
         try:
             static = self._static.get(vid)
             if static is None:
-                static = (float(libsumo.vehicle.getLength(vid)), float(libsumo.vehicle.getWidth(vid)),
-                          libsumo.vehicle.getTypeID(vid))
+                static = (float(self._api.vehicle.getLength(vid)), float(self._api.vehicle.getWidth(vid)),
+                          self._api.vehicle.getTypeID(vid))
                 self._static[vid] = static
             length, width, type_id = static
-            fx, fy = libsumo.vehicle.getPosition(vid)
-            x, y, theta = front_to_centre(fx, fy, libsumo.vehicle.getAngle(vid), length)
-            state = np.array([x, y, theta, float(libsumo.vehicle.getSpeed(vid)), 0.0])
-            return VehicleView(vid, state, float(libsumo.vehicle.getAcceleration(vid)), length,
-                               width, libsumo.vehicle.getLaneID(vid), type_id)
-        except SUMO_ERRORS as exc:
+            fx, fy = self._api.vehicle.getPosition(vid)
+            x, y, theta = front_to_centre(fx, fy, self._api.vehicle.getAngle(vid), length)
+            state = np.array([x, y, theta, float(self._api.vehicle.getSpeed(vid)), 0.0])
+            return VehicleView(vid, state, float(self._api.vehicle.getAcceleration(vid)), length,
+                               width, self._api.vehicle.getLaneID(vid), type_id)
+        except self._errors as exc:
             raise self.fail(exc, f"reading vehicle '{vid}'") from None
 
     def route(self, vid: str) -> tuple[str, ...]:
         """The edge ids of ``vid``'s route."""
         try:
-            return tuple(libsumo.vehicle.getRoute(vid))
-        except SUMO_ERRORS as exc:
+            return tuple(self._api.vehicle.getRoute(vid))
+        except self._errors as exc:
             raise self.fail(exc, f"reading the route of vehicle '{vid}'") from None
 
     def take_control(self, vid: str) -> None:
         """Switch off SUMO's own speed and lane-change control of ``vid``."""
         try:
-            libsumo.vehicle.setSpeedMode(vid, 0)
-            libsumo.vehicle.setLaneChangeMode(vid, 0)
-        except SUMO_ERRORS as exc:
+            self._api.vehicle.setSpeedMode(vid, 0)
+            self._api.vehicle.setLaneChangeMode(vid, 0)
+        except self._errors as exc:
             raise self.fail(exc, f"taking control of vehicle '{vid}'") from None
 
     def place(self, vid: str, x: float, y: float, theta: float, v: float, length: float) -> None:
@@ -198,17 +260,83 @@ class SumoAdapter:
         """
         fx, fy, angle = centre_to_front(x, y, theta, length)
         try:
-            libsumo.vehicle.moveToXY(vid, "", -1, fx, fy, angle, keepRoute=2)
-            libsumo.vehicle.setSpeed(vid, max(float(v), 0.0))
-        except SUMO_ERRORS as exc:
+            self._api.vehicle.moveToXY(vid, "", -1, fx, fy, angle, keepRoute=2)
+            self._api.vehicle.setSpeed(vid, max(float(v), 0.0))
+        except self._errors as exc:
             raise self.fail(exc, f"placing vehicle '{vid}'") from None
 
     def collisions(self) -> list[dict[str, object]]:
         """SUMO's own collision records of the last step."""
         try:
-            records = libsumo.simulation.getCollisions()
-        except SUMO_ERRORS as exc:
+            records = self._api.simulation.getCollisions()
+        except self._errors as exc:
             raise self.fail(exc, "reading collisions") from None
         return [{"time": self.state_time(), "collider": c.collider, "victim": c.victim,
                  "type": c.type, "lane": c.lane, "collider_speed": float(c.colliderSpeed),
                  "victim_speed": float(c.victimSpeed)} for c in records]
+
+    # drawing (traci backend only; see aif_controller.cosim.gui) --------------------------------
+    def _draw(self, what: str, call, *args, **kwargs):
+        try:
+            return call(*args, **kwargs)
+        except self._errors as exc:
+            raise self.fail(exc, what) from None
+
+    def set_color(self, vid: str, rgba: tuple[int, int, int, int]) -> None:
+        self._draw(f"colouring vehicle '{vid}'", self._api.vehicle.setColor, vid, rgba)
+
+    def draw_polygon(self, pid: str, shape, rgba, fill: bool, layer: int, line_width: float = 0.1) -> None:
+        """Add the polygon ``pid`` (world coordinates, m), or move it if it exists."""
+        shape = [(float(x), float(y)) for x, y in shape]
+        poly = self._api.polygon
+        if pid in self._drawn_polygons:
+            self._draw(f"moving polygon '{pid}'", poly.setShape, pid, shape)
+            self._draw(f"colouring polygon '{pid}'", poly.setColor, pid, rgba)
+        else:
+            self._draw(f"adding polygon '{pid}'", poly.add, pid, shape, rgba, fill=fill, layer=layer,
+                       lineWidth=line_width)
+            self._drawn_polygons.add(pid)
+
+    def remove_polygon(self, pid: str) -> None:
+        if pid in self._drawn_polygons:
+            self._drawn_polygons.discard(pid)
+            self._draw(f"removing polygon '{pid}'", self._api.polygon.remove, pid)
+
+    def draw_poi(self, pid: str, x: float, y: float, rgba, text: str, layer: int) -> None:
+        """Add the POI ``pid`` at (x, y) (m), or move it; ``text`` goes to its ``PARAM_TEXT``
+        parameter, which sumo-gui draws beside it when the scheme shows POI text."""
+        poi = self._api.poi
+        if pid in self._drawn_pois:
+            self._draw(f"moving POI '{pid}'", poi.setPosition, pid, float(x), float(y))
+        else:
+            self._draw(f"adding POI '{pid}'", poi.add, pid, float(x), float(y), rgba, layer=layer)
+            self._drawn_pois.add(pid)
+        self._draw(f"labelling POI '{pid}'", poi.setParameter, pid, "PARAM_TEXT", text)
+
+    def remove_poi(self, pid: str) -> None:
+        if pid in self._drawn_pois:
+            self._drawn_pois.discard(pid)
+            self._draw(f"removing POI '{pid}'", self._api.poi.remove, pid)
+
+    def drawn(self) -> tuple[set[str], set[str]]:
+        """Ids of the polygons and POIs this adapter added and has not removed."""
+        return set(self._drawn_polygons), set(self._drawn_pois)
+
+    def track(self, vid: str, zoom: float | None = None) -> None:
+        """Make sumo-gui's view follow ``vid`` (and set its zoom, percent)."""
+        gui = self._api.gui
+        if zoom is not None:
+            self._draw("zooming the view", gui.setZoom, VIEW, float(zoom))
+        self._draw(f"tracking vehicle '{vid}'", gui.trackVehicle, VIEW, vid)
+
+    def set_schema(self, name: str) -> None:
+        self._draw(f"choosing the view scheme '{name}'", self._api.gui.setSchema, VIEW, name)
+
+    def screenshot(self, path: Path) -> None:
+        """Ask for a PNG of the view; sumo-gui writes it at the end of the NEXT simulation step."""
+        self._draw(f"asking for the screenshot {path}", self._api.gui.screenshot, VIEW, str(path))
+
+    def view_boundary(self) -> tuple[float, float, float, float]:
+        """The world rectangle (xmin, ymin, xmax, ymax) (m) the view shows."""
+        (x0, y0), (x1, y1) = self._draw("reading the view", self._api.gui.getBoundary, VIEW)
+        return float(x0), float(y0), float(x1), float(y1)

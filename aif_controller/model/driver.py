@@ -70,6 +70,23 @@ class StepValues:
     n_perceived: int
 
 
+@dataclass(frozen=True)
+class OtherPrediction:
+    """What the driver believes of one perceived vehicle at a planning step.
+
+    ``positions``: (P, H, 2) predicted footprint centres (m) of its particles over the horizon;
+    ``weights``: (P,) their weights; ``compliance``: ``c_t = p_n(o_t)``, the norm compliance of
+    its observed state (``docs/model.md``), in {1, ``norm_p_marginal``, ``norm_p_gross``};
+    ``trust_lost``: ``c_t <= norm_p_gross``, when every candidate transition scores the cap.
+    """
+
+    id: str
+    positions: np.ndarray
+    weights: np.ndarray
+    compliance: float
+    trust_lost: bool
+
+
 @dataclass
 class StepResult:
     """The chosen action and the model quantities of one planning step."""
@@ -81,6 +98,7 @@ class StepResult:
     other_id: str | None
     other_prediction: np.ndarray | None  # (P, H, 2) predicted positions of that vehicle
     other_weights: np.ndarray | None
+    predictions: tuple[OtherPrediction, ...] = ()  # every perceived vehicle, in percept order
 
 
 class Driver:
@@ -121,7 +139,7 @@ class Driver:
         route_segs = near if self.route_all else near[self._route_mask[near]]
         ego = EgoModel(self.road, self.length, self.width, self.v_des, route_segs, near)
 
-        others, resets = self._perceive(step, ego_state, percepts)
+        others, resets, caps = self._perceive(step, ego_state, percepts)
         g_epist = epistemic_value(others, p, self.obs_var)
 
         # reference policy: the previous chosen policy, shifted, with one new last action
@@ -194,12 +212,15 @@ class Driver:
             ego_plan=ev.ego_traj[0], other_id=other.id if other else None,
             other_prediction=other.traj[..., :2] if other else None,
             other_weights=other.weights if other else None,
+            predictions=tuple(OtherPrediction(o.id, o.traj[..., :2], o.weights, c,
+                                              c <= p.norm_p_gross) for o, c in zip(others, caps)),
         )
 
     # -- parts -----------------------------------------------------------------------------------
     def _perceive(self, step: int, ego_state, percepts: list[Percept]):
         p = self.p
         others: list[Other] = []
+        caps: list[float] = []
         resets = 0
         seen = set()
         for pc in percepts:
@@ -222,9 +243,10 @@ class Driver:
             self.tracked[pc.id] = b
             traj = bf.predict(b, self.road, ctx, cap, p.horizon, p, self.rng)
             others.append(Other(pc.id, traj, b.weights, pc.length, pc.width))
+            caps.append(cap)
         for gone in set(self.tracked) - seen:
             del self.tracked[gone]
-        return others, resets
+        return others, resets, caps
 
     def _collision_now(self, ego_state, others: list[Other]) -> float:
         g = 0.0

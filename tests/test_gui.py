@@ -1,0 +1,141 @@
+"""The live view: what it draws (against a recording adapter), and a real sumo-gui run under Xvfb
+that gives the headless run's trace and shows the ego in its label's colour."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aif_controller.cosim.controllers import Decision, DriverView
+from aif_controller.cosim.gui import (COMPLIANCE_COLOURS, HORIZON_STRIDE, LABEL_COLOURS,
+                                      PARTICLES_SHOWN, LiveView, thin_particles)
+from aif_controller.model.driver import OtherPrediction
+from conftest import REPO, SCENARIOS, read_csv, run_cli
+
+LI = SCENARIOS / "lateral_incursion" / "noncompliant.sumocfg"
+
+
+class RecordingSumo:
+    """The drawing part of SumoAdapter's API, recording what is drawn."""
+
+    def __init__(self):
+        self.polygons, self.pois, self.colours, self.calls = {}, {}, {}, []
+
+    def set_color(self, vid, rgba):
+        self.colours[vid] = rgba
+
+    def draw_polygon(self, pid, shape, rgba, fill, layer, line_width=0.1):
+        self.polygons[pid] = (np.asarray(shape), rgba, fill)
+
+    def remove_polygon(self, pid):
+        del self.polygons[pid]
+
+    def draw_poi(self, pid, x, y, rgba, text, layer):
+        self.pois[pid] = (x, y, text)
+
+    def remove_poi(self, pid):
+        del self.pois[pid]
+
+    def drawn(self):
+        return set(self.polygons), set(self.pois)
+
+    def set_schema(self, name):
+        self.calls.append(("schema", name))
+
+    def track(self, vid, zoom=None):
+        self.calls.append(("track", vid, zoom))
+
+    def screenshot(self, path):
+        self.calls.append(("screenshot", path))
+
+    def step(self):
+        self.calls.append(("step",))
+
+
+def test_thin_particles_matches_a_loop():
+    rng = np.random.default_rng(3)
+    pos, w = rng.normal(size=(40, 30, 2)), rng.random(40)
+    got = thin_particles(pos, w, shown=7, stride=5)
+    heaviest = sorted(range(40), key=lambda i: -w[i])[:7]
+    expected = [pos[i, k] for i in heaviest for k in range(4, 30, 5)]
+    assert np.array_equal(got, np.array(expected))
+
+
+def test_live_view_draws_and_removes_everything():
+    sumo = RecordingSumo()
+    view = LiveView(sumo, "ego", follow=True, net_boundary=(-100, -5, 500, 5))
+    view.start()
+    assert sumo.calls[0] == ("schema", "aif-sumo") and sumo.calls[1][:2] == ("track", "ego")
+    rng = np.random.default_rng(0)
+    preds = (OtherPrediction("a", rng.normal(size=(75, 30, 2)), np.full(75, 1 / 75), 1.0, False),
+             OtherPrediction("b", rng.normal(size=(75, 30, 2)), np.full(75, 1 / 75), 1e-5, True))
+    path = np.c_[np.linspace(1, 30, 30), np.zeros(30)]
+    dv = DriverView(path, preds, valence=-120.0, arousal_norm=0.8, label="alert")
+    view.update(3, np.array([0.0, 0.0, 0.0, 10.0, 0.0]), Decision(0.0, 0.0, view=dv))
+    squares = PARTICLES_SHOWN * (30 // HORIZON_STRIDE)
+    assert len([p for p in sumo.polygons if p.startswith("aif.particle.a.")]) == squares
+    assert sumo.colours == {"ego": LABEL_COLOURS["alert"], "a": COMPLIANCE_COLOURS["compliant"],
+                            "b": COMPLIANCE_COLOURS["trust_lost"]}
+    shape, _, fill = sumo.polygons["aif.path"]
+    assert not fill and np.array_equal(shape[1:], path) and np.array_equal(shape[0], [0, 0])
+    x, y, text = sumo.pois["aif.emotion"]
+    assert y > 0 and "-120" in text and "0.80" in text and "alert" in text  # beside, to its left
+    # a vehicle no longer perceived loses its particles
+    view.update(4, np.zeros(5), Decision(0.0, 0.0, view=DriverView(path, preds[:1], 0.0, 0.1, "calm")))
+    assert not [p for p in sumo.polygons if p.startswith("aif.particle.b.")]
+    assert sumo.colours["ego"] == LABEL_COLOURS["calm"]
+    view.finish(flush=True)
+    assert sumo.drawn() == (set(), set())
+
+
+def test_gui_without_display_is_one_line(tmp_path):
+    proc = run_cli("run", LI, "--out", tmp_path / "o", "--gui", env={"DISPLAY": "", "WAYLAND_DISPLAY": ""})
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--gui" in lines[0] and "DISPLAY" in lines[0], proc.stderr
+
+
+def _gui_run(args, env):
+    cmd = [sys.executable, "-m", "aif_controller", *map(str, args)]
+    if not os.environ.get("DISPLAY"):
+        if not shutil.which("xvfb-run"):
+            pytest.skip("no display and no xvfb-run (.ci/run installs xvfb)")
+        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24"] + cmd
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+
+
+def _near_centre(png: Path, rgba, half=40, tol=12) -> int:
+    """Pixels of colour ``rgba`` within ``half`` px of the image centre: where the view that
+    follows the ego puts it."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    box = img[h // 2 - half:h // 2 + half, w // 2 - half:w // 2 + half]
+    return int((np.abs(box - np.array(rgba[:3])).max(axis=-1) <= tol).sum())
+
+
+def test_gui_run_gives_the_headless_trace_and_shows_the_label(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    shots = tmp_path / "shots"
+    proc = _gui_run(["run", LI, "--out", tmp_path / "gui", "--seed", 1, "--gui-screenshots", shots], env)
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("run", LI, "--out", tmp_path / "headless", "--seed", 1)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "gui" / "trace.csv").read_bytes() == (tmp_path / "headless" / "trace.csv").read_bytes()
+
+    rows = [r for r in read_csv(tmp_path / "gui" / "trace.csv") if r["emotion"]]
+    assert sorted(p.name for p in shots.glob("*.png")) == [f"step{int(r['step']):05d}.png" for r in rows]
+    # the first step of two different labels: each screenshot shows the ego in its own colour
+    first: dict[str, int] = {}
+    for r in rows[1:]:
+        first.setdefault(r["emotion"], int(r["step"]))
+    assert len(first) >= 2, first
+    for label, step in list(first.items())[:2]:
+        png = shots / f"step{step:05d}.png"
+        counts = {lab: _near_centre(png, c) for lab, c in LABEL_COLOURS.items()}
+        assert counts[label] >= 30, (label, step, counts)
+        assert counts[label] > 3 * max(n for lab, n in counts.items() if lab != label), (label, counts)
