@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aif_controller.cosim.controllers import Decision, DriverView
+from aif_controller.cosim.interface import Decision, DriverView
 from aif_controller.cosim.gui import (COMPLIANCE_COLOURS, HORIZON_STRIDE, LABEL_COLOURS,
                                       PARTICLES_SHOWN, LiveView, thin_particles)
 from aif_controller.model.driver import OtherPrediction
