@@ -39,6 +39,7 @@ build() {
     local dir="$here/$name"
     local extra=()
     [[ -f "$dir/$name.con.xml" ]] && extra+=(--connection-files "$name.con.xml")
+    [[ -f "$dir/$name.tll.xml" ]] && extra+=(--tllogic-files "$name.tll.xml")
     echo "building $name/$name.net.xml"
     # run inside the net's directory so the paths recorded in the .net.xml header are relative
     (cd "$dir" && "$NETCONVERT" \
@@ -53,13 +54,14 @@ build() {
 
 build two_lane_road
 build priority_crossing
+build signal_crossing
 
 if "$python_bin" -c 'import sumolib' 2>/dev/null; then
     "$python_bin" - "$here" <<'PY'
 import sys, os
 import sumolib
 here = sys.argv[1]
-for name in ("two_lane_road", "priority_crossing"):
+for name in ("two_lane_road", "priority_crossing", "signal_crossing"):
     net = sumolib.net.readNet(os.path.join(here, name, name + ".net.xml"))
     print(f"{name}: lane centrelines")
     for edge in sorted(net.getEdges(), key=lambda e: e.getID()):

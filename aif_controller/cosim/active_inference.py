@@ -42,7 +42,8 @@ class ActiveInferenceController:
 
     def act(self, obs: Observation) -> Decision:
         try:  # a VehicleView is a Percept: id, state, length, width
-            r = self.driver.step(obs.step, obs.ego.state, list(obs.others))
+            r = self.driver.step(obs.step, obs.ego.state, list(obs.others),
+                                 signals=obs.signals)
         except BeliefError as exc:
             raise SimulationError(f"the driver model failed at t = {obs.time:.2f} s: {exc}") from None
         columns = driver_columns(r.values)

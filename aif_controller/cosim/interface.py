@@ -11,6 +11,7 @@ registry are in :mod:`.controllers`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -49,12 +50,15 @@ class Observation:
 
     The ego knows its own state exactly; ``others`` are the TRUE states of all other vehicles in
     the simulation (the driver model adds its own observation noise and range limit).
+    ``signals``: the traffic lights' live link states, ``(incoming lane id, outgoing lane id) ->``
+    SUMO signal character (see :meth:`~.sumo.SumoAdapter.signal_states`); empty without lights.
     """
 
     step: int
     time: float  # s
     ego: VehicleView
     others: tuple[VehicleView, ...]
+    signals: Mapping[tuple[str, str], str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -238,7 +238,8 @@ class _Run:
         if self.view is not None:
             self.view.start()
         while not collided:
-            decision = ctrl.act(Observation(step=step, time=t, ego=ego, others=tuple(others)))
+            decision = ctrl.act(Observation(step=step, time=t, ego=ego, others=tuple(others),
+                                            signals=sumo.signal_states()))
             if self.view is not None:
                 self.view.update(step, ego.state, decision)
             ego, accel, steer_rate = mode.action(ego, decision)

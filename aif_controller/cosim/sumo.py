@@ -121,6 +121,7 @@ class SumoAdapter:
 
             self._api = traci
             self._errors = SUMO_ERRORS + (traci.TraCIException, traci.FatalTraCIError)
+        self._tls_links: dict[str, list[list[tuple[str, str]]]] | None = None
 
     # lifecycle -------------------------------------------------------------------------------
     def command(self) -> list[str]:
@@ -217,6 +218,32 @@ class SumoAdapter:
 
     def arrived_ids(self) -> tuple[str, ...]:
         return tuple(self._api.simulation.getArrivedIDList())
+
+    # traffic lights --------------------------------------------------------------------------
+    def signal_states(self) -> dict[tuple[str, str], str]:
+        """The live state of every link a traffic light controls.
+
+        ``(incoming lane id, outgoing lane id) -> state``, one SUMO signal character (``r`` red,
+        ``y`` yellow, ``u`` red-yellow, ``G`` green, ``g`` green that yields, ``s`` stop, ``o``
+        / ``O`` off); empty on a net without traffic lights. The links each light controls are
+        read once; the states at every call (one ``getRedYellowGreenState`` per light).
+        """
+        try:
+            if self._tls_links is None:
+                tl = self._api.trafficlight
+                self._tls_links = {
+                    tls: [[(str(link[0]), str(link[1])) for link in group]
+                          for group in tl.getControlledLinks(tls)]
+                    for tls in tl.getIDList()}
+            out: dict[tuple[str, str], str] = {}
+            for tls, groups in self._tls_links.items():
+                state = self._api.trafficlight.getRedYellowGreenState(tls)
+                for group, char in zip(groups, state):
+                    for key in group:
+                        out[key] = char
+            return out
+        except self._errors as exc:
+            raise self.fail(exc, "reading the traffic lights") from None
 
     # vehicles --------------------------------------------------------------------------------
     def read(self, vid: str) -> VehicleView:

@@ -22,6 +22,7 @@ from .params import Params
 from .planner import (EgoModel, Other, cem_replan, collision_terms, ego_terms, epistemic_value,
                       evaluate, extend_reference)
 from .road import Road
+from .rules import Rules, Seen
 
 
 class BeliefError(RuntimeError):
@@ -120,6 +121,9 @@ class Driver:
         self.route_lanes = road.route_lanes(route) if route else np.zeros(0, dtype=int)
         self.route_all = not route or len(self.route_lanes) == 0
         self.ego_links = road.route_link(route) if route else {}
+        self.rules = Rules(road, route, length)
+        # without aif.v_des the desired speed is the speed limit of the ego's lane
+        self.follow_limit = bool(np.isnan(self.p.v_des))
         self.reference = np.zeros((self.p.horizon, 2))
         self.surprise = 0.0
         self.tracked: dict[str, bf.Belief] = {}
@@ -131,15 +135,20 @@ class Driver:
         self.obs_var = bf.obs_sigma(self.p) ** 2
 
     # -- the planning step -----------------------------------------------------------------------
-    def step(self, step: int, ego_state, percepts: list[Percept]) -> StepResult:
+    def step(self, step: int, ego_state, percepts: list[Percept], signals=None) -> StepResult:
+        """``signals``: live traffic-light link states, (incoming lane, outgoing lane) -> SUMO
+        signal character (see ``docs/model.md``, Traffic rules)."""
         p = self.p
         ego_state = np.asarray(ego_state, float)
+        others, resets, caps = self._perceive(step, ego_state, percepts, signals or {})
+        seen = [Seen(self.tracked[o.id].belief.mean_state(), o.length) for o in others]
+        stop, v_limit = self.rules.update(ego_state, signals or {}, seen, p)
+        v_des = v_limit if self.follow_limit and np.isfinite(v_limit) else self.v_des
         reach = ego_state[3] * p.horizon * p.dt + 30.0
         near = self.road.segments_near(ego_state[:2], reach)
         route_segs = near if self.route_all else near[self._route_mask[near]]
-        ego = EgoModel(self.road, self.length, self.width, self.v_des, route_segs, near)
+        ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop)
 
-        others, resets, caps = self._perceive(step, ego_state, percepts)
         g_epist = epistemic_value(others, p, self.obs_var)
 
         # reference policy: the previous chosen policy, shifted, with one new last action
@@ -217,7 +226,7 @@ class Driver:
         )
 
     # -- parts -----------------------------------------------------------------------------------
-    def _perceive(self, step: int, ego_state, percepts: list[Percept]):
+    def _perceive(self, step: int, ego_state, percepts: list[Percept], signals):
         p = self.p
         others: list[Other] = []
         caps: list[float] = []
@@ -229,7 +238,8 @@ class Driver:
             seen.add(pc.id)
             obs = bf.observe(pc.state, p, self.obs_rng)
             reach = max(obs[3], 1.0) * p.horizon * p.dt + 20.0
-            ctx = norm_context(self.road, obs, pc.length, pc.width, ego_state, self.ego_links, reach)
+            ctx = norm_context(self.road, obs, pc.length, pc.width, ego_state, self.ego_links, reach,
+                               signals)
             cap = float(compliance(self.road, ctx, obs[None], p)[0])
             tr = self.tracked.get(pc.id)
             if tr is None:

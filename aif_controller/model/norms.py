@@ -10,7 +10,8 @@
 - right of way: on a lane whose link must yield (SUMO link states ``m``, ``s``, ``w``, or ``=``
   with the foe coming from the right) while the ego approaches on a major link, the vehicle must be
   able to stop before the stop line: required deceleration ``v^2 / (2 gap)`` ≤ ``row_comfort_decel``
-  → 1, ≤ ``row_max_decel`` → marginal, beyond, or front already past the line → gross.
+  → 1, ≤ ``row_max_decel`` → marginal, beyond, or front already past the line → gross. A vehicle
+  facing a red light owes its stop line in the same way.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import DriverParams
-from .road import COS_ALIGNED, MAJOR_STATES, YIELD_STATES, Road
+from .road import COS_ALIGNED, MAJOR_STATES, SIGNAL_RED, YIELD_STATES, Road
 
 #: how close (m) the ego must be to a junction for a yielding vehicle to owe it the right of way
 ROW_RANGE = 120.0
@@ -43,11 +44,14 @@ class NormContext:
 
 
 def norm_context(road: Road, state, length: float, width: float, ego_state, ego_links: dict[int, str],
-                 reach: float) -> NormContext:
+                 reach: float, signals=None) -> NormContext:
     """Build the :class:`NormContext` of a vehicle at ``state`` (x, y, theta, v, ...).
 
     ``ego_links``: junction index -> the state of the ego's link through it (see
-    :meth:`Road.route_link`); ``reach``: radius (m) around the vehicle that its predictions cover.
+    :meth:`Road.route_link`); ``reach``: radius (m) around the vehicle that its predictions cover;
+    ``signals``: live traffic-light link states, (incoming lane, outgoing lane) -> SUMO signal
+    character. A vehicle whose every signalised link is red owes the stop line like a vehicle
+    that must give way, whether the ego is near or not.
     """
     xy = np.asarray(state[:2], float)
     # only lanes the vehicle may drive on can make it compliant: the others need not be scored
@@ -68,6 +72,10 @@ def norm_context(road: Road, state, length: float, width: float, ego_state, ego_
             if must_yield:
                 row_segs = road.lane_segments(lane)
                 stop_s = road.lane_end(lane)
+        live = [signals[c.key] for c in road.lane_conns[lane] if c.key in signals] if signals else []
+        if not len(row_segs) and live and all(c in SIGNAL_RED for c in live):
+            row_segs = road.lane_segments(lane)
+            stop_s = road.lane_end(lane)
     return NormContext(segs, row_segs, stop_s, length, width)
 
 

@@ -64,6 +64,10 @@ class DriverParams:
     norm_p_gross: float = 1e-5  # compliance of a gross violation
     row_comfort_decel: float = 3.0  # stopping before the stop line at most this hard is compliant (m/s^2)
     row_max_decel: float = 8.0  # beyond this, giving way is a gross violation (m/s^2)
+    # traffic rules of the ego (docs/model.md, Traffic rules); the same two decelerations decide
+    # whether it stops at yellow (row_comfort_decel) and at red (row_max_decel)
+    g_stop_line: float = -5000.0  # per predicted step with the front past a line the ego must stop at
+    yield_gap: float = 6.0  # yield to a foe with priority this many seconds or less from its stop line (s)
     # preferences (log preference prior, residual form: maximum 0)
     v_des: float = math.nan  # desired speed (m/s); NaN: the ego's departure speed
     pref_sigma_speed: float = 0.5  # (m/s)
@@ -89,12 +93,15 @@ class DriverParams:
             raise ValueError("cem_knots must not exceed horizon")
         positive = ("dt", "accel_walk_time", "steer_walk_time", "surprise_rate", "surprise_threshold", "perception_range", "obs_sigma_pos",
                     "obs_sigma_heading", "obs_sigma_speed", "pref_sigma_speed", "pref_sigma_accel",
-                    "pref_sigma_steer_rate", "severity_speed", "row_comfort_decel", "row_max_decel")
+                    "pref_sigma_steer_rate", "severity_speed", "row_comfort_decel", "row_max_decel",
+                    "yield_gap")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive")
         if not 0 < self.norm_p_gross <= self.norm_p_marginal <= 1:
             raise ValueError("norm compliances must satisfy 0 < norm_p_gross <= norm_p_marginal <= 1")
+        if not self.g_stop_line <= 0:
+            raise ValueError("g_stop_line must be at most 0 (a log preference in residual form)")
         if self.reference_extension not in ("search", "hold"):
             raise ValueError("reference_extension must be 'search' or 'hold'")
         if self.prediction_steering not in ("hold", "walk"):

@@ -17,6 +17,7 @@ from .geometry import obb_overlap
 from .kinematics import LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
 from .road import ALIGNED, COS_ALIGNED, Road
+from .rules import StopLine, stop_line_term
 
 #: the standard deviations of a CEM search never fall below this fraction of their start: a full
 #: replan keeps searching (5 %), the one-action extension of the reference may settle (1 %)
@@ -49,6 +50,7 @@ class EgoModel:
     v_des: float
     route_segs: np.ndarray
     road_segs: np.ndarray
+    stop: StopLine | None = None  # the line a traffic rule makes the ego stop at (rules.py)
 
 
 @dataclass
@@ -80,6 +82,7 @@ def ego_terms(ego: EgoModel, states, actions, params: DriverParams) -> np.ndarra
     g -= u[:, 0] ** 2 / (2 * params.pref_sigma_accel ** 2)
     g -= u[:, 1] ** 2 / (2 * params.pref_sigma_steer_rate ** 2)
     g += lane_term(ego, s, params)
+    g += stop_line_term(ego.stop, s, ego.length, params)
     return g.reshape(shape)
 
 

@@ -27,6 +27,30 @@ COS_ALIGNED = math.cos(ALIGNED)
 #: link states that must yield (SUMO: minor, stop, all-way stop); "=" yields to the right
 YIELD_STATES = frozenset("msw")
 MAJOR_STATES = frozenset("MO")
+#: traffic-light states that forbid entering the junction (red, red-yellow)
+SIGNAL_RED = frozenset("ru")
+
+
+@dataclass(frozen=True)
+class Link:
+    """One connection of a lane through a junction (SUMO's ``<connection>``).
+
+    ``to_lane``: the lane it leads to; ``state``: the net's static link state (``M``, ``m``,
+    ``s``, ``w``, ``=``, ``O``, ``o``...; a traffic light's live state replaces it, see
+    ``docs/model.md``, Traffic rules); ``tls``: the id of the traffic light that controls it ("" if
+    none); ``prohibitors``: the (incoming lane, outgoing lane) keys of the links of the same
+    junction that have the right of way over this one (SUMO's ``<request>`` ``prohibits``).
+    """
+
+    from_lane: str
+    to_lane: str
+    state: str
+    tls: str
+    prohibitors: tuple[tuple[str, str], ...]
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return (self.from_lane, self.to_lane)
 
 
 @dataclass(frozen=True)
@@ -44,7 +68,9 @@ class Road:
     ``lane_to_junction`` (NL,) index into ``junctions`` (-1 for internal lanes), ``lane_links``
     (NL,) link-state strings of each lane's connections; segments ``seg_a``, ``seg_b`` (K, 2),
     ``seg_lane`` (K,), ``seg_s0`` (K,) arc length of the segment start along its lane,
-    ``seg_dir`` (K, 2) unit vectors, ``seg_len`` (K,), ``seg_heading`` (K,).
+    ``seg_dir`` (K, 2) unit vectors, ``seg_len`` (K,), ``seg_heading`` (K,); ``lane_edge`` (NL,)
+    edge ids, ``lane_speed`` (NL,) speed limits (m/s), ``lane_conns`` (NL,) lists of
+    :class:`Link`.
     """
 
     def __init__(self, net, source: str = "<net>"):
@@ -71,6 +97,9 @@ class Road:
         self._lane_index: dict[str, int] = {}
         successors: list[list[str]] = []
         edge_of: list[str] = []
+        speeds: list[float] = []
+        self.lane_conns: list[list[Link]] = []
+        prohibitors = _prohibitors(net)
         for edge in net.getEdges(withInternal=True):
             is_internal = edge.getFunction() == "internal"
             for lane in edge.getLanes():
@@ -96,6 +125,11 @@ class Road:
                 links.append("".join(c.getState() or "" for c in outgoing))
                 successors.append([c.getViaLaneID() or c.getToLane().getID() for c in outgoing])
                 edge_of.append(edge.getID())
+                speeds.append(float(lane.getSpeed()))
+                self.lane_conns.append([] if is_internal else [
+                    Link(lane.getID(), c.getToLane().getID(), c.getState() or "", c.getTLSID() or "",
+                         prohibitors.get((lane.getID(), c.getToLane().getID()), ()))
+                    for c in outgoing])
                 s = 0.0
                 for a, b in zip(shape[:-1], shape[1:]):
                     length = float(np.linalg.norm(b - a))
@@ -130,6 +164,8 @@ class Road:
         for li, eid in enumerate(edge_of):
             by_edge.setdefault(eid, []).append(li)
         self.lane_siblings = [by_edge[eid] for eid in edge_of]
+        self.lane_edge = edge_of
+        self.lane_speed = np.asarray(speeds, dtype=float)
         self._lane_segs = [np.nonzero(self.seg_lane == li)[0] for li in range(len(self.lane_ids))]
         self._net = net
 
@@ -282,6 +318,31 @@ class Road:
 def load_net(path: str | Path):
     """The sumolib net of ``path`` with its internal lanes, read once per process."""
     return _read_net(str(Path(path).resolve()))
+
+
+def _prohibitors(net) -> dict[tuple[str, str], tuple[tuple[str, str], ...]]:
+    """(incoming lane, outgoing lane) of each junction link -> the links that prohibit it.
+
+    From the junction's ``<request index="i" prohibits="...">`` rows as sumolib reads them: the
+    character ``-(j + 1)`` of row ``i`` is 1 when link ``j`` has the right of way over link ``i``.
+    """
+    out: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
+    for node in net.getNodes():
+        rows = getattr(node, "_prohibits", None) or {}
+        if not rows:
+            continue
+        by_index: dict[int, tuple[str, str]] = {}
+        for edge in node.getIncoming():
+            for lane in edge.getLanes():
+                for c in lane.getOutgoing():
+                    k = c.getJunctionIndex()
+                    if k is not None and k >= 0:
+                        by_index[int(k)] = (lane.getID(), c.getToLane().getID())
+        for i, key in by_index.items():
+            row = rows.get(i, "")
+            out[key] = tuple(by_index[j] for j in sorted(by_index)
+                             if j < len(row) and row[-(j + 1)] == "1")
+    return out
 
 
 @functools.lru_cache(maxsize=8)

@@ -1,0 +1,248 @@
+"""The traffic rules the net encodes, on the ego's side: signals, stop and give-way links, keeping
+junctions clear, and the lanes' speed limits (``docs/model.md``, Traffic rules).
+
+A rule that tells the ego to wait becomes a :class:`StopLine`: the end of its approach lane. The
+preference term :func:`stop_line_term` penalises every predicted state whose front bumper is past
+that line, ``g_stop_line`` per step, so a policy that crosses it early pays for every remaining
+step of the horizon, and one that stops before it pays nothing. Which line is active is decided
+once per planning step, from the ego's present state, by :class:`Rules` (the one part with
+memory: a yellow it decided to drive through, a stop sign it has already stopped at).
+
+Signal characters are SUMO's (``r`` red, ``u`` red-yellow, ``y`` yellow, ``G`` / ``g`` green with
+/ without priority, ``s`` stop, ``o`` / ``O`` off); link states of unsignalised junctions likewise
+(``M`` major, ``m`` minor, ``s`` stop, ``w`` all-way stop, ``=`` right before left).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from .params import DriverParams
+from .road import SIGNAL_RED, Link, Road
+
+SIGNAL_YELLOW = frozenset("y")
+STOP_STATES = frozenset("s")
+#: links that yield to their prohibitors (minor, all-way stop, green without priority, signal
+#: off and blinking, right before left)
+GIVE_WAY_STATES = frozenset("mwgo=")
+#: the ego counts as having entered the junction once its front is this far past the line (m)
+ENTERED = 2.0
+#: a stop at a stop link counts when the ego is this slow (m/s) within this distance of the line (m)
+STOPPED_SPEED = 0.3
+STOPPED_GAP = 3.0
+#: exit room the ego needs beyond the junction: its length plus this margin (m)
+EXIT_MARGIN = 2.0
+#: a vehicle on the exit slower than this (m/s) leaves no room there
+EXIT_SLOW = 3.0
+#: a foe on the junction area whose heading differs from the ego's by more than this (rad) is
+#: crossing it
+CROSSING_ANGLE = np.radians(45.0)
+
+# most restrictive first: the state the ego obeys when several links lead to its next edge
+_ORDER = "rusywmgo=GMO"
+
+
+@dataclass(frozen=True)
+class StopLine:
+    """A line the ego must not cross: ``point`` (2,) on it, ``direction`` (2,) the unit vector
+    of travel across it, and why (``red``, ``yellow``, ``stop``, ``yield``, ``blocked``)."""
+
+    point: np.ndarray
+    direction: np.ndarray
+    reason: str
+
+
+def stop_line_term(stop: StopLine | None, states, length: float, params: DriverParams) -> np.ndarray:
+    """``g_stop_line`` (≤ 0) where the front bumper of states (N, >=3) is past ``stop``, else 0 (N,)."""
+    states = np.asarray(states, float)
+    if stop is None:
+        return np.zeros(len(states))
+    front = states[:, :2] + 0.5 * length * np.stack([np.cos(states[:, 2]), np.sin(states[:, 2])], -1)
+    past = (front - stop.point) @ stop.direction > 0.0
+    return np.where(past, params.g_stop_line, 0.0)
+
+
+def link_state(link: Link, signals) -> str:
+    """The live state of ``link``: the signal's if a traffic light reports one, else the net's."""
+    return signals.get(link.key, link.state) if signals else link.state
+
+
+def strictest(states) -> str:
+    """The most restrictive of SUMO link/signal states (``r`` before ``y`` before ``G``...)."""
+    states = [c for c in states if c]
+    if not states:
+        return ""
+    return min(states, key=lambda c: _ORDER.index(c) if c in _ORDER else len(_ORDER))
+
+
+@dataclass(frozen=True)
+class Seen:
+    """Another vehicle as the rules see it: state (>= 4,) x, y, theta, v and its length (m)."""
+
+    state: np.ndarray
+    length: float
+
+
+class Rules:
+    """The ego's rule state over one run on ``route`` (edge ids).
+
+    :meth:`update` returns the active stop line (or None) and the speed limit of the ego's lane.
+    """
+
+    def __init__(self, road: Road, route: tuple[str, ...], length: float):
+        self.road = road
+        self.route = tuple(route)
+        self.length = float(length)
+        self.k = 0  # index in the route of the edge the ego was last seen on
+        self.v_limit = float("nan")  # speed limit of the last normal lane the ego was on (m/s)
+        self.committed: set[tuple[str, str]] = set()  # links it drives through on yellow
+        self.stopped: set[tuple[str, str]] = set()  # stop links it has stopped at
+        self.reason = ""  # why the ego waits at this step ("" when it does not)
+
+    def _route_lane(self, ego_state) -> int:
+        lane = self.road.lane_at(ego_state[:2], float(ego_state[2]))
+        if lane < 0:
+            return -1
+        if not self.route:
+            return lane
+        edge = self.road.lane_edge[lane]
+        if self.road.lane_internal[lane]:
+            return lane
+        for k in range(self.k, len(self.route)):
+            if self.route[k] == edge:
+                self.k = k
+                return lane
+        return -1
+
+    def update(self, ego_state, signals, others: list[Seen], params: DriverParams
+               ) -> tuple[StopLine | None, float]:
+        road = self.road
+        ego_state = np.asarray(ego_state, float)
+        self.reason = ""
+        lane = self._route_lane(ego_state)
+        if lane < 0 or road.lane_internal[lane]:
+            return None, self.v_limit  # off the route, or on the junction: drive on
+        self.v_limit = float(road.lane_speed[lane])
+        links = self._links(lane)
+        if not links:
+            return None, self.v_limit
+        segs = road.lane_segments(lane)
+        point, direction = road.seg_b[segs[-1]], road.seg_dir[segs[-1]]
+        front = ego_state[:2] + 0.5 * self.length * np.array([np.cos(ego_state[2]), np.sin(ego_state[2])])
+        gap = float((point - front) @ direction)
+        if gap < -ENTERED:
+            return None, self.v_limit
+        v = max(float(ego_state[3]), 0.0)
+        need = v * v / (2.0 * max(gap, 1e-3)) if v > 0.5 else 0.0  # deceleration to stop at the line
+        own = [c for c in links if c.from_lane == road.lane_ids[lane]] or links
+        state = strictest(link_state(c, signals) for c in own)
+        key = own[0].key
+        reason = ""
+        if state in SIGNAL_RED:
+            if key not in self.committed and need <= params.row_max_decel:
+                reason = "red"
+        elif state in SIGNAL_YELLOW:
+            if key not in self.committed:
+                if need <= params.row_comfort_decel:
+                    reason = "yellow"
+                else:
+                    self.committed.add(key)
+        else:
+            self.committed.discard(key)
+            if state in STOP_STATES and key not in self.stopped:
+                if v < STOPPED_SPEED and gap < STOPPED_GAP:
+                    self.stopped.add(key)
+                else:
+                    reason = "stop"
+            if not reason and (state in GIVE_WAY_STATES or state in STOP_STATES) \
+                    and self._foe_coming(own, signals, others, params, ego_state):
+                reason = "yield"
+        if not reason and self._exit_blocked(own, others):
+            reason = "blocked"
+        if not reason:
+            return None, self.v_limit
+        self.reason = reason
+        return StopLine(point.copy(), direction.copy(), reason), self.v_limit
+
+    def _links(self, lane: int) -> list[Link]:
+        """The links from the ego's edge to the next edge of its route (every link without a route)."""
+        road = self.road
+        if not self.route:
+            return list(road.lane_conns[lane])
+        if self.k + 1 >= len(self.route):
+            return []
+        nxt = self.route[self.k + 1]
+        out = []
+        for li in road.lane_siblings[lane]:
+            for c in road.lane_conns[li]:
+                to = road.lane_index(c.to_lane)
+                if to >= 0 and road.lane_edge[to] == nxt:
+                    out.append(c)
+        return out
+
+    def _foe_coming(self, links: list[Link], signals, others: list[Seen], params: DriverParams,
+                    ego_state) -> bool:
+        """Is a vehicle with the right of way over the ego's link coming (within ``yield_gap`` s
+        of its stop line, and not facing red) or crossing the junction?"""
+        road = self.road
+        prohibitors = {}
+        for link in links:
+            for key in link.prohibitors:
+                prohibitors.setdefault(key[0], []).append(key)
+        if not prohibitors:
+            return False
+        junction = road.lane_to_junction[road.lane_index(links[0].from_lane)]
+        area = road.junctions[junction].area if junction >= 0 else None
+        for o in others:
+            s = np.asarray(o.state, float)
+            if s[3] < 0.5:
+                continue
+            lane = road.lane_at(s[:2], float(s[2]))
+            if lane < 0:
+                continue
+            lid = road.lane_ids[lane]
+            if road.lane_internal[lane]:
+                if area is not None and shapely.contains_xy(area, s[0], s[1]) and \
+                        abs(_wrap(s[2] - ego_state[2])) > CROSSING_ANGLE:
+                    return True
+                continue
+            keys = prohibitors.get(lid)
+            if not keys:
+                continue
+            conns = {c.key: c for c in road.lane_conns[lane]}
+            live = [link_state(conns[k], signals) for k in keys if k in conns]
+            if live and all(c in SIGNAL_RED for c in live):
+                continue
+            segs = road.lane_segments(lane)
+            end, d = road.seg_b[segs[-1]], road.seg_dir[segs[-1]]
+            front = s[:2] + 0.5 * o.length * np.array([np.cos(s[2]), np.sin(s[2])])
+            gap = float((end - front) @ d)
+            if gap < -ENTERED:
+                continue
+            if gap / s[3] <= params.yield_gap:
+                return True
+        return False
+
+    def _exit_blocked(self, links: list[Link], others: list[Seen]) -> bool:
+        """Is there no room for the ego beyond the junction: a slow vehicle near the start of the
+        lane its link leads to?"""
+        road = self.road
+        exits = {road.lane_index(c.to_lane) for c in links} - {-1}
+        room = self.length + EXIT_MARGIN
+        for o in others:
+            s = np.asarray(o.state, float)
+            if s[3] >= EXIT_SLOW:
+                continue
+            for li in exits:
+                segs = road.lane_segments(li)
+                dist, along = road.frame(s[None, :2], segs)
+                k = int(np.argmin(dist[0]))
+                if dist[0, k] <= road.seg_half_width[segs[k]] and along[0, k] - 0.5 * o.length < room:
+                    return True
+        return False
+
+
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
