@@ -33,7 +33,7 @@ class ActiveInferenceController:
         params = context.params
         v_des = params.driver.v_des
         if math.isnan(v_des):
-            v_des = context.ego_departure_speed
+            v_des = context.ego_departure_speed  # only until the ego is on a lane of its route
         model_rng, obs_rng = context.rng.spawn(2)
         self.driver = Driver(road, params, context.ego_length, context.ego_width, v_des,
                              model_rng, obs_rng, route=tuple(context.ego_route))

@@ -58,7 +58,8 @@ DRIVER_COLUMNS: tuple[tuple[str, str], ...] = tuple((name, name) for name in (
     "g_prag", "g_prag_collision", "g_epist", "efe", "surprise", "surprise_increment", "replanned",
     "belief_reset", "p_collision", "valence", "valence_actual", "valence_expected",
     "valence_onestep", "arousal", "arousal_norm", "arousal_kinematic", "emotion_x", "emotion_y",
-    "emotion_angle", "emotion", "n_perceived"))
+    "emotion_angle", "emotion", "n_perceived", "v_des", "rule",
+    "link_state"))
 
 FLOAT_FORMAT = "%.10g"
 

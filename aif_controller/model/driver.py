@@ -69,6 +69,9 @@ class StepValues:
     emotion_angle: float
     emotion: str  # the circumplex label
     n_perceived: int
+    v_des: float  # the desired speed of this step (m/s)
+    rule: str  # why a traffic rule makes the ego wait (red, yellow, stop, yield, blocked), or ""
+    link_state: str  # live state of the ego's link into the next junction (SUMO character), or ""
 
 
 @dataclass(frozen=True)
@@ -124,6 +127,7 @@ class Driver:
         self.rules = Rules(road, route, length)
         # without aif.v_des the desired speed is the speed limit of the ego's lane
         self.follow_limit = bool(np.isnan(self.p.v_des))
+        self._planned_v_des = v_des
         self.reference = np.zeros((self.p.horizon, 2))
         self.surprise = 0.0
         self.tracked: dict[str, bf.Belief] = {}
@@ -141,7 +145,7 @@ class Driver:
         p = self.p
         ego_state = np.asarray(ego_state, float)
         others, resets, caps = self._perceive(step, ego_state, percepts, signals or {})
-        seen = [Seen(self.tracked[o.id].belief.mean_state(), o.length) for o in others]
+        seen = [Seen(self.tracked[o.id].mean_state(), o.length) for o in others]
         stop, v_limit = self.rules.update(ego_state, signals or {}, seen, p)
         v_des = v_limit if self.follow_limit and np.isfinite(v_limit) else self.v_des
         reach = ego_state[3] * p.horizon * p.dt + 30.0
@@ -162,7 +166,9 @@ class Driver:
         eps = -float(ref.g_prag[0].sum())  # H * max g_prag - sum g_prag, max g_prag = 0
         self.surprise += p.surprise_rate * eps
         surprise = self.surprise
-        replanned = self.surprise >= p.surprise_threshold
+        # a new speed limit changes the preferences the plan was made for: plan again
+        replanned = self.surprise >= p.surprise_threshold or v_des != self._planned_v_des
+        self._planned_v_des = v_des
         if replanned:
             chosen, _ = cem_replan(ego_state, reference, ego, others, g_epist, p, self.rng,
                                    p.cem_iterations_replan)
@@ -207,6 +213,9 @@ class Driver:
             emotion_angle=float(angle),
             emotion=label,
             n_perceived=len(others),
+            v_des=float(v_des),
+            rule=self.rules.reason,
+            link_state=self.rules.link_state,
         )
         bad = [f.name for f in fields(result) if isinstance(getattr(result, f.name), float)
                and f.name != "arousal_kinematic" and not np.isfinite(getattr(result, f.name))]

@@ -69,7 +69,7 @@ class DriverParams:
     g_stop_line: float = -5000.0  # per predicted step with the front past a line the ego must stop at
     yield_gap: float = 6.0  # yield to a foe with priority this many seconds or less from its stop line (s)
     # preferences (log preference prior, residual form: maximum 0)
-    v_des: float = math.nan  # desired speed (m/s); NaN: the ego's departure speed
+    v_des: float = math.nan  # desired speed (m/s); NaN: the speed limit of the ego's lane
     pref_sigma_speed: float = 0.5  # (m/s)
     pref_sigma_accel: float = 0.1  # (m/s^2)
     pref_sigma_steer_rate: float = 0.02  # (rad/s)

@@ -3,8 +3,9 @@ junctions clear, and the lanes' speed limits (``docs/model.md``, Traffic rules).
 
 A rule that tells the ego to wait becomes a :class:`StopLine`: the end of its approach lane. The
 preference term :func:`stop_line_term` penalises every predicted state whose front bumper is past
-that line, ``g_stop_line`` per step, so a policy that crosses it early pays for every remaining
-step of the horizon, and one that stops before it pays nothing. Which line is active is decided
+that line, or that is too fast to stop before it comfortably, ``g_stop_line`` per step, so a
+policy that crosses it early pays for every remaining step of the horizon, and one that stops
+before it pays nothing. Which line is active is decided
 once per planning step, from the ego's present state, by :class:`Rules` (the one part with
 memory: a yellow it decided to drive through, a stop sign it has already stopped at).
 
@@ -55,13 +56,22 @@ class StopLine:
 
 
 def stop_line_term(stop: StopLine | None, states, length: float, params: DriverParams) -> np.ndarray:
-    """``g_stop_line`` (≤ 0) where the front bumper of states (N, >=3) is past ``stop``, else 0 (N,)."""
+    """``g_stop_line`` (≤ 0) for states (N, >=4) that violate ``stop``, else 0 (N,).
+
+    A state violates the line when its front bumper is past it, or when it is too fast to stop
+    before it at ``row_comfort_decel`` (``v^2 / (2 gap)`` larger). The second clause makes the ego
+    approach a stop line at its speed and brake as a driver does; with the first alone it would
+    only keep the line beyond its horizon and creep towards it (``docs/model.md``).
+    """
     states = np.asarray(states, float)
     if stop is None:
         return np.zeros(len(states))
     front = states[:, :2] + 0.5 * length * np.stack([np.cos(states[:, 2]), np.sin(states[:, 2])], -1)
-    past = (front - stop.point) @ stop.direction > 0.0
-    return np.where(past, params.g_stop_line, 0.0)
+    gap = (stop.point - front) @ stop.direction
+    v = np.maximum(states[:, 3], 0.0)
+    too_fast = v * v > 2.0 * params.row_comfort_decel * np.maximum(gap, 0.0)
+    bad = (gap < 0.0) | (too_fast & (v > STOPPED_SPEED))
+    return np.where(bad, params.g_stop_line, 0.0)
 
 
 def link_state(link: Link, signals) -> str:
@@ -100,6 +110,7 @@ class Rules:
         self.committed: set[tuple[str, str]] = set()  # links it drives through on yellow
         self.stopped: set[tuple[str, str]] = set()  # stop links it has stopped at
         self.reason = ""  # why the ego waits at this step ("" when it does not)
+        self.link_state = ""  # live state of the ego's link into the next junction ("" if none)
 
     def _route_lane(self, ego_state) -> int:
         lane = self.road.lane_at(ego_state[:2], float(ego_state[2]))
@@ -121,6 +132,7 @@ class Rules:
         road = self.road
         ego_state = np.asarray(ego_state, float)
         self.reason = ""
+        self.link_state = ""
         lane = self._route_lane(ego_state)
         if lane < 0 or road.lane_internal[lane]:
             return None, self.v_limit  # off the route, or on the junction: drive on
@@ -138,6 +150,7 @@ class Rules:
         need = v * v / (2.0 * max(gap, 1e-3)) if v > 0.5 else 0.0  # deceleration to stop at the line
         own = [c for c in links if c.from_lane == road.lane_ids[lane]] or links
         state = strictest(link_state(c, signals) for c in own)
+        self.link_state = state
         key = own[0].key
         reason = ""
         if state in SIGNAL_RED:

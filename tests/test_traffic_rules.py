@@ -1,0 +1,292 @@
+"""Traffic rules (docs/model.md, Traffic rules): the ego at traffic lights, stop and give-way
+links, junctions kept clear, lane speed limits; other vehicles facing red owe their stop line."""
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aif_controller.model.norms import norm_context
+from aif_controller.model.params import DriverParams
+from aif_controller.model.road import Road
+from aif_controller.model.rules import Rules, Seen, StopLine, stop_line_term, strictest
+
+from conftest import NETS, SCENARIOS, netconvert, read_csv, run_cli
+
+P = DriverParams()
+SIGNAL_NET = NETS / "signal_crossing" / "signal_crossing.net.xml"
+PRIORITY_NET = NETS / "priority_crossing" / "priority_crossing.net.xml"
+STOP_X = -7.5  # the west_in stop line (x) of both crossings
+L = 4.2
+WEST_EAST = ("west_in", "east_out")
+
+
+def ego_at(front_x: float, v: float) -> np.ndarray:
+    """The ego eastbound on west_in with its front bumper at ``front_x``."""
+    return np.array([front_x - L / 2, -1.75, 0.0, v, 0.0])
+
+
+def signals(ego_char: str, other_char: str = "r") -> dict:
+    """Live states: every west_in/east_in link ``ego_char``, every north/south link ``other_char``."""
+    road = Road.from_net_file(SIGNAL_NET)
+    out = {}
+    for li, conns in enumerate(road.lane_conns):
+        for c in conns:
+            out[c.key] = ego_char if c.from_lane in ("west_in_0", "east_in_0") else other_char
+    return out
+
+
+# -- the preference term -------------------------------------------------------------------------
+def test_stop_line_term_penalises_states_past_the_line_or_too_fast_to_stop_before_it():
+    stop = StopLine(np.array([STOP_X, -1.75]), np.array([1.0, 0.0]), "red")
+    states = np.array([
+        ego_at(STOP_X - 0.1, 0.0),  # stopped at the line: fine
+        ego_at(STOP_X + 0.1, 0.0),  # stopped past it
+        ego_at(40.0, 5.0),  # beyond it
+        ego_at(-60.0, 10.0),  # 52.5 m, 0.95 m/s^2 to stop: fine
+        ego_at(STOP_X - 10.0, 10.0),  # 10 m at 10 m/s: 5 m/s^2 > row_comfort_decel
+        ego_at(STOP_X - 20.0, 10.0),  # 2.5 m/s^2: fine
+    ])
+    g = stop_line_term(stop, states, L, P)
+    assert g.tolist() == [0.0, P.g_stop_line, P.g_stop_line, 0.0, P.g_stop_line, 0.0]
+    assert P.g_stop_line < 0
+    assert np.all(stop_line_term(None, states, L, P) == 0.0)
+
+
+def test_strictest_state_wins():
+    assert strictest("GrG") == "r"
+    assert strictest("Gy") == "y"
+    assert strictest("MmG") == "m"
+    assert strictest("") == ""
+
+
+# -- the ego's decisions at a traffic light ---------------------------------------------------------
+def decide(char: str, front_x: float, v: float, rules: Rules | None = None, others=()):
+    road = Road.from_net_file(SIGNAL_NET)
+    rules = rules or Rules(road, WEST_EAST, L)
+    stop, v_limit = rules.update(ego_at(front_x, v), signals(char), list(others), P)
+    return stop, v_limit, rules
+
+
+def test_red_stops_the_ego_at_its_stop_line():
+    stop, v_limit, _ = decide("r", -40.0, 10.0)
+    assert stop is not None and stop.reason == "red"
+    assert stop.point[0] == pytest.approx(STOP_X) and stop.direction @ [1, 0] == pytest.approx(1.0)
+    assert v_limit == pytest.approx(13.89)  # the lane's speed limit
+    # red-yellow is still red
+    assert decide("u", -40.0, 10.0)[0].reason == "red"
+
+
+def test_green_lets_the_ego_go():
+    assert decide("G", -40.0, 10.0)[0] is None
+    assert decide("G", -8.0, 10.0)[0] is None
+
+
+def test_red_too_close_to_stop_even_at_full_braking_is_driven_through():
+    # 10 m/s, 2 m before the line: 25 m/s^2 to stop > row_max_decel
+    assert decide("r", STOP_X - 2.0, 10.0)[0] is None
+    # ... but standing still at the line it waits
+    assert decide("r", STOP_X - 0.3, 0.0)[0].reason == "red"
+
+
+def test_yellow_stops_the_ego_only_when_it_can_stop_comfortably():
+    # 10 m/s, 30 m: 1.7 m/s^2 <= row_comfort_decel
+    assert decide("y", STOP_X - 30.0, 10.0)[0].reason == "yellow"
+    # 10 m/s, 10 m: 5 m/s^2 > 3: drive on, and keep driving on when it turns red
+    stop, _, rules = decide("y", STOP_X - 10.0, 10.0)
+    assert stop is None
+    assert decide("r", STOP_X - 5.0, 10.0, rules=rules)[0] is None
+    # without that commitment, red at the same place would stop it
+    assert decide("r", STOP_X - 8.0, 10.0)[0].reason == "red"
+
+
+def test_ego_inside_the_junction_drives_on():
+    assert decide("r", STOP_X + 3.0, 5.0)[0] is None
+
+
+# -- give-way, stop and a blocked exit ------------------------------------------------------------
+def test_give_way_link_yields_to_a_coming_foe_only():
+    road = Road.from_net_file(PRIORITY_NET)
+    route = ("south_in", "north_out")
+
+    def minor_ego(front_y, v):
+        return np.array([1.75, front_y - L / 2, np.pi / 2, v, 0.0])
+
+    foe_near = Seen(np.array([-30.0, -1.75, 0.0, 10.0]), L)  # west_in, 2.5 s from its line
+    foe_far = Seen(np.array([-140.0, -1.75, 0.0, 10.0]), L)  # 13 s away
+    foe_stopped = Seen(np.array([-10.0, -1.75, 0.0, 0.0]), L)
+    stop, _ = Rules(road, route, L).update(minor_ego(-30.0, 8.0), {}, [foe_near], P)
+    assert stop is not None and stop.reason == "yield"
+    assert stop.point[1] == pytest.approx(-7.5)
+    assert Rules(road, route, L).update(minor_ego(-30.0, 8.0), {}, [foe_far], P)[0] is None
+    assert Rules(road, route, L).update(minor_ego(-30.0, 8.0), {}, [foe_stopped], P)[0] is None
+    # the major road does not yield to the minor one
+    major = Rules(road, WEST_EAST, L).update(ego_at(-30.0, 8.0), {},
+                                             [Seen(np.array([1.75, -30.0, np.pi / 2, 10.0]), L)], P)
+    assert major[0] is None
+
+
+def test_green_light_ego_stops_when_its_exit_is_blocked():
+    queue = Seen(np.array([10.0, -1.75, 0.0, 0.0]), L)  # stopped just beyond the junction
+    stop, _, _ = decide("G", -30.0, 10.0, others=[queue])
+    assert stop is not None and stop.reason == "blocked"
+    moving = Seen(np.array([10.0, -1.75, 0.0, 8.0]), L)
+    assert decide("G", -30.0, 10.0, others=[moving])[0] is None
+    far = Seen(np.array([40.0, -1.75, 0.0, 0.0]), L)
+    assert decide("G", -30.0, 10.0, others=[far])[0] is None
+
+
+# -- other vehicles: red is a norm ---------------------------------------------------------------
+def test_a_vehicle_facing_red_owes_its_stop_line():
+    road = Road.from_net_file(SIGNAL_NET)
+    other = np.array([1.75, -40.0, np.pi / 2, 10.0])  # on south_in
+    ego_far = np.array([-140.0, -1.75, 0.0, 10.0, 0.0])  # far from the junction
+    red = norm_context(road, other, L, 1.72, ego_far, {}, 80.0, signals("G", "r"))
+    green = norm_context(road, other, L, 1.72, ego_far, {}, 80.0, signals("r", "G"))
+    unknown = norm_context(road, other, L, 1.72, ego_far, {}, 80.0, {})
+    assert len(red.row_segs) and red.stop_s == pytest.approx(road.lane_end(road.lane_index("south_in_0")))
+    assert len(green.row_segs) == 0 and len(unknown.row_segs) == 0
+
+
+# -- runs through SUMO -----------------------------------------------------------------------------
+RED_FIRST = """<additional>
+  <!-- west_in and east_in red for the first 16 s, then green -->
+  <tlLogic id="centre" type="static" programID="red_first" offset="0">
+    <phase duration="16" state="GGgrrrGGgrrr"/>
+    <phase duration="40" state="rrrGGgrrrGGg"/>
+  </tlLogic>
+</additional>
+"""
+EGO_ONLY = """<routes>
+  <vType id="car" length="4.2" width="1.72" maxSpeed="15" sigma="0" speedFactor="1" speedDev="0"/>
+  <vehicle id="ego" type="car" depart="0" departPos="87.1" departSpeed="10">
+    <route edges="west_in east_out"/>
+    <param key="aif.controller" value="active_inference"/>
+  </vehicle>
+</routes>
+"""
+GREEN_AT = 16.0
+
+
+def config(tmp_path: Path, net: Path, routes: str, end: float, additional: str | None = None) -> Path:
+    (tmp_path / "r.rou.xml").write_text(routes)
+    extra = ""
+    if additional:
+        (tmp_path / "tl.add.xml").write_text(additional)
+        extra = '<additional-files value="tl.add.xml"/>'
+    cfg = tmp_path / "r.sumocfg"
+    cfg.write_text(f"""<configuration>
+  <input><net-file value="{net}"/><route-files value="r.rou.xml"/>{extra}</input>
+  <time><begin value="0"/><end value="{end}"/><step-length value="0.1"/></time>
+</configuration>""")
+    return cfg
+
+
+def batch(cfg: Path, out: Path, runs: int) -> dict[int, list[dict]]:
+    proc = run_cli("batch", cfg, "--runs", runs, "--jobs", 2, "--out", out, "--no-progress",
+                   timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    traces = {}
+    for seed in range(runs):
+        (run_dir,) = list(out.glob(f"runs/*/*/seed{seed}"))
+        traces[seed] = read_csv(run_dir / "trace.csv")
+    return traces
+
+
+def test_ego_stops_at_red_and_goes_at_green_seeds_0_to_9(tmp_path):
+    cfg = config(tmp_path, SIGNAL_NET, EGO_ONLY, end=24.0, additional=RED_FIRST)
+    for seed, rows in batch(cfg, tmp_path / "out", 10).items():
+        t = np.array([float(r["time"]) for r in rows])
+        x = np.array([float(r["ego_x"]) for r in rows])
+        v = np.array([float(r["ego_speed"]) for r in rows])
+        front = x + L / 2
+        red = t < GREEN_AT
+        assert front[red].max() <= STOP_X + 0.3, f"seed {seed} crossed the line at red"
+        assert v[red].min() < 1.0, f"seed {seed} did not stop for the red light"
+        assert front[red].max() > STOP_X - 12.0, f"seed {seed} stopped far short of the line"
+        # at green it drives through the junction
+        assert front[-1] > 15.0, f"seed {seed} did not go at green"
+
+
+def test_red_light_runner_compliant_has_no_collision(tmp_path):
+    cfg = SCENARIOS / "red_light_runner" / "compliant.sumocfg"
+    proc = run_cli("batch", cfg, "--runs", 2, "--jobs", 2, "--out", tmp_path, "--no-progress",
+                   timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(tmp_path / "summary.csv")
+    assert len(rows) == 2
+    assert all(r["outcome"] != "collision" for r in rows), [r["outcome"] for r in rows]
+    # the ego keeps its green: it crosses before the red-facing car moves
+    assert all(float(r["min_distance"]) > 2.0 for r in rows)
+
+
+STRAIGHT_NODES = """<nodes>
+  <node id="a" x="0" y="0"/><node id="b" x="120" y="0" type="priority"/>
+  <node id="c" x="400" y="0"/>
+</nodes>"""
+STRAIGHT_EDGES = """<edges>
+  <edge id="fast" from="a" to="b" numLanes="1" speed="14"/>
+  <edge id="slow" from="b" to="c" numLanes="1" speed="7"/>
+</edges>"""
+
+
+def test_desired_speed_follows_the_lane_speed_limit(tmp_path):
+    (tmp_path / "s.nod.xml").write_text(STRAIGHT_NODES)
+    (tmp_path / "s.edg.xml").write_text(STRAIGHT_EDGES)
+    subprocess.run([netconvert(), "-n", "s.nod.xml", "-e", "s.edg.xml", "--no-turnarounds",
+                    "--offset.disable-normalization", "-o", "s.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True)
+    routes = EGO_ONLY.replace('departPos="87.1" departSpeed="10"', 'departPos="10" departSpeed="6"')
+    routes = routes.replace("west_in east_out", "fast slow")
+    cfg = config(tmp_path, tmp_path / "s.net.xml", routes, end=24.0)
+    proc = run_cli("run", cfg, "--out", tmp_path / "out", timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(tmp_path / "out" / "trace.csv")
+    speed = {lane: [float(r["ego_speed"]) for r in rows if r["ego_lane"] == lane]
+             for lane in ("fast_0", "slow_0")}
+    # from its departure speed (6 m/s) up towards the first lane's 14 m/s ...
+    assert max(speed["fast_0"]) > 10.0, speed["fast_0"]
+    # ... and down to the next lane's 7 m/s
+    settled = speed["slow_0"][-25:]
+    assert len(speed["slow_0"]) > 50 and max(abs(v - 7.0) for v in settled) < 0.7, settled
+
+
+STOP_NODES = """<nodes>
+  <node id="c" x="0" y="0" type="priority_stop"/>
+  <node id="w" x="-150" y="0"/><node id="e" x="150" y="0"/>
+  <node id="s" x="0" y="-150"/><node id="n" x="0" y="150"/>
+</nodes>"""
+STOP_EDGES = """<edges>
+  <edge id="w_in" from="w" to="c" priority="3" numLanes="1" speed="13.89"/>
+  <edge id="e_out" from="c" to="e" priority="3" numLanes="1" speed="13.89"/>
+  <edge id="s_in" from="s" to="c" priority="1" numLanes="1" speed="13.89"/>
+  <edge id="n_out" from="c" to="n" priority="1" numLanes="1" speed="13.89"/>
+</edges>"""
+
+
+def test_ego_comes_to_a_full_stop_at_a_stop_link_then_goes(tmp_path):
+    (tmp_path / "c.nod.xml").write_text(STOP_NODES)
+    (tmp_path / "c.edg.xml").write_text(STOP_EDGES)
+    subprocess.run([netconvert(), "-n", "c.nod.xml", "-e", "c.edg.xml", "--no-turnarounds",
+                    "--offset.disable-normalization", "-o", "c.net.xml"],
+                   cwd=tmp_path, check=True, capture_output=True)
+    road = Road.from_net_file(tmp_path / "c.net.xml")
+    states = {c.state for c in road.lane_conns[road.lane_index("s_in_0")]}
+    assert states == {"s"}, states
+    line_y = road.seg_b[road.lane_segments(road.lane_index("s_in_0"))[-1]][1]
+    routes = EGO_ONLY.replace('departPos="87.1" departSpeed="10"', 'departPos="100" departSpeed="8"')
+    routes = routes.replace("west_in east_out", "s_in n_out")
+    cfg = config(tmp_path, tmp_path / "c.net.xml", routes, end=20.0)
+    proc = run_cli("run", cfg, "--out", tmp_path / "out", timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(tmp_path / "out" / "trace.csv")
+    y = np.array([float(r["ego_y"]) for r in rows]) + L / 2
+    v = np.array([float(r["ego_speed"]) for r in rows])
+    before = y <= line_y + 0.3
+    assert before.any() and (~before).any(), "never reached or never crossed the stop line"
+    first_past = int(np.argmax(~before))
+    assert v[:first_past].min() < 0.3, "crossed the stop line without stopping"
+    assert y[:first_past].max() > line_y - 4.0
+    assert y[-1] > line_y + 10.0  # went on after stopping
