@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from aif_controller.model.belief import Belief, Transition, step_sigmas
+from aif_controller.model.geometry import obb_overlap
 from aif_controller.model.kinematics import LIMITS, bicycle_step
 from aif_controller.model.norms import NormContext, compliance
 from aif_controller.model.params import DriverParams
+from aif_controller.model.planner import Other, ego_boxes
 from aif_controller.model.road import Road
 
 
@@ -87,3 +89,39 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
         p = transition(model, p, rng)
         out[:, k] = p
     return out
+
+
+def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other],
+                    params: DriverParams, step_slice=slice(None), already=None):
+    """Collision part of ``g_prag`` (M, h) and per-vehicle hit masks (M, P).
+
+    ``ego_traj`` (M, h, 5) are the ego's states at the horizon steps ``step_slice`` of the
+    predictions. A particle counts once per trajectory, at its first overlap, with weight
+    ``w_i * g_C * severity``, ``severity = max(dv / severity_speed, severity_min)`` and ``dv`` the
+    relative speed at impact. ``already``: per vehicle (M, P) or (1, P) masks of particles that
+    collided at earlier steps (they are not counted again).
+    """
+    m, h = ego_traj.shape[:2]
+    g = np.zeros((m, h))
+    hits = []
+    ebox = ego_boxes(ego_traj, ego_len, ego_wid)[:, :, None, :]  # (M, h, 1, 5)
+    evel = ego_traj[..., 3, None] * np.stack([np.cos(ego_traj[..., 2]), np.sin(ego_traj[..., 2])], -1)
+    for j, o in enumerate(others):
+        traj = o.traj[:, step_slice]  # (P, h, 7)
+        pbox = np.empty((1, traj.shape[1], traj.shape[0], 5))
+        pbox[0, :, :, :3] = traj[:, :, :3].transpose(1, 0, 2)
+        pbox[..., 3] = o.length
+        pbox[..., 4] = o.width
+        overlap = obb_overlap(ebox, pbox)  # (M, h, P)
+        before = np.zeros((m, 1, overlap.shape[2]), dtype=bool) if already is None else already[j][:, None, :]
+        seen = np.logical_or.accumulate(overlap, axis=1)
+        first = overlap & ~before & ~np.concatenate([np.zeros_like(seen[:, :1]), seen[:, :-1]], axis=1)
+        ix = np.nonzero(first)
+        if len(ix[0]):
+            pv = traj[ix[2], ix[1]]
+            pvel = pv[:, 3, None] * np.stack([np.cos(pv[:, 2]), np.sin(pv[:, 2])], -1)
+            dv = np.hypot(*(evel[ix[0], ix[1]] - pvel).T)
+            sev = np.maximum(dv / params.severity_speed, params.severity_min)
+            np.add.at(g, (ix[0], ix[1]), params.g_collision * sev * o.weights[ix[2]])
+        hits.append(seen[:, -1] | before[:, 0])
+    return g, hits

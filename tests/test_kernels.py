@@ -83,3 +83,35 @@ def test_predict_matches_the_reference(net):
         a = ref.predict(belief, road, ctx, 1.0, 12, P, np.random.default_rng(3))
         b = bf.predict(belief, road, ctx, 1.0, 12, P, np.random.default_rng(3))
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_collision_terms_match_the_reference(seed):
+    from aif_controller.model.planner import Other, collision_terms
+
+    rng = np.random.default_rng(seed)
+    m, h, n = 20, 12, 30
+    ego = np.zeros((m, h, 5))
+    ego[..., 0] = np.linspace(0, 40, h)[None] + rng.normal(0, 1.0, (m, 1))
+    ego[..., 1] = rng.normal(0, 1.5, (m, h))
+    ego[..., 2] = rng.normal(0, 0.3, (m, h))
+    ego[..., 3] = rng.uniform(5, 20, (m, h))
+    others = []
+    for k in range(3):
+        traj = np.zeros((n, h, 7))
+        traj[..., 0] = np.linspace(60 - 10 * k, 0, h)[None] + rng.normal(0, 2.0, (n, 1))
+        traj[..., 1] = rng.normal(0, 2.0, (n, h))
+        traj[..., 2] = np.pi + rng.normal(0, 0.5, (n, h))
+        traj[..., 3] = rng.uniform(0, 20, (n, h))
+        others.append(Other(f"v{k}", traj, rng.dirichlet(np.ones(n)), 4.2 + k, 1.72))
+    for step_slice, already in ((slice(None), None),
+                                (slice(h - 1, h), [rng.random((1, n)) < 0.3 for _ in others]),
+                                (slice(0, h - 1), None)):
+        e = ego[:, : len(range(h)[step_slice])]
+        g_ref, hits_ref = ref.collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
+        g_new, hits_new = collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
+        np.testing.assert_allclose(g_new, g_ref, rtol=1e-12, atol=1e-12)
+        for a, b in zip(hits_new, hits_ref):
+            np.testing.assert_array_equal(a, b)
+        if step_slice == slice(None):
+            assert (g_ref < 0).any() and (g_ref == 0).any()  # hits and misses both tested

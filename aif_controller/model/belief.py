@@ -103,7 +103,7 @@ class Transition:
                 np.ascontiguousarray(seg), np.ascontiguousarray(row_arr),
                 np.ascontiguousarray(road.seg_s0[row], dtype=float), float(ctx.stop_s),
                 COS_ALIGNED, p.row_comfort_decel, p.row_max_decel, p.norm_p_marginal,
-                p.norm_p_gross, float(self.cap))
+                p.norm_p_gross, float(self.cap), LIMITS.accel)
 
 
 def candidates(model: Transition, particles, rng: np.random.Generator):

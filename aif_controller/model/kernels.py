@@ -36,10 +36,12 @@ import math
 import numpy as np
 from numba import njit
 
-#: safety margins (m, and on cosines) of the proofs that a candidate stays in its lane: far
-#: above the rounding error of coordinates of a few km
-MARGIN = 1e-6
-COS_MARGIN = 1e-9
+#: how far (m) a state computed by :func:`_score_fast` may be from the exact one, and its
+#: heading's cosine and sine: far above their difference (below 1e-10 m and 1e-12 with
+#: coordinates of tens of km), so that a comparison decided by more than this is decided the
+#: same way by the exact state
+POS_TOL = 1e-6
+TRIG_TOL = 1e-9
 
 
 @njit(cache=True)
@@ -103,175 +105,337 @@ def _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p
     return p_marg if req <= max_decel else p_gross
 
 
+# Taylor coefficients of sin (x^1, x^3, ... x^17) and cos (x^0, x^2, ... x^18)
+_S = [(-1.0) ** k / math.factorial(2 * k + 1) for k in range(9)]
+_C = [(-1.0) ** k / math.factorial(2 * k) for k in range(10)]
+S0, S1, S2, S3, S4, S5, S6, S7, S8 = _S
+C0, C1, C2, C3, C4, C5, C6, C7, C8, C9 = _C
+
+
 @njit(cache=True)
-def _score(pi, j, p, a, d1, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
-           cos_aligned, comfort, max_decel, p_marg, p_gross, floor, cap, geo, nxt, have):
-    """Score ``min(p_n, cap)`` of candidate ``j`` of particle ``pi``; fills ``nxt`` (7,) and sets
-    ``have[0]`` when it had to compute the candidate's next state."""
-    x, y, th, v = p[pi, 0], p[pi, 1], p[pi, 2], p[pi, 3]
+def _sincos(x):
+    """``(sin x, cos x)`` by their Taylor series, for |x| <= 1.5 (error below 1e-13)."""
+    z = x * x
+    if z < 0.01:  # |x| < 0.1: the terms beyond x^9 are below 1e-18
+        return (x * (S0 + z * (S1 + z * (S2 + z * (S3 + z * S4)))),
+                C0 + z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * C5)))))
+    s = x * (S0 + z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * (S6 + z * (S7 + z * S8))))))))
+    c = C0 + z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * (C6 + z * (C7 + z * (C8 + z * C9))))))))
+    return s, c
+
+
+@njit(cache=True)
+def _lane_decide(px, py, c, s, seg, length, width, cos_aligned, p_marg, p_gross):
+    """:func:`_lane_p` of a state known only to within ``POS_TOL`` (m) in position and
+    ``TRIG_TOL`` in the cosine and sine ``c``, ``s`` of its heading: its value where every
+    comparison is decided by more than these tolerances, else -1 (undecided).
+
+    Distances are compared squared: ``dist <= d`` is decided where ``dist2`` is farther from
+    ``d^2`` than ``2 d tol + tol^2`` plus the rounding error of ``dist2`` (``1e-14 r^2``, ``r``
+    the distance from the segment's start)."""
+    sure_centre = False
+    maybe_centre = False
+    maybe_foot = False
+    trig = (0.5 * length + 0.5 * width) * TRIG_TOL
+    for k in range(seg.shape[0]):
+        dx, dy = seg[k, 2], seg[k, 3]
+        cos_rel = c * dx + s * dy
+        if cos_rel < cos_aligned - TRIG_TOL:
+            continue
+        ax, ay, ln, half = seg[k, 0], seg[k, 1], seg[k, 4], seg[k, 5]
+        rx = px - ax
+        ry = py - ay
+        proj = rx * dx + ry * dy
+        t = min(max(proj, 0.0), ln)
+        r2 = rx * rx + ry * ry
+        dist2 = max(r2 - t * (2.0 * proj - t), 0.0)
+        e2 = 1e-14 * r2
+        tol = POS_TOL
+        hi = half + tol
+        if dist2 > hi * hi + e2:
+            continue
+        lo = half - tol
+        centre_sure = (lo > 0.0 and dist2 < lo * lo - e2) and cos_rel >= cos_aligned + TRIG_TOL
+        sin_rel = s * dx - c * dy
+        # footprint inside: dist <= room
+        room = half - (0.5 * length * abs(sin_rel) + 0.5 * width * abs(cos_rel))
+        slack = tol + trig
+        lo = room - slack
+        hi = room + slack
+        if centre_sure:
+            sure_centre = True
+            if lo > 0.0 and dist2 < lo * lo - e2:
+                return 1.0
+            if hi >= 0.0 and dist2 <= hi * hi + e2:
+                maybe_foot = True
+        else:
+            maybe_centre = True
+            if hi >= 0.0 and dist2 <= hi * hi + e2:
+                maybe_foot = True
+    if maybe_foot:
+        return -1.0
+    if sure_centre:
+        return p_marg
+    return -1.0 if maybe_centre else p_gross
+
+
+@njit(cache=True)
+def _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
+                 cos_aligned, comfort, max_decel, p_marg, p_gross, floor):
+    """``p_n`` of a candidate: its next state and look-ahead states, computed as
+    :func:`~aif_controller.model.belief.candidates` computes them."""
     l_r = 0.5 * length
-    aj = a[pi, j]
-    b = beta[pi, j]
-    v1 = max(v + dt * aj, 0.0)
-    if geo.shape[0] > 0 and row.shape[0] == 0:
-        # bounds of the judged states' path: length, lateral drift and heading change
-        sb = abs(b)  # |sin b| <= |b|
-        path = dt * v1
-        turn = path / l_r * sb
-        lateral = path * sb  # plus path * |sin0|, added per segment below
-        vv = v1
-        for _ in range(n_la):
-            vv = max(vv + la_dt * aj, 0.0)
-            step = la_dt * vv
-            lateral += step * (sb + turn)
-            path += step
-            turn += step / l_r * sb
-        for k in range(geo.shape[0]):
-            c0, t0, cos0, sin0, half, ln = (geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3],
-                                            geo[k, 4], geo[k, 5])
-            if t0 - path < MARGIN or t0 + path > ln - MARGIN:
-                continue
-            if cos0 - turn < cos_aligned + COS_MARGIN:
-                continue
-            across = (0.5 * length * (abs(sin0) + turn)
-                      + 0.5 * width * min(abs(cos0) + turn, 1.0))
-            if abs(c0) + lateral + path * abs(sin0) + across <= half:
-                have[0] = False
-                return min(1.0, cap)
-    # the states themselves
     sinb = math.sin(b)
-    x1 = x + dt * v1 * math.cos(th + b)
-    y1 = y + dt * v1 * math.sin(th + b)
-    th1 = th + dt * v1 / l_r * sinb
-    nxt[0], nxt[1], nxt[2], nxt[3], nxt[4] = x1, y1, th1, v1, d1[pi, j]
-    have[0] = True
-    score = _lane_p(x1, y1, th1, seg, length, width, cos_aligned, p_marg, p_gross)
-    if row.shape[0] > 0:
-        score = min(score, _row_p(x1, y1, v1, row, row_s0, stop_s, length, comfort, max_decel,
-                                  p_marg, p_gross))
-    xs, ys, ths, vs = x1, y1, th1, v1
-    for _ in range(n_la):
-        if score <= floor:
-            break
-        vs = max(vs + la_dt * aj, 0.0)
-        xn = xs + la_dt * vs * math.cos(ths + b)
-        yn = ys + la_dt * vs * math.sin(ths + b)
-        ths = ths + la_dt * vs / l_r * sinb
-        xs, ys = xn, yn
+    xs = x + dt * v1 * math.cos(th + b)
+    ys = y + dt * v1 * math.sin(th + b)
+    ths = th + dt * v1 / l_r * sinb
+    vs = v1
+    score = 1.0
+    for step in range(n_la + 1):
+        if step > 0:
+            if score <= floor:
+                break
+            vs = max(vs + la_dt * aj, 0.0)
+            xn = xs + la_dt * vs * math.cos(ths + b)
+            yn = ys + la_dt * vs * math.sin(ths + b)
+            ths = ths + la_dt * vs / l_r * sinb
+            xs, ys = xn, yn
         score = min(score, _lane_p(xs, ys, ths, seg, length, width, cos_aligned, p_marg, p_gross))
         if row.shape[0] > 0:
             score = min(score, _row_p(xs, ys, vs, row, row_s0, stop_s, length, comfort,
                                       max_decel, p_marg, p_gross))
-    return min(score, cap)
+    return score
 
 
 @njit(cache=True)
-def _geometry(p, pi, seg, margin):
-    """Per segment: the particle's offset across, position along, cos and sin of the relative
-    heading, half width minus ``margin`` and length (K, 6)."""
-    k_n = seg.shape[0]
-    geo = np.empty((k_n, 6))
-    c = math.cos(p[pi, 2])
-    s = math.sin(p[pi, 2])
-    for k in range(k_n):
-        ax, ay, dx, dy = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
-        rx = p[pi, 0] - ax
-        ry = p[pi, 1] - ay
-        geo[k, 0] = dx * ry - dy * rx
-        geo[k, 1] = rx * dx + ry * dy
-        geo[k, 2] = c * dx + s * dy
-        geo[k, 3] = s * dx - c * dy
-        geo[k, 4] = seg[k, 5] - margin
-        geo[k, 5] = seg[k, 4]
-    return geo
+def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, cos_aligned,
+                p_marg, p_gross, floor):
+    """Lane-keeping ``p_n`` of a candidate from approximate states: the heading's cosine and
+    sine by rotation with :func:`_sincos` instead of the C library, within ``POS_TOL`` and
+    ``TRIG_TOL`` of the exact ones. Returns -1 where that does not decide the value."""
+    inv_lr = 2.0 / length
+    sb, cb = _sincos(b)
+    # (cm, sm): direction of motion, heading + beta; (c, s): heading
+    cm = c * cb - s * sb
+    sm = s * cb + c * sb
+    vs = v1
+    step_len = dt * v1
+    xs = x + step_len * cm
+    ys = y + step_len * sm
+    score = 1.0
+    undecided = False
+    for step in range(n_la + 1):
+        turn = step_len * inv_lr * sb
+        if abs(turn) > 1.5:
+            return -1.0
+        st, ct = _sincos(turn)
+        c, s = c * ct - s * st, s * ct + c * st
+        cm, sm = cm * ct - sm * st, sm * ct + cm * st
+        p = _lane_decide(xs, ys, c, s, seg, length, width, cos_aligned, p_marg, p_gross)
+        if p < 0:
+            undecided = True
+        else:
+            score = min(score, p)
+            if score <= floor:
+                return score
+        if step < n_la:
+            vs = max(vs + la_dt * aj, 0.0)
+            step_len = la_dt * vs
+            xs = xs + step_len * cm
+            ys = ys + step_len * sm
+    return -1.0 if undecided else score
+
+
+@njit(cache=True)
+def _near_segments(p, seg, dt, la_dt, n_la, a_max):
+    """The rows of ``seg`` that a judged state of this step can be within the half width of:
+    every centre lies within the particles' box grown by the longest path a candidate can
+    drive (accelerating at most at ``a_max``); the others cannot change any score."""
+    t = dt + n_la * la_dt
+    v_top = 0.0
+    for i in range(p.shape[0]):
+        v_top = max(v_top, p[i, 3])
+    reach = t * (v_top + t * a_max)
+    lo_x, lo_y, hi_x, hi_y = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(p.shape[0]):
+        lo_x, hi_x = min(lo_x, p[i, 0]), max(hi_x, p[i, 0])
+        lo_y, hi_y = min(lo_y, p[i, 1]), max(hi_y, p[i, 1])
+    keep = np.zeros(seg.shape[0], dtype=np.bool_)
+    for k in range(seg.shape[0]):
+        g = reach + seg[k, 5] + 1.0
+        ax, ay = seg[k, 0], seg[k, 1]
+        bx, by = ax + seg[k, 4] * seg[k, 2], ay + seg[k, 4] * seg[k, 3]
+        keep[k] = (max(ax, bx) >= lo_x - g and min(ax, bx) <= hi_x + g
+                   and max(ay, by) >= lo_y - g and min(ay, by) <= hi_y + g)
+    return seg[keep]
+
+
+@njit(cache=True)
+def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s, cos_aligned,
+            comfort, max_decel, p_marg, p_gross, cap, a_max):
+    """Scores ``min(p_n, cap)`` (P, M) of every candidate."""
+    n, m = a.shape
+    score = np.empty((n, m))
+    if not cap > p_gross:
+        score[:] = cap
+        return score
+    floor = min(p_gross, p_marg, 1.0)
+    seg = _near_segments(p, seg, dt, la_dt, n_la, a_max)
+    fast = row.shape[0] == 0
+    for i in range(n):
+        x, y, th, v = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
+        c = math.cos(th)
+        s = math.sin(th)
+        for j in range(m):
+            aj = a[i, j]
+            b = beta[i, j]
+            v1 = max(v + dt * aj, 0.0)
+            q = -1.0
+            if fast:
+                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg,
+                                cos_aligned, p_marg, p_gross, floor)
+            if q < 0:
+                q = _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row,
+                                 row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg,
+                                 p_gross, floor)
+            score[i, j] = min(q, cap)
+    return score
+
+
+@njit(cache=True)
+def _next_state(p, i, a, w, d1, beta, k, dt, l_r, out):
+    """The next state (7,) of candidate ``k`` of particle ``i``, as ``bicycle_step`` steps it."""
+    b = beta[i, k]
+    v1 = max(p[i, 3] + dt * a[i, k], 0.0)
+    out[0] = p[i, 0] + dt * v1 * math.cos(p[i, 2] + b)
+    out[1] = p[i, 1] + dt * v1 * math.sin(p[i, 2] + b)
+    out[2] = p[i, 2] + dt * v1 / l_r * math.sin(b)
+    out[3] = v1
+    out[4] = d1[i, k]
+    out[5] = a[i, k]
+    out[6] = w[i, k]
 
 
 @njit(cache=True)
 def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
-                    stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap):
+                    stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """One norm-conditioned step of particles ``p`` (P, 7) → (P, 7).
 
-    ``a``, ``w`` (P, M): the candidates' controls, clipped to the actuation limits; ``d1``, ``beta`` (P, M): their new
-    steering angle and its slip angle; ``u`` (P,): uniform draws in [0, 1) that pick one
-    candidate per particle (``numpy.cumsum`` order, as in ``belief._pick``); ``la_dt``, ``n_la``:
-    step and number of look-ahead states; ``cap`` ≤ ``p_gross``: every score is ``cap`` and no
-    norm is judged.
+    ``a``, ``w`` (P, M): the candidates' controls, clipped to the actuation limits; ``d1``,
+    ``beta`` (P, M): their new steering angle and its slip angle; ``u`` (P,): uniform draws in
+    [0, 1) that pick one candidate per particle (``numpy.cumsum`` order, as in
+    ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
+    ``p_gross``: every score is ``cap`` and no norm is judged; ``a_max``: the acceleration
+    limit (m/s^2).
     """
     n, m = a.shape
+    score = _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
+                    cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
     out = np.empty((n, 7))
-    floor = min(p_gross, p_marg, 1.0)
-    judge = cap > p_gross
-    score = np.empty(m)
-    nxt = np.empty(7)
-    have = np.zeros(1, dtype=np.bool_)
-    l_r = 0.5 * length
+    cum = np.empty(m)
     for i in range(n):
-        geo = _geometry(p, i, seg, MARGIN) if judge and row.shape[0] == 0 else np.empty((0, 6))
-        for j in range(m):
-            if judge:
-                score[j] = _score(i, j, p, a, d1, beta, dt, la_dt, n_la, length, width, seg, row,
-                                  row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg,
-                                  p_gross, floor, cap, geo, nxt, have)
-            else:
-                score[j] = cap
         # belief._pick: the first column whose cumulative score reaches u * total
         total = 0.0
-        cum = np.empty(m)
         for j in range(m):
-            total += score[j]
+            total += score[i, j]
             cum[j] = total
         thr = u[i] * cum[m - 1]
         k = 0
         for j in range(m):
             if cum[j] < thr:
                 k += 1
-        k = min(k, m - 1)
-        aj = a[i, k]
-        b = beta[i, k]
-        v1 = max(p[i, 3] + dt * aj, 0.0)
-        out[i, 0] = p[i, 0] + dt * v1 * math.cos(p[i, 2] + b)
-        out[i, 1] = p[i, 1] + dt * v1 * math.sin(p[i, 2] + b)
-        out[i, 2] = p[i, 2] + dt * v1 / l_r * math.sin(b)
-        out[i, 3] = v1
-        out[i, 4] = d1[i, k]
-        out[i, 5] = a[i, k]
-        out[i, 6] = w[i, k]
+        _next_state(p, i, a, w, d1, beta, min(k, m - 1), dt, 0.5 * length, out[i])
     return out
 
 
 @njit(cache=True)
 def candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
-                   cos_aligned, comfort, max_decel, p_marg, p_gross, cap):
+                   cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """Every candidate: ``states`` (P, M, 7) and ``score`` (P, M); arguments as
     :func:`transition_step`."""
     n, m = a.shape
+    score = _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
+                    cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
     states = np.empty((n, m, 7))
-    score = np.empty((n, m))
-    floor = min(p_gross, p_marg, 1.0)
-    judge = cap > p_gross
-    nxt = np.empty(7)
-    have = np.zeros(1, dtype=np.bool_)
-    l_r = 0.5 * length
     for i in range(n):
-        geo = _geometry(p, i, seg, MARGIN) if judge and row.shape[0] == 0 else np.empty((0, 6))
         for j in range(m):
-            aj = a[i, j]
-            b = beta[i, j]
-            v1 = max(p[i, 3] + dt * aj, 0.0)
-            states[i, j, 0] = p[i, 0] + dt * v1 * math.cos(p[i, 2] + b)
-            states[i, j, 1] = p[i, 1] + dt * v1 * math.sin(p[i, 2] + b)
-            states[i, j, 2] = p[i, 2] + dt * v1 / l_r * math.sin(b)
-            states[i, j, 3] = v1
-            states[i, j, 4] = d1[i, j]
-            states[i, j, 5] = a[i, j]
-            states[i, j, 6] = w[i, j]
-            if judge:
-                score[i, j] = _score(i, j, p, a, d1, beta, dt, la_dt, n_la, length, width, seg,
-                                     row, row_s0, stop_s, cos_aligned, comfort, max_decel,
-                                     p_marg, p_gross, floor, cap, geo, nxt, have)
-            else:
-                score[i, j] = cap
+            _next_state(p, i, a, w, d1, beta, j, dt, 0.5 * length, states[i, j])
     return states, score
+
+
+@njit(cache=True)
+def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c, sev_speed,
+                   sev_min, g):
+    """The collision part of ``g_prag`` of one other vehicle, added to ``g`` (M, h); returns
+    the hit mask (M, P). As :func:`~aif_controller.model.planner.collision_terms` computes it,
+    with the separating-axis test of :func:`~aif_controller.model.geometry.obb_overlap`.
+
+    ``ego`` (M, h, 5): the ego's states; ``traj`` (P, h, >= 4): the particles' predictions at the
+    same steps; ``before`` (M or 1, P): particles that collided at earlier steps. Pairs whose
+    centres are farther apart than the sum of the boxes' circumradii cannot overlap, and an ego
+    state outside the box of every particle's centre grown by that sum is no particle's pair: it
+    is skipped without looking at the particles.
+    """
+    m, h = ego.shape[0], ego.shape[1]
+    n = traj.shape[0]
+    ra = 0.5 * math.hypot(e_len, e_wid)
+    rb = 0.5 * math.hypot(length, width)
+    reach = ra + rb
+    reach2 = reach * reach
+    grow = reach * (1.0 + 1e-9) + 1e-9
+    lo_x = np.empty(h)
+    hi_x = np.empty(h)
+    lo_y = np.empty(h)
+    hi_y = np.empty(h)
+    for k in range(h):
+        lx, hx, ly, hy = np.inf, -np.inf, np.inf, -np.inf
+        for i in range(n):
+            lx, hx = min(lx, traj[i, k, 0]), max(hx, traj[i, k, 0])
+            ly, hy = min(ly, traj[i, k, 1]), max(hy, traj[i, k, 1])
+        lo_x[k], hi_x[k], lo_y[k], hi_y[k] = lx - grow, hx + grow, ly - grow, hy + grow
+    hla, hwa = 0.5 * e_len, 0.5 * e_wid
+    hlb, hwb = 0.5 * length, 0.5 * width
+    hits = np.zeros((m, n), dtype=np.bool_)
+    seen = np.zeros(n, dtype=np.bool_)
+    one = before.shape[0] == 1
+    for mi in range(m):
+        bi = 0 if one else mi
+        for i in range(n):
+            seen[i] = False
+        for k in range(h):
+            ex, ey = ego[mi, k, 0], ego[mi, k, 1]
+            if ex < lo_x[k] or ex > hi_x[k] or ey < lo_y[k] or ey > hi_y[k]:
+                continue
+            have_trig = False
+            ca = sa = 0.0
+            for i in range(n):
+                dx = traj[i, k, 0] - ex
+                dy = traj[i, k, 1] - ey
+                if not dx * dx + dy * dy <= reach2:
+                    continue
+                if not have_trig:
+                    ca = math.cos(ego[mi, k, 2])
+                    sa = math.sin(ego[mi, k, 2])
+                    have_trig = True
+                cb = math.cos(traj[i, k, 2])
+                sb = math.sin(traj[i, k, 2])
+                c = abs(ca * cb + sa * sb)
+                s = abs(sa * cb - ca * sb)
+                if (abs(dx * ca + dy * sa) > hla + hlb * c + hwb * s
+                        or abs(-dx * sa + dy * ca) > hwa + hlb * s + hwb * c
+                        or abs(dx * cb + dy * sb) > hlb + hla * c + hwa * s
+                        or abs(-dx * sb + dy * cb) > hwb + hla * s + hwa * c):
+                    continue
+                if not seen[i] and not before[bi, i]:
+                    ve = ego[mi, k, 3]
+                    vp = traj[i, k, 3]
+                    dv = math.hypot(ve * ca - vp * cb, ve * sa - vp * sb)
+                    sev = max(dv / sev_speed, sev_min)
+                    g[mi, k] += g_c * sev * weights[i]
+                seen[i] = True
+        for i in range(n):
+            hits[mi, i] = seen[i] or before[bi, i]
+    return hits
 
 
 def warm_up() -> None:
@@ -282,8 +446,11 @@ def warm_up() -> None:
     seg = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 1.8]])
     row = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 100.0, 0.0]])
     u = np.full(2, 0.5)
+    g = np.zeros((2, 3))
+    collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
+                   np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g)
     for r in (row, row[:0]):
         transition_step(p, z, z, z, z, u, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
-                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0)
+                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
-                       0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0)
+                       0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
