@@ -2,8 +2,9 @@
 
     aif-sumo run SCENARIO.sumocfg --out DIR [--seed N] [--ego ID] [--controller NAME] [--set k=v ...]
                  [--gui] [--gui-screenshots DIR]
+    aif-sumo check SCENARIO.sumocfg [--ego ID] [--set k=v ...]
     aif-sumo params
-    aif-sumo batch | plot | reproduce   (aif_controller.experiments.commands)
+    aif-sumo batch | sweep | plot | reproduce   (aif_controller.experiments.commands)
 
 Each subcommand is a ``add_<name>_parser(subparsers)`` function that registers its arguments and
 sets ``func``, a function of the parsed arguments returning the exit code. Bad input
@@ -68,6 +69,26 @@ def add_run_parser(sub) -> None:
     p.set_defaults(func=_cmd_run)
 
 
+def _cmd_check(args) -> int:
+    from .cosim.check import check_scenario
+
+    report = check_scenario(args.scenario, ego=args.ego, overrides=overrides_from_args(args))
+    print(report.text())
+    return report.exit_code
+
+
+def add_check_parser(sub) -> None:
+    p = sub.add_parser("check", help="check a scenario without simulating the driver",
+                       description="Print the ego, the model parameters that differ from the "
+                                   "defaults and where they come from, the scripted manoeuvres, the "
+                                   "other vehicles, and warnings a user can act on. Exit 0 clean, "
+                                   "1 warnings, 2 errors.")
+    p.add_argument("scenario", metavar="SCENARIO.sumocfg", help="SUMO configuration file")
+    add_ego_option(p)
+    add_set_option(p)
+    p.set_defaults(func=_cmd_check)
+
+
 def _cmd_params(args) -> int:
     from .model.params import describe_parameters
 
@@ -107,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     add_run_parser(sub)
+    add_check_parser(sub)
     _add_experiment_commands(sub)
     add_params_parser(sub)
     return parser

@@ -1,0 +1,295 @@
+"""``aif-sumo check SCENARIO``: what a scenario will do, and what in it a user should fix, without
+simulating the driver (``docs/authoring.md``, "Checking a scenario").
+
+It reads the scenario as :func:`~.scenario.load_scenario` does (every error there is an error
+here), then reports:
+
+- the ego and how it was found (its ``aif.controller`` param, or ``--ego``), its vType, size,
+  departure and route;
+- every resolved model parameter that differs from its default, with the source that set it last
+  (vType param, vehicle param, ``--set``);
+- each scripted manoeuvre with its trigger;
+- the other vehicles, with their junction-model parameters (the vType's ``jm*`` attributes, the
+  vehicle's and vType's ``junctionModel.*`` params);
+- warnings (:data:`WARNINGS` names them): a ``step-length`` that does not divide the planning step
+  ``dt``; a net built without ``--offset.disable-normalization`` (a non-zero ``netOffset``: its
+  coordinates are shifted from the ones written in the plain XML); an ego route whose consecutive
+  edges are not connected (or name edges the net lacks, or a trip with no path); an ego that never
+  meets another vehicle; a vType (of any vehicle) without ``width``.
+
+"Meets" is decided by a dry run: the scenario runs once with SUMO's own driver model in the ego's
+seat (the ``sumo`` controller, into a scratch directory), with the manoeuvres as scripted; the ego
+meets another vehicle if at some step they are on a conflict course (the runner's ``conflict``) or
+their footprints come within :data:`MEET_GAP` m. The dry run is also the check that SUMO loads the
+scenario and inserts the ego: if it fails, that is an error.
+
+Exit codes: 0 clean, 1 warnings only, 2 errors (bad input: the scenario would not run).
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import SimulationError, UserError
+
+MEET_GAP = 10.0  # m: footprint gap below which the ego counts as meeting another vehicle
+WARNINGS = ("step_length", "net_offset", "route_not_connected", "never_meets", "no_width")
+
+
+@dataclass
+class Report:
+    lines: list[str] = field(default_factory=list)
+    warnings: list[tuple[str, str]] = field(default_factory=list)  # (kind, message)
+    errors: list[str] = field(default_factory=list)
+
+    def warn(self, kind: str, message: str) -> None:
+        assert kind in WARNINGS, kind
+        self.warnings.append((kind, message))
+
+    @property
+    def exit_code(self) -> int:
+        return 2 if self.errors else 1 if self.warnings else 0
+
+    def text(self) -> str:
+        out = list(self.lines)
+        out.append("")
+        if self.warnings or self.errors:
+            out += [f"warning: {m}" for _, m in self.warnings]
+            out += [f"error: {m}" for m in self.errors]
+        else:
+            out.append("no warnings")
+        return "\n".join(out)
+
+
+def _local(tag) -> str:
+    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
+
+
+def _params(elem) -> dict[str, str]:
+    return {p.get("key", ""): p.get("value", "") for p in elem if _local(p.tag) == "param"}
+
+
+def _fmt(value) -> str:
+    if isinstance(value, tuple):
+        return ",".join(map(str, value))
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+class _Routes:
+    """The vTypes, routes and vehicles of a scenario's route and additional files."""
+
+    def __init__(self, scenario):
+        from .scenario import parse_xml
+
+        cfg_root = parse_xml(scenario.sumocfg, "SUMO configuration")
+        files = list(scenario.route_files)
+        for elem in cfg_root.iter():
+            if _local(elem.tag) == "additional-files" and elem.get("value"):
+                files += [scenario.sumocfg.parent / p.strip() for p in elem.get("value").split(",")
+                          if p.strip()]
+        self.vtypes: dict[str, tuple[Path, object]] = {}
+        self.routes: dict[str, tuple[str, ...]] = {}
+        self.vehicles: dict[str, tuple[Path, object]] = {}  # vehicles, trips and flows
+        for path in files:
+            for elem in parse_xml(path, "route file").iter():
+                tag = _local(elem.tag)
+                if tag == "vType" and elem.get("id"):
+                    self.vtypes[elem.get("id")] = (path, elem)
+                elif tag == "route" and elem.get("id"):
+                    self.routes[elem.get("id")] = tuple(elem.get("edges", "").split())
+                elif tag in ("vehicle", "trip", "flow") and elem.get("id"):
+                    self.vehicles[elem.get("id")] = (path, elem)
+
+    def route_of(self, elem) -> tuple[str, ...] | None:
+        """The edges of a vehicle's route (its ``route`` id or an inline ``<route>``); None for a
+        trip or flow given by ``from``/``to``."""
+        if elem.get("route") in self.routes:
+            return self.routes[elem.get("route")]
+        for child in elem:
+            if _local(child.tag) == "route":
+                return tuple(child.get("edges", "").split())
+        if elem.get("route"):
+            return tuple(elem.get("route").split())  # SUMO also accepts edges directly
+        return None
+
+
+def _describe_vehicle(vid: str, elem, routes: _Routes) -> str:
+    tid = elem.get("type", "")
+    route = routes.route_of(elem)
+    where = (" ".join(route) if route is not None else
+             f"{elem.get('from', '?')} -> {elem.get('to', '?')}")
+    return (f"{vid}: <{_local(elem.tag)}> vType '{tid or 'DEFAULT_VEHTYPE'}', depart "
+            f"{elem.get('depart', '?')}, route {where}")
+
+
+def _junction_params(elem, vtype) -> list[str]:
+    out = []
+    if vtype is not None:
+        out += [f"{k}={v} (vType)" for k, v in vtype.attrib.items() if k.startswith("jm")]
+        out += [f"{k}={v} (vType param)" for k, v in _params(vtype).items()
+                if k.startswith("junctionModel.")]
+    out += [f"{k}={v} (vehicle param)" for k, v in _params(elem).items()
+            if k.startswith("junctionModel.")]
+    return out
+
+
+def _check_route(report: Report, scenario, net, ego_elem, routes: _Routes) -> tuple[str, ...]:
+    route = routes.route_of(ego_elem)
+    rf = scenario.route_files[0] if scenario.route_files else scenario.sumocfg
+    if route is None:
+        a, b = ego_elem.get("from"), ego_elem.get("to")
+        if a and b and net.hasEdge(a) and net.hasEdge(b):
+            path, _ = net.getShortestPath(net.getEdge(a), net.getEdge(b))
+            if path is None:
+                report.warn("route_not_connected", f"{rf}: the ego's trip has no path from edge "
+                            f"'{a}' to edge '{b}' in {scenario.net_file}; check the connections "
+                            f"in netedit (or the .con.xml) or choose other edges")
+            return tuple(e.getID() for e in path) if path else ()
+        return ()
+    missing = [e for e in route if not net.hasEdge(e)]
+    if missing:
+        report.warn("route_not_connected", f"{rf}: the ego's route names edge '{missing[0]}', which "
+                    f"{scenario.net_file} does not have; fix the route's edges")
+        return route
+    for a, b in zip(route, route[1:]):
+        if net.getEdge(b) not in net.getEdge(a).getOutgoing():
+            report.warn("route_not_connected", f"{rf}: the ego's route is not connected: no "
+                        f"connection from edge '{a}' to edge '{b}' in {scenario.net_file}; add the "
+                        f"connection (netedit: connection mode) or route it over other edges")
+            break
+    return route
+
+
+def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
+    """The report of ``aif-sumo check`` (see the module docstring). Bad input that stops the
+    scenario from loading at all raises UserError."""
+    from ..model.params import Params, describe_parameters, resolve_params
+    from ..model.road import load_net
+    from .runner import run_scenario
+    from .scenario import load_scenario
+
+    scenario = load_scenario(Path(sumocfg), ego)
+    params = resolve_params(list(scenario.ego_overrides) + list(overrides))
+    routes = _Routes(scenario)
+    net = load_net(scenario.net_file)
+    report = Report()
+    add = report.lines.append
+
+    add(f"scenario: {scenario.sumocfg} ({scenario.name}/{scenario.variant})")
+    add(f"net:      {scenario.net_file}")
+    sl = scenario.step_length
+    dt = params.driver.dt
+    add(f"time:     begin {scenario.begin:g} s, end "
+        f"{f'{scenario.end:g} s' if scenario.end is not None else 'not set (the ego leaving ends the run)'}, "
+        f"step-length {f'{sl:g} s' if sl is not None else f'not set (the plugin uses dt = {dt:g} s)'}"
+        f", planning step dt {dt:g} s")
+
+    # the ego
+    ego_path, ego_elem = routes.vehicles[scenario.ego_id]
+    how = ("chosen with --ego" if ego is not None else
+           f"marked with <param key=\"aif.controller\" value=\"{_params(ego_elem).get('aif.controller')}\"/>")
+    add("")
+    add(f"ego: '{scenario.ego_id}' in {ego_path}, {how}")
+    tid = ego_elem.get("type", "")
+    vtype = routes.vtypes.get(tid, (None, None))[1]
+    length = vtype.get("length", "5 (SUMO default)") if vtype is not None else "5 (SUMO default)"
+    width = vtype.get("width", "1.8 (SUMO default)") if vtype is not None else "1.8 (SUMO default)"
+    add(f"  vType '{tid or 'DEFAULT_VEHTYPE'}', length {length} m, width {width} m, depart "
+        f"{ego_elem.get('depart', '0')} s, departPos {ego_elem.get('departPos', 'base')}, "
+        f"departSpeed {ego_elem.get('departSpeed', '0')}")
+    route = _check_route(report, scenario, net, ego_elem, routes)
+    add(f"  route: {' '.join(route) if route else '(none resolved)'}")
+
+    # model parameters that differ from the defaults, with their last source
+    source: dict[str, str] = {}
+    for name, _, src in list(scenario.ego_overrides) + list(overrides):
+        source[name] = src
+    defaults = {n: v for n, _, v in describe_parameters(Params())}
+    changed = [(n, v) for n, _, v in describe_parameters(params) if not _same(v, defaults[n])]
+    add("")
+    add("model parameters differing from the default:" if changed else
+        "model parameters: all defaults")
+    for name, value in changed:
+        add(f"  {name} = {_fmt(value)} (default {_fmt(defaults[name])}; from {source.get(name, '?')})")
+
+    # scripted manoeuvres
+    add("")
+    specs = [(vid, spec) for vid, spec in scenario.maneuvers.items()]
+    specs += [(f"vType '{tid}'", spec) for tid, spec in scenario.type_maneuvers.items()]
+    add("scripted manoeuvres:" if specs else "scripted manoeuvres: none")
+    for who, m in specs:
+        add(f"  {who}: {m.kind}, starts when its time-to-collision with the ego falls to "
+            f"{m.trigger_ttc:g} s; lateral offset {m.lateral_offset:g} m over {m.duration:g} s, "
+            f"{m.profile} profile" + (f" (steepness {m.steepness:g})" if m.profile == "sigmoid" else ""))
+
+    # the other vehicles
+    add("")
+    others = [(vid, e) for vid, (_, e) in routes.vehicles.items() if vid != scenario.ego_id]
+    add("other vehicles (driven by SUMO):" if others else "other vehicles: none")
+    for vid, elem in others:
+        vt = routes.vtypes.get(elem.get("type", ""), (None, None))[1]
+        jm = _junction_params(elem, vt)
+        add(f"  {_describe_vehicle(vid, elem, routes)}")
+        add(f"    junction model: {', '.join(jm) if jm else 'SUMO defaults (respects the right of way)'}")
+
+    # warnings
+    if sl is not None:
+        ratio = dt / sl
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+            report.warn("step_length", f"{scenario.sumocfg}: step-length {sl:g} s does not divide "
+                        f"the planning step dt = {dt:g} s; set <step-length value=\"{dt:g}\"/> or "
+                        f"an integer fraction of it (0.1, 0.05)")
+    ox, oy = net.getLocationOffset()
+    if abs(ox) > 1e-9 or abs(oy) > 1e-9:
+        report.warn("net_offset", f"{scenario.net_file}: built without --offset.disable-"
+                    f"normalization: its coordinates are shifted by netOffset ({ox:g}, {oy:g}) m "
+                    f"from the ones in its plain XML; rebuild it with netconvert "
+                    f"--offset.disable-normalization (netedit: Processing > Options)")
+    seen_types = set()
+    for vid, (path, elem) in routes.vehicles.items():
+        tid = elem.get("type", "")
+        if tid in seen_types:
+            continue
+        seen_types.add(tid)
+        vt = routes.vtypes.get(tid, (None, None))[1]
+        if vt is None:
+            if not tid:
+                report.warn("no_width", f"{path}: vehicle '{vid}' has no type, so SUMO's "
+                            f"DEFAULT_VEHTYPE with its default width gives its footprint; define a "
+                            f"<vType> with length and width and set type=")
+            continue
+        if vt.get("width") is None:
+            report.warn("no_width", f"{routes.vtypes[tid][0]}: vType '{tid}' has no width, so SUMO "
+                        f"uses its vClass default for the footprints the collision check and the "
+                        f"driver use; set width=\"...\" (m) on it")
+
+    # the dry run: SUMO loads it, the ego departs, and whether it meets anyone
+    with tempfile.TemporaryDirectory(prefix="aif-check-") as tmp:
+        try:
+            result = run_scenario(scenario.sumocfg, tmp, seed=0, ego=ego, controller="sumo",
+                                  overrides=overrides)
+        except (UserError, SimulationError) as exc:
+            report.errors.append(f"the scenario does not run (dry run with SUMO driving the ego): "
+                                 f"{' '.join(str(exc).split())}")
+            return report
+    s = result.summary
+    gap = s.get("min_distance")
+    add("")
+    add(f"dry run with SUMO's driver in the ego's seat: {s['outcome']}, ended by {s['end_reason']} "
+        f"at t = {s['end_time']:.1f} s, closest footprint gap "
+        f"{f'{gap:.2f} m' if gap is not None else '-'}")
+    meets = s.get("first_conflict_time") is not None or (gap is not None and gap < MEET_GAP)
+    if not meets:
+        report.warn("never_meets", f"the ego never meets another vehicle: with SUMO driving it, no "
+                    f"other vehicle comes within {MEET_GAP:g} m or on a conflict course"
+                    + (f" (closest {gap:.1f} m)" if gap is not None else " (none is in the simulation)")
+                    + "; check the other vehicles' depart times, departPos and routes")
+    return report
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
