@@ -14,7 +14,7 @@ from aif_controller.cosim.outputs import (SUMMARY_COLUMNS, TRACE_COLUMNS, format
 from aif_controller.cosim.sumo import centre_to_front, front_to_centre
 from aif_controller.errors import UserError
 
-SPEC = Path(__file__).resolve().parents[2] / "shared" / "SPEC.md"
+OUTPUTS_DOC = Path(__file__).resolve().parents[1] / "docs" / "outputs.md"
 
 
 # -- manoeuvres --------------------------------------------------------------------------------
@@ -96,16 +96,15 @@ def test_front_bumper_and_navigational_angle_conversion():
 
 
 # -- outputs -----------------------------------------------------------------------------------
-def spec_columns(heading: str) -> list[str]:
-    text = SPEC.read_text()
-    block = text.split(heading, 1)[1].split("`", 1)[1].split("`", 1)[0]
+def documented_columns(heading: str) -> list[str]:
+    text = OUTPUTS_DOC.read_text()
+    block = text.split(heading, 1)[1].split("\n\n`", 1)[1].split("`", 1)[0]
     return [c.strip() for c in block.replace("\n", " ").split(",")]
 
 
-@pytest.mark.skipif(not SPEC.exists(), reason="shared/SPEC.md not beside the repository")
-def test_columns_are_the_specification_order():
-    assert list(TRACE_COLUMNS) == spec_columns("Trace columns, at least:")
-    assert list(SUMMARY_COLUMNS)[:5] == spec_columns("Summary columns, at least:")[:5]
+def test_columns_are_the_documented_order():
+    assert list(TRACE_COLUMNS) == documented_columns("Trace columns, at least")
+    assert list(SUMMARY_COLUMNS) == documented_columns("Summary columns, at least")
 
 
 def test_columns_contract():

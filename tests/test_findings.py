@@ -1,4 +1,4 @@
-"""The emotion signals of real runs of the shipped scenarios (SPEC sections 3 and 4).
+"""The emotion signals of real runs of the shipped scenarios (docs/emotion.md, docs/findings.md).
 
 One seeded run of each of the four variants, with the active inference driver; the assertions
 read the traces the command line wrote.

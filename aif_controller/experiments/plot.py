@@ -37,7 +37,7 @@ from ..model.emotion import LABELS
 
 DPI = 90
 FIGURES_DIR = "figures"
-# octant of each label, in degrees: 0 happy, 45 excited, ..., 315 relaxed (SPEC section 3)
+# octant of each label, in degrees: 0 happy, 45 excited, ..., 315 relaxed (docs/emotion.md)
 LABEL_ANGLES = {label: 45.0 * k for k, label in enumerate(LABELS)}
 _OUTCOME_ORDER = ("no_conflict", "avoided", "collision", "error")
 # colour of a (variant, outcome) group: compliant in cool, non-compliant in warm colours

@@ -3,7 +3,7 @@
 :func:`write_report` reads a batch directory's ``summary.csv`` and ``traces.csv`` and writes
 ``report.md``: outcome counts per variant, the distribution of the first replan time, the times of
 peak arousal and minimum valence, the circumplex labels visited, and every finding of the paper
-(SPEC section 4) as a row with the paper's statement, the criterion it is checked by, the measured
+(``docs/findings.md``) as a row with the paper's statement, the criterion it is checked by, the measured
 number(s) and whether it holds. Everything in it is computed from the run outputs; a finding
 whose data is missing (a column the controller does not fill, no run of that kind) is marked
 ``n/a``, never passed.
@@ -229,7 +229,7 @@ def _pct(x: float) -> str:
 
 
 def findings(m) -> list[Finding]:
-    """Each finding of SPEC section 4 checked on the run measures ``m`` (see :func:`run_measures`)."""
+    """Each finding of ``docs/findings.md`` checked on the run measures ``m`` (see :func:`run_measures`)."""
     from ..model.params import DriverParams
 
     out: list[Finding] = []

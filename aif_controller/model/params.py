@@ -19,7 +19,7 @@ from .emotion import EmotionParams
 
 @dataclass(frozen=True)
 class DriverParams:
-    """The active inference driver. Defaults follow SPEC section 2 (Schumann et al. 2025).
+    """The active inference driver. Defaults follow Schumann et al. 2025 (``docs/model.md``).
 
     Units are SI; angles in rad. ``docs/model.md`` gives the source of every default.
     """
