@@ -90,21 +90,28 @@ def add_check_parser(sub) -> None:
 
 
 def _cmd_params(args) -> int:
-    from .model.params import describe_parameters
+    from .model.params import (MAX_BELIEF_WORK, MAX_POLICY_WORK, describe_parameters,
+                               parameter_range)
 
     rows = describe_parameters()
     width = max(len(name) for name, _, _ in rows)
-    print(f"{'name':<{width}}  {'group':<7}  default")
+    ranges = {name: parameter_range(name) for name, _, _ in rows}
+    rwidth = max(len(r) for r in ranges.values())
+    print(f"{'name':<{width}}  {'group':<7}  {'valid range':<{rwidth}}  default")
     for name, group, value in rows:
         shown = ",".join(map(str, value)) if isinstance(value, tuple) else value
-        print(f"{name:<{width}}  {group:<7}  {shown}")
-    print("\nSet with --set name=value, or <param key=\"aif.name\" value=\"...\"/> on the ego's "
+        print(f"{name:<{width}}  {group:<7}  {ranges[name]:<{rwidth}}  {shown}")
+    print(f"\nAlso: cem_elites <= cem_samples, cem_knots <= horizon, emotion_window < horizon, "
+          f"norm_p_gross <= norm_p_marginal, dt a whole number of milliseconds, "
+          f"cem_samples x horizon x particles <= {MAX_POLICY_WORK:g} and "
+          f"particles x norm_candidates <= {MAX_BELIEF_WORK:g} (memory and time of one step).")
+    print("Set with --set name=value, or <param key=\"aif.name\" value=\"...\"/> on the ego's "
           "<vehicle> or <vType>.")
     return 0
 
 
 def add_params_parser(sub) -> None:
-    p = sub.add_parser("params", help="list every model parameter with its default",
+    p = sub.add_parser("params", help="list every model parameter with its valid range and default",
                        description="List every parameter --set and aif.* params accept.")
     p.set_defaults(func=_cmd_params)
 
@@ -146,6 +153,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (`aif-sumo params | head`)
+        sys.stdout = None
+        return 0
 
 
 if __name__ == "__main__":

@@ -116,7 +116,7 @@ def test_unknown_set_name(tmp_path):
 
 def test_wrong_typed_set_value(tmp_path):
     assert_user_error(run(LI, tmp_path / "o", "--set", "particles=lots"), "--set", "'particles'",
-                      "expects a int", "'lots'")
+                      "expects an integer", "'lots'")
 
 
 def test_unknown_route_param_names_route_file(scenario_copy, tmp_path):
@@ -130,7 +130,7 @@ def test_bad_maneuver_param_names_route_file(scenario_copy, tmp_path):
     edit(cfg.with_name("noncompliant.rou.xml"), r'aif\.maneuver\.duration" value="2.5"',
          'aif.maneuver.duration" value="-2"')
     assert_user_error(run(cfg, tmp_path / "o"), "noncompliant.rou.xml", "vehicle 'other'",
-                      "aif.maneuver.duration", "positive")
+                      "aif.maneuver.duration", "in (0, 60]")
     edit(cfg.with_name("noncompliant.rou.xml"), r'aif\.maneuver\.duration"', 'aif.maneuver.durtion"')
     assert_user_error(run(cfg, tmp_path / "o"), "unknown manoeuvre parameter 'aif.maneuver.durtion'")
 
@@ -178,7 +178,8 @@ def test_params_lists_every_parameter():
     assert proc.returncode == 0, proc.stderr
     for name, _, value in describe_parameters():
         assert re.search(rf"^{name}\s", proc.stdout, re.M), name
-    assert re.search(r"^horizon\s+driver\s+30$", proc.stdout, re.M)
+    assert re.search(r"^horizon\s+driver\s+\[1, 150\]\s+30$", proc.stdout, re.M)
+    assert re.search(r"^v_des\s+driver\s+\[0, 70\] or nan\s+nan$", proc.stdout, re.M)
 
 
 def test_keyboard_interrupt_exits_130_quietly(monkeypatch, capsys):

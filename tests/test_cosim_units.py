@@ -69,8 +69,8 @@ def test_parse_maneuver_and_its_errors():
     bad = [({"aif.maneuver": "u_turn"}, "unknown manoeuvre 'u_turn'"),
            ({"aif.maneuver": "lateral_incursion", "aif.maneuver.speed": "3"},
             "unknown manoeuvre parameter 'aif.maneuver.speed'"),
-           ({"aif.maneuver": "lateral_incursion", "aif.maneuver.duration": "-1"}, "positive"),
-           ({"aif.maneuver": "lateral_incursion", "aif.maneuver.trigger_ttc": "soon"}, "positive"),
+           ({"aif.maneuver": "lateral_incursion", "aif.maneuver.duration": "-1"}, "in (0, 60]"),
+           ({"aif.maneuver": "lateral_incursion", "aif.maneuver.trigger_ttc": "soon"}, "in (0, 60]"),
            ({"aif.maneuver": "lateral_incursion", "aif.maneuver.profile": "cubic"}, "sigmoid, linear")]
     for params, message in bad:
         with pytest.raises(UserError, match=re.escape(message)) as err:

@@ -48,7 +48,7 @@ def test_unknown_name_names_its_source():
 
 
 def test_wrong_type_names_parameter_and_source():
-    with pytest.raises(UserError, match=r"--set: parameter 'horizon' expects a int, got 'ten'"):
+    with pytest.raises(UserError, match=r"--set: parameter 'horizon' expects an integer, got 'ten'"):
         resolve_params(parse_assignments(["horizon=ten"]))
     with pytest.raises(UserError, match="horizon"):
         resolve_params(parse_assignments(["horizon=0"]))  # out of range
@@ -90,7 +90,7 @@ def test_unknown_sumo_param_names_route_file_and_vehicle(tmp_path, net):
 
 def test_wrong_typed_sumo_param(tmp_path, net):
     cfg = write_routes(tmp_path, net, vtype_params='<param key="aif.particles" value="many"/>')
-    with pytest.raises(UserError, match=r"r\.rou\.xml: vType 'car' param 'aif\.particles'.*expects a int"):
+    with pytest.raises(UserError, match=r"r\.rou\.xml: vType 'car' param 'aif\.particles'.*expects an integer"):
         resolve_params(load_scenario(cfg).ego_overrides)
 
 

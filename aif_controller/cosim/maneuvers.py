@@ -60,8 +60,11 @@ class ManeuverSpec:
     steepness: float = 10.0  # logistic steepness of the sigmoid profile (dimensionless)
 
 
-_FLOAT_KEYS = {"trigger_ttc": "positive", "lateral_offset": "finite", "duration": "positive",
-               "steepness": "positive"}
+#: the valid range of each number (docs/scenarios.md): beyond these a manoeuvre is a typo (a car
+#: does not jump 1e9 m sideways) or overflows (a logistic steepness of 1e6)
+RANGES = {"trigger_ttc": (0.0, 60.0), "lateral_offset": (-50.0, 50.0), "duration": (0.0, 60.0),
+          "steepness": (0.0, 100.0)}
+_POSITIVE = ("trigger_ttc", "duration", "steepness")
 KNOWN_KEYS = (KIND_KEY,) + tuple(PREFIX + k for k in ("trigger_ttc", "lateral_offset", "duration",
                                                       "profile", "steepness"))
 
@@ -70,11 +73,13 @@ def is_maneuver_key(key: str) -> bool:
     return key == KIND_KEY or key.startswith(PREFIX)
 
 
-def parse_maneuver(params: Mapping[str, str], source: str) -> ManeuverSpec | None:
+def parse_maneuver(params: Mapping[str, str], source: str, partial: bool = False) -> ManeuverSpec | None:
     """The manoeuvre declared by ``params`` (``aif.maneuver*`` key -> text), or None if none is.
 
     ``source`` names where the params come from (route file and vehicle) for the error message.
-    Raises :class:`UserError` for an unknown key, an unknown kind or profile, or a bad number.
+    Raises :class:`UserError` for an unknown key, an unknown kind or profile, a number out of its
+    range (``RANGES``), or ``aif.maneuver.*`` keys without ``aif.maneuver`` (unless ``partial``:
+    a vType's keys that its vehicles complete).
     """
     values: dict[str, object] = {}
     for key, raw in params.items():
@@ -101,11 +106,18 @@ def parse_maneuver(params: Mapping[str, str], source: str) -> ManeuverSpec | Non
             number = float(text)
         except ValueError:
             number = math.nan
-        if not math.isfinite(number) or (_FLOAT_KEYS[name] == "positive" and number <= 0):
-            need = "a positive number" if _FLOAT_KEYS[name] == "positive" else "a number"
-            raise UserError(f"{source}: param '{key}' must be {need} (SI units), got '{text}'")
+        lo, hi = RANGES[name]
+        low_ok = number > lo if name in _POSITIVE else number >= lo
+        if not (math.isfinite(number) and low_ok and number <= hi):
+            bounds = f"{'(' if name in _POSITIVE else '['}{lo:g}, {hi:g}]"
+            raise UserError(f"{source}: param '{key}' must be a number in {bounds} (SI units), "
+                            f"got '{text}'")
         values[name] = number
     if "kind" not in values:
+        if values and not partial:
+            raise UserError(f"{source}: manoeuvre params ({', '.join(PREFIX + k for k in values)}) "
+                            f"without {KIND_KEY}; add <param key=\"{KIND_KEY}\" "
+                            f"value=\"{KINDS[0]}\"/> or remove them")
         return None
     return ManeuverSpec(**values)
 

@@ -11,7 +11,9 @@ booleans as ``1`` / ``0``.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import io
 import math
 import os
@@ -21,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..errors import UserError
 
 TRACE_COLUMNS: tuple[str, ...] = (
     "run_id", "scenario", "variant", "seed", "step", "time",
@@ -146,6 +150,53 @@ def write_atomic(path, data: bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+LOCK_FILE = ".aif-sumo.lock"
+
+
+def make_directory(path, option: str = "--out") -> Path:
+    """Create the output directory ``path`` (and its parents); a UserError naming ``option`` if
+    the path is empty, exists as a file, lies under a file or cannot be created or written."""
+    text = str(path)
+    if not text.strip():
+        raise UserError(f"{option} '': an empty path; name the output directory")
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{option} {text}: cannot create the output directory "
+                        f"({exc.strerror or exc}); choose a writable directory") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise UserError(f"{option} {text}: the output directory is not writable; choose another")
+    return path
+
+
+@contextlib.contextmanager
+def claim_directory(path, option: str = "--out"):
+    """Create the output directory ``path`` and hold it exclusively while the block runs.
+
+    A second run into the same directory fails at once with a UserError (exit 2) instead of mixing
+    its files with the first one's: the lock is an ``flock`` on ``path/.aif-sumo.lock``, released
+    when the block ends or the process dies. An empty path, a path that exists as a file, lies
+    under a file or cannot be created or written is a UserError naming ``option`` and the path.
+    """
+    text = str(path)
+    path = make_directory(path, option)
+    try:
+        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+    except OSError as exc:
+        raise UserError(f"{option} {text}: cannot create or write the output directory "
+                        f"({exc.strerror or exc}); choose a writable directory") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UserError(f"{option} {text}: another aif-sumo run is writing into this directory; "
+                            f"wait for it to end or choose another directory") from None
+        yield path
+    finally:
+        os.close(fd)
 
 
 def _umask() -> int:

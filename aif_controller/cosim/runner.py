@@ -56,11 +56,13 @@ from .interface import Controller, Decision, Observation, RunContext, VehicleVie
 from .maneuvers import ScriptedManeuver
 from .metrics import Tally, Truth, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
-                      column_order, run_id, summary_row, trace_row, write_csv_atomic)
-from .scenario import Scenario, load_scenario
+                      claim_directory, column_order, run_id, summary_row, trace_row,
+                      write_csv_atomic)
+from .scenario import GUI_OPTIONS, Scenario, load_scenario
 from .sumo import COLLISION_OPTIONS, SumoAdapter
 
 LEAVE_MARGIN = 10.0  # m
+MAX_SEED = 2 ** 31 - 1  # SUMO's --seed is a 32-bit signed integer
 DEFAULT_END = 3600.0  # s of simulated time when the sumocfg sets no end
 _EPS = 1e-9
 _OUTPUT_FILES = ("trace.csv", "trace.incomplete.csv", "summary.csv")
@@ -148,6 +150,10 @@ class _Run:
             options["step-length"] = repr(self.dt)
         self.k = _planning_ratio(scenario, self.dt, self.step_length)
         self.end = scenario.end if scenario.end is not None else scenario.begin + DEFAULT_END
+        if self.end - scenario.begin < self.dt:
+            raise UserError(f"{scenario.sumocfg}: the simulation lasts {self.end - scenario.begin:g} s "
+                            f"(begin to end), less than one planning step dt = {self.dt:g} s; "
+                            f"lengthen it or lower dt")
         self.sumo_options = options
         self.identity = {"run_id": run_id(scenario.name, scenario.variant, self.seed),
                          "scenario": scenario.name, "variant": scenario.variant, "seed": self.seed}
@@ -160,6 +166,17 @@ class _Run:
         self.bounds = (xmin - LEAVE_MARGIN, ymin - LEAVE_MARGIN, xmax + LEAVE_MARGIN, ymax + LEAVE_MARGIN)
         self.view = None  # the live view (cosim.gui.LiveView) of a --gui run
 
+    def use_step_length(self, actual: float) -> None:
+        """Run at the step length SUMO actually uses (it keeps whole milliseconds): it must divide
+        ``dt`` exactly, or the trace's times would drift (0, 0.201, ...)."""
+        ratio = self.dt / actual
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise UserError(f"{self.scenario.sumocfg}: SUMO runs with step-length {actual:g} s (it "
+                            f"rounds to whole milliseconds), which does not divide the planning "
+                            f"step dt = {self.dt:g} s; set a step-length of whole milliseconds "
+                            f"that divides dt (e.g. {self.dt / 2:g} or {self.dt:g})")
+        self.step_length, self.k = actual, int(round(ratio))
+
     # -- reading -------------------------------------------------------------------------------
     def read_others(self, sumo: SumoAdapter, ids) -> list[VehicleView]:
         return [sumo.read(vid) for vid in ids if vid != self.ego_id]
@@ -167,7 +184,14 @@ class _Run:
     def wait_for_ego(self, sumo: SumoAdapter) -> VehicleView:
         sc = self.scenario
         while True:
-            sumo.step()
+            try:
+                sumo.step()
+            except SimulationError as exc:
+                # SUMO reads routes as it inserts vehicles: before the ego is on the road, a
+                # failure is a route or departure that cannot be, i.e. bad input
+                files = ", ".join(str(p) for p in sc.route_files) or str(sc.sumocfg)
+                raise UserError(f"{files}: SUMO refused a route or departure before the ego "
+                                f"'{self.ego_id}' departed: {getattr(exc, 'reason', exc)}") from None
             t = sumo.state_time()
             ids = sumo.vehicle_ids()
             if self.ego_id in ids:
@@ -285,12 +309,20 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     :class:`SimulationError` if SUMO fails mid-run. See the module docstring.
     """
     wall0 = _time.perf_counter()
-    scenario = load_scenario(Path(sumocfg), ego)
-    out_dir = Path(out_dir)
-    run = _Run(scenario, out_dir, seed, controller, overrides)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise UserError(f"--seed {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
+    # sumo-gui's own options are fine in a GUI run; ports and outputs never are
+    scenario = load_scenario(Path(sumocfg), ego, allow_options=GUI_OPTIONS if gui else frozenset())
+    run = _Run(scenario, Path(out_dir), seed, controller, overrides)
+    with claim_directory(out_dir) as out_dir:
+        return _run_claimed(run, scenario, out_dir, seed, wall0, gui, screenshots)
+
+
+def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0: float,
+                 gui: bool, screenshots: Path | None) -> RunResult:
     for name in _OUTPUT_FILES:
         (out_dir / name).unlink(missing_ok=True)
+    run.out_dir = out_dir
     trace_columns = None
     if gui:
         from .gui import LiveView, check_display, gui_options
@@ -304,6 +336,7 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
         sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options)
     try:
         sumo.start()
+        run.use_step_length(sumo.step_length)
         run.run(sumo)
         if run.view is not None:
             run.view.finish(flush=True)

@@ -21,6 +21,8 @@ from ..errors import UserError
 from .maneuvers import ManeuverSpec, is_maneuver_key, parse_maneuver
 
 EGO_KEY = "aif.controller"
+MAX_STEP_LENGTH = 1.0  # s: the planning step is at most 1 s (DriverParams RANGES["dt"])
+MAX_TIME = 1e7  # s of simulated time (115 days): begin and end beyond this are typos
 VEHICLE_TAGS = ("vehicle", "trip")
 SUMO_DEFAULT_STEP_LENGTH = 1.0
 MARK_EGO_HINT = ('mark the ego with <param key="aif.controller" value="active_inference"/> '
@@ -58,17 +60,75 @@ class Scenario:
         return self.type_maneuvers.get(type_id)
 
 
+#: options of sumo-gui only: refused in a headless run, allowed in ``aif-sumo run --gui``
+GUI_OPTIONS = frozenset(("start", "quit-on-end", "delay", "gui-settings-file", "game", "game.mode",
+                         "breakpoints", "window-size", "window-pos", "demo", "disable-textures",
+                         "registry-viewport", "tracker-interval", "osg-view", "gui-testing",
+                         "gui-testing-debug", "gui-testing.setting-output", "edgedata-files",
+                         "alternative-net-file", "selection-file", "gui"))
+
+#: SUMO options a sumocfg may not set in a headless run (docs/architecture.md, "SUMO options"),
+#: by the risk they carry. A GUI run passes its own allowances to :func:`check_sumo_options`.
+REFUSED_OPTIONS: dict[str, str] = {
+    **dict.fromkeys(("remote-port", "num-clients", "traci-server"),
+                    "opens a TraCI server port: the run would wait for a client"),
+    **dict.fromkeys(GUI_OPTIONS, "is an option of sumo-gui, not of a headless run"),
+    **dict.fromkeys(("save-configuration", "save-configuration.relative", "save-template",
+                     "save-schema", "save-commented", "print-options", "help", "version",
+                     "xml-validation.routes", "configuration-file"),
+                    "makes SUMO write a file or print and exit instead of simulating"),
+    **dict.fromkeys(("log", "log-file", "message-log", "error-log", "output-prefix",
+                     "save-state.times", "save-state.period", "save-state.files",
+                     "save-state.prefix", "save-state.suffix"),
+                    "writes files outside the run directory"),
+    "random": "draws a random seed, but --seed sets it (the same seed must give the same trace)",
+}
+
+
+def check_sumo_options(options: dict[str, str], cfg: Path, allow: frozenset[str] = frozenset()) -> None:
+    """UserError naming the first option of a sumocfg that a run must not set.
+
+    Refused (unless in ``allow``): TraCI server ports, sumo-gui options, options that make SUMO
+    write a configuration or exit, any file output (``*-output``, ``*-dump``, logs, saved states:
+    the run's own files are its outputs, and a sumocfg must not write outside the run directory)
+    and the random seed (``--seed`` sets it). The time options are checked by the caller.
+    """
+    for name in options:
+        if name in allow:
+            continue
+        reason = REFUSED_OPTIONS.get(name)
+        if reason is None and (name.endswith("-output") or name.endswith("-dump")
+                               or ".output" in name or name.endswith("-output.") or "-output." in name):
+            reason = "writes a file outside the run directory"
+        if reason:
+            raise UserError(f"{cfg}: option <{name}> {reason}; remove it from the configuration "
+                            f"(the run writes trace.csv, summary.csv and sumo.log into --out)")
+
+
+def _open_xml(path: Path):
+    """A binary file object of ``path``, decompressed if it ends in ``.gz`` (as SUMO reads it)."""
+    if path.suffix == ".gz":
+        import gzip
+
+        return gzip.open(path, "rb")
+    return open(path, "rb")
+
+
 def parse_xml(path: Path, what: str) -> ET.Element:
-    """The root element of an XML file, or a UserError naming the file and line."""
+    """The root element of an XML file (gzipped if it ends in ``.gz``), or a UserError naming the
+    file and line."""
     if not path.is_file():
         raise UserError(f"{path}: {what} not found")
     try:
-        return ET.parse(path).getroot()
+        with _open_xml(path) as fh:
+            return ET.parse(fh).getroot()
+    except EOFError:
+        raise UserError(f"{path}: the {what} is a truncated gzip file") from None
     except ET.ParseError as exc:
         line, col = getattr(exc, "position", (0, 0))
         raise UserError(f"{path}:{line}: malformed XML in the {what} (column {col}): "
                         f"{str(exc).split(':')[0]}") from None
-    except OSError as exc:
+    except OSError as exc:  # gzip.BadGzipFile is an OSError too
         raise UserError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
 
 
@@ -81,7 +141,9 @@ def _params(elem: ET.Element) -> dict[str, str]:
 
 
 def _config_options(root: ET.Element) -> dict[str, str]:
-    """Option name -> value of a sumocfg (sections do not matter to SUMO, so they don't here)."""
+    """Option name -> value of a sumocfg (sections do not matter to SUMO, so they don't here).
+
+    A option given by its long name only: SUMO's one-letter abbreviations are command-line forms."""
     out = {}
     for elem in root.iter():
         if elem is root:
@@ -128,14 +190,19 @@ def _read_net(path: Path):
     return float(xmin), float(ymin), float(xmax), float(ymax)
 
 
-def load_scenario(sumocfg, ego: str | None = None) -> Scenario:
-    """Read and check a scenario; see the module docstring. Raises UserError."""
+def load_scenario(sumocfg, ego: str | None = None,
+                  allow_options: frozenset[str] = frozenset()) -> Scenario:
+    """Read and check a scenario; see the module docstring. Raises UserError.
+
+    ``allow_options``: sumocfg options that :func:`check_sumo_options` lets pass (a GUI run's).
+    """
     cfg = Path(sumocfg)
     root = parse_xml(cfg, "SUMO configuration")
     if _local(root.tag) != "configuration":
         raise UserError(f"{cfg}: not a SUMO configuration (root element <{_local(root.tag)}>, "
                         f"expected <configuration>)")
     options = _config_options(root)
+    check_sumo_options(options, cfg, allow_options)
     if "net-file" not in options:
         raise UserError(f"{cfg}: no <net-file value=...> in the configuration")
     net_file = _file_list(options["net-file"], cfg)[0]
@@ -144,12 +211,16 @@ def load_scenario(sumocfg, ego: str | None = None) -> Scenario:
     if not route_files and not additional:
         raise UserError(f"{cfg}: no <route-files value=...> in the configuration")
     step_length = _time(options.get("step-length"), "step-length", cfg)
-    if step_length is not None and not step_length > 0:
-        raise UserError(f"{cfg}: step-length must be positive, got {step_length:g}")
+    if step_length is not None and not 0 < step_length <= MAX_STEP_LENGTH:
+        raise UserError(f"{cfg}: step-length must be in (0, {MAX_STEP_LENGTH:g}] s, got "
+                        f"{step_length:g}")
     begin = _time(options.get("begin"), "begin", cfg) or 0.0
     end = _time(options.get("end"), "end", cfg)
     if end is not None and end < 0:  # SUMO's -1: no end
         end = None
+    if not 0 <= begin <= MAX_TIME or (end is not None and not begin < end <= MAX_TIME):
+        raise UserError(f"{cfg}: begin {begin:g} s and end {end if end is not None else 'none'}: "
+                        f"need 0 <= begin < end <= {MAX_TIME:g} s (simulated time)")
     boundary = _read_net(net_file)
 
     vtypes: dict[str, tuple[Path, dict[str, str]]] = {}
@@ -189,6 +260,13 @@ def load_scenario(sumocfg, ego: str | None = None) -> Scenario:
                             f"({', '.join(marked)}); mark exactly one, or choose one with --ego ID")
         ego_id = marked[0]
     ego_path, ego_elem = vehicles[ego_id]
+    marker = _params(ego_elem).get(EGO_KEY)
+    if marker is not None:
+        from .controllers import CONTROLLERS
+
+        if marker not in CONTROLLERS:
+            raise UserError(f"{ego_path}: vehicle '{ego_id}' param '{EGO_KEY}' value '{marker}' "
+                            f"names no controller; use one of {', '.join(CONTROLLERS)}")
     depart_text = ego_elem.get("depart", "0")
     try:
         ego_depart = float(depart_text)
@@ -218,7 +296,8 @@ def load_scenario(sumocfg, ego: str | None = None) -> Scenario:
         mparams = {k: v for k, v in params.items() if is_maneuver_key(k)}
         if mparams:
             type_maneuver_params[tid] = mparams
-            spec = parse_maneuver(mparams, f"{path}: vType '{tid}'")
+            # a vType may leave aif.maneuver to its vehicles: only the merged params must name it
+            spec = parse_maneuver(mparams, f"{path}: vType '{tid}'", partial=True)
             if spec is not None:
                 type_maneuvers[tid] = spec
     maneuvers: dict[str, ManeuverSpec] = {}
@@ -237,6 +316,10 @@ def load_scenario(sumocfg, ego: str | None = None) -> Scenario:
                     raise UserError(f"{path}: the ego '{ego_id}' carries {own and next(iter(own))}; "
                                     f"a scripted manoeuvre is for other vehicles")
                 maneuvers[vid] = spec
+    for tid, mparams in type_maneuver_params.items():
+        completed = any(vehicle_types.get(vid) == tid for vid in maneuvers)
+        if tid not in type_maneuvers and not completed:
+            parse_maneuver(mparams, f"{vtypes[tid][0]}: vType '{tid}'")  # raises: keys, no kind
 
     return Scenario(
         sumocfg=cfg, name=cfg.resolve().parent.name, variant=cfg.stem, net_file=net_file,

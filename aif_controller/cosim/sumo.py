@@ -33,6 +33,8 @@ import contextlib
 import io
 import math
 import os
+import sys
+import tempfile
 from pathlib import Path
 
 import libsumo
@@ -138,6 +140,12 @@ class SumoAdapter:
         return cmd
 
     def start(self) -> None:
+        # SUMO prints what it finds wrong with its options to the process's stderr before its
+        # error log exists: capture it, so that the error names SUMO's reason in one line
+        captured = tempfile.TemporaryFile()
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)
+        failure = None
         try:
             if self.backend == "traci":
                 # traci prints its connection retries; sumo-gui's own console output is not ours
@@ -147,12 +155,30 @@ class SumoAdapter:
             else:
                 self._api.start(self.command())
         except self._errors as exc:
+            failure = exc
+        finally:
+            early = self._captured_errors(captured, saved)
+        if failure is not None:
             self._running = True  # a half-started simulation must still be closed
             self.close()
-            raise UserError(f"{self.sumocfg}: SUMO could not load the scenario: "
-                            f"{self._message(exc)}") from None
+            reason = self._message(failure)
+            if early and (reason == "unknown SUMO error" or reason.startswith("Could not load")):
+                reason = f"{early[-1]} ({reason})" if reason != "unknown SUMO error" else early[-1]
+            raise UserError(f"{self.sumocfg}: SUMO could not load the scenario: {reason}") from None
         self._running = True
         self.step_length = float(self._api.simulation.getDeltaT())
+
+    @staticmethod
+    def _captured_errors(captured, saved: int) -> list[str]:
+        """Restore stderr and return the ``Error:`` lines SUMO wrote to it meanwhile."""
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        captured.seek(0)
+        text = captured.read().decode(errors="replace")
+        captured.close()
+        return [" ".join(ln.split(":", 1)[1].split()) for ln in text.splitlines()
+                if ln.startswith("Error:")]
 
     def close(self) -> None:
         if self._running:
@@ -189,8 +215,10 @@ class SumoAdapter:
 
     def fail(self, exc: BaseException, what: str) -> SimulationError:
         """A SimulationError for a libsumo exception raised while doing ``what``."""
-        return SimulationError(f"SUMO failed at t={self.state_time():.3f} s while {what}: "
-                               f"{self._message(exc)}")
+        error = SimulationError(f"SUMO failed at t={self.state_time():.3f} s while {what}: "
+                                f"{self._message(exc)}")
+        error.reason = self._message(exc)  # SUMO's own words, for a caller that blames an input
+        return error
 
     # stepping --------------------------------------------------------------------------------
     def step(self) -> None:

@@ -42,6 +42,7 @@ Process isolation (libsumo holds one simulation per process)
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
@@ -53,12 +54,13 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cosim.outputs import run_id, write_atomic
+from ..cosim.outputs import claim_directory, make_directory, run_id, write_atomic
 from ..errors import SimulationError, UserError
 from ..options import add_controller_option, add_ego_option, add_set_option, overrides_from_args
 
 RUNS_DIR = "runs"
 ERROR_FILE = "error.txt"
+COMPLETE_FILE = "complete.json"
 STATE_FILE = "batch.json"
 EXECUTORS = ("local", "dask")
 # files of a run directory the dask path copies back from the worker; summary.csv goes last
@@ -94,8 +96,11 @@ def scenario_key(sumocfg: Path) -> tuple[str, str]:
 def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: str | None,
               overrides: Sequence[tuple[str, str, str]]) -> list[RunSpec]:
     """Every run of the batch, in order scenario (as given), seed."""
-    if runs < 1:
-        raise UserError(f"--runs {runs}: need at least one run per scenario")
+    from ..cosim.runner import MAX_SEED
+
+    if not 1 <= runs <= MAX_SEED + 1:
+        raise UserError(f"--runs {runs}: need 1 to {MAX_SEED + 1} runs per scenario (seeds "
+                        f"0..N-1, SUMO's seed range)")
     if not scenarios:
         raise UserError("batch: name at least one SCENARIO.sumocfg")
     seen: dict[tuple[str, str], Path] = {}
@@ -117,7 +122,76 @@ def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: s
 
 
 def is_finished(spec: RunSpec) -> bool:
-    return (Path(spec.run_dir) / "summary.csv").is_file()
+    """The run's files pass :func:`verify_run`: it is finished and need not run again."""
+    return verify_run(spec) is None
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _check_files(spec: RunSpec) -> tuple[str | None, dict]:
+    """``(reason, record)``: why the run's trace and summary cannot be trusted (None: they can),
+    and what :func:`record_completion` writes: their checksums and the number of trace rows."""
+    from ..cosim.outputs import SUMMARY_COLUMNS, TRACE_COLUMNS
+
+    run_dir = Path(spec.run_dir)
+    try:
+        header, rows = _read_rows(run_dir / "summary.csv")
+        missing = [c for c in SUMMARY_COLUMNS if c not in header]
+        if missing or len(rows) != 1:
+            return f"summary.csv has {len(rows)} rows, missing columns {missing}", {}
+        if rows[0].get("run_id") != spec.run_id or any(rows[0].get(c) in (None, "") for c in
+                                                         ("outcome", "n_steps", "end_reason")):
+            return "summary.csv is incomplete", {}
+        n_steps = int(rows[0]["n_steps"])
+        t_header, t_rows = _read_rows(run_dir / "trace.csv")
+        if [c for c in TRACE_COLUMNS if c not in t_header] or len(t_rows) != n_steps:
+            return f"trace.csv has {len(t_rows)} rows for n_steps {n_steps} or lacks columns", {}
+        if any(len(r) != len(t_header) or None in r.values() for r in t_rows):
+            return "trace.csv has rows of the wrong length", {}
+    except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
+        return f"unreadable files ({type(exc).__name__})", {}
+    return None, {"trace.csv": _sha256(run_dir / "trace.csv"),
+                  "summary.csv": _sha256(run_dir / "summary.csv"), "n_steps": n_steps}
+
+
+def record_completion(spec: RunSpec) -> str | None:
+    """Check the files of a run that just ended and record their checksums in ``complete.json``.
+
+    Returns why they fail the check (then nothing is recorded), else None.
+    """
+    reason, record = _check_files(spec)
+    if reason is None:
+        write_atomic(Path(spec.run_dir) / COMPLETE_FILE, (json.dumps(record) + "\n").encode())
+    return reason
+
+
+def verify_run(spec: RunSpec) -> str | None:
+    """Why the run's files cannot be trusted, or None: ``summary.csv`` with the summary columns,
+    one row of this run; ``trace.csv`` with the trace columns and ``n_steps`` rows; both with the
+    SHA-256 checksums recorded in ``complete.json`` when the run ended."""
+    run_dir = Path(spec.run_dir)
+    if not (run_dir / "summary.csv").is_file():
+        return "not finished"
+    try:
+        recorded = json.loads((run_dir / COMPLETE_FILE).read_text(encoding="utf-8"))
+        for name in ("trace.csv", "summary.csv"):
+            if _sha256(run_dir / name) != recorded[name]:
+                return f"{name} changed since the run ended"
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"no valid {COMPLETE_FILE}"
+    return _check_files(spec)[0]
+
+
+def discard_damaged(spec: RunSpec) -> bool:
+    """Remove the result files of a run whose files fail :func:`verify_run` (it then runs again)."""
+    run_dir = Path(spec.run_dir)
+    if not (run_dir / "summary.csv").exists() or verify_run(spec) is None:
+        return False
+    for name in ("summary.csv", COMPLETE_FILE):
+        (run_dir / name).unlink(missing_ok=True)
+    return True
 
 
 def _one_line(exc: BaseException) -> str:
@@ -140,7 +214,7 @@ def execute_run(spec: RunSpec) -> dict:
     from ..cosim.runner import run_scenario
 
     run_dir = Path(spec.run_dir)
-    for name in (ERROR_FILE, "predictions.npz"):  # the runner clears its own files
+    for name in (ERROR_FILE, "predictions.npz", COMPLETE_FILE):  # the runner clears its own files
         (run_dir / name).unlink(missing_ok=True)
     try:
         result = run_scenario(Path(spec.sumocfg), run_dir, seed=spec.seed, ego=spec.ego,
@@ -150,8 +224,12 @@ def execute_run(spec: RunSpec) -> dict:
     except Exception as exc:  # a bug or an unexpected SUMO error: keep the batch going
         message = f"{type(exc).__name__}: {_one_line(exc)}"
     else:
-        return {"run_id": spec.run_id, "ok": True, "error": None,
-                "outcome": result.summary.get("outcome")}
+        damaged = record_completion(spec)
+        if damaged is None:
+            return {"run_id": spec.run_id, "ok": True, "error": None,
+                    "outcome": result.summary.get("outcome")}
+        (run_dir / "summary.csv").unlink(missing_ok=True)
+        message = f"the run's files fail their check: {damaged}"
     _record_error(spec, message)
     return {"run_id": spec.run_id, "ok": False, "error": message, "outcome": "error"}
 
@@ -203,19 +281,25 @@ def store_files(spec: RunSpec, result: dict) -> dict:
     """Write the files a dask task returned into the run directory (summary.csv last)."""
     run_dir = Path(spec.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("summary.csv", ERROR_FILE) + _RUN_FILES:
+    for name in ("summary.csv", ERROR_FILE, COMPLETE_FILE) + _RUN_FILES:
         (run_dir / name).unlink(missing_ok=True)
     files = result.get("files", {})
     for name in _RUN_FILES:
         if name in files:
             write_atomic(run_dir / name, files[name])
+    error = result["error"]
     if result["ok"]:
         write_atomic(run_dir / "summary.csv", files["summary.csv"])
-        outcome = _read_rows(run_dir / "summary.csv")[1][0].get("outcome")
-    else:
-        _record_error(spec, result["error"])
+        damaged = record_completion(spec)
+        if damaged is None:
+            outcome = _read_rows(run_dir / "summary.csv")[1][0].get("outcome")
+        else:
+            (run_dir / "summary.csv").unlink(missing_ok=True)
+            error = f"the run's files fail their check: {damaged}"
+    if error is not None:
+        _record_error(spec, error)
         outcome = "error"
-    return {"run_id": spec.run_id, "ok": result["ok"], "error": result["error"], "outcome": outcome}
+    return {"run_id": spec.run_id, "ok": error is None, "error": error, "outcome": outcome}
 
 
 # ---------------------------------------------------------------------------------- aggregates
@@ -241,7 +325,7 @@ def summary_row(spec: RunSpec) -> dict[str, str] | None:
     """The aggregate summary row of a run: its summary.csv, an error row, or None (not run yet)."""
     run_dir = Path(spec.run_dir)
     path = run_dir / "summary.csv"
-    if path.is_file():
+    if path.is_file() and is_finished(spec):
         header, rows = _read_rows(path)
         if rows:
             return {**rows[0], "error": ""}
@@ -405,6 +489,24 @@ def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
         raise
 
 
+def check_scheduler(scheduler: str | None) -> str:
+    """``scheduler`` if it is a dask scheduler address with a host and a port, else a UserError."""
+    from urllib.parse import urlsplit
+
+    if not scheduler:
+        raise UserError("--executor dask: give the cluster's scheduler with --scheduler "
+                        "tcp://HOST:PORT")
+    try:
+        parts = urlsplit(scheduler if "://" in scheduler else f"tcp://{scheduler}")
+        port = parts.port
+    except ValueError:
+        port = None
+    if not parts.hostname or port is None:
+        raise UserError(f"--scheduler {scheduler}: expected a dask scheduler address with a port, "
+                        f"e.g. tcp://10.0.0.5:8786")
+    return scheduler
+
+
 def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> None:
     try:
         import distributed
@@ -412,9 +514,7 @@ def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> No
         raise UserError("--executor dask needs dask.distributed: pip install 'dask[distributed]'") from None
     own_client = client is None
     if own_client:
-        if not scheduler:
-            raise UserError("--executor dask: give the cluster's scheduler with --scheduler "
-                            "tcp://HOST:PORT")
+        check_scheduler(scheduler)
         try:
             client = distributed.Client(scheduler, timeout="30s")
         except (OSError, TimeoutError) as exc:
@@ -471,7 +571,7 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
     specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
-    out.mkdir(parents=True, exist_ok=True)
+    make_directory(out)
     _check_state(out, specs, controller, ego, overrides)
     return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
                          progress=progress)
@@ -483,12 +583,19 @@ def execute_specs(specs: Sequence[RunSpec], out, jobs: int, executor: str = "loc
     ``out/traces.csv`` (see the module docstring); return the aggregated summary (DataFrame).
 
     The part of a batch after planning, shared by ``batch`` and ``sweep``: ``specs`` have unique
-    ``run_id``s and their own run directories.
+    ``run_id``s and their own run directories. The batch directory is held exclusively meanwhile.
     """
+    out = Path(out)
+    with claim_directory(out):
+        return _execute_claimed(specs, out, jobs, executor, scheduler, client, progress)
+
+
+def _execute_claimed(specs, out: Path, jobs: int, executor, scheduler, client, progress):
     import pandas as pd
 
-    out = Path(out)
     _remove_stale_temporaries(out, specs)
+    for spec in specs:  # a damaged run is run again, never trusted
+        discard_damaged(spec)
     rows: dict[str, dict[str, str]] = {}
     for spec in specs:
         row = summary_row(spec)
@@ -570,8 +677,8 @@ def summary_line(summary) -> str:
 
 def _cmd_batch(args) -> int:
     t0 = time.perf_counter()
-    if args.executor == "dask" and not args.scheduler:
-        raise UserError("--executor dask: give the cluster's scheduler with --scheduler tcp://HOST:PORT")
+    if args.executor == "dask":
+        check_scheduler(args.scheduler)
     summary = run_batch(args.scenarios, args.runs, args.jobs, args.out, controller=args.controller,
                         overrides=overrides_from_args(args), executor=args.executor,
                         scheduler=args.scheduler, ego=args.ego, progress=not args.no_progress)

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cosim.outputs import write_atomic
+from ..cosim.outputs import make_directory, write_atomic
 from ..errors import UserError
 from ..model.emotion import LABELS
 
@@ -356,16 +356,45 @@ def load_batch(out: Path):
     missing = [n for n in ("traces.csv", "summary.csv") if not (out / n).is_file()]
     if missing:
         raise UserError(f"{out}: no {' or '.join(missing)}; run `aif-sumo batch ... --out {out}` first")
-    traces = pd.read_csv(out / "traces.csv", low_memory=False)
-    summary = pd.read_csv(out / "summary.csv", low_memory=False)
+    traces = _read_checked(out / "traces.csv", TRACE_NEEDS, TRACE_NUMBERS)
+    summary = _read_checked(out / "summary.csv", SUMMARY_NEEDS, ())
     return traces, summary
+
+
+#: what the figures and the report read; a file without them is refused, not half-drawn
+SUMMARY_NEEDS = ("run_id", "scenario", "variant", "seed", "outcome")
+TRACE_NUMBERS = ("time", "ego_x", "ego_y", "ego_heading", "ego_speed", "ego_accel")
+TRACE_NEEDS = ("run_id",) + TRACE_NUMBERS
+
+
+def _read_checked(path: Path, needs, numbers):
+    """A CSV as a DataFrame, or a UserError naming the file if it is empty, unreadable, lacks one
+    of ``needs`` or has text in one of the ``numbers`` columns (a damaged or truncated file)."""
+    import pandas as pd
+
+    hint = "re-run `aif-sumo batch` (it rewrites the aggregates) or fix the file"
+    try:
+        df = pd.read_csv(path, low_memory=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise UserError(f"{path}: not a readable CSV file ({type(exc).__name__}); {hint}") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    missing = [c for c in needs if c not in df.columns]
+    if missing:
+        raise UserError(f"{path}: missing columns {', '.join(missing)}; {hint}")
+    for c in numbers:
+        values = pd.to_numeric(df[c], errors="coerce")
+        if (values.isna() & df[c].notna()).any():
+            raise UserError(f"{path}: column {c} holds values that are not numbers; {hint}")
+        df[c] = values
+    return df
 
 
 def plot_batch(out) -> list[Path]:
     """Draw every figure of the batch in ``out`` into ``out/figures/``; returns the files written."""
     out = Path(out)
     traces, summary = load_batch(out)
-    fig_dir = out / FIGURES_DIR
+    fig_dir = make_directory(out / FIGURES_DIR, "plot")
     written = []
     finished = summary[summary.outcome != "error"]
     for scenario in dict.fromkeys(finished.scenario):

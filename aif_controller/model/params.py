@@ -17,6 +17,94 @@ from ..errors import UserError
 from .emotion import EmotionParams
 
 
+class ParamRangeError(ValueError):
+    """A parameter outside its valid range; ``name`` is the parameter to blame."""
+
+    def __init__(self, name: str, message: str):
+        super().__init__(message)
+        self.name = name
+
+
+@dataclass(frozen=True)
+class Range:
+    """The valid values of a numeric parameter: ``lo`` to ``hi``, each end open or closed."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    nan_ok: bool = False  # NaN has a meaning (v_des: the ego's departure speed)
+
+    def __contains__(self, value) -> bool:
+        v = float(value)
+        if math.isnan(v):
+            return self.nan_ok
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        text = f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+        return text + " or nan" if self.nan_ok else text
+
+
+def _r(lo, hi, lo_open=False, **kw) -> Range:
+    return Range(lo, hi, lo_open, **kw)
+
+
+#: one planning step scores cem_samples policies over horizon steps against particles predictions;
+#: one belief update scores norm_candidates per particle. These bounds (20 times the defaults)
+#: keep a step below about 100 MB and a few seconds (measured: 84 MB peak, 2.3 s at the bound).
+MAX_POLICY_WORK = 4.5e6
+MAX_BELIEF_WORK = 48000
+
+#: the valid range of every numeric parameter (``aif-sumo params`` shows them). Memory and time
+#: bounds: horizon, particles, samples and candidates, see also MAX_POLICY_WORK, MAX_BELIEF_WORK.
+RANGES: dict[str, Range] = {
+    "dt": _r(0, 1, True), "horizon": _r(1, 150), "cem_samples": _r(1, 1000),
+    "cem_elites": _r(1, 1000), "cem_iterations": _r(1, 100), "cem_iterations_replan": _r(1, 200),
+    "cem_std_accel": _r(0, 16, True), "cem_std_steer_rate": _r(0, 2.44, True),
+    "cem_knots": _r(1, 150), "surprise_rate": _r(0, 1e6, True),
+    "surprise_threshold": _r(0, 1e12, True), "epistemic_weight": _r(0, 1e3),
+    "particles": _r(1, 1000), "perception_range": _r(0, 1e4, True),
+    "obs_sigma_pos": _r(0, 100, True), "obs_sigma_heading": _r(0, 3.15, True),
+    "obs_sigma_speed": _r(0, 50, True), "belief_sigma_accel": _r(0, 50),
+    "belief_sigma_steer_rate": _r(0, 10), "accel_walk_time": _r(0, 1e4, True),
+    "steer_walk_time": _r(0, 1e4, True), "prediction_noise_scale": _r(0, 10),
+    "prediction_accel_decay_time": _r(0, 1e4), "jitter_pos": _r(0, 100),
+    "jitter_heading": _r(0, 3.15), "jitter_speed": _r(0, 50), "jitter_steer": _r(0, 0.6),
+    "jitter_accel": _r(0, 16), "jitter_steer_rate": _r(0, 2.44), "norm_candidates": _r(1, 256),
+    "norm_lookahead": _r(0, 10), "norm_p_marginal": _r(0, 1, True), "norm_p_gross": _r(0, 1, True),
+    "row_comfort_decel": _r(0, 50, True), "row_max_decel": _r(0, 50, True),
+    "v_des": _r(0, 70, nan_ok=True), "pref_sigma_speed": _r(0, 100, True),
+    "pref_sigma_accel": _r(0, 100, True), "pref_sigma_steer_rate": _r(0, 10, True),
+    "g_lane_change": _r(-1e9, 0), "g_off_road": _r(-1e9, 0), "g_collision": _r(-1e9, 0),
+    "severity_speed": _r(0, 1e3, True), "severity_min": _r(0, 1e3),
+    "g_stop_line": _r(-1e9, 0), "yield_gap": _r(0, 60, True),
+    "emotion_window": _r(1, 149), "valence_scale": _r(0, 1e12, True),
+}
+
+
+def check_ranges(params) -> None:
+    """ParamRangeError for the first numeric field of a params dataclass outside its Range."""
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        rng = RANGES.get(f.name)
+        if rng is None:
+            raise ParamRangeError(f.name, f"{f.name} has no documented valid range (RANGES)")
+        if isinstance(value, float) and f.type in (int, "int"):
+            raise ParamRangeError(f.name, f"{f.name} must be an integer, got {value!r}")
+        if value not in rng:
+            raise ParamRangeError(f.name, f"{f.name} must be in {rng}, got {value!r}")
+
+
+def parameter_range(name: str) -> str:
+    """The valid range of a parameter as text (``aif-sumo params``); '' for a non-number."""
+    return str(RANGES[name]) if name in RANGES else ""
+
+
 @dataclass(frozen=True)
 class DriverParams:
     """The active inference driver. Defaults follow Schumann et al. 2025 (``docs/model.md``).
@@ -82,30 +170,31 @@ class DriverParams:
     save_predictions: bool = False  # write the predicted trajectories to predictions.npz
 
     def __post_init__(self):
-        positive_int = ("horizon", "cem_samples", "cem_elites", "cem_iterations",
-                        "cem_iterations_replan", "particles", "norm_candidates", "cem_knots")
-        for name in positive_int:
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1")
+        check_ranges(self)
         if self.cem_elites > self.cem_samples:
-            raise ValueError("cem_elites must not exceed cem_samples")
+            raise ParamRangeError("cem_elites", "cem_elites must not exceed cem_samples")
         if self.cem_knots > self.horizon:
-            raise ValueError("cem_knots must not exceed horizon")
-        positive = ("dt", "accel_walk_time", "steer_walk_time", "surprise_rate", "surprise_threshold", "perception_range", "obs_sigma_pos",
-                    "obs_sigma_heading", "obs_sigma_speed", "pref_sigma_speed", "pref_sigma_accel",
-                    "pref_sigma_steer_rate", "severity_speed", "row_comfort_decel", "row_max_decel",
-                    "yield_gap")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive")
+            raise ParamRangeError("cem_knots", "cem_knots must not exceed horizon")
         if not 0 < self.norm_p_gross <= self.norm_p_marginal <= 1:
-            raise ValueError("norm compliances must satisfy 0 < norm_p_gross <= norm_p_marginal <= 1")
-        if not self.g_stop_line <= 0:
-            raise ValueError("g_stop_line must be at most 0 (a log preference in residual form)")
+            raise ParamRangeError("norm_p_gross", "norm compliances must satisfy 0 < norm_p_gross "
+                                                  "<= norm_p_marginal <= 1")
+        if abs(self.dt * 1000.0 - round(self.dt * 1000.0)) > 1e-6:
+            raise ParamRangeError("dt", f"dt must be a whole number of milliseconds (SUMO's clock), "
+                                        f"got {self.dt!r}")
+        work = self.cem_samples * self.horizon * self.particles
+        if work > MAX_POLICY_WORK:
+            raise ParamRangeError("particles", f"cem_samples × horizon × particles must be at most "
+                                  f"{MAX_POLICY_WORK:g} (memory and time of one planning step), "
+                                  f"got {work:g}")
+        work = self.particles * self.norm_candidates
+        if work > MAX_BELIEF_WORK:
+            raise ParamRangeError("norm_candidates", f"particles × norm_candidates must be at most "
+                                  f"{MAX_BELIEF_WORK:g} (memory and time of one belief update), "
+                                  f"got {work:g}")
         if self.reference_extension not in ("search", "hold"):
-            raise ValueError("reference_extension must be 'search' or 'hold'")
+            raise ParamRangeError("reference_extension", "reference_extension must be 'search' or 'hold'")
         if self.prediction_steering not in ("hold", "walk"):
-            raise ValueError("prediction_steering must be 'hold' or 'walk'")
+            raise ParamRangeError("prediction_steering", "prediction_steering must be 'hold' or 'walk'")
 
 
 @dataclass(frozen=True)
@@ -114,6 +203,12 @@ class Params:
 
     driver: DriverParams = field(default_factory=DriverParams)
     emotion: EmotionParams = field(default_factory=EmotionParams)
+
+    def __post_init__(self):
+        check_ranges(self.emotion)
+        if self.emotion.emotion_window >= self.driver.horizon:
+            raise ParamRangeError("emotion_window", f"emotion_window must be less than horizon "
+                                  f"({self.driver.horizon}), got {self.emotion.emotion_window}")
 
 
 def parameter_names() -> list[str]:
@@ -148,8 +243,10 @@ def _convert(raw: Any, default: Any, name: str, source: str):
         if isinstance(default, tuple):
             return tuple(part.strip() for part in text.split(","))
     except ValueError:
-        kind = type(default).__name__
-        raise UserError(f"{source}: parameter '{name}' expects a {kind}, got '{raw}'") from None
+        kind = {"bool": "boolean (true/false)", "int": "an integer", "float": "a number",
+                "tuple": "comma-separated list"}.get(type(default).__name__, type(default).__name__)
+        kind = kind if kind.startswith("a") else f"a {kind}"
+        raise UserError(f"{source}: parameter '{name}' expects {kind}, got '{raw}'") from None
     return text
 
 
@@ -176,11 +273,13 @@ def resolve_params(overrides: Iterable[tuple[str, Any, str]] = (), base: Params 
     try:
         driver = dataclasses.replace(base.driver, **changes["driver"])
         emotion = dataclasses.replace(base.emotion, **changes["emotion"])
+        params = Params(driver=driver, emotion=emotion)
     except (ValueError, TypeError) as exc:
-        culprit = next((n for n in sources if n in str(exc)), None)
+        culprit = getattr(exc, "name", None) if getattr(exc, "name", None) in sources else None
+        culprit = culprit or next((n for n in sources if n in str(exc)), None)
         where = sources.get(culprit, "parameters") if culprit else ", ".join(sorted(set(sources.values())))
-        raise UserError(f"{where}: {exc}") from None
-    return Params(driver=driver, emotion=emotion)
+        raise UserError(f"{where}: {exc}; see `aif-sumo params` for the valid ranges") from None
+    return params
 
 
 def describe_parameters(params: Params | None = None) -> list[tuple[str, str, Any]]:
