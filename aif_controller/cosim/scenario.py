@@ -105,6 +105,13 @@ def check_sumo_options(options: dict[str, str], cfg: Path, allow: frozenset[str]
                             f"(the run writes trace.csv, summary.csv and sumo.log into --out)")
 
 
+def _is_file(path: Path, what: str) -> bool:
+    try:
+        return path.is_file()
+    except OSError as exc:  # a name too long, a loop of links, ...
+        raise UserError(f"{str(path)[:200]}: cannot read the {what}: {exc.strerror or exc}") from None
+
+
 def _open_xml(path: Path):
     """A binary file object of ``path``, decompressed if it ends in ``.gz`` (as SUMO reads it)."""
     if path.suffix == ".gz":
@@ -117,7 +124,7 @@ def _open_xml(path: Path):
 def parse_xml(path: Path, what: str) -> ET.Element:
     """The root element of an XML file (gzipped if it ends in ``.gz``), or a UserError naming the
     file and line."""
-    if not path.is_file():
+    if not _is_file(path, what):
         raise UserError(f"{path}: {what} not found")
     try:
         with _open_xml(path) as fh:
@@ -174,7 +181,7 @@ def _read_net(path: Path):
 
     from ..model.road import load_net  # the one reader of the net (cached for the model's Road)
 
-    if not path.is_file():
+    if not _is_file(path, "net file"):
         raise UserError(f"{path}: net file not found (named by net-file in the sumocfg)")
     try:
         net = load_net(path)
@@ -205,7 +212,10 @@ def load_scenario(sumocfg, ego: str | None = None,
     check_sumo_options(options, cfg, allow_options)
     if "net-file" not in options:
         raise UserError(f"{cfg}: no <net-file value=...> in the configuration")
-    net_file = _file_list(options["net-file"], cfg)[0]
+    net_files = _file_list(options["net-file"], cfg)
+    if len(net_files) != 1:
+        raise UserError(f"{cfg}: <net-file value=\"{options['net-file']}\"> must name one net file")
+    net_file = net_files[0]
     route_files = _file_list(options.get("route-files", ""), cfg)
     additional = _file_list(options.get("additional-files", ""), cfg)
     if not route_files and not additional:
