@@ -12,8 +12,10 @@ two-lane road. Prints a table of
 with the real-time factor dt / median step time, and the first-run compile time of the
 numba kernels (a fresh process with an empty cache, then one that loads the cache).
 
-Run: ``python benchmarks/planner.py [--steps N] [--repeat R]``. The machine may be shared: each
-case is measured ``--repeat`` times, interleaved, and the median over all steps is printed.
+Times are the process's CPU time per step (one core, no threads: what a step costs even when
+the machine is shared and the wall clock is not), with the wall-clock median beside them. Run:
+``python benchmarks/planner.py [--steps N] [--repeat R]``: each case is measured ``--repeat``
+times, interleaved, and the median over all steps is printed.
 """
 from __future__ import annotations
 
@@ -56,8 +58,9 @@ def traffic(n: int, k: int, dt: float) -> list[Percept]:
 
 def measure(overrides: list[tuple[str, str]], steps: int, vehicles: int = 1,
             replan: bool = False) -> np.ndarray:
-    """Wall times (s) of ``steps`` planning steps after the first (which has no predictions);
-    ``replan``: every step replans (its surprise starts at the threshold)."""
+    """CPU and wall times (s), (steps, 2), of ``steps`` planning steps after the first (which
+    has no predictions); ``replan``: every step replans (its surprise starts at the threshold).
+    """
     params = resolve_params([(k, v, "benchmark") for k, v in overrides])
     road = Road.from_net_file(NET)
     d = Driver(road, params, 4.2, 1.72, V, np.random.default_rng(0), np.random.default_rng(1),
@@ -69,9 +72,9 @@ def measure(overrides: list[tuple[str, str]], steps: int, vehicles: int = 1,
         others = traffic(vehicles, k, dt)
         if replan:
             d.surprise = d.p.surprise_threshold
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         d.step(k, ego, others)
-        times.append(time.perf_counter() - t0)
+        times.append((time.process_time() - c0, time.perf_counter() - t0))
         ego = ego + np.array([V * dt, 0, 0, 0, 0])
     return np.array(times[1:])
 
@@ -115,13 +118,14 @@ def main() -> None:
     for _ in range(args.repeat):
         for name, overrides, n, replan in CASES:
             times[name].append(measure(overrides, args.steps, n, replan))
-    print(f"{'case':38s} {'median ms':>10s} {'p90 ms':>8s} {'real-time factor':>17s}")
+    print(f"{'case':38s} {'median ms':>10s} {'p90 ms':>8s} {'real-time factor':>17s}"
+          f" {'wall median ms':>15s}")
     medians = {}
     for name, _, n, _ in CASES:
         t = np.concatenate(times[name])
-        med, p90 = np.median(t), np.percentile(t, 90)
+        med, p90, wall = np.median(t[:, 0]), np.percentile(t[:, 0], 90), np.median(t[:, 1])
         medians[name] = (n, med)
-        print(f"{name:38s} {med * 1e3:10.1f} {p90 * 1e3:8.1f} {dt / med:17.2f}")
+        print(f"{name:38s} {med * 1e3:10.1f} {p90 * 1e3:8.1f} {dt / med:17.2f} {wall * 1e3:15.1f}")
     n, med = np.array([v for k, v in medians.items() if k.endswith("default")]).T
     slope = np.polyfit(n, med, 1)[0]
     per = np.diff(med) / np.diff(n)

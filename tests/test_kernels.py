@@ -115,3 +115,19 @@ def test_collision_terms_match_the_reference(seed):
             np.testing.assert_array_equal(a, b)
         if step_slice == slice(None):
             assert (g_ref < 0).any() and (g_ref == 0).any()  # hits and misses both tested
+
+
+@pytest.mark.parametrize("shape", [(), (7,), (3, 4)])
+def test_rollout_matches_stepping(shape):
+    from aif_controller.model.kinematics import bicycle_step, rollout
+
+    rng = np.random.default_rng(len(shape))
+    h = 25
+    state = np.array([3.0, -1.0, 0.4, 12.0, 0.05])
+    accel = rng.normal(0, 4.0, shape + (h,))  # some beyond the limits
+    steer_rate = rng.normal(0, 1.0, shape + (h,))
+    got = rollout(state, accel, steer_rate, 0.2, 4.2)
+    s = np.broadcast_to(state, shape + (5,))
+    for k in range(h):  # the plain definition: H steps of bicycle_step
+        s = bicycle_step(s, accel[..., k], steer_rate[..., k], 0.2, 4.2)
+        np.testing.assert_allclose(got[..., k, :], s, rtol=1e-12, atol=1e-12)

@@ -438,6 +438,47 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
     return hits
 
 
+@njit(cache=True)
+def rollout_speed_steer(s0, a, w, dt, steer):
+    """Speeds and steering angles (N, H) of :func:`~aif_controller.model.kinematics.rollout`
+    from start states ``s0`` (N, 5) under clipped controls ``a``, ``w`` (N, H): they do not
+    depend on the position, so the slip angles of every step can be computed in one numpy call
+    between this kernel and :func:`rollout_positions`."""
+    n, h = a.shape
+    v = np.empty((n, h))
+    d = np.empty((n, h))
+    for i in range(n):
+        vi, di = s0[i, 3], s0[i, 4]
+        for k in range(h):
+            vi = max(vi + dt * a[i, k], 0.0)
+            di = min(max(di + dt * w[i, k], -steer), steer)
+            v[i, k] = vi
+            d[i, k] = di
+    return v, d
+
+
+@njit(cache=True)
+def rollout_positions(s0, v, d, beta, dt, l_r):
+    """States (N, H, 5) of the rollout from ``s0`` (N, 5), its speeds, steering angles and slip
+    angles (N, H), stepped as :func:`~aif_controller.model.kinematics.bicycle_step` steps."""
+    n, h = v.shape
+    out = np.empty((n, h, 5))
+    for i in range(n):
+        x, y, th = s0[i, 0], s0[i, 1], s0[i, 2]
+        for k in range(h):
+            b = beta[i, k]
+            x1 = x + dt * v[i, k] * math.cos(th + b)
+            y1 = y + dt * v[i, k] * math.sin(th + b)
+            th = th + dt * v[i, k] / l_r * math.sin(b)
+            x, y = x1, y1
+            out[i, k, 0] = x
+            out[i, k, 1] = y
+            out[i, k, 2] = th
+            out[i, k, 3] = v[i, k]
+            out[i, k, 4] = d[i, k]
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny input."""
     p = np.zeros((2, 7))
@@ -449,6 +490,8 @@ def warm_up() -> None:
     g = np.zeros((2, 3))
     collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
                    np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g)
+    v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
+    rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
     for r in (row, row[:0]):
         transition_step(p, z, z, z, z, u, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)

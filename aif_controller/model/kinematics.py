@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
+
 X, Y, THETA, V, DELTA = range(5)
 
 
@@ -67,12 +69,24 @@ def bicycle_step(state, accel, steer_rate, dt: float, length, limits: Limits = L
 def rollout(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS):
     """Roll ``state`` (..., 5) forward under control sequences of shape (..., H).
 
-    Returns the (..., H, 5) states after each of the H steps (the start state excluded).
+    Returns the (..., H, 5) states after each of the H steps (the start state excluded). The
+    same arithmetic as H calls of :func:`bicycle_step`, in two compiled loops of
+    :mod:`.kernels` around one numpy call for the slip angles (``length`` a scalar).
     """
     accel = np.asarray(accel, dtype=float)
     steer_rate = np.asarray(steer_rate, dtype=float)
     horizon = accel.shape[-1]
     lead = np.broadcast_shapes(np.shape(state)[:-1], accel.shape[:-1], steer_rate.shape[:-1])
+    if np.ndim(length) == 0:
+        s0 = np.ascontiguousarray(np.broadcast_to(state, lead + (5,)), dtype=float).reshape(-1, 5)
+        a, w = clip_controls(accel, steer_rate, limits)
+        a = np.ascontiguousarray(np.broadcast_to(a, lead + (horizon,))).reshape(-1, horizon)
+        w = np.ascontiguousarray(np.broadcast_to(w, lead + (horizon,))).reshape(-1, horizon)
+        v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer))
+        beta = np.arctan(0.5 * np.tan(delta))
+        out = kernels.rollout_positions(s0, v, delta, beta, float(dt),
+                                        float(0.5 * np.asarray(length, dtype=float)))
+        return out.reshape(lead + (horizon, 5))
     out = np.empty(lead + (horizon, 5))
     s = np.broadcast_to(state, lead + (5,))
     for k in range(horizon):
