@@ -139,3 +139,19 @@ def test_gui_run_gives_the_headless_trace_and_shows_the_label(tmp_path):
         counts = {lab: _near_centre(png, c) for lab, c in LABEL_COLOURS.items()}
         assert counts[label] >= 30, (label, step, counts)
         assert counts[label] > 3 * max(n for lab, n in counts.items() if lab != label), (label, counts)
+
+
+def test_the_view_is_left_alone_when_the_sumocfg_has_view_settings(tmp_path):
+    from types import SimpleNamespace
+
+    from aif_controller.cosim.gui import SETTINGS_FILE, gui_options
+
+    options, follow = gui_options(SimpleNamespace(config_options=frozenset({"net-file"})), tmp_path)
+    assert follow and Path(options["gui-settings-file"]) == tmp_path / SETTINGS_FILE
+    assert "poiText_show=\"1\"" in (tmp_path / SETTINGS_FILE).read_text()
+    options, follow = gui_options(SimpleNamespace(config_options=frozenset({"gui-settings-file"})),
+                                  tmp_path / "x")
+    assert not follow and "gui-settings-file" not in options
+    sumo = RecordingSumo()
+    LiveView(sumo, "ego", follow=False, net_boundary=(0, 0, 10, 10)).start()
+    assert sumo.calls == []

@@ -137,3 +137,16 @@ def test_maneuver_shorthand_reaches_the_cosimulation(tmp_path):
         # before the cars meet the incursion is complete: its centre is offset from y = +1.825
         y = [float(t["other_y"]) for t in trace if 3.2 <= float(t["time"]) <= 3.4]
         assert y and y[0] == pytest.approx(1.825 - float(r["aif.maneuver.lateral_offset"]), abs=0.05)
+
+
+def test_figure_lines_for_one_name_heat_maps_for_two(tmp_path):
+    from aif_controller.experiments.sweep import plot_sweep
+
+    one = pd.DataFrame({"v_des": [10.0, 12.0, 14.0], "runs": 2, "collision_rate": [0, 0.5, 1],
+                        "mean_max_arousal": [0.1, 0.2, 0.3], "mean_min_valence": [-1, -2, -3]})
+    assert plot_sweep(one, ["v_des"], tmp_path / "one.png").stat().st_size > 1000
+    two = pd.DataFrame({"a": [1, 1, 2, 2], "b": ["x", "y", "x", "y"], "runs": 2,
+                        "collision_rate": [0, 0.5, 1, 0.5], "mean_max_arousal": 0.2,
+                        "mean_min_valence": [-1, -2, -3, float("nan")]})
+    assert plot_sweep(two, ["a", "b"], tmp_path / "two.png").stat().st_size > 1000
+    assert plot_sweep(two, ["a", "b", "runs"], tmp_path / "three.png") is None

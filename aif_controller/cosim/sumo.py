@@ -113,7 +113,7 @@ class SumoAdapter:
         self._steps = 0
         self._fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
         self._static: dict[str, tuple[float, float, str]] = {}
-        self._drawn_polygons: set[str] = set()
+        self._drawn_polygons: dict[str, tuple[int, ...]] = {}  # id -> colour
         self._drawn_pois: set[str] = set()
         self._devnull = None
         self._api = libsumo
@@ -344,17 +344,19 @@ class SumoAdapter:
         """Add the polygon ``pid`` (world coordinates, m), or move it if it exists."""
         shape = [(float(x), float(y)) for x, y in shape]
         poly = self._api.polygon
+        rgba = tuple(int(c) for c in rgba)
         if pid in self._drawn_polygons:
             self._draw(f"moving polygon '{pid}'", poly.setShape, pid, shape)
-            self._draw(f"colouring polygon '{pid}'", poly.setColor, pid, rgba)
+            if self._drawn_polygons[pid] != rgba:  # one round trip less per polygon and step
+                self._draw(f"colouring polygon '{pid}'", poly.setColor, pid, rgba)
         else:
             self._draw(f"adding polygon '{pid}'", poly.add, pid, shape, rgba, fill=fill, layer=layer,
                        lineWidth=line_width)
-            self._drawn_polygons.add(pid)
+        self._drawn_polygons[pid] = rgba
 
     def remove_polygon(self, pid: str) -> None:
         if pid in self._drawn_polygons:
-            self._drawn_polygons.discard(pid)
+            del self._drawn_polygons[pid]
             self._draw(f"removing polygon '{pid}'", self._api.polygon.remove, pid)
 
     def draw_poi(self, pid: str, x: float, y: float, rgba, text: str, layer: int) -> None:

@@ -418,7 +418,8 @@ def _fmt(value) -> str:
 # -------------------------------------------------------------------------------------- figure
 
 PANELS = (("collision_rate", "collision rate", "Reds", (0.0, 1.0)),
-          ("mean_max_arousal", "mean peak arousal", "Oranges", (0.0, 1.0)),
+          # the summary's max_arousal is A = H(p) / 2, in [0, ln(2) / 2] (docs/emotion.md)
+          ("mean_max_arousal", "mean peak arousal (nats)", "Oranges", (0.0, 0.5 * math.log(2.0))),
           ("mean_min_valence", "mean minimum valence (1/s)", "Blues_r", None))
 
 
