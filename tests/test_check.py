@@ -37,9 +37,12 @@ def test_clean_scenario_report():
 
 def test_maneuver_and_ego_option(scenario_copy):
     cfg = scenario_copy("lateral_incursion", "noncompliant")
+    edit(cfg.with_name("noncompliant.rou.xml"), r'speedDev="0"/>',
+         'speedDev="0"><param key="aif.horizon" value="25"/></vType>')
     proc = check(cfg, "--ego", "ego")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "chosen with --ego" in proc.stdout
+    assert "horizon = 25 (default 30; from " in proc.stdout and "vType 'car' param 'aif.horizon'" in proc.stdout
     assert "other: lateral_incursion, starts when its time-to-collision with the ego falls to 5.15 s" in proc.stdout
 
 
