@@ -128,16 +128,14 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
 
 def _controls(model: Transition, particles, rng: np.random.Generator):
     """The candidates' clipped controls ``a``, ``w`` (P, M), their new steering angle ``d1`` and
-    slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them (in numpy:
-    its ``tan`` and ``arctan`` differ from the C library's in the last bit)."""
-    params = model.params
-    n, m = len(particles), params.norm_candidates
-    a0 = model.accel_decay * particles[:, 5, None]
-    w0 = particles[:, 6, None] if model.steer_walk else 0.0
-    a = np.clip(a0 + model.sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
-    w = np.clip(w0 + model.sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate,
-                LIMITS.steer_rate)
-    d1 = np.clip(particles[:, 4, None] + params.dt * w, -LIMITS.steer, LIMITS.steer)
+    slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them: drawn by
+    :func:`.kernels.draw_controls`, ``beta`` in numpy (its ``tan`` and ``arctan`` differ from
+    the C library's in the last bit)."""
+    p = model.params
+    a, w, d1 = kernels.draw_controls(rng, particles, p.norm_candidates, float(model.sigma_accel),
+                                     float(model.sigma_steer_rate), bool(model.steer_walk),
+                                     float(model.accel_decay), p.dt, LIMITS.accel,
+                                     LIMITS.steer_rate, LIMITS.steer)
     return a, w, d1, np.arctan(0.5 * np.tan(d1))
 
 
@@ -155,7 +153,7 @@ def transition(model: Transition, particles, rng: np.random.Generator) -> np.nda
     state of the drawn candidate only, and scores the others without their states where they
     provably stay in their lane."""
     a, w, d1, beta = _controls(model, particles, rng)
-    u = rng.random(len(particles))
+    u = kernels.draw_uniform(rng, len(particles))
     return kernels.transition_step(particles, a, w, d1, beta, u, *model.kernel_args)
 
 

@@ -271,6 +271,24 @@ def _near_segments(p, seg, dt, la_dt, n_la, a_max):
 
 
 @njit(cache=True)
+def _nearest_first(x, y, seg, out):
+    """Copy the rows of ``seg`` (K, 6) into ``out`` with the one nearest (x, y) first."""
+    best, kb = np.inf, 0
+    for k in range(seg.shape[0]):
+        rx = x - seg[k, 0]
+        ry = y - seg[k, 1]
+        proj = min(max(rx * seg[k, 2] + ry * seg[k, 3], 0.0), seg[k, 4])
+        ex = rx - proj * seg[k, 2]
+        ey = ry - proj * seg[k, 3]
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best, kb = d2, k
+    out[:] = seg
+    out[0, :] = seg[kb]
+    out[kb, :] = seg[0]
+
+
+@njit(cache=True)
 def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s, cos_aligned,
             comfort, max_decel, p_marg, p_gross, cap, a_max):
     """Scores ``min(p_n, cap)`` (P, M) of every candidate."""
@@ -282,17 +300,22 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
     floor = min(p_gross, p_marg, 1.0)
     seg = _near_segments(p, seg, dt, la_dt, n_la, a_max)
     fast = row.shape[0] == 0
+    own = seg.copy()
     for i in range(n):
         x, y, th, v = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
         c = math.cos(th)
         s = math.sin(th)
+        if fast and seg.shape[0] > 1:
+            # the segment nearest the particle first: the one that usually decides (the order
+            # of the segments does not change a score)
+            _nearest_first(x, y, seg, own)
         for j in range(m):
             aj = a[i, j]
             b = beta[i, j]
             v1 = max(v + dt * aj, 0.0)
             q = -1.0
             if fast:
-                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg,
+                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own,
                                 cos_aligned, p_marg, p_gross, floor)
             if q < 0:
                 q = _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row,
@@ -300,6 +323,40 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
                                  p_gross, floor)
             score[i, j] = min(q, cap)
     return score
+
+
+@njit(cache=True)
+def draw_controls(rng, p, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, dt,
+                  a_lim, w_lim, steer_lim):
+    """The controls of ``m`` candidates per particle ``p`` (P, 7), drawn from ``rng`` (a
+    ``numpy.random.Generator``, whose stream numba's draws continue exactly as numpy's would):
+    ``a``, ``w`` (P, M) clipped to ``a_lim``, ``w_lim`` and the new steering angle ``d1``
+    (P, M) clipped to ``steer_lim``, as ``belief.candidates`` computed them in numpy (the
+    normals of ``a`` first, then those of ``w``, each in row-major order)."""
+    n = p.shape[0]
+    a = np.empty((n, m))
+    w = np.empty((n, m))
+    d1 = np.empty((n, m))
+    for i in range(n):
+        a0 = accel_decay * p[i, 5]
+        for j in range(m):
+            a[i, j] = min(max(a0 + sigma_accel * rng.standard_normal(), -a_lim), a_lim)
+    for i in range(n):
+        w0 = p[i, 6] if steer_walk else 0.0
+        for j in range(m):
+            wj = min(max(w0 + sigma_steer_rate * rng.standard_normal(), -w_lim), w_lim)
+            w[i, j] = wj
+            d1[i, j] = min(max(p[i, 4] + dt * wj, -steer_lim), steer_lim)
+    return a, w, d1
+
+
+@njit(cache=True)
+def draw_uniform(rng, n):
+    """``rng.random(n)``."""
+    u = np.empty(n)
+    for i in range(n):
+        u[i] = rng.random()
+    return u
 
 
 @njit(cache=True)
@@ -492,6 +549,9 @@ def warm_up() -> None:
                    np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g)
     v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
     rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
+    rng = np.random.default_rng(0)
+    draw_controls(rng, p, 3, 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
+    draw_uniform(rng, 2)
     for r in (row, row[:0]):
         transition_step(p, z, z, z, z, u, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
