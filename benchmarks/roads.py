@@ -17,7 +17,8 @@ per run: libsumo runs one simulation per process). Nets:
 Per run it reports: collisions, split into ego at fault (the other vehicle's centre ahead of the
 ego's front bumper, or the ego entered the junction against its rule) and hit by others; red
 lights run and junctions entered against a stop, give-way or blocked-exit rule; ego stuck (below
-1 m/s for more than 10 s with no vehicle within 20 m ahead and no red or yellow light); off-road
+1 m/s for more than 10 s with the trace's other vehicle not within 20 m ahead and no red or
+yellow light); off-road
 time; mean speed against mean v_des; whether the ego reached its route's end; real-time factor.
 
     python benchmarks/roads.py [--nets grid,spider,random,highway] [--seeds 10] [--duration 60]
@@ -176,7 +177,6 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
     <time-to-teleport value="-1"/><collision.action value="warn"/>
     <collision.mingap-factor value="0"/><collision.check-junctions value="true"/>
   </processing>
-  <output><fcd-output value="fcd.xml"/><device.fcd.period value="1"/></output>
   <report><no-step-log value="true"/></report>
 </configuration>
 """)
@@ -201,20 +201,6 @@ class Result:
     end_reason: str = ""
     sim_s: float = 0.0
     wall_s: float = math.nan
-
-
-def _fcd(path: Path) -> dict[float, np.ndarray]:
-    """time -> (n, 3) x, y of every vehicle but the ego (front bumpers) and their angle (rad)."""
-    out: dict[float, list] = {}
-    if not path.exists():
-        return {}
-    for _, elem in ET.iterparse(path):
-        if elem.tag == "timestep":
-            t = round(float(elem.get("time")), 3)
-            out[t] = [(float(v.get("x")), float(v.get("y"))) for v in elem.findall("vehicle")
-                      if v.get("id") != "ego"]
-            elem.clear()
-    return {t: np.asarray(v, float).reshape(-1, 2) for t, v in out.items()}
 
 
 def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) -> Result:
@@ -252,19 +238,17 @@ def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) 
         on = road.on_road(np.stack([x, y], -1), np.arange(len(road.seg_a)))
         res.off_road_s = float(dt[~on].sum())
     # stuck: slow for > STUCK_TIME with nothing ahead and no red or yellow light
-    fcd = _fcd(run_dir / "fcd.xml")
+    # the trace's other vehicle is the driver's focus: its likeliest collision partner, else the
+    # nearest vehicle (a run may not write SUMO outputs of its own, so this is what there is)
     free = np.ones(len(t), dtype=bool)
-    for k in range(len(t)):
-        if rows[k].get("link_state", "") in ("r", "u", "y"):
+    for k, r in enumerate(rows):
+        if r.get("link_state", "") in ("r", "u", "y"):
             free[k] = False
-            continue
-        others = fcd.get(float(round(t[k])), np.zeros((0, 2)))
-        if len(others):
-            rel = others - [x[k], y[k]]
+        elif r.get("other_x", "") != "":
+            rel = np.array([float(r["other_x"]) - x[k], float(r["other_y"]) - y[k]])
             fwd = rel @ [math.cos(h[k]), math.sin(h[k])]
             lat = rel @ [-math.sin(h[k]), math.cos(h[k])]
-            if np.any((fwd > 0) & (fwd < AHEAD + EGO_LENGTH) & (np.abs(lat) < 2.5)):
-                free[k] = False
+            free[k] = not (0 < fwd < AHEAD + EGO_LENGTH and abs(lat) < 2.5)
     slow = (v < STUCK_SPEED) & free
     run_start = None
     for k in range(len(t)):
