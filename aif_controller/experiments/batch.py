@@ -6,10 +6,14 @@ directory name, ``<variant>`` its stem, as in the trace's ``scenario`` and ``var
 ``trace.csv``, ``summary.csv``, ``sumo.log`` and, with ``save_predictions``, ``predictions.npz``.
 
 Finished, failed, resumed
-    A run is *finished* when its ``summary.csv`` exists. The runner writes ``trace.csv`` first and
-    ``summary.csv`` last, each atomically (temporary file + ``os.replace``), so a finished run is
-    always complete, whenever the batch was interrupted. Re-running the same command skips the
-    finished runs and runs the others. A run that fails (bad input, SUMO failing, the process
+    A run is *finished* when its files pass :func:`verify_run`: ``summary.csv`` with the summary
+    columns and one row of that run, ``trace.csv`` with the trace columns and ``n_steps`` rows,
+    and both with the SHA-256 checksums that :func:`record_completion` wrote to ``complete.json``
+    when the run ended. The runner writes ``trace.csv`` first and ``summary.csv`` last, each
+    atomically (temporary file + ``os.replace``), so an interrupted run is never finished; a run
+    whose files were damaged afterwards (truncated, emptied, deleted, edited) fails the check and
+    runs again. Re-running the same command skips the finished runs and runs the others. The
+    batch directory is held exclusively (``claim_directory``) while a batch runs in it. A run that fails (bad input, SUMO failing, the process
     dying) writes its error message to ``error.txt`` in its directory and the batch goes on; it has
     no ``summary.csv``, so re-running the command retries it (after the input has been fixed). The
     batch's settings (controller, ego, overrides) are kept in ``OUT/batch.json``; resuming with
