@@ -28,7 +28,9 @@ def read_csv_rows(path):
 
 
 def run_dirs(out):
-    return sorted(p.parent for p in (out / "runs").glob("*/*/seed*/summary.csv"))
+    """Finished runs: their completion (checksums) is recorded; a run killed between writing its
+    summary and recording it is not finished and runs again."""
+    return sorted(p.parent for p in (out / "runs").glob("*/*/seed*/complete.json"))
 
 
 def batch_cmd(out, runs, jobs=1, scenarios=(LATERAL,)):
