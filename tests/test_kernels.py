@@ -4,6 +4,7 @@ to respect, with trust lost, and without look-ahead. Same generator seed, same d
 results must agree to floating-point noise (in practice they agree to the last bit)."""
 from __future__ import annotations
 
+import zlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -53,7 +54,7 @@ CASES = [(net, row, cap, lookahead) for net in NETS for row in (False, True)
 def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead):
     road = Road.from_net_file(NETS[net])
     params = replace(P, norm_lookahead=lookahead)
-    rng = np.random.default_rng(hash((net, row, cap, lookahead)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(repr((net, row, cap, lookahead)).encode()))  # hash() varies per process
     scores = set()
     for trial in range(6):
         p, ctx = random_case(road, rng, row)
