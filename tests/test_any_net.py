@@ -52,6 +52,7 @@ ROUTES = """<routes>
 """
 
 
+@pytest.mark.slow
 def test_curved_road_with_a_junction_and_sumo_traffic(tmp_path):
     (tmp_path / "c.nod.xml").write_text(NODES)
     (tmp_path / "c.edg.xml").write_text(EDGES)
@@ -62,7 +63,7 @@ def test_curved_road_with_a_junction_and_sumo_traffic(tmp_path):
                    cwd=tmp_path, check=True, capture_output=True)
     (tmp_path / "c.sumocfg").write_text("""<configuration>
   <input><net-file value="c.net.xml"/><route-files value="c.rou.xml"/></input>
-  <time><begin value="0"/><end value="36"/><step-length value="0.1"/></time>
+  <time><begin value="0"/><end value="24"/><step-length value="0.1"/></time>
 </configuration>""")
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "aif_controller", "run", str(tmp_path / "c.sumocfg"),

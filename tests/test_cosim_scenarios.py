@@ -4,6 +4,8 @@ import re
 
 import pytest
 
+from aif_controller.cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS
+
 from conftest import SCENARIOS, read_csv, run_cli, run_ok
 
 VARIANTS = [("lateral_incursion", "noncompliant"), ("lateral_incursion", "compliant"),
@@ -53,8 +55,9 @@ def test_constant_controller_shows_which_variants_are_collision_courses(outcome,
 def test_trace_layout(outcome):
     trace, _ = outcome("lateral_incursion", "compliant")
     header = list(trace[0])
-    assert header[:6] == ["run_id", "scenario", "variant", "seed", "step", "time"]
-    assert header.index("collision") == 36
+    contract = list(TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
+    assert header[:len(contract)] == contract  # every column, in the documented order
+    assert header[len(contract):] == []  # the constant controller adds no columns of its own
     times = [float(r["time"]) for r in trace]
     assert times[0] == 0.0 and times[-1] == pytest.approx(12.0) and len(trace) == 61
     assert all(b - a == pytest.approx(0.2) for a, b in zip(times, times[1:]))
@@ -106,7 +109,16 @@ def test_ego_is_seen_by_sumo_drivers_at_the_junction(outcome, scenario_copy, tmp
 def test_sumo_controller_drives_the_ego(outcome, name, variant):
     trace, summary = outcome(name, variant, controller="sumo")
     assert summary["controller"] == "sumo"
-    assert summary["outcome"] in ("collision", "avoided", "no_conflict")
+    # SUMO's driver keeps its lane and speed: it neither evades the incursion nor expects the
+    # priority violation, so the non-compliant variants are collisions, as with `constant`
+    expected = "collision" if variant == "noncompliant" else "no_conflict"
+    assert summary["outcome"] == expected
+    if expected == "collision":
+        assert trace[-1]["collision"] == "1" and summary["collision_with"] == "other"
+        assert num(summary["collision_time"]) == num(trace[-1]["time"])
+    else:
+        assert {r["collision"] for r in trace} == {"0"} and summary["end_reason"] == "end_time"
+        assert num(summary["min_distance"]) > 1.0
     assert all(r["ego_lane"] != "" for r in trace)  # SUMO keeps it on its lanes
     assert {r["ego_steer_rate"] for r in trace} == {""}  # SUMO has no steering rate to report
 

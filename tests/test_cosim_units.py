@@ -108,9 +108,17 @@ def test_columns_are_the_documented_order():
 
 
 def test_columns_contract():
-    assert TRACE_COLUMNS[:6] == ("run_id", "scenario", "variant", "seed", "step", "time")
-    assert TRACE_COLUMNS[-1] == "collision" and len(TRACE_COLUMNS) == 37
-    assert SUMMARY_COLUMNS[-1] == "wall_seconds" and len(SUMMARY_COLUMNS) == 12
+    from aif_controller.cosim.outputs import DRIVER_COLUMNS, RUNNER_COLUMNS
+    from aif_controller.model.driver import StepValues
+
+    # every model quantity has a column, and each planner / emotion column of the contract is
+    # one the driver fills (else it would stay empty in every run)
+    fields = [f for f in StepValues.__dataclass_fields__]
+    assert [name for name, _ in DRIVER_COLUMNS] == fields
+    driver = {column for _, column in DRIVER_COLUMNS}
+    planner = [c for c in TRACE_COLUMNS if c not in RUNNER_COLUMNS and c != "other_id"]
+    assert planner and set(planner) <= driver, set(planner) - driver
+    assert len(set(TRACE_COLUMNS)) == len(TRACE_COLUMNS)
 
 
 def test_format_value_is_fixed_and_leaves_missing_empty():

@@ -13,6 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+pytestmark = pytest.mark.slow  # four runs of the driver in one batch (the suite's second longest)
+
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = [ROOT / "scenarios" / s / f"{v}.sumocfg"
             for s in ("lateral_incursion", "intersection") for v in ("compliant", "noncompliant")]

@@ -30,6 +30,15 @@ def png_size(path):
     return width, height, len(data)
 
 
+def coloured_fraction(path) -> float:
+    """Fraction of the figure's pixels in a saturated colour: the data (lines, markers, patches),
+    not the white background or the grey and black axes, grid and text."""
+    from matplotlib.image import imread
+
+    rgb = imread(path)[..., :3]
+    return float(((rgb.max(axis=-1) - rgb.min(axis=-1)) > 0.25).mean())
+
+
 def test_constant_controller_figures(batch_dir):
     """No emotion columns (constant controller): trajectories and kinematics only."""
     code = cli.main(["plot", str(batch_dir)])
@@ -40,6 +49,8 @@ def test_constant_controller_figures(batch_dir):
     for name in names:
         w, h, size = png_size(batch_dir / "figures" / name)
         assert 300 < w <= 1400 and 200 < h <= 1400 and size < 400_000
+        # the runs are drawn, not only empty axes
+        assert coloured_fraction(batch_dir / "figures" / name) > 0.002, name
 
 
 def test_emotion_figures_and_predictions(batch_dir, tmp_path):
@@ -72,12 +83,19 @@ def test_emotion_figures_and_predictions(batch_dir, tmp_path):
              other_weights=np.full((T, P), 1 / P, np.float32))
 
     written = plot_batch(out)
+    emotion = (out / "figures" / "lateral_incursion_emotion.png").read_bytes()
     names = sorted(p.name for p in written)
     assert names == sorted(f"{s}_{k}.png" for s in ("lateral_incursion", "intersection")
                            for k in ("trajectories", "kinematics", "emotion", "circumplex"))
     for path in written:
         png_size(path)
+        assert coloured_fraction(path) > 0.002, path.name
     assert key_moments(run)[0] == pytest.approx(float(run.time.iloc[5]))
+    # the emotion figure draws the data: other valence values give another picture
+    traces["valence"] = -traces["valence"].abs() * 3
+    traces.to_csv(out / "traces.csv", index=False)
+    plot_batch(out)
+    assert (out / "figures" / "lateral_incursion_emotion.png").read_bytes() != emotion
 
 
 def test_plot_without_batch_is_a_user_error(tmp_path, capsys):
