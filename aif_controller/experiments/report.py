@@ -228,47 +228,46 @@ def _pct(x: float) -> str:
     return "n/a" if math.isnan(x) else f"{100 * x:.0f} %"
 
 
-def findings(m) -> list[Finding]:
-    """Each finding of ``docs/findings.md`` checked on the run measures ``m`` (see :func:`run_measures`)."""
-    from ..model.params import DriverParams
+def _need(df, *columns) -> bool:
+    return all(c in df.columns and df[c].notna().any() for c in columns)
 
-    out: list[Finding] = []
 
-    def sel(scenario, variant, outcome=None, exclude=None):
-        df = m[(m.scenario == scenario) & (m.variant == variant)]
-        if outcome is not None:
-            df = df[df.outcome == outcome]
-        if exclude is not None:
-            df = df[df.outcome != exclude]
-        return df
+def _tol() -> str:
+    return f"± {TIME_TOLERANCE:g} s"
 
-    def add(scenario, variant, statement, criterion, df, measure):
-        if not len(df):
-            out.append(Finding(scenario, variant, statement, criterion, "no runs", None))
-            return
-        measured, holds = measure(df)
-        out.append(Finding(scenario, variant, statement, criterion, measured, holds))
 
-    def need(df, *columns):
-        return all(c in df.columns and df[c].notna().any() for c in columns)
+def near(desc: str, column: str, target: float, what: str, guard: str | None = None,
+         missing: str = "no arousal data"):
+    """``(criterion, measure)``: the median of ``column`` over runs within TIME_TOLERANCE of the
+    paper's ``target``; n/a (``missing``) when the runs lack the ``guard`` column."""
+    def measure(d):
+        if guard is not None and not _need(d, guard):
+            return missing, None
+        return _near(d, column, target, what)
+    return f"{desc} {target:g} {_tol()}", measure
 
-    def frac_check(df, fn, column, threshold, what):
-        if not need(df, column):
+
+def fraction(criterion: str, mask, column: str, threshold: float, what: str):
+    """``(criterion, measure)``: at least ``threshold`` of the runs with ``column`` pass ``mask``."""
+    def measure(d):
+        if not _need(d, column):
             return f"no {column} data", None
-        f, n = _fraction(df, fn, column)
+        f, n = _fraction(d, mask, column)
         return f"{_pct(f)} of {n} runs {what}", f >= threshold
+    return criterion, measure
 
-    tol = f"± {TIME_TOLERANCE:g} s"
 
-    # --- lateral incursion, compliant
-    sc, va = "lateral_incursion", "compliant"
-    df = sel(sc, va)
-    add(sc, va, "no collision", "0 collisions", df,
-        lambda d: (f"{int((d.outcome == 'collision').sum())} of {len(d)} runs collided",
-                   bool((d.outcome == "collision").sum() == 0)))
+def collisions(criterion: str, ok):
+    """``(criterion, measure)``: the number of collision runs satisfies ``ok(count, runs)``."""
+    def measure(d):
+        k = int((d.outcome == "collision").sum())
+        return f"{k} of {len(d)} runs collided", bool(ok(k, len(d)))
+    return criterion, measure
 
-    def rise_peak_fall(d, target):
-        if not need(d, "peak_arousal"):
+
+def rise_peak_fall(target: float):
+    def measure(d):
+        if not _need(d, "peak_arousal"):
             return "no arousal data", None
         rose, n = _fraction(d, lambda x: x.peak_arousal >= AROUSAL_ONSET, "peak_arousal")
         med, _ = _median(d, "peak_arousal_time")
@@ -276,66 +275,39 @@ def findings(m) -> list[Finding]:
         text = (f"rises in {_pct(rose)}; median peak at {med:.2f} s; falls after in {_pct(fell)} "
                 f"(n={n})")
         return text, bool(rose >= MOST and abs(med - target) <= TIME_TOLERANCE and fell >= MOST)
+    return (f"≥ {MOST:.0%} of runs reach arousal_norm ≥ {AROUSAL_ONSET:g}; median peak time "
+            f"{target:g} {_tol()}; ≥ {MOST:.0%} end below {FALL_FRACTION:g} × their peak"), measure
 
-    add(sc, va, "arousal rises as the vehicles approach (peak near 1.4 s), then falls",
-        f"≥ {MOST:.0%} of runs reach arousal_norm ≥ {AROUSAL_ONSET:g}; median peak time 1.4 {tol}; "
-        f"≥ {MOST:.0%} end below {FALL_FRACTION:g} × their peak", df,
-        lambda d: rise_peak_fall(d, 1.4))
 
-    def turns_positive(d):
-        if not need(d, "max_emotion_x"):
+def turns_positive(target: float):
+    def measure(d):
+        if not _need(d, "max_emotion_x"):
             return "no valence data", None
         pos, n = _fraction(d, lambda x: x.max_emotion_x >= VALENCE_VISIBLE, "max_emotion_x")
         med, _ = _median(d, "max_valence_time")
         return (f"positive in {_pct(pos)} of {n} runs; median time of max valence {med:.2f} s",
-                bool(pos >= MOST and abs(med - 4.2) <= TIME_TOLERANCE))
+                bool(pos >= MOST and abs(med - target) <= TIME_TOLERANCE))
+    return (f"≥ {MOST:.0%} of runs reach emotion_x ≥ {VALENCE_VISIBLE:g}; median time of max "
+            f"valence {target:g} {_tol()}"), measure
 
-    add(sc, va, "valence turns positive (peak near 4.2 s)",
-        f"≥ {MOST:.0%} of runs reach emotion_x ≥ {VALENCE_VISIBLE:g}; median time of max valence "
-        f"4.2 {tol}", df, turns_positive)
-    add(sc, va, "no evasive policy",
-        f"≥ {MOST:.0%} of runs stay within {LANE_KEEP:g} m of the start line and {SPEED_KEEP:g} m/s "
-        f"of the start speed", df,
-        lambda d: frac_check(d, lambda x: (x.max_abs_lateral < LANE_KEEP)
-                             & (x.min_speed >= x.v0 - SPEED_KEEP), "max_abs_lateral", MOST,
-                             "keep lane and speed"))
 
-    # --- lateral incursion, non-compliant
-    va = "noncompliant"
-    df = sel(sc, va)
-    add(sc, va, "arousal rises from the incursion on (about 0.8 s)",
-        f"median first time of arousal_norm ≥ {AROUSAL_ONSET:g}: 0.8 {tol}", df,
-        lambda d: _near(d, "arousal_onset", 0.8, "arousal onset") if need(d, "peak_arousal")
-        else ("no arousal data", None))
-    add(sc, va, "valence falls", f"≥ {MOST:.0%} of runs reach emotion_x ≤ −{VALENCE_VISIBLE:g}", df,
-        lambda d: frac_check(d, lambda x: x.min_emotion_x <= -VALENCE_VISIBLE, "min_emotion_x", MOST,
-                             "fall"))
-    add(sc, va, "the ego replans near 3.4 s", f"median first_replan_time 3.4 {tol}", df,
-        lambda d: _near(d, "first_replan_time", 3.4, "replan") if "n_replans" in d and
-        d.n_replans.notna().any() else ("no replan data", None))
-    add(sc, va, "it brakes and swerves left",
-        f"≥ {MOST:.0%} of runs slow by ≥ {SPEED_KEEP:g} m/s and move ≥ {SWERVE:g} m left", df,
-        lambda d: frac_check(d, lambda x: (x.min_speed <= x.v0 - SPEED_KEEP) & (x.max_left >= SWERVE),
-                             "min_speed", MOST, "brake and swerve left"))
-    add(sc, va, "arousal peaks near 3.8 s", f"median time of peak arousal_norm 3.8 {tol}", df,
-        lambda d: _near(d, "peak_arousal_time", 3.8, "arousal") if need(d, "peak_arousal")
-        else ("no arousal data", None))
-
-    def second_replan(d):
-        if not need(d, "n_replans"):
+def second_replan(target: float):
+    def measure(d):
+        if not _need(d, "n_replans"):
             return "no replan data", None
         two, n = _fraction(d, lambda x: x.n_replans >= 2, "n_replans")
         med, k = _median(d, "second_replan_time")
         if k == 0:
             return f"a second replan in {_pct(two)} of {n} runs", False
         return (f"a second replan in {_pct(two)} of {n} runs, median at {med:.2f} s",
-                bool(two >= MAJORITY and abs(med - 4.6) <= TIME_TOLERANCE))
+                bool(two >= MAJORITY and abs(med - target) <= TIME_TOLERANCE))
+    return (f"≥ {MAJORITY:.0%} of runs replan twice; median second replan {target:g} {_tol()}",
+            measure)
 
-    add(sc, va, "a second replan near 4.6 s",
-        f"≥ {MAJORITY:.0%} of runs replan twice; median second replan 4.6 {tol}", df, second_replan)
 
-    def recovers(d):
-        if not need(d, "arousal_fell", "valence_recovery"):
+def recovers():
+    def measure(d):
+        if not _need(d, "arousal_fell", "valence_recovery"):
             return "no emotion data", None
         ok = d[d.outcome != "collision"]
         if not len(ok):
@@ -343,131 +315,205 @@ def findings(m) -> list[Finding]:
         f, n = _fraction(ok, lambda x: (x.arousal_fell > 0) & (x.valence_recovery >= 0.5),
                          "valence_recovery")
         return f"{_pct(f)} of {n} runs without a collision", bool(f >= MOST)
+    return (f"≥ {MOST:.0%} of the runs without a collision end with arousal below "
+            f"{FALL_FRACTION:g} × peak and valence at least half-way back from its minimum to 0"), measure
 
-    add(sc, va, "afterwards arousal falls and valence recovers",
-        f"≥ {MOST:.0%} of the runs without a collision end with arousal below {FALL_FRACTION:g} × "
-        f"peak and valence at least half-way back from its minimum to 0", df, recovers)
 
-    def passes(d, labels, outcome_filter=None):
-        if not need(d, "peak_arousal") or not d.labels.map(len).any():
+def passes(criterion: str, labels):
+    def measure(d):
+        if not _need(d, "peak_arousal") or not d.labels.map(len).any():
             return "no label data", None
         f = float(d.labels.map(lambda s: _subsequence(s, labels)).mean())
         return f"{_pct(f)} of {len(d)} runs", f >= MAJORITY
+    return criterion, measure
 
-    add(sc, va, "circumplex: angry, then relaxed",
-        f"≥ {MAJORITY:.0%} of runs visit angry and later relaxed", df,
-        lambda d: passes(d, ("angry", "relaxed")))
 
-    # --- both scenarios: non-compliant vs compliant
-    for scn in PAPER_SCENARIOS:
-        c, n = sel(scn, "compliant"), sel(scn, "noncompliant")
+def compliance_compared():
+    def measure(d):
+        c, n = d[d.variant == "compliant"], d[d.variant == "noncompliant"]
+        if not len(c) or not len(n):
+            return "needs both variants", None
+        if not (_need(c, "min_valence", "max_arousal") and _need(n, "min_valence", "max_arousal")):
+            return "no emotion data", None
+        cv, nv = c.min_valence.median(), n.min_valence.median()
+        ca, na = c.max_arousal.median(), n.max_arousal.median()
+        return (f"median min valence {nv:.4g} vs {cv:.4g}; median max arousal {na:.3g} vs {ca:.3g}",
+                bool(nv < cv and na > ca))
+    return ("medians over runs (summary min_valence, max_arousal): non-compliant < compliant and "
+            "non-compliant > compliant"), measure
 
-        def compare(_d, c=c, n=n):
-            if not len(c) or not len(n):
-                return "needs both variants", None
-            if not (need(c, "min_valence", "max_arousal") and need(n, "min_valence", "max_arousal")):
-                return "no emotion data", None
-            cv, nv = c.min_valence.median(), n.min_valence.median()
-            ca, na = c.max_arousal.median(), n.max_arousal.median()
-            return (f"median min valence {nv:.4g} vs {cv:.4g}; median max arousal {na:.3g} vs {ca:.3g}",
-                    bool(nv < cv and na > ca))
 
-        add(scn, "both", "non-compliant runs reach a lower minimum valence and a higher maximum "
-            "arousal than compliant runs", "medians over runs (summary min_valence, max_arousal): "
-            "non-compliant < compliant and non-compliant > compliant", m[m.scenario == scn], compare)
+def negligible():
+    from ..model.params import DriverParams
 
-    # --- intersection, compliant
-    sc, va = "intersection", "compliant"
-    df = sel(sc, va)
     g_c = abs(DriverParams().g_collision)
 
-    def negligible(d):
-        if not need(d, "peak_arousal", "max_abs_g_collision"):
+    def measure(d):
+        if not _need(d, "peak_arousal", "max_abs_g_collision"):
             return "no arousal / g_prag_collision data", None
         a95 = float(d.peak_arousal.quantile(0.95))
         g95 = float(d.max_abs_g_collision.quantile(0.95))
         return (f"95th percentile of run max: arousal_norm {a95:.3g}, |g_prag_collision| {g95:.3g}",
                 bool(a95 < AROUSAL_NEGLIGIBLE and g95 < COLLISION_NEGLIGIBLE * g_c))
+    return (f"95th percentile over runs of the run's max arousal_norm < {AROUSAL_NEGLIGIBLE:g} and "
+            f"of max |g_prag_collision| < {COLLISION_NEGLIGIBLE:g} × |g_C| = "
+            f"{COLLISION_NEGLIGIBLE * g_c:g}"), measure
 
-    add(sc, va, "arousal and the collision part of the pragmatic value stay negligible",
-        f"95th percentile over runs of the run's max arousal_norm < {AROUSAL_NEGLIGIBLE:g} and of "
-        f"max |g_prag_collision| < {COLLISION_NEGLIGIBLE:g} × |g_C| = {COLLISION_NEGLIGIBLE * g_c:g}",
-        df, negligible)
-    add(sc, va, "valence stays neutral",
-        f"median over runs of the fraction of steps with |emotion_x| ≤ {VALENCE_VISIBLE:g} is "
-        f"≥ {CALM_ROWS:.0%}", df,
-        lambda d: (f"median {_pct(_median(d, 'neutral_rows')[0])} of steps",
-                   bool(_median(d, "neutral_rows")[0] >= CALM_ROWS)) if need(d, "neutral_rows")
-        else ("no valence data", None))
-    add(sc, va, "the ego passes first",
-        f"≥ {MOST:.0%} of runs: no collision and the ego reaches the crossing of the paths first", df,
-        lambda d: frac_check(d, lambda x: (x.ego_first > 0) & (x.outcome != "collision"),
-                             "ego_first", MOST, "ego first"))
-    add(sc, va, "the label stays calm",
-        f"median over runs of the fraction of steps labelled calm is ≥ {CALM_ROWS:.0%}", df,
-        lambda d: (f"median {_pct(_median(d, 'calm_rows')[0])} of steps calm; "
-                   f"{_pct(float((d.calm_rows >= 1.0).mean()))} of runs calm throughout",
-                   bool(_median(d, "calm_rows")[0] >= CALM_ROWS)) if need(d, "calm_rows")
-        else ("no label data", None))
 
-    # --- intersection, non-compliant
-    va = "noncompliant"
-    df = sel(sc, va)
+def median_share(criterion: str, column: str, what: str, missing: str, extra=None):
+    """``(criterion, measure)``: the median over runs of a per-run share reaches CALM_ROWS."""
+    def measure(d):
+        if not _need(d, column):
+            return missing, None
+        med = _median(d, column)[0]
+        text = f"median {_pct(med)} of steps{what}" + (extra(d) if extra else "")
+        return text, bool(med >= CALM_ROWS)
+    return criterion, measure
 
-    def onset3(d):
-        if not need(d, "peak_arousal", "min_emotion_x"):
+
+def onsets(target: float):
+    def measure(d):
+        if not _need(d, "peak_arousal", "min_emotion_x"):
             return "no emotion data", None
         a, na = _median(d, "arousal_onset")
         v, nv = _median(d, "valence_fall_time")
-        ok = na > 0 and nv > 0 and abs(a - 3.0) <= TIME_TOLERANCE and abs(v - 3.0) <= TIME_TOLERANCE
+        ok = (na > 0 and nv > 0 and abs(a - target) <= TIME_TOLERANCE
+              and abs(v - target) <= TIME_TOLERANCE)
         return (f"median arousal onset {_fmt(a) or 'none'} s (n={na}), median valence fall "
-                f"{_fmt(v) or 'none'} s (n={nv})",
-                bool(ok))
+                f"{_fmt(v) or 'none'} s (n={nv})", bool(ok))
+    return (f"median first time of arousal_norm ≥ {AROUSAL_ONSET:g} and of emotion_x ≤ "
+            f"−{VALENCE_VISIBLE:g}: both {target:g} {_tol()}"), measure
 
-    add(sc, va, "after about 3 s arousal rises and valence falls",
-        f"median first time of arousal_norm ≥ {AROUSAL_ONSET:g} and of emotion_x ≤ "
-        f"−{VALENCE_VISIBLE:g}: both 3 {tol}", df, onset3)
-    ok_df = sel(sc, va, exclude="collision")
-    add(sc, va, "near 5 s the ego brakes",
-        f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s², runs without a collision: 5 {tol}",
-        ok_df, lambda d: _near(d, "brake_time", 5.0, "braking"))
-    add(sc, va, "the ego gives up its priority",
-        f"≥ {MAJORITY:.0%} of runs without a collision: the other vehicle reaches the crossing of the "
-        f"paths first", ok_df,
-        lambda d: frac_check(d, lambda x: x.ego_first == 0, "ego_first", MAJORITY, "yield"))
-    add(sc, va, "then arousal drops and valence rises",
-        f"≥ {MOST:.0%} of runs without a collision end with arousal below {FALL_FRACTION:g} × peak "
-        f"and valence at least half-way back from its minimum to 0", ok_df,
-        lambda d: frac_check(d, lambda x: (x.arousal_fell > 0) & (x.valence_recovery >= 0.5),
-                             "valence_recovery", MOST, "recover"))
-    add(sc, va, "some runs end in a collision", "at least one collision, and not every run", df,
-        lambda d: (f"{int((d.outcome == 'collision').sum())} of {len(d)} runs collided",
-                   bool(0 < (d.outcome == "collision").sum() < len(d))))
-    coll = sel(sc, va, outcome="collision")
-    add(sc, va, "with a collision: braking near 5.2 s",
-        f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s², collision runs: 5.2 {tol}", coll,
-        lambda d: _near(d, "brake_time", 5.2, "braking"))
-    add(sc, va, "with a collision: arousal falls before the impact (the collision has become certain)",
-        f"≥ {MAJORITY:.0%} of collision runs: arousal at the last planning step below "
-        f"{FALL_FRACTION:g} × the run's peak", coll,
-        lambda d: frac_check(d, lambda x: x.arousal_fell > 0, "arousal_fell", MAJORITY, "fall"))
 
-    def later_less(d):
-        ok = sel(sc, va, exclude="collision")
-        if not need(d, "valence_recovery") or not need(ok, "valence_recovery"):
+def later_and_less():
+    def measure(d, others):
+        if not _need(d, "valence_recovery") or not _need(others, "valence_recovery"):
             return "needs valence data of runs with and without a collision", None
-        rc, ro = d.valence_recovery.median(), ok.valence_recovery.median()
+        rc, ro = d.valence_recovery.median(), others.valence_recovery.median()
         return (f"median recovery {rc:.2f} (collision) vs {ro:.2f} (no collision) of the minimum",
                 bool(rc < ro))
+    return ("median recovery (last valence − min) / |min| of collision runs < that of the other "
+            "runs (a run ends at its collision, so 'later' is not observable)"), measure
 
-    add(sc, va, "with a collision: valence recovers later and less",
-        "median recovery (last valence − min) / |min| of collision runs < that of the other runs "
-        "(a run ends at its collision, so 'later' is not observable)", coll, later_less)
-    add(sc, va, "circumplex: angry → sad → relaxed", f"≥ {MAJORITY:.0%} of runs without a "
-        "collision visit angry, sad and relaxed in this order", ok_df,
-        lambda d: passes(d, ("angry", "sad", "relaxed")))
-    add(sc, va, "with a collision: sad → depressed", f"≥ {MAJORITY:.0%} of collision runs visit sad "
-        "then depressed", coll, lambda d: passes(d, ("sad", "depressed")))
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the findings table: which runs, the paper's statement, and how it is checked
+    (the criterion's text and its measure are made together, from one target)."""
+
+    scenario: str
+    variant: str  # or "both": the scenario's compliant and non-compliant runs
+    runs: str  # "all", "no_collision" or "collision"
+    statement: str
+    check: tuple  # (criterion, measure(runs) -> (measured, holds)) from a builder above
+    against: bool = False  # the measure also gets the variant's runs without a collision
+
+
+def _checks() -> list[Check]:
+    LI, IS, C, N = "lateral_incursion", "intersection", "compliant", "noncompliant"
+    brake = f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s²,"
+    rows = [
+        Check(LI, C, "all", "no collision", collisions("0 collisions", lambda k, n: k == 0)),
+        Check(LI, C, "all", "arousal rises as the vehicles approach (peak near 1.4 s), then falls",
+              rise_peak_fall(1.4)),
+        Check(LI, C, "all", "valence turns positive (peak near 4.2 s)", turns_positive(4.2)),
+        Check(LI, C, "all", "no evasive policy", fraction(
+            f"≥ {MOST:.0%} of runs stay within {LANE_KEEP:g} m of the start line and "
+            f"{SPEED_KEEP:g} m/s of the start speed",
+            lambda x: (x.max_abs_lateral < LANE_KEEP) & (x.min_speed >= x.v0 - SPEED_KEEP),
+            "max_abs_lateral", MOST, "keep lane and speed")),
+        Check(LI, N, "all", "arousal rises from the incursion on (about 0.8 s)", near(
+            f"median first time of arousal_norm ≥ {AROUSAL_ONSET:g}:", "arousal_onset", 0.8,
+            "arousal onset", guard="peak_arousal")),
+        Check(LI, N, "all", "valence falls", fraction(
+            f"≥ {MOST:.0%} of runs reach emotion_x ≤ −{VALENCE_VISIBLE:g}",
+            lambda x: x.min_emotion_x <= -VALENCE_VISIBLE, "min_emotion_x", MOST, "fall")),
+        Check(LI, N, "all", "the ego replans near 3.4 s", near(
+            "median first_replan_time", "first_replan_time", 3.4, "replan", guard="n_replans",
+            missing="no replan data")),
+        Check(LI, N, "all", "it brakes and swerves left", fraction(
+            f"≥ {MOST:.0%} of runs slow by ≥ {SPEED_KEEP:g} m/s and move ≥ {SWERVE:g} m left",
+            lambda x: (x.min_speed <= x.v0 - SPEED_KEEP) & (x.max_left >= SWERVE), "min_speed",
+            MOST, "brake and swerve left")),
+        Check(LI, N, "all", "arousal peaks near 3.8 s", near(
+            "median time of peak arousal_norm", "peak_arousal_time", 3.8, "arousal",
+            guard="peak_arousal")),
+        Check(LI, N, "all", "a second replan near 4.6 s", second_replan(4.6)),
+        Check(LI, N, "all", "afterwards arousal falls and valence recovers", recovers()),
+        Check(LI, N, "all", "circumplex: angry, then relaxed", passes(
+            f"≥ {MAJORITY:.0%} of runs visit angry and later relaxed", ("angry", "relaxed"))),
+    ]
+    rows += [Check(s, "both", "all", "non-compliant runs reach a lower minimum valence and a "
+                   "higher maximum arousal than compliant runs", compliance_compared())
+             for s in PAPER_SCENARIOS]
+    rows += [
+        Check(IS, C, "all", "arousal and the collision part of the pragmatic value stay negligible",
+              negligible()),
+        Check(IS, C, "all", "valence stays neutral", median_share(
+            f"median over runs of the fraction of steps with |emotion_x| ≤ {VALENCE_VISIBLE:g} is "
+            f"≥ {CALM_ROWS:.0%}", "neutral_rows", "", "no valence data")),
+        Check(IS, C, "all", "the ego passes first", fraction(
+            f"≥ {MOST:.0%} of runs: no collision and the ego reaches the crossing of the paths first",
+            lambda x: (x.ego_first > 0) & (x.outcome != "collision"), "ego_first", MOST,
+            "ego first")),
+        Check(IS, C, "all", "the label stays calm", median_share(
+            f"median over runs of the fraction of steps labelled calm is ≥ {CALM_ROWS:.0%}",
+            "calm_rows", " calm", "no label data",
+            extra=lambda d: f"; {_pct(float((d.calm_rows >= 1.0).mean()))} of runs calm throughout")),
+        Check(IS, N, "all", "after about 3 s arousal rises and valence falls", onsets(3.0)),
+        Check(IS, N, "no_collision", "near 5 s the ego brakes", near(
+            f"{brake} runs without a collision:", "brake_time", 5.0, "braking")),
+        Check(IS, N, "no_collision", "the ego gives up its priority", fraction(
+            f"≥ {MAJORITY:.0%} of runs without a collision: the other vehicle reaches the crossing "
+            f"of the paths first", lambda x: x.ego_first == 0, "ego_first", MAJORITY, "yield")),
+        Check(IS, N, "no_collision", "then arousal drops and valence rises", fraction(
+            f"≥ {MOST:.0%} of runs without a collision end with arousal below {FALL_FRACTION:g} × "
+            f"peak and valence at least half-way back from its minimum to 0",
+            lambda x: (x.arousal_fell > 0) & (x.valence_recovery >= 0.5), "valence_recovery",
+            MOST, "recover")),
+        Check(IS, N, "all", "some runs end in a collision", collisions(
+            "at least one collision, and not every run", lambda k, n: 0 < k < n)),
+        Check(IS, N, "collision", "with a collision: braking near 5.2 s", near(
+            f"{brake} collision runs:", "brake_time", 5.2, "braking")),
+        Check(IS, N, "collision", "with a collision: arousal falls before the impact (the "
+              "collision has become certain)", fraction(
+                  f"≥ {MAJORITY:.0%} of collision runs: arousal at the last planning step below "
+                  f"{FALL_FRACTION:g} × the run's peak", lambda x: x.arousal_fell > 0,
+                  "arousal_fell", MAJORITY, "fall")),
+        Check(IS, N, "collision", "with a collision: valence recovers later and less",
+              later_and_less(), against=True),
+        Check(IS, N, "no_collision", "circumplex: angry → sad → relaxed", passes(
+            f"≥ {MAJORITY:.0%} of runs without a collision visit angry, sad and relaxed in this "
+            f"order", ("angry", "sad", "relaxed"))),
+        Check(IS, N, "collision", "with a collision: sad → depressed", passes(
+            f"≥ {MAJORITY:.0%} of collision runs visit sad then depressed", ("sad", "depressed"))),
+    ]
+    return rows
+
+
+def findings(m) -> list[Finding]:
+    """Each finding of ``docs/findings.md`` checked on the run measures ``m`` (see
+    :func:`run_measures`): one :class:`Finding` per row of :func:`_checks`, in its order."""
+    out = []
+    for row in _checks():
+        df = m[m.scenario == row.scenario]
+        if row.variant != "both":
+            df = df[df.variant == row.variant]
+        if row.runs == "collision":
+            df = df[df.outcome == "collision"]
+        elif row.runs == "no_collision":
+            df = df[df.outcome != "collision"]
+        criterion, measure = row.check
+        if not len(df):
+            out.append(Finding(row.scenario, row.variant, row.statement, criterion, "no runs", None))
+            continue
+        if row.against:
+            others = m[(m.scenario == row.scenario) & (m.variant == row.variant)
+                       & (m.outcome != "collision")]
+            measured, holds = measure(df, others)
+        else:
+            measured, holds = measure(df)
+        out.append(Finding(row.scenario, row.variant, row.statement, criterion, measured, holds))
     return out
 
 
