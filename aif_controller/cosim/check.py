@@ -1,5 +1,5 @@
 """``aif-sumo check SCENARIO``: what a scenario will do, and what in it a user should fix, without
-simulating the driver (``docs/authoring.md``, "Checking a scenario").
+simulating the driver (``docs/authoring.md``, "3. Check it").
 
 It reads the scenario as :func:`~.scenario.load_scenario` does (every error there is an error
 here), then reports:

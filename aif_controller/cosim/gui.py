@@ -2,7 +2,7 @@
 
 Everything is drawn through :class:`~.sumo.SumoAdapter` (traci backend), as SUMO polygons and POIs
 and vehicle colours, and updated once per planning step from the controller's
-:class:`~.controllers.DriverView` (``docs/authoring.md``, "Watching a run"):
+:class:`~.interface.DriverView` (``docs/authoring.md``, "4. Watch it in sumo-gui"):
 
 - the ego in the colour of its circumplex label (:data:`LABEL_COLOURS`);
 - its planned path, a polyline of the predicted footprint centres (:data:`PATH_COLOUR`);
@@ -132,7 +132,7 @@ def emotion_text(view) -> str:
 
 
 class LiveView:
-    """Draws the controller's :class:`~.controllers.DriverView` into sumo-gui (module docstring)."""
+    """Draws the controller's :class:`~.interface.DriverView` into sumo-gui (module docstring)."""
 
     def __init__(self, sumo, ego_id: str, follow: bool, net_boundary, screenshots: Path | None = None):
         self.sumo = sumo

@@ -2,7 +2,7 @@
 
 ``aif-sumo sweep SCENARIO.sumocfg --vary NAME=V1,V2,... [--vary ...] --runs N --out DIR``
 
-A varied NAME is one of (``docs/authoring.md``, "Sweeps"):
+A varied NAME is one of (``docs/authoring.md``, "5. Sweep the incursion"):
 
 - a model parameter (``aif-sumo params``), e.g. ``surprise_threshold``: passed to every run of the
   grid point as an override, as ``--set`` would;
