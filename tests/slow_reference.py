@@ -125,3 +125,28 @@ def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other
             np.add.at(g, (ix[0], ix[1]), params.g_collision * sev * o.weights[ix[2]])
         hits.append(seen[:, -1] | before[:, 0])
     return g, hits
+
+
+def lane_term(ego, s, params):
+    """Lane position and off-road terms (N,) for ego states (N, 5)."""
+    from aif_controller.model.kinematics import wrap_angle
+    from aif_controller.model.road import ALIGNED
+
+    road = ego.road
+    out = np.zeros(len(s))
+    if len(ego.route_segs):
+        dist, _ = road.frame(s[:, :2], ego.route_segs)
+        aligned = np.abs(wrap_angle(s[:, 2, None] - road.seg_heading[ego.route_segs][None])) <= ALIGNED
+        half = road.seg_half_width[ego.route_segs][None]
+        frac = np.where(aligned, np.minimum(dist / half, 1.0), 1.0).min(axis=1)
+        out += params.g_lane_change * frac
+    else:
+        out += params.g_lane_change
+    if len(ego.road_segs):
+        dist, _ = road.frame(s[:, :2], ego.road_segs)
+        on = road.on_road(s[:, :2], ego.road_segs, dist=dist)
+    else:
+        on = np.zeros(len(s), dtype=bool)
+    out += np.where(on, 0.0, params.g_off_road)
+    return out
+

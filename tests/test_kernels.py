@@ -132,3 +132,20 @@ def test_rollout_matches_stepping(shape):
     for k in range(h):  # the plain definition: H steps of bicycle_step
         s = bicycle_step(s, accel[..., k], steer_rate[..., k], 0.2, 4.2)
         np.testing.assert_allclose(got[..., k, :], s, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("net", list(NETS))
+def test_lane_term_matches_the_reference(net):
+    from aif_controller.model.planner import EgoModel, lane_term
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        centre = road.seg_a[rng.integers(len(road.seg_a))]
+        near = road.segments_near(centre, 60.0)
+        route = near[rng.random(len(near)) < 0.5]
+        ego = EgoModel(road, 4.2, 1.72, 15.0, route, near)
+        s = np.zeros((400, 5))
+        s[:, :2] = centre + rng.normal(0, 8.0, (400, 2))
+        s[:, 2] = rng.uniform(-4, 4, 400)
+        np.testing.assert_array_equal(lane_term(ego, s, P), ref.lane_term(ego, s, P))

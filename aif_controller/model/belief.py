@@ -94,8 +94,7 @@ class Transition:
         norm context as flat arrays (its lane segments, its stop-line lane) and the parameters."""
         road, ctx, p = self.road, self.ctx, self.params
         segs, row = ctx.segs, ctx.row_segs
-        seg = np.column_stack([road.seg_a[segs], road.seg_dir[segs], road.seg_len[segs],
-                               road.seg_half_width[segs]]).reshape(-1, 6)
+        seg = road.seg_rows(segs)
         row_arr = np.column_stack([road.seg_a[row], road.seg_dir[row], road.seg_len[row],
                                    road.seg_b[row]]).reshape(-1, 7)
         n_la = 2 if p.norm_lookahead > 0 else 0

@@ -536,6 +536,48 @@ def rollout_positions(s0, v, d, beta, dt, l_r):
     return out
 
 
+@njit(cache=True)
+def _seg_dist(px, py, seg, k):
+    """Distance of (px, py) to segment row ``k`` of ``seg``, as ``Road.frame`` computes it."""
+    rx = px - seg[k, 0]
+    ry = py - seg[k, 1]
+    proj = rx * seg[k, 2] + ry * seg[k, 3]
+    t = min(max(proj, 0.0), seg[k, 4])
+    return math.sqrt(max(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0))
+
+
+@njit(cache=True)
+def lane_fraction(s, seg, heading, aligned):
+    """The ego's lane-position fraction (N,) of states ``s`` (N, >= 3) against route segments
+    ``seg`` (K, 6) with headings (K,), as ``planner.lane_term`` computes it: the least
+    ``min(dist / half_width, 1)`` over the segments aligned within ``aligned`` (rad), else 1."""
+    n = s.shape[0]
+    out = np.empty(n)
+    two_pi = 2.0 * np.pi
+    for i in range(n):
+        frac = 1.0
+        for k in range(seg.shape[0]):
+            rel = (s[i, 2] - heading[k] + np.pi) % two_pi - np.pi
+            if abs(rel) <= aligned:
+                frac = min(frac, min(_seg_dist(s[i, 0], s[i, 1], seg, k) / seg[k, 5], 1.0))
+        out[i] = frac
+    return out
+
+
+@njit(cache=True)
+def on_lanes(points, seg):
+    """(N,) True where a point of ``points`` (N, >= 2) is within the half width of a segment of
+    ``seg`` (K, 6)."""
+    n = points.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        for k in range(seg.shape[0]):
+            if _seg_dist(points[i, 0], points[i, 1], seg, k) <= seg[k, 5]:
+                out[i] = True
+                break
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny input."""
     p = np.zeros((2, 7))
@@ -549,6 +591,8 @@ def warm_up() -> None:
                    np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g)
     v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
     rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
+    lane_fraction(np.zeros((2, 5)), seg, np.zeros(1), 1.0)
+    on_lanes(np.zeros((2, 2)), seg)
     rng = np.random.default_rng(0)
     draw_controls(rng, p, 3, 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
     draw_uniform(rng, 2)

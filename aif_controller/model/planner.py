@@ -91,10 +91,10 @@ def lane_term(ego: EgoModel, s, params: DriverParams) -> np.ndarray:
     road = ego.road
     out = np.zeros(len(s))
     if len(ego.route_segs):
-        dist, _ = road.frame(s[:, :2], ego.route_segs)
-        aligned = np.abs(wrap_angle(s[:, 2, None] - road.seg_heading[ego.route_segs][None])) <= ALIGNED
-        half = road.seg_half_width[ego.route_segs][None]
-        frac = np.where(aligned, np.minimum(dist / half, 1.0), 1.0).min(axis=1)
+        # min over the aligned route segments of min(dist / half width, 1), else 1 (a kernel)
+        frac = kernels.lane_fraction(np.ascontiguousarray(s, dtype=float),
+                                     road.seg_rows(ego.route_segs),
+                                     np.ascontiguousarray(road.seg_heading[ego.route_segs]), ALIGNED)
         out += params.g_lane_change * frac
     else:
         out += params.g_lane_change

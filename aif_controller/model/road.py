@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from . import kernels
+
 from .kinematics import wrap_angle
 
 #: lanes whose ends have no connection are extended by this much (m), so that the road does not
@@ -183,6 +185,13 @@ class Road:
                                     self.seg_dir, self.seg_len)[0]
         return np.nonzero(d <= radius)[0]
 
+    def seg_rows(self, segs: np.ndarray) -> np.ndarray:
+        """Segments ``segs`` as the rows ``(ax, ay, dx, dy, length, half_width)`` (K, 6) that
+        the kernels of :mod:`.kernels` read."""
+        return np.ascontiguousarray(np.column_stack(
+            [self.seg_a[segs], self.seg_dir[segs], self.seg_len[segs],
+             self.seg_half_width[segs]]).reshape(-1, 6))
+
     def segments_in_box(self, segs: np.ndarray, lo, hi) -> np.ndarray:
         """The segments of ``segs`` that come within their lane's half width of the box
         ``lo``-``hi`` (2,): the only ones that can contain a point inside it."""
@@ -210,10 +219,11 @@ class Road:
 
     def on_road(self, points, segs: np.ndarray, dist=None) -> np.ndarray:
         """(N,) True where a point lies on a lane or a junction area."""
-        if dist is None:
-            dist, _ = self.frame(points, segs)
-        inside = (dist <= self.seg_half_width[segs][None]).any(axis=1)
         points = np.asarray(points, float)
+        if dist is None:
+            inside = kernels.on_lanes(np.ascontiguousarray(points), self.seg_rows(segs))
+        else:
+            inside = (dist <= self.seg_half_width[segs][None]).any(axis=1)
         for j in self.junctions_near(points.mean(axis=0) if len(points) else np.zeros(2), 0.0,
                                      spread=_spread(points)):
             inside |= shapely.contains_xy(self.junctions[j].area, points[:, 0], points[:, 1])
