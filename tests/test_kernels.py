@@ -149,3 +149,20 @@ def test_lane_term_matches_the_reference(net):
         s[:, :2] = centre + rng.normal(0, 8.0, (400, 2))
         s[:, 2] = rng.uniform(-4, 4, 400)
         np.testing.assert_array_equal(lane_term(ego, s, P), ref.lane_term(ego, s, P))
+
+
+@pytest.mark.parametrize("net", list(NETS))
+def test_route_following_matches_the_reference(net):
+    from aif_controller.model.planner import EgoModel, route_following
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(13)
+    for _ in range(4):
+        k = rng.integers(len(road.seg_a))
+        near = road.segments_near(road.seg_a[k], 120.0)
+        ego = EgoModel(road, 4.2, 1.72, 15.0, near[road.seg_lane[near] == road.seg_lane[k]], near)
+        start = np.array([*(road.seg_a[k] + rng.normal(0, 1.0, 2)),
+                          road.seg_heading[k] + rng.normal(0, 0.2), rng.uniform(0, 18), 0.0])
+        for offset in (0.0, 3.0 * (np.arange(P.horizon) < 15)):
+            np.testing.assert_array_equal(route_following(start, ego, P, offset=offset),
+                                          ref.route_following(start, ego, P, offset=offset))

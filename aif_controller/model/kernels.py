@@ -578,6 +578,22 @@ def on_lanes(points, seg):
     return out
 
 
+@njit(cache=True)
+def nearest_aligned(pts, dirs, x, y, c, s, cos_aligned):
+    """Index of the point of ``pts`` (N, 2) nearest (x, y) among those whose direction
+    ``dirs`` (N, 2) is within the alignment of the heading (c, s) = (cos, sin), or -1: the
+    reference point of ``planner.route_following`` (ties: the first)."""
+    best, jb = np.inf, -1
+    for j in range(pts.shape[0]):
+        if dirs[j, 0] * c + dirs[j, 1] * s >= cos_aligned:
+            rx = x - pts[j, 0]
+            ry = y - pts[j, 1]
+            d2 = rx * rx + ry * ry
+            if d2 < best or jb < 0:
+                best, jb = d2, j
+    return jb
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny input."""
     p = np.zeros((2, 7))
@@ -592,6 +608,7 @@ def warm_up() -> None:
     v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
     rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
     lane_fraction(np.zeros((2, 5)), seg, np.zeros(1), 1.0)
+    nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
     on_lanes(np.zeros((2, 2)), seg)
     rng = np.random.default_rng(0)
     draw_controls(rng, p, 3, 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)

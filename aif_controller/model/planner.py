@@ -282,11 +282,12 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
     s = np.asarray(ego_state, float).copy()
     for k in range(h):
         c, sn = np.cos(s[2]), np.sin(s[2])
-        ok = dirs @ np.array([c, sn]) >= COS_ALIGNED
-        if ok.any():
-            rel = s[:2] - pts
-            j = np.argmin(np.where(ok, rel[:, 0] ** 2 + rel[:, 1] ** 2, np.inf))
-            e = -dirs[j, 1] * rel[j, 0] + dirs[j, 0] * rel[j, 1] - offset[k]  # + when left
+        # the nearest sample aligned with the ego (a kernel: this loop runs per replan)
+        j = kernels.nearest_aligned(pts, dirs, float(s[0]), float(s[1]), float(c), float(sn),
+                                    COS_ALIGNED)
+        if j >= 0:
+            rel = s[:2] - pts[j]
+            e = -dirs[j, 1] * rel[0] + dirs[j, 0] * rel[1] - offset[k]  # + when left
             psi = wrap_angle(s[2] - heading[j])
             v = max(s[3], 1.0)
             # yaw rate of the path plus a critically damped correction of heading and offset
