@@ -152,8 +152,7 @@ def transition(model: Transition, particles, rng: np.random.Generator) -> np.nda
     state of the drawn candidate only, and scores the others without their states where they
     provably stay in their lane."""
     a, w, d1, beta = _controls(model, particles, rng)
-    u = kernels.draw_uniform(rng, len(particles))
-    return kernels.transition_step(particles, a, w, d1, beta, u, *model.kernel_args)
+    return kernels.transition_step(particles, a, w, d1, beta, rng, *model.kernel_args)
 
 
 def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params: DriverParams,

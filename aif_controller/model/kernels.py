@@ -374,14 +374,14 @@ def _next_state(p, i, a, w, d1, beta, k, dt, l_r, out):
 
 
 @njit(cache=True)
-def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
+def transition_step(p, a, w, d1, beta, rng, dt, la_dt, n_la, length, width, seg, row, row_s0,
                     stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """One norm-conditioned step of particles ``p`` (P, 7) → (P, 7).
 
     ``a``, ``w`` (P, M): the candidates' controls, clipped to the actuation limits; ``d1``,
-    ``beta`` (P, M): their new steering angle and its slip angle; ``u`` (P,): uniform draws in
-    [0, 1) that pick one candidate per particle (``numpy.cumsum`` order, as in
-    ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
+    ``beta`` (P, M): their new steering angle and its slip angle; ``rng``: the generator of the
+    uniform draws (one per particle, after the candidates' controls) that pick one candidate per
+    particle (``numpy.cumsum`` order, as in ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
     ``p_gross``: every score is ``cap`` and no norm is judged; ``a_max``: the acceleration
     limit (m/s^2).
     """
@@ -390,6 +390,7 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
                     cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
     out = np.empty((n, 7))
     cum = np.empty(m)
+    u = draw_uniform(rng, n)
     for i in range(n):
         # belief._pick: the first column whose cumulative score reaches u * total
         total = 0.0
@@ -614,7 +615,7 @@ def warm_up() -> None:
     draw_controls(rng, p, 3, 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
     draw_uniform(rng, 2)
     for r in (row, row[:0]):
-        transition_step(p, z, z, z, z, u, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
+        transition_step(p, z, z, z, z, np.random.default_rng(0), 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
