@@ -71,8 +71,11 @@ def test_batch_writes_aggregates(tmp_path):
 
 
 def _start_and_wait(out, runs):
+    # SIGINT at its default: a shell that starts the test suite in the background hands its
+    # children SIGINT ignored, and the batch would then run to its end
     proc = subprocess.Popen(batch_cmd(out, runs), env=env(), start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while not run_dirs(out):
         assert proc.poll() is None, proc.communicate()
