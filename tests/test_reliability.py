@@ -255,6 +255,8 @@ def test_plot_refuses_damaged_csvs(trace, summary, capfd, tmp_path):
 def test_scheduler_without_a_port(address, capfd, tmp_path):
     assert_error(capfd, 2, "batch", LI, "--runs", "1", "--out", tmp_path / "b", "--executor",
                  "dask", "--scheduler", address, ("--scheduler",))
+    assert_error(capfd, 2, "sweep", LI, "--vary", "horizon=20,30", "--runs", "1", "--out",
+                 tmp_path / "s", "--executor", "dask", "--scheduler", address, ("--scheduler",))
 
 
 def test_batch_resume_reruns_damaged_runs(li, tmp_path):

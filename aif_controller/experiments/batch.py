@@ -645,8 +645,6 @@ def add_batch_parser(sub) -> None:
                     "OUT/summary.csv. Re-running the same command skips finished runs.")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO.sumocfg", help="SUMO configuration files")
     p.add_argument("--runs", type=int, required=True, metavar="N", help="seeds 0..N-1 of each scenario")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                   help="simulations at a time with the local executor (default: CPU count)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     add_run_options(p)
     add_executor_options(p)
@@ -654,7 +652,9 @@ def add_batch_parser(sub) -> None:
 
 
 def add_executor_options(p) -> None:
-    """Options that choose where the runs execute (batch and reproduce)."""
+    """Options that choose where and how many runs execute (batch, sweep and reproduce)."""
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
+                   help="simulations at a time with the local executor (default: CPU count)")
     p.add_argument("--executor", choices=EXECUTORS, default="local",
                    help="local process pool (default) or an existing dask.distributed cluster")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,

@@ -716,8 +716,6 @@ def add_reproduce_parser(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--runs", type=int, default=128, metavar="N",
                    help="runs per scenario, an even number (default 128: 64 + 64)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                   help="simulations at a time (default: CPU count)")
     add_controller_option(p)
     add_set_option(p, every_run=True)
     p.add_argument("--no-predictions", action="store_true",

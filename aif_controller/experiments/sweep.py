@@ -45,7 +45,6 @@ from __future__ import annotations
 import csv
 import itertools
 import math
-import os
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -54,8 +53,8 @@ from pathlib import Path
 
 from ..cosim.outputs import write_atomic
 from ..errors import UserError
-from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, execute_specs,
-                    is_finished, summary_row)
+from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, check_scheduler,
+                    execute_specs, is_finished, summary_row)
 
 SWEEP_CSV = "sweep.csv"
 SWEEP_SUMMARY_CSV = "sweep_summary.csv"
@@ -498,8 +497,6 @@ def add_sweep_parser(sub) -> None:
     p.add_argument("--vary", action="append", required=True, metavar="NAME=V1,V2,...",
                    help=f"a varied name and its values (repeatable): {NAME_FORMS}")
     p.add_argument("--runs", type=int, required=True, metavar="N", help="seeds 0..N-1 per grid point")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="J",
-                   help="simulations at a time with the local executor (default: CPU count)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     add_run_options(p)
     add_executor_options(p)
@@ -510,8 +507,8 @@ def _cmd_sweep(args) -> int:
     from ..options import overrides_from_args
 
     t0 = time.perf_counter()
-    if args.executor == "dask" and not args.scheduler:
-        raise UserError("--executor dask: give the cluster's scheduler with --scheduler tcp://HOST:PORT")
+    if args.executor == "dask":
+        check_scheduler(args.scheduler)
     summary = run_sweep(args.scenario, args.vary, args.runs, args.jobs, args.out,
                         controller=args.controller, overrides=overrides_from_args(args),
                         executor=args.executor, scheduler=args.scheduler, ego=args.ego,
