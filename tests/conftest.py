@@ -54,14 +54,9 @@ def scenario_copy(tmp_path):
 
 def netconvert() -> str:
     """Path of netconvert from the eclipse-sumo package (or on PATH)."""
-    try:
-        import sumo
-        candidate = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
-        if candidate.exists():
-            return str(candidate)
-    except ImportError:
-        pass
-    found = shutil.which("netconvert")
+    from aif_controller.cosim.sumo import sumo_binary
+
+    found = sumo_binary("netconvert")
     if not found:
         pytest.skip("netconvert not available")
     return found

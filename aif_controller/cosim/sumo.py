@@ -58,19 +58,25 @@ BACKENDS = ("libsumo", "traci")
 VIEW = "View #0"  # sumo-gui's main view
 
 
-def gui_binary() -> str:
-    """The ``sumo-gui`` of the ``eclipse-sumo`` wheel, else the one on PATH; UserError if none."""
+def sumo_binary(name: str) -> str | None:
+    """Path of one of SUMO's programs (``sumo-gui``, ``netconvert``, ...): the ``eclipse-sumo``
+    wheel's, else the one on PATH, else None."""
     import shutil
 
     try:
         import sumo
 
-        candidate = Path(sumo.SUMO_HOME) / "bin" / "sumo-gui"
+        candidate = Path(sumo.SUMO_HOME) / "bin" / name
         if candidate.is_file():
             return str(candidate)
     except ImportError:
         pass
-    found = shutil.which("sumo-gui")
+    return shutil.which(name)
+
+
+def gui_binary() -> str:
+    """The ``sumo-gui`` of :func:`sumo_binary`; UserError if there is none."""
+    found = sumo_binary("sumo-gui")
     if not found:
         raise UserError("--gui: no sumo-gui binary found (it comes with the eclipse-sumo package: "
                         "pip install eclipse-sumo)")
