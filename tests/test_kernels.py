@@ -215,3 +215,53 @@ def test_safety_deficit_matches_every_pair(seed):
         np.testing.assert_array_equal(got_c, want_c)
         in_path += int((want_d > 0).sum())
     assert in_path > 50 and (want_d == 0).mean() > 0.5  # both branches exercised
+
+
+@pytest.mark.parametrize("single", [True, False])
+def test_lane_bounds_decide_as_the_states(single):
+    """The bounds that score a candidate without its states (``kernels._lane_bounds``) against
+    the plain scores of those states (``slow_reference.candidates``): every value they decide
+    is the plain one; with one segment in reach they decide compliant, marginal and gross
+    candidates (most of them), with more only compliant ones."""
+    from aif_controller.model import kernels
+
+    road = Road.from_net_file(NETS["road"])
+    rng = np.random.default_rng(17 + single)
+    params = replace(P, norm_p_marginal=0.25, norm_p_gross=0.125)  # exact in binary
+    args = None
+    decided, values = 0, set()
+    for trial in range(8):
+        k = int(rng.integers(len(road.seg_a)))
+        n = 60
+        p = np.zeros((n, 7))
+        t = rng.uniform(5.0, road.seg_len[k] - 60.0, n)
+        lateral = rng.normal(0.0, 0.8, n)
+        normal = np.array([-road.seg_dir[k, 1], road.seg_dir[k, 0]])
+        p[:, :2] = road.seg_a[k] + t[:, None] * road.seg_dir[k] + lateral[:, None] * normal
+        p[:, 2] = road.seg_heading[k] + rng.normal(0, 0.02, n)
+        p[:, 3] = rng.uniform(0.0, 25.0, n)
+        p[:, 4] = rng.normal(0, 0.01, n)
+        p[:, 5] = rng.normal(0, 1.0, n)
+        segs = np.array([k]) if single else road.segments_near(road.seg_a[k], 800.0)
+        ctx = NormContext(segs, np.zeros(0, dtype=int), 0.0, 4.2, 1.72)
+        model = bf.Transition(road, ctx, 1.0, 1.5, 0.1, params, steer_walk=False)
+        seed = int(rng.integers(2**32))
+        _, want = ref.candidates(model, p, np.random.default_rng(seed))
+        a, _, _, beta = bf._controls(model, p, np.random.default_rng(seed))
+        args = model.kernel_args
+        dt, la_dt, n_la, length, width = args[:5]
+        q = np.empty(a.shape[1])
+        seg = road.seg_rows(np.array([k]))[0]
+        for i in range(n):
+            rx, ry = p[i, 0] - seg[0], p[i, 1] - seg[1]
+            c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
+            kernels._lane_bounds(rx * seg[2] + ry * seg[3], ry * seg[2] - rx * seg[3],
+                                 np.arctan2(s * seg[2] - c * seg[3], c * seg[2] + s * seg[3]),
+                                 p[i, 3], a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
+                                 seg[5], single, params.norm_p_marginal, params.norm_p_gross, q)
+            ok = q >= 0
+            np.testing.assert_array_equal(q[ok], want[i, ok])
+            decided += int(ok.sum())
+            values |= set(q[ok])
+    assert decided > (0.8 if single else 0.3) * 8 * 60 * P.norm_candidates
+    assert values == ({1.0, 0.25, 0.125} if single else {1.0})

@@ -16,6 +16,10 @@ the slip angle ``beta`` of every candidate is computed by the caller in numpy an
 
 Work that cannot change a result is skipped:
 
+- a candidate's states are not computed at all where bounds on them in the frame of the lane
+  segment nearest its particle decide its lane-keeping score (:func:`_lane_bounds`: inside the
+  lane, or, with no other segment within reach, its centre outside or its footprint across the
+  edge), which they do for nearly every candidate of a vehicle on a straight lane;
 - a candidate whose every judged state is provably inside a lane (the bounds in :func:`_score`)
   scores 1 for lane keeping without its states being computed; only the drawn candidate's state
   is computed;
@@ -246,6 +250,103 @@ def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, cos_
     return -1.0 if undecided else score
 
 
+SIXTH = 1.0 / 6.0
+INV120 = 1.0 / 120.0
+
+
+@njit(cache=True, inline="always")
+def _bound_step(h, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, q, bad, length, width,
+                ln, half, single, p_marg, p_gross):
+    """One step of :func:`_lane_bounds` for one candidate: the state after it and its
+    judgement folded into ``q`` (the lowest value so far) and ``bad`` (undecided)."""
+    tol = POS_TOL
+    trig = TRIG_TOL
+    inv_lr = 2.0 / length
+    vs = max(vs + h * aj, 0.0)
+    step_len = h * vs
+    mj = phi + bj
+    m2 = mj * mj
+    am = abs(mj)
+    e = e + step_len * (mj - mj * m2 * SIXTH)
+    de = de + step_len * (m2 * m2 * am * INV120 + dphi)
+    mm = am + dphi
+    s_lo = s_lo + step_len * (1.0 - 0.5 * mm * mm)
+    s_hi = s_hi + step_len
+    phi = phi + step_len * inv_lr * sb
+    dphi = dphi + step_len * inv_lr * eb + trig
+    # the judged state: its projection on the segment not clamped, and aligned
+    ok = (s_lo >= tol) & (s_hi <= ln - tol)
+    p_hi = abs(phi) + dphi
+    ok = ok & (p_hi <= 0.5)
+    p_lo = max(abs(phi) - dphi, 0.0)
+    e_hi = abs(e) + de
+    e_lo = max(abs(e) - de, 0.0)
+    r = max(abs(s_lo), abs(s_hi)) + e_hi
+    err = 1e-14 * r * r
+    d_hi = math.sqrt(e_hi * e_hi + err) + tol
+    d_lo = math.sqrt(max(e_lo * e_lo - err, 0.0)) - tol
+    shrink = 0.5 * (length + width) * trig  # rounding of the footprint's extent
+    across_hi = 0.5 * length * p_hi + 0.5 * width + shrink
+    across_lo = (0.5 * length * (p_lo - p_lo * p_lo * p_lo * SIXTH)
+                 + 0.5 * width * (1.0 - 0.5 * p_hi * p_hi) - shrink)
+    inside = d_hi + across_hi + tol <= half
+    gross = single & (d_lo > half + tol)
+    marg = single & (d_hi <= half - tol) & (d_lo + across_lo > half + tol)
+    val = 1.0 if inside else (p_gross if gross else (p_marg if marg else -1.0))
+    bad = bad | (not ok) | (val < 0.0)
+    q = min(q, val)
+    return vs, e, de, phi, dphi, s_lo, s_hi, q, bad
+
+
+@njit(cache=True)
+def _lane_bounds(s0, e0, phi0, v, a, b, dt, la_dt, n_la, length, width, ln, half, single,
+                 p_marg, p_gross, q):
+    """Lane-keeping ``p_n`` (M,) into ``q`` of the ``M`` candidates with accelerations ``a``
+    and slip angles ``b`` (M,) of one particle at arc length ``s0``, lateral offset ``e0`` (m)
+    and heading ``phi0`` (rad) relative to a segment of length ``ln`` and half width ``half``,
+    at speed ``v``, where their states prove it, else -1: 1 where the footprint of the next
+    state and of every look-ahead state is inside that segment and aligned with it (as
+    :func:`_lane_p` judges it: 1 as soon as one segment holds the footprint); and where
+    ``single`` (no other segment is within reach of any state), ``p_gross`` or ``p_marg``
+    where some state's centre is outside the segment or inside it with its footprint not.
+
+    The steps of :func:`_score_exact` in the segment's frame: a step of length ``L`` in the
+    direction ``phi + b`` moves ``e`` by ``L sin(phi + b)`` and ``s`` by ``L cos(phi + b)``
+    (between ``L (1 - (phi + b)^2 / 2)`` and ``L``) and turns ``phi`` by ``2 L sin(b) /
+    length``. ``sin x`` is replaced by ``x - x^3/6`` and its error (at most ``|x|^5/120``)
+    carried along in ``de``, ``dphi`` (``sin`` is 1-Lipschitz), so that no library function is
+    called and the loop over the candidates has no branch (it is vectorised); ``POS_TOL`` and
+    ``TRIG_TOL`` cover the rounding of the states and of these bounds, and the distance's own
+    rounding is bounded as in :func:`_lane_decide`. ``|phi| <= 0.5`` at a judged state keeps
+    it aligned (``cos 0.5 > COS_ALIGNED``, checked by the caller); the footprint's half extent
+    across the segment, ``0.5 length |sin phi| + 0.5 width |cos phi|``, is bounded with ``|x|
+    - |x|^3/6 <= |sin x| <= |x|`` and ``1 - x^2/2 <= |cos x| <= 1``. NaN inputs give -1.
+    Written for ``n_la`` 0 and 2
+    (what :class:`~aif_controller.model.belief.Transition` passes) as straight code, so that the
+    loop over the candidates keeps its states in registers; other ``n_la`` give -1."""
+    m = a.shape[0]
+    if n_la != 0 and n_la != 2:
+        q[:] = -1.0
+        return
+    for j in range(m):
+        aj = a[j]
+        bj = b[j]
+        b2 = bj * bj
+        sb = bj - bj * b2 * SIXTH
+        eb = b2 * b2 * abs(bj) * INV120
+        vs, e, de, phi, dphi, s_lo, s_hi, qj, bad = _bound_step(
+            dt, aj, bj, sb, eb, v, e0, POS_TOL, phi0, TRIG_TOL, s0, s0, 1.0, False, length,
+            width, ln, half, single, p_marg, p_gross)
+        if n_la == 2:
+            vs, e, de, phi, dphi, s_lo, s_hi, qj, bad = _bound_step(
+                la_dt, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, qj, bad, length,
+                width, ln, half, single, p_marg, p_gross)
+            vs, e, de, phi, dphi, s_lo, s_hi, qj, bad = _bound_step(
+                la_dt, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, qj, bad, length,
+                width, ln, half, single, p_marg, p_gross)
+        q[j] = -1.0 if bad else qj
+
+
 @njit(cache=True)
 def _near_segments(p, seg, dt, la_dt, n_la, a_max):
     """The rows of ``seg`` that a judged state of this step can be within the half width of:
@@ -300,7 +401,11 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
     floor = min(p_gross, p_marg, 1.0)
     seg = _near_segments(p, seg, dt, la_dt, n_la, a_max)
     fast = row.shape[0] == 0
+    # the bounds of _lane_bounds take |phi| <= 0.5 as aligned
+    bounds = fast and seg.shape[0] > 0 and math.cos(0.5) >= cos_aligned + TRIG_TOL
     own = seg.copy()
+    qb = np.empty(m)
+    t_la = dt + n_la * la_dt
     for i in range(n):
         x, y, th, v = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
         c = math.cos(th)
@@ -309,9 +414,25 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             # the segment nearest the particle first: the one that usually decides (the order
             # of the segments does not change a score)
             _nearest_first(x, y, seg, own)
+        if bounds:
+            # every judged state lies within the path a candidate can drive (as in
+            # _near_segments) of the particle: segments farther away cannot change a score
+            reach = t_la * (max(v, 0.0) + t_la * a_max) + 1.0
+            single = True
+            for k in range(1, own.shape[0]):
+                single = single and _seg_dist(x, y, own, k) > reach + own[k, 5]
+            rx, ry = x - own[0, 0], y - own[0, 1]
+            dx, dy = own[0, 2], own[0, 3]
+            _lane_bounds(rx * dx + ry * dy, ry * dx - rx * dy,
+                         math.atan2(s * dx - c * dy, c * dx + s * dy), v, a[i], beta[i], dt,
+                         la_dt, n_la, length, width, own[0, 4], own[0, 5], single, p_marg,
+                         p_gross, qb)
         for j in range(m):
             aj = a[i, j]
             b = beta[i, j]
+            if bounds and qb[j] >= 0.0:
+                score[i, j] = min(qb[j], cap)
+                continue
             v1 = max(v + dt * aj, 0.0)
             q = -1.0
             if fast:
