@@ -81,9 +81,12 @@ def test_predict_matches_the_reference(net):
     for row in (False, True):
         p, ctx = random_case(road, rng, row, n=P.particles)
         belief = bf.Belief(p, np.full(len(p), 1.0 / len(p)), 4.2, 1.72)
-        a = ref.predict(belief, road, ctx, 1.0, 12, P, np.random.default_rng(3))
-        b = bf.predict(belief, road, ctx, 1.0, 12, P, np.random.default_rng(3))
+        ra, rb = np.random.default_rng(3), np.random.default_rng(3)
+        a = ref.predict(belief, road, ctx, 1.0, 12, P, ra)
+        b = bf.predict(belief, road, ctx, 1.0, 12, P, rb)
         np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+        # the whole horizon's numbers drawn at once leave the stream where step by step does
+        assert ra.bit_generator.state == rb.bit_generator.state
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -247,7 +250,8 @@ def test_lane_bounds_decide_as_the_states(single):
         model = bf.Transition(road, ctx, 1.0, 1.5, 0.1, params, steer_walk=False)
         seed = int(rng.integers(2**32))
         _, want = ref.candidates(model, p, np.random.default_rng(seed))
-        a, _, _, beta = bf._controls(model, p, np.random.default_rng(seed))
+        z, _ = kernels.draw_normals(np.random.default_rng(seed), n, P.norm_candidates, 1, False)
+        a, _, _, beta = bf._controls(model, p, z[0])
         args = model.kernel_args
         dt, la_dt, n_la, length, width = args[:5]
         q = np.empty(a.shape[1])

@@ -128,20 +128,22 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     Returns ``(states (P, M, 7), score (P, M))``. The work is done by
     :func:`.kernels.candidate_step`.
     """
-    a, w, d1, beta = _controls(model, particles, rng)
+    z, _ = kernels.draw_normals(rng, len(particles), model.params.norm_candidates, 1, False)
+    a, w, d1, beta = _controls(model, particles, z[0])
     return kernels.candidate_step(particles, a, w, d1, beta, *model.kernel_args)
 
 
-def _controls(model: Transition, particles, rng: np.random.Generator):
+def _controls(model: Transition, particles, z):
     """The candidates' clipped controls ``a``, ``w`` (P, M), their new steering angle ``d1`` and
-    slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them: drawn by
-    :func:`.kernels.draw_controls`, ``beta`` in numpy (its ``tan`` and ``arctan`` differ from
-    the C library's in the last bit)."""
+    slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them, from the
+    standard normals ``z`` (2, P, M) of :func:`.kernels.draw_normals`: by
+    :func:`.kernels.controls`, ``beta`` in numpy (its ``tan`` and ``arctan`` differ from the C
+    library's in the last bit)."""
     p = model.params
-    a, w, d1 = kernels.draw_controls(rng, particles, p.norm_candidates, float(model.sigma_accel),
-                                     float(model.sigma_steer_rate), bool(model.steer_walk),
-                                     float(model.accel_decay), p.dt, LIMITS.accel,
-                                     LIMITS.steer_rate, LIMITS.steer)
+    a, w, d1 = kernels.controls(particles, z, float(model.sigma_accel),
+                                float(model.sigma_steer_rate), bool(model.steer_walk),
+                                float(model.accel_decay), p.dt, LIMITS.accel, LIMITS.steer_rate,
+                                LIMITS.steer)
     return a, w, d1, np.arctan(0.5 * np.tan(d1))
 
 
@@ -158,8 +160,15 @@ def transition(model: Transition, particles, rng: np.random.Generator) -> np.nda
     :func:`_pick` draws it. One call of :func:`.kernels.transition_step`, which computes the
     state of the drawn candidate only, and scores the others without their states where they
     provably stay in their lane."""
-    a, w, d1, beta = _controls(model, particles, rng)
-    return kernels.transition_step(particles, a, w, d1, beta, rng, *model.kernel_args)
+    z, u = kernels.draw_normals(rng, len(particles), model.params.norm_candidates, 1, True)
+    return _transition(model, particles, z[0], u[0])
+
+
+def _transition(model: Transition, particles, z, u) -> np.ndarray:
+    """:func:`transition` with its random numbers ``z`` (2, P, M), ``u`` (P,) drawn by
+    :func:`.kernels.draw_normals`."""
+    a, w, d1, beta = _controls(model, particles, z)
+    return kernels.transition_step(particles, a, w, d1, beta, u, *model.kernel_args)
 
 
 def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params: DriverParams,
@@ -260,8 +269,10 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     tau = params.prediction_accel_decay_time
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
     model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay)
+    # every step's random numbers in one call: the generator is handed to compiled code once
+    z, u = kernels.draw_normals(rng, len(p), params.norm_candidates, horizon, True)
     for k in range(horizon):
-        p = transition(model, p, rng)
+        p = _transition(model, p, z[k], u[k])
         out[:, k] = p
     return out
 

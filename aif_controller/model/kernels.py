@@ -447,37 +447,50 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
 
 
 @njit(cache=True)
-def draw_controls(rng, p, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, dt,
-                  a_lim, w_lim, steer_lim):
-    """The controls of ``m`` candidates per particle ``p`` (P, 7), drawn from ``rng`` (a
-    ``numpy.random.Generator``, whose stream numba's draws continue exactly as numpy's would):
-    ``a``, ``w`` (P, M) clipped to ``a_lim``, ``w_lim`` and the new steering angle ``d1``
-    (P, M) clipped to ``steer_lim``, as ``belief.candidates`` computed them in numpy (the
-    normals of ``a`` first, then those of ``w``, each in row-major order)."""
-    n = p.shape[0]
+def draw_normals(rng, n, m, steps, uniforms):
+    """The random numbers of ``steps`` norm-conditioned steps of ``n`` particles with ``m``
+    candidates each, drawn from ``rng`` (a ``numpy.random.Generator``, whose stream numba's
+    draws continue exactly as numpy's would) in the order in which the steps, one after the
+    other, consume them: per step the normals of the accelerations (n, m), then those of the
+    steering rates (n, m), each in row-major order, then, with ``uniforms``, the ``n`` uniforms
+    that pick one candidate per particle. Drawn in one call for a whole prediction, they are
+    the numbers that drawing them step by step gives. Returns ``z`` (steps, 2, n, m) and ``u``
+    (steps, n), (steps, 0) without ``uniforms``."""
+    z = np.empty((steps, 2, n, m))
+    u = np.empty((steps, n if uniforms else 0))
+    for k in range(steps):
+        for c in range(2):
+            for i in range(n):
+                for j in range(m):
+                    z[k, c, i, j] = rng.standard_normal()
+        if uniforms:
+            for i in range(n):
+                u[k, i] = rng.random()
+    return z, u
+
+
+@njit(cache=True)
+def controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, dt, a_lim, w_lim,
+             steer_lim):
+    """The controls of the candidates of particles ``p`` (P, 7) from standard normals ``z``
+    (2, P, M) (:func:`draw_normals`): ``a``, ``w`` (P, M) clipped to ``a_lim``, ``w_lim`` and
+    the new steering angle ``d1`` (P, M) clipped to ``steer_lim``, as ``belief.candidates``
+    computed them in numpy."""
+    n, m = z.shape[1], z.shape[2]
     a = np.empty((n, m))
     w = np.empty((n, m))
     d1 = np.empty((n, m))
     for i in range(n):
         a0 = accel_decay * p[i, 5]
         for j in range(m):
-            a[i, j] = min(max(a0 + sigma_accel * rng.standard_normal(), -a_lim), a_lim)
+            a[i, j] = min(max(a0 + sigma_accel * z[0, i, j], -a_lim), a_lim)
     for i in range(n):
         w0 = p[i, 6] if steer_walk else 0.0
         for j in range(m):
-            wj = min(max(w0 + sigma_steer_rate * rng.standard_normal(), -w_lim), w_lim)
+            wj = min(max(w0 + sigma_steer_rate * z[1, i, j], -w_lim), w_lim)
             w[i, j] = wj
             d1[i, j] = min(max(p[i, 4] + dt * wj, -steer_lim), steer_lim)
     return a, w, d1
-
-
-@njit(cache=True)
-def draw_uniform(rng, n):
-    """``rng.random(n)``."""
-    u = np.empty(n)
-    for i in range(n):
-        u[i] = rng.random()
-    return u
 
 
 @njit(cache=True)
@@ -495,14 +508,14 @@ def _next_state(p, i, a, w, d1, beta, k, dt, l_r, out):
 
 
 @njit(cache=True)
-def transition_step(p, a, w, d1, beta, rng, dt, la_dt, n_la, length, width, seg, row, row_s0,
+def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
                     stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """One norm-conditioned step of particles ``p`` (P, 7) → (P, 7).
 
     ``a``, ``w`` (P, M): the candidates' controls, clipped to the actuation limits; ``d1``,
-    ``beta`` (P, M): their new steering angle and its slip angle; ``rng``: the generator of the
-    uniform draws (one per particle, after the candidates' controls) that pick one candidate per
-    particle (``numpy.cumsum`` order, as in ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
+    ``beta`` (P, M): their new steering angle and its slip angle; ``u`` (P,): the uniform
+    draws (:func:`draw_normals`) that pick one candidate per particle (``numpy.cumsum`` order,
+    as in ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
     ``p_gross``: every score is ``cap`` and no norm is judged; ``a_max``: the acceleration
     limit (m/s^2).
     """
@@ -511,7 +524,6 @@ def transition_step(p, a, w, d1, beta, rng, dt, la_dt, n_la, length, width, seg,
                     cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
     out = np.empty((n, 7))
     cum = np.empty(m)
-    u = draw_uniform(rng, n)
     for i in range(n):
         # belief._pick: the first column whose cumulative score reaches u * total
         total = 0.0
@@ -961,11 +973,11 @@ def warm_up() -> None:
     f = np.zeros((2, 3), dtype=np.float32)
     or_accumulate(np.zeros((2, 3, 2), dtype=np.bool_))
     safety_pairs(f, f, f + 1, f, f, f == 0, np.zeros((3, 2, 2), dtype=np.float32), 4.2, 2.2)
-    rng = np.random.default_rng(0)
-    draw_controls(rng, p, 3, 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
-    draw_uniform(rng, 2)
+    zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
+    draw_normals(np.random.default_rng(0), 2, 3, 1, False)
+    controls(p, zn[0], 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
     for r in (row, row[:0]):
-        transition_step(p, z, z, z, z, np.random.default_rng(0), 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
+        transition_step(p, z, z, z, z, un[0], 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
