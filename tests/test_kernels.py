@@ -84,7 +84,7 @@ def test_predict_matches_the_reference(net):
         ra, rb = np.random.default_rng(3), np.random.default_rng(3)
         a = ref.predict(belief, road, ctx, 1.0, 12, P, ra)
         b = bf.predict(belief, road, ctx, 1.0, 12, P, rb)
-        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(b, a)
         # the whole horizon's numbers drawn at once leave the stream where step by step does
         assert ra.bit_generator.state == rb.bit_generator.state
 

@@ -139,12 +139,23 @@ def _controls(model: Transition, particles, z):
     standard normals ``z`` (2, P, M) of :func:`.kernels.draw_normals`: by
     :func:`.kernels.controls`, ``beta`` in numpy (its ``tan`` and ``arctan`` differ from the C
     library's in the last bit)."""
-    p = model.params
-    a, w, d1 = kernels.controls(particles, z, float(model.sigma_accel),
-                                float(model.sigma_steer_rate), bool(model.steer_walk),
-                                float(model.accel_decay), p.dt, LIMITS.accel, LIMITS.steer_rate,
-                                LIMITS.steer)
-    return a, w, d1, np.arctan(0.5 * np.tan(d1))
+    a, w, d1 = kernels.controls(particles, z, *_control_args(model), model.params.dt,
+                                LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
+    return a, w, d1, _slip(d1)
+
+
+def _control_args(model: Transition) -> tuple:
+    """The spread and the start of the controls' walk, as :func:`.kernels.controls` takes them."""
+    return (float(model.sigma_accel), float(model.sigma_steer_rate), bool(model.steer_walk),
+            float(model.accel_decay))
+
+
+def _slip(d1, out=None) -> np.ndarray:
+    """The slip angles ``beta = arctan(tan(d1) / 2)`` of steering angles ``d1``, in numpy (into
+    ``out`` if given, which may be ``d1``'s shape and not ``d1``)."""
+    out = np.tan(d1, out=out)
+    np.multiply(out, 0.5, out=out)
+    return np.arctan(out, out=out)
 
 
 def _pick(weights, rng: np.random.Generator) -> np.ndarray:
@@ -271,8 +282,19 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay)
     # every step's random numbers in one call: the generator is handed to compiled code once
     z, u = kernels.draw_normals(rng, len(p), params.norm_candidates, horizon, True)
+    if horizon == 0:
+        return out
+    ctrl = _control_args(model)
+    a, w, d1 = kernels.controls(p, z[0], *ctrl, params.dt, LIMITS.accel, LIMITS.steer_rate,
+                                LIMITS.steer)
+    ctrl += (LIMITS.steer_rate, LIMITS.steer)
+    args = model.kernel_args
+    beta = np.empty_like(d1)
+    last = z[0, :, :0]  # after the last step: no next controls
     for k in range(horizon):
-        p = _transition(model, p, z[k], u[k])
+        # one call per step: the step and the next step's controls (_transition, in two calls)
+        p, a, w, d1 = kernels.predict_step(p, a, w, d1, _slip(d1, beta), u[k],
+                                           z[k + 1] if k + 1 < horizon else last, *ctrl, *args)
         out[:, k] = p
     return out
 

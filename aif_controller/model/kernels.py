@@ -281,10 +281,10 @@ def _bound_step(h, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, q, bad, len
     p_lo = max(abs(phi) - dphi, 0.0)
     e_hi = abs(e) + de
     e_lo = max(abs(e) - de, 0.0)
-    r = max(abs(s_lo), abs(s_hi)) + e_hi
-    err = 1e-14 * r * r
-    d_hi = math.sqrt(e_hi * e_hi + err) + tol
-    d_lo = math.sqrt(max(e_lo * e_lo - err, 0.0)) - tol
+    # the distance's rounding: sqrt(e^2 +- 1e-14 r^2) is within 1e-7 r of e
+    err = 1e-7 * (max(abs(s_lo), abs(s_hi)) + e_hi)
+    d_hi = e_hi + err + tol
+    d_lo = e_lo - err - tol
     shrink = 0.5 * (length + width) * trig  # rounding of the footprint's extent
     across_hi = 0.5 * length * p_hi + 0.5 * width + shrink
     across_lo = (0.5 * length * (p_lo - p_lo * p_lo * p_lo * SIXTH)
@@ -537,6 +537,21 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
                 k += 1
         _next_state(p, i, a, w, d1, beta, min(k, m - 1), dt, 0.5 * length, out[i])
     return out
+
+
+@njit(cache=True)
+def predict_step(p, a, w, d1, beta, u, z, sigma_accel, sigma_steer_rate, steer_walk,
+                 accel_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                 stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
+    """One step of the predictions: :func:`transition_step`, then the controls ``a``, ``w``,
+    ``d1`` (P', M) of the next step from its normals ``z`` (2, P', M) (:func:`controls`, with
+    the acceleration limit ``a_max``; P' = 0 after the last step). One call per horizon step
+    instead of two; arguments as theirs."""
+    q = transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                        stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
+    a2, w2, d2 = controls(q[: z.shape[1]], z, sigma_accel, sigma_steer_rate, steer_walk,
+                          accel_decay, dt, a_max, w_lim, steer_lim)
+    return q, a2, w2, d2
 
 
 @njit(cache=True)
@@ -977,6 +992,8 @@ def warm_up() -> None:
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
     for r in (row, row[:0]):
+        predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
+                     1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         transition_step(p, z, z, z, z, un[0], 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
