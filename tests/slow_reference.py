@@ -152,10 +152,18 @@ def lane_term(ego, s, params):
         fracs = np.where(aligned, np.minimum(dist / half, 1.0), 1.0)
         frac = fracs.min(axis=1)
         out += params.g_lane_change * frac
-        # standing (slower than junction_standing_speed) on a junction's lane, the nearest
+        # standing (slower than junction_standing_speed) on a junction's lane, the nearest, or
+        # with the front past the end of a lane that leads into a junction
         for i in range(len(s)):
-            lane = road.lane_ids[road.seg_lane[ego.route_segs[int(np.argmin(fracs[i]))]]]
-            if lane.startswith(":") and frac[i] < 1.0 and s[i, 3] < params.junction_standing_speed:
+            g = ego.route_segs[int(np.argmin(fracs[i]))]
+            li = road.seg_lane[g]
+            lane = road.lane_ids[li]
+            a, d = road.seg_a[g], road.seg_dir[g]
+            along = road.seg_s0[g] + min(max((s[i, :2] - a) @ d, 0.0), road.seg_len[g])
+            front_in = (not lane.startswith(":") and bool(road.lane_links[li])
+                        and along + 0.5 * ego.length > road.lane_length[li])
+            if ((lane.startswith(":") or front_in) and frac[i] < 1.0
+                    and s[i, 3] < params.junction_standing_speed):
                 out[i] += params.g_junction_standing
     else:
         out += params.g_lane_change
@@ -179,10 +187,10 @@ def nearest_aligned(pts, dirs, x, y, c, s, cos_aligned) -> int:
     return int(np.argmin(np.where(ok, rel[:, 0] ** 2 + rel[:, 1] ** 2, np.inf)))
 
 
-def path_frame(ego_traj, ego_len: float, points, kappa=None):
+def path_frame(ego_traj, wheelbase: float, points, kappa=None):
     """``planner.path_frame`` as it was, over the whole broadcast shape."""
     x0, y0, th, delta = (ego_traj[..., i] for i in (0, 1, 2, 4))
-    k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * ego_len)
+    k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
     kappa = k_steer if kappa is None else np.where(np.isfinite(kappa), kappa, k_steer).astype(k_steer.dtype)
     dx, dy = points[..., 0] - x0, points[..., 1] - y0
     c, sn = np.cos(th), np.sin(th)
@@ -203,7 +211,7 @@ def safety_deficit_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: Driv
     ego_traj = np.asarray(ego_traj, dtype=np.float32)
     pts = traj[:, :, :2].transpose(1, 0, 2)[None]  # (1, H, P, 2)
     k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
-    s, d, path_heading, valid = path_frame(ego_traj[:, :, None, :], ego_len, pts, k)
+    s, d, path_heading, valid = path_frame(ego_traj[:, :, None, :], p.wheelbase_ratio * ego_len, pts, k)
     half_len = 0.5 * (ego_len + o_len)
     half_wid = 0.5 * (ego_wid + o_wid)
     ahead = valid & (s >= -half_len)
@@ -247,7 +255,7 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
         return out
     pts, heading, kappa = _route_samples(road, segs)
     dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-    l_r = 0.5 * ego.length
+    l_r = 0.5 * ego.wheelbase
     beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
     s = np.asarray(ego_state, float).copy()
     for k in range(h):
@@ -278,7 +286,7 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
             out[k, 0] = np.clip(gain * (target - s[3]), -CURVE_DECEL, 1.0)
         else:
             out[k, 0] = -min(brake, s[3] / dt)
-        s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.length)
+        s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.wheelbase)
     return out
 
 

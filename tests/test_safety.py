@@ -29,11 +29,13 @@ def road():
 def _slow_deficit(ego, other, params, o_len=L, o_wid=W):
     """One ego state (5,) and one other state (>= 4,): (deficit, in_path) by brute force.
 
-    The path is sampled every centimetre along the circle the steering angle gives; the worst
-    case is integrated in time steps of 0.1 ms."""
+    The path is sampled every centimetre along the circle the steering angle gives, up to a
+    quarter turn ahead (the near half circle); the worst case is integrated in time steps of
+    0.1 ms."""
     x0, y0, th, ve, delta = ego
-    kappa = math.sin(math.atan(0.5 * math.tan(delta))) / (0.5 * L)
-    s = np.arange(-20.0, 200.0, 0.01)
+    kappa = math.sin(math.atan(0.5 * math.tan(delta))) / (0.5 * params.wheelbase_ratio * L)
+    end = 200.0 if abs(kappa) < 1e-9 else min(200.0, 0.5 * math.pi / abs(kappa))
+    s = np.arange(-20.0, end, 0.01)
     if abs(kappa) < 1e-9:
         px, py, ph = s, np.zeros_like(s), np.zeros_like(s)
     else:
@@ -44,6 +46,8 @@ def _slow_deficit(ego, other, params, o_len=L, o_wid=W):
     j = int(np.argmin((px - lx) ** 2 + (py - ly) ** 2))
     d = -math.sin(ph[j]) * (lx - px[j]) + math.cos(ph[j]) * (ly - py[j])
     sj = s[j]
+    if j == len(s) - 1:  # beyond the quarter turn
+        return 0.0, False
     half_len, half_wid = 0.5 * (L + o_len), 0.5 * (W + o_wid)
     if not (sj >= -half_len and abs(d) <= half_wid + params.safety_lateral_margin):
         return 0.0, False
@@ -117,7 +121,7 @@ def test_safety_deficit_by_hand():
     d, _ = safety_deficit(_state(0, v=15), L, W, _particle(50, 3.65, np.pi, 15), L, W, P)
     assert d[0, 0, 0] == 0.0
     # on a left bend the path curves towards a car the straight line would miss
-    delta = math.atan(2 * math.tan(math.asin(0.5 * L / 100.0)))  # radius 100 m
+    delta = math.atan(2 * math.tan(math.asin(0.5 * P.wheelbase_ratio * L / 100.0)))  # radius 100 m
     x, y = 100 * math.sin(0.3), 100 * (1 - math.cos(0.3))  # 30 m along the arc
     d, _ = safety_deficit(_state(0, v=15, delta=delta), L, W, _particle(x, y, 0.3), L, W, P)
     assert d[0, 0, 0] == pytest.approx(15 + 225 / 16 + 2 - 25.8, abs=0.02)

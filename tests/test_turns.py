@@ -58,3 +58,54 @@ def test_left_and_right_turns_from_a_standstill(tmp_path):
         # never stopped on the junction's internal lane (its exit is free)
         inside = t[t.ego_lane.str.startswith(":")]
         assert len(inside) and (inside.ego_speed > 0.3).all(), name
+
+
+#: a 120° junction: the major road A -> C -> B turns right by 120° through SUMO's internal lane
+#: of 9.2 m and about 4.3 m radius (the spider net's right turns), a minor arm joins from N
+TIGHT_NODES = """<nodes>
+    <node id="C" x="0" y="0" type="priority"/>
+    <node id="A" x="-50.00" y="-86.60"/><node id="B" x="50.00" y="-86.60"/><node id="N" x="0" y="100"/>
+</nodes>
+"""
+TIGHT_EDGES = """<edges>
+    <edge id="AC" from="A" to="C" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="CA" from="C" to="A" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="CB" from="C" to="B" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="BC" from="B" to="C" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="NC" from="N" to="C" numLanes="1" speed="13.89" priority="1"/>
+    <edge id="CN" from="C" to="N" numLanes="1" speed="13.89" priority="1"/>
+</edges>
+"""
+#: the ego leaves the tight turn's internal lane (9.2 m) within this time of entering it (s);
+#: measured 3.0-3.6 s from 10 m/s and 3.8-6.6 s from a standstill (seeds 0-5)
+TIGHT_TURN_TIME = 8.0
+
+
+def test_tight_right_turn_from_a_standstill_and_from_speed(tmp_path):
+    # docs/model.md, Kinematics: with the wheelbase of the car's length (smallest radius 6.5 m)
+    # the ego stood at the entry of this turn for good (roads benchmark, spider seed 0)
+    import subprocess
+
+    from conftest import netconvert
+
+    (tmp_path / "t.nod.xml").write_text(TIGHT_NODES)
+    (tmp_path / "t.edg.xml").write_text(TIGHT_EDGES)
+    net = tmp_path / "t.net.xml"
+    subprocess.run([netconvert(), "-n", "t.nod.xml", "-e", "t.edg.xml", "--no-turnarounds",
+                    "-o", net.name], cwd=tmp_path, check=True, capture_output=True)
+    # AC_0 is 90.5 m long: the ego departs with its front 5.7 m before its end at rest, or 46.5 m
+    # before it at 10 m/s
+    runs = {"standstill": (84.8, 0.0, 14.0), "speed": (44.0, 10.0, 14.0)}
+    with ThreadPoolExecutor(2) as pool:
+        traces = dict(zip(runs, pool.map(
+            lambda k: _run(tmp_path / k, net, "AC CB", *runs[k]), runs)))
+    for name, t in traces.items():
+        inside = t[t.ego_lane.str.startswith(":")]
+        assert len(inside), name
+        after = t[t.time > inside.time.iloc[0]]
+        left = after[after.ego_lane == "CB_0"]
+        assert len(left), f"{name}: still in the junction at {t.time.iloc[-1]:.1f} s"
+        assert left.time.iloc[0] - inside.time.iloc[0] <= TIGHT_TURN_TIME, name
+        assert (inside.ego_speed > 0.3).all(), name  # never stopped inside
+        end = t.iloc[-1]
+        assert abs(math.remainder(end.ego_heading - math.radians(-60), 2 * math.pi)) < 0.15, name

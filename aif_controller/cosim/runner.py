@@ -88,12 +88,14 @@ def _planning_ratio(scenario: Scenario, dt: float, step_length: float) -> int:
 
 
 class _IntegratedEgo:
-    """The controller drives the ego: the runner integrates it and places it in SUMO."""
+    """The controller drives the ego: the runner integrates it and places it in SUMO, with the
+    wheelbase of the driver's model of it (``wheelbase_ratio`` times its length)."""
 
     delta_known = True
 
-    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float):
+    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float):
         self.sumo, self.ego_id, self.step_length = sumo, ego_id, step_length
+        self.wheelbase_ratio = wheelbase_ratio
 
     def start(self, ego: VehicleView) -> VehicleView:
         self.sumo.take_control(self.ego_id)
@@ -104,7 +106,8 @@ class _IntegratedEgo:
         return replace(ego, accel=accel), accel, steer_rate
 
     def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
-        state = bicycle_step(ego.state, accel, steer_rate, self.step_length, ego.length)
+        state = bicycle_step(ego.state, accel, steer_rate, self.step_length,
+                             self.wheelbase_ratio * ego.length)
         self.sumo.place(self.ego_id, *state[:4], ego.length)
         return replace(ego, state=state)
 
@@ -118,7 +121,7 @@ class _SumoEgo:
 
     delta_known = False
 
-    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float):
+    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float):
         self.sumo, self.ego_id = sumo, ego_id
 
     def start(self, ego: VehicleView) -> VehicleView:
@@ -257,7 +260,8 @@ class _Run:
 
     def _loop(self, sumo: SumoAdapter) -> tuple[str, float]:
         ctrl = self.controller
-        mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.step_length)
+        mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.step_length,
+                                                                 self.params.driver.wheelbase_ratio)
         first = self.wait_for_ego(sumo)
         t = sumo.state_time()
         ego = mode.start(first)

@@ -122,6 +122,7 @@ class Driver:
         self.params = params
         self.p = params.driver
         self.length, self.width, self.v_des = length, width, v_des
+        self.wheelbase = self.p.wheelbase_ratio * length  # docs/model.md, Kinematics
         self.rng, self.obs_rng = rng, obs_rng
         self.route_lanes = road.route_lanes(route) if route else np.zeros(0, dtype=int)
         self.route_all = not route or len(self.route_lanes) == 0
@@ -154,7 +155,8 @@ class Driver:
         reach = ego_state[3] * p.horizon * p.dt + 30.0
         near = self.road.segments_near(ego_state[:2], reach)
         route_segs = near if self.route_all else near[self._route_mask[near]]
-        ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals)
+        ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals,
+                       self.wheelbase)
 
         # (with looming observations each policy has its own, computed in evaluate)
         g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"
@@ -289,7 +291,8 @@ class Driver:
             b = self.tracked[o.id]
             now = Other(o.id, b.particles[:, None], b.weights, o.length, o.width)
             gc, _ = collision_terms(ego_state[None, None], self.length, self.width, [now], self.p)
-            gs = safety_terms(ego_state[None, None], self.length, self.width, self.v_des, [now], self.p)
+            gs = safety_terms(ego_state[None, None], self.length, self.width, self.v_des, [now], self.p,
+                              wheelbase=self.wheelbase)
             g += float(gc.sum() + gs.sum())
         return g
 

@@ -35,11 +35,13 @@ def clip_controls(accel, steer_rate, limits: Limits = LIMITS):
             np.clip(steer_rate, -limits.steer_rate, limits.steer_rate))
 
 
-def bicycle_step(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS):
+def bicycle_step(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIMITS):
     """Advance ``state`` by one semi-implicit Euler step of length ``dt`` (s).
 
     ``state``: (..., 5); ``accel`` (m/s^2) and ``steer_rate`` (rad/s): broadcastable to (...);
-    ``length``: vehicle length (m), ``l_f = l_r = length / 2``. Controls are clipped to ``limits``,
+    ``wheelbase``: the axles' distance (m), ``l_f = l_r = wheelbase / 2`` (the ego's is
+    ``wheelbase_ratio`` times its length; the driver's model of other vehicles takes their length,
+    ``docs/model.md``, Kinematics). Controls are clipped to ``limits``,
     the steering angle to ``±limits.steer`` and the speed to ``v >= 0`` (no reversing).
 
         beta = atan(l_r / (l_f + l_r) tan delta)
@@ -53,7 +55,7 @@ def bicycle_step(state, accel, steer_rate, dt: float, length, limits: Limits = L
     state = np.asarray(state, dtype=float)
     accel, steer_rate = clip_controls(accel, steer_rate, limits)
     x, y, theta, v, delta = np.moveaxis(state, -1, 0)
-    l_r = 0.5 * np.asarray(length, dtype=float)
+    l_r = 0.5 * np.asarray(wheelbase, dtype=float)
     v1 = np.maximum(v + dt * accel, 0.0)
     delta1 = np.clip(delta + dt * steer_rate, -limits.steer, limits.steer)
     beta = np.arctan(0.5 * np.tan(delta1))
@@ -66,18 +68,18 @@ def bicycle_step(state, accel, steer_rate, dt: float, length, limits: Limits = L
     return out
 
 
-def rollout(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS):
+def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIMITS):
     """Roll ``state`` (..., 5) forward under control sequences of shape (..., H).
 
     Returns the (..., H, 5) states after each of the H steps (the start state excluded). The
     same arithmetic as H calls of :func:`bicycle_step`, in two compiled loops of
-    :mod:`.kernels` around one numpy call for the slip angles (``length`` a scalar).
+    :mod:`.kernels` around one numpy call for the slip angles (``wheelbase`` a scalar).
     """
     accel = np.asarray(accel, dtype=float)
     steer_rate = np.asarray(steer_rate, dtype=float)
     horizon = accel.shape[-1]
     lead = np.broadcast_shapes(np.shape(state)[:-1], accel.shape[:-1], steer_rate.shape[:-1])
-    if np.ndim(length) == 0:
+    if np.ndim(wheelbase) == 0:
         s0 = np.ascontiguousarray(np.broadcast_to(state, lead + (5,)), dtype=float).reshape(-1, 5)
         a, w = clip_controls(accel, steer_rate, limits)
         a = np.ascontiguousarray(np.broadcast_to(a, lead + (horizon,))).reshape(-1, horizon)
@@ -85,12 +87,12 @@ def rollout(state, accel, steer_rate, dt: float, length, limits: Limits = LIMITS
         v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer))
         beta = np.arctan(0.5 * np.tan(delta))
         out = kernels.rollout_positions(s0, v, delta, beta, float(dt),
-                                        float(0.5 * np.asarray(length, dtype=float)))
+                                        float(0.5 * np.asarray(wheelbase, dtype=float)))
         return out.reshape(lead + (horizon, 5))
     out = np.empty(lead + (horizon, 5))
     s = np.broadcast_to(state, lead + (5,))
     for k in range(horizon):
-        s = bicycle_step(s, accel[..., k], steer_rate[..., k], dt, length, limits)
+        s = bicycle_step(s, accel[..., k], steer_rate[..., k], dt, wheelbase, limits)
         out[..., k, :] = s
     return out
 

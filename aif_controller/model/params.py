@@ -85,6 +85,7 @@ RANGES: dict[str, Range] = {
     "pref_speed_quadratic_max": _r(0, 100, True), "pref_accel_quadratic_max": _r(0, 16, True),
     "pref_steer_rate_quadratic_max": _r(0, 2.44, True), "comfort_lateral_accel": _r(0, 20, True),
     "junction_lane_width_factor": _r(1, 10), "g_safety": _r(-1e9, 0),
+    "wheelbase_ratio": _r(0.3, 1.0),
     "safety_response_time": _r(0, 5), "safety_brake": _r(0, 16, True),
     "safety_decel_lead": _r(0, 16, True), "safety_decel_crossing": _r(0, 16, True),
     "safety_decel_oncoming": _r(0, 16, True), "safety_min_gap": _r(0, 50),
@@ -123,6 +124,8 @@ class DriverParams:
     Units are SI; angles in rad. ``docs/model.md`` gives the source of every default.
     """
 
+    # the ego's body
+    wheelbase_ratio: float = 0.6  # the ego's wheelbase over its length (docs/model.md, Kinematics)
     # planning
     dt: float = 0.2  # planning step (s); SUMO's step length must divide it
     horizon: int = 30  # H, actions per policy (6 s at dt = 0.2 s)
@@ -131,7 +134,7 @@ class DriverParams:
     cem_iterations: int = 10  # CEM iterations of the per-step search of the appended action
     cem_iterations_replan: int = 20  # CEM iterations of a full replan
     cem_std_accel: float = 2.0  # initial CEM std of the acceleration (m/s^2)
-    cem_std_steer_rate: float = 0.15  # initial CEM std of the steering rate (rad/s)
+    cem_std_steer_rate: float = 0.09  # initial CEM std of the steering rate (rad/s; docs/model.md, Policy search)
     cem_knots: int = 6  # CEM samples a policy as this many piecewise-linear knots over H
     reference_extension: str = "relax"  # the reference's new last action: "relax" the speed error, zero ("hold") or CEM "search"
     surprise_rate: float = 10 ** -4.65  # lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: docs/model.md)

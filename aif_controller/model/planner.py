@@ -41,7 +41,8 @@ class EgoModel:
     """What the ego's preferences need: its size, desired speed and the lanes of its route.
 
     ``route_segs``: the road segments of the ego's route lanes near it; ``road_segs``: every
-    segment near it (for the drivable area).
+    segment near it (for the drivable area). ``wheelbase`` (m) moves it (:func:`.bicycle_step`);
+    None: the default ``wheelbase_ratio`` times ``length``.
     """
 
     road: Road
@@ -52,6 +53,11 @@ class EgoModel:
     road_segs: np.ndarray
     stop: StopLine | None = None  # the line a traffic rule makes the ego stop at (rules.py)
     pedals: motor.MotorState = motor.MotorState()  # the pedal state its policies start from
+    wheelbase: float | None = None
+
+    def __post_init__(self):
+        if self.wheelbase is None:
+            object.__setattr__(self, "wheelbase", DriverParams().wheelbase_ratio * self.length)
 
 
 @dataclass
@@ -147,7 +153,7 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
     if len(ego.route_segs):
         segs = ego.route_segs
         seg_kappa = segment_curvature(road, segs)
-        dist, _ = road.frame(s[:, :2], segs, kappa=segment_arc(road, segs)[1])
+        dist, along = road.frame(s[:, :2], segs, kappa=segment_arc(road, segs)[1])
         aligned = np.abs(wrap_angle(s[:, 2, None] - road.seg_heading[segs][None])) <= ALIGNED
         # a junction has no lane markings: its notional lanes are wider
         half = (road.seg_half_width[segs] * np.where(_internal(road)[road.seg_lane[segs]],
@@ -157,8 +163,11 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
         fj = frac[np.arange(len(s)), j]
         out += params.g_lane_change * fj
         kappa = np.where(aligned.any(axis=1), seg_kappa[j], np.nan)
-        # standing inside a junction blocks it
-        inside = _internal(road)[road.seg_lane[segs[j]]] & (fj < 1.0)
+        # standing inside a junction blocks it: the footprint inside it (the centre on an
+        # internal lane, or the front past the stop line of a lane that leads into a junction)
+        lane = road.seg_lane[segs[j]]
+        front_in = along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane]
+        inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
         out += np.where(inside & (s[:, 3] < params.junction_standing_speed),
                         params.g_junction_standing, 0.0)
     else:
@@ -178,6 +187,17 @@ def _internal(road: Road) -> np.ndarray:
         mask = np.array([lid.startswith(":") for lid in road.lane_ids], dtype=bool)
         road._internal_lanes = mask
     return mask
+
+
+def _stop_line_arc(road: Road) -> np.ndarray:
+    """(n_lanes,) the arc length of the stop line of each normal lane that leads into a junction
+    (its end); inf for internal lanes and dead ends."""
+    arc = getattr(road, "_stop_line_arcs", None)
+    if arc is None:
+        leads = np.array([bool(road.lane_links[i]) for i in range(len(road.lane_ids))], dtype=bool)
+        arc = np.where(leads & ~_internal(road), road.lane_length, np.inf)
+        road._stop_line_arcs = arc
+    return arc
 
 
 def segment_curvature(road: Road, segs: np.ndarray) -> np.ndarray:
@@ -252,25 +272,25 @@ def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other
     return g, hits
 
 
-def path_frame(ego_traj, ego_len: float, points, kappa=None):
+def path_frame(ego_traj, wheelbase: float, points, kappa=None):
     """Arc length ``s`` and signed lateral offset ``d`` (+ left) of ``points`` (..., 2) along the
     ego's path ahead, and the path's heading there.
 
     The path is the circle the ego drives with its current steering angle (curvature
-    ``kappa = sin(beta) / l_r``, ``beta = atan(tan(delta) / 2)``, a straight line at
-    ``delta = 0``), or where ``kappa`` (broadcasting like ``ego_traj[..., 0]``) is finite, the
-    circle of that curvature: the route lane's, so that the path follows the lane rather than a
-    steering angle that overshoots it. ``ego_traj`` (..., 5) broadcasts against ``points``
-    (..., 2). ``valid`` is False for points beyond the half circle.
+    ``kappa = sin(beta) / l_r``, ``l_r = wheelbase / 2``, ``beta = atan(tan(delta) / 2)``, a
+    straight line at ``delta = 0``), or where ``kappa`` (broadcasting like ``ego_traj[..., 0]``)
+    is finite, the circle of that curvature: the route lane's, so that the path follows the lane
+    rather than a steering angle that overshoots it. ``ego_traj`` (..., 5) broadcasts against
+    ``points`` (..., 2). ``valid`` is False for points beyond the half circle.
     """
-    return _path_coords(*_path_circle(ego_traj, ego_len, kappa), points)
+    return _path_coords(*_path_circle(ego_traj, wheelbase, kappa), points)
 
 
-def _path_circle(ego_traj, ego_len: float, kappa=None):
+def _path_circle(ego_traj, wheelbase: float, kappa=None):
     """The path of :func:`path_frame` at each state of ``ego_traj`` (..., 5): its start
     ``x0``, ``y0``, heading ``th`` with its cosine and sine, and curvature, each (...)."""
     x0, y0, th, delta = (ego_traj[..., i] for i in (0, 1, 2, 4))
-    k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * ego_len)
+    k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
     kappa = k_steer if kappa is None else np.where(np.isfinite(kappa), kappa, k_steer).astype(k_steer.dtype)
     return x0, y0, th, np.cos(th), np.sin(th), kappa
 
@@ -291,7 +311,7 @@ def _path_coords(x0, y0, th, c, sn, kappa, points):
 
 
 def safety_deficit(ego_traj, ego_len: float, ego_wid: float, traj, o_len: float, o_wid: float,
-                   params: DriverParams, kappa=None):
+                   params: DriverParams, kappa=None, wheelbase=None):
     """The safety preference's test at every predicted step: (M, H, P) deficits (m) and contacts.
 
     ``ego_traj`` (M, H, 5): the ego's predicted states; ``traj`` (P, H, >= 4): one vehicle's
@@ -309,7 +329,9 @@ def safety_deficit(ego_traj, ego_len: float, ego_wid: float, traj, o_len: float,
     and ``b > a``, where the speeds become equal with both braking,
     ``t2 = (v_e + b t_r - v_o) / (b - a)``. ``contact`` (M, H, P): in the path without the
     margin and with a gap ≤ 0 (touching). Computed in single precision, and only for the
-    particles that come within reach of some candidate at some step.
+    particles that come within reach of some candidate at some step. ``wheelbase`` (m; None:
+    ``wheelbase_ratio`` times ``ego_len``) gives the path's curvature where ``kappa`` is not
+    finite (:func:`path_frame`).
     """
     p = params
     m, h = ego_traj.shape[:2]
@@ -327,7 +349,8 @@ def safety_deficit(ego_traj, ego_len: float, ego_wid: float, traj, o_len: float,
     deficit = np.zeros((m, h, n), dtype=np.float32)
     contact = np.zeros((m, h, n), dtype=bool)
     if len(keep):
-        mh, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj[keep], o_len, o_wid, p, kappa)
+        mh, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj[keep], o_len, o_wid, p, kappa,
+                                      wheelbase)
         flat = mh * n + keep[j]
         deficit.reshape(-1)[flat] = dv
         contact.reshape(-1)[flat] = cv
@@ -338,22 +361,27 @@ def _stop_distance(v: float, decel: float, response: float) -> float:
     return v * response + v * v / (2.0 * decel)
 
 
-def _safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None):
+def _safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
+                    wheelbase=None):
     """(M, H, P) deficits and contacts of every pair of ego states (M, H, 5) and particles
     ``traj`` (P, H, >= 4): :func:`_safety_pairs` scattered."""
     m, h, n = ego_traj.shape[0], ego_traj.shape[1], len(traj)
     deficit = np.zeros((m, h, n), dtype=np.float32)
     contact = np.zeros((m, h, n), dtype=bool)
-    mh, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p, kappa)
+    mh, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p, kappa, wheelbase)
     deficit.reshape(-1)[mh * n + j] = dv
     contact.reshape(-1)[mh * n + j] = cv
     return deficit, contact
 
 
-def _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None):
+def _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
+                  wheelbase=None):
     """The deficits and contacts of the pairs that may be in the ego's path: flat ego-state
     indices ``mh`` (into (M, H)), particle indices ``j`` and their deficits and contacts (N,);
-    every other pair has neither."""
+    every other pair has neither. ``wheelbase`` (m, None: ``wheelbase_ratio`` times ``ego_len``)
+    gives the path's curvature off the route."""
+    if wheelbase is None:
+        wheelbase = p.wheelbase_ratio * ego_len
     # single precision: half the memory traffic; positions of a net a few km across keep mm
     traj = np.ascontiguousarray(traj, dtype=np.float32)
     ego_traj = np.asarray(ego_traj, dtype=np.float32)
@@ -361,7 +389,7 @@ def _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParam
     k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
     # the path of every ego state, as path_frame computes it over (M, H, P)
     x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
-                              _path_circle(ego_traj[:, :, None, :], ego_len, k))
+                              _path_circle(ego_traj[:, :, None, :], wheelbase, k))
     half_len = 0.5 * (ego_len + o_len)
     half_wid = 0.5 * (ego_wid + o_wid)
     # only the pairs that may be in the path (a bound on the rounding of single precision,
@@ -414,7 +442,8 @@ def _gap_deficit(s, d, path_heading, valid, o_heading, o_speed, ve, half_len, ha
 
 
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
-                 params: DriverParams, step_slice=slice(None), collided=None, kappa=None) -> np.ndarray:
+                 params: DriverParams, step_slice=slice(None), collided=None, kappa=None,
+                 wheelbase=None) -> np.ndarray:
     """Safety part of ``g_prag`` (M, H).
 
     ``g_safety * sum_i w_i u_i`` over every vehicle's particles, with
@@ -428,14 +457,14 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     ``ego_traj`` (M, h, 5) holds the horizon steps ``step_slice`` of the predictions;
     ``collided``: per vehicle (M, P) or (1, P) masks of particles already in contact before its
     first step; ``kappa`` (M, h): the route lane's curvature at each state, NaN off the route
-    (:func:`path_frame`).
+    (:func:`path_frame`); ``wheelbase`` (m) as in :func:`safety_deficit`.
     """
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     free = np.ones((m, h))  # probability of no contact so far
     for j, o in enumerate(others):
         deficit, contact = safety_deficit(ego_traj, ego_len, ego_wid, o.traj[:, step_slice],
-                                          o.length, o.width, params, kappa)
+                                          o.length, o.width, params, kappa, wheelbase)
         u = np.minimum(deficit / params.safety_deficit_scale, 1.0)
         seen = kernels.or_accumulate(contact)  # np.logical_or.accumulate(contact, axis=1)
         if collided is not None:
@@ -476,11 +505,12 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     """Roll the ego out under ``policies`` (M, H, 2), their accelerations executed through the
     motor limits from ``ego.pedals``, and score them."""
     policies = executed(policies, ego, params)
-    traj = rollout(ego_state, policies[..., 0], policies[..., 1], params.dt, ego.length)  # (M, H, 5)
+    traj = rollout(ego_state, policies[..., 0], policies[..., 1], params.dt, ego.wheelbase)  # (M, H, 5)
     g_ego, kappa = _ego_terms(ego, traj, policies, params)
     g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
     kappa = kappa if others else None
-    g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa)
+    g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
+                          wheelbase=ego.wheelbase)
     g_prag = g_ego + g_coll + g_safe
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
     efe = -(g_prag + params.epistemic_weight * g_epist).sum(axis=1)
@@ -647,7 +677,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         return out
     pts, heading, kappa = _route_samples(road, segs)
     dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-    l_r = 0.5 * ego.length
+    l_r = 0.5 * ego.wheelbase
     beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
     s = np.tile(np.asarray(ego_state, float), (n, 1))  # (A, 5)
     for k in range(h):
@@ -680,7 +710,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         target = np.minimum(ego.v_des, curve)
         out[:, k, 0] = np.where(braking, -np.minimum(brake, s[:, 3] / dt),
                                 np.clip(gain * (target - s[:, 3]), -CURVE_DECEL, 1.0))
-        s = bicycle_step(s, out[:, k, 0], out[:, k, 1], dt, ego.length)
+        s = bicycle_step(s, out[:, k, 0], out[:, k, 1], dt, ego.wheelbase)
     return out
 
 
@@ -732,23 +762,24 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
     prefix = previous[1:]
     done = executed(prefix, ego, params)
     pedals = motor.after(ego.pedals, prefix[:, 0], params)
-    pre_traj = rollout(ego_state, done[:, 0], done[:, 1], params.dt, ego.length)  # (H-1, 5)
+    pre_traj = rollout(ego_state, done[:, 0], done[:, 1], params.dt, ego.wheelbase)  # (H-1, 5)
     _, hits = collision_terms(pre_traj[None], ego.length, ego.width, others, params,
                               step_slice=slice(0, h - 1))
     touched = [np.logical_or.accumulate(safety_deficit(pre_traj[None], ego.length, ego.width,
                                                        o.traj[:, : h - 1], o.length, o.width,
-                                                       params)[1], axis=1)[:, -1] for o in others]
+                                                       params, wheelbase=ego.wheelbase)[1],
+                                        axis=1)[:, -1] for o in others]
     last = pre_traj[-1]
 
     def score(cand):
         act = cand.copy()
         act[:, 0] = motor.apply(pedals, cand[:, :1], params)[:, 0]
-        s = bicycle_step(last[None], act[:, 0], act[:, 1], params.dt, ego.length)  # (M, 5)
+        s = bicycle_step(last[None], act[:, 0], act[:, 1], params.dt, ego.wheelbase)  # (M, 5)
         g = ego_terms(ego, s, act, params, speed_weight=speed_weight)
         gc, _ = collision_terms(s[:, None], ego.length, ego.width, others, params,
                                 step_slice=slice(h - 1, h), already=hits)
         gs = safety_terms(s[:, None], ego.length, ego.width, ego.v_des, others, params,
-                          step_slice=slice(h - 1, h), collided=touched)
+                          step_slice=slice(h - 1, h), collided=touched, wheelbase=ego.wheelbase)
         ge = policy_epistemic_value(s[:, None], [_last_step(o, h) for o in others], np.zeros(1), params)
         return cand, -(g + gc[:, 0] + gs[:, 0] + params.epistemic_weight * ge[:, 0])
 
