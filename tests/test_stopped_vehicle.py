@@ -91,6 +91,7 @@ def test_stopped_vehicle_scenario_seeds_0_to_9(tmp_path):
         trace = traces[(traces.seed == int(s["seed"])) & traces.emotion.notna()]
         # the last metres it creeps: below 1.5 m/s, at most 12 m behind at the end
         _stops_behind(trace, s, f"seed {s['seed']}", end_speed=1.5)
-        # it keeps its desired speed of 15 m/s through the bends (radius 150 m, 1.5 m/s^2)
-        bends = trace[(trace.time > 6.5) & (trace.time < 12.0)]
+        # it keeps its desired speed of 15 m/s through the first bend (radius 150 m, 1.5 m/s^2;
+        # x from 100 to 175 m); on the straight after it the approach to the stopped car may begin
+        bends = trace[(trace.ego_x > 100.0) & (trace.ego_x < 175.0)]
         assert bends.ego_speed.min() > 0.9 * 15.0, s["seed"]
