@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aif_controller.model.belief import Belief, Transition, step_sigmas
+from aif_controller.model.belief import Belief, Transition, norm_action, step_sigmas
 from aif_controller.model.geometry import obb_overlap
 from aif_controller.model.kinematics import LIMITS, bicycle_step, wrap_angle
 from aif_controller.model.norms import NormContext, compliance
@@ -37,6 +37,7 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     w0 = particles[:, 6, None] if steer_walk else 0.0
     a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
     w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
+    norm_action(model, particles, a)
     nxt = bicycle_step(particles[:, None, :5], a, w, params.dt, ctx.length)  # (P, M, 5)
     states = np.concatenate([nxt, a[..., None], w[..., None]], axis=-1)
     if cap <= params.norm_p_gross:

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aif_controller.model.norms import norm_context
+from aif_controller.model import belief as bf
+from aif_controller.model.norms import STOP_TOLERANCE, norm_context
 from aif_controller.model.params import DriverParams
 from aif_controller.model.road import Road
 from aif_controller.model.rules import Rules, Seen, StopLine, stop_line_term, strictest
@@ -148,6 +149,28 @@ def test_a_vehicle_facing_red_owes_its_stop_line():
     unknown = norm_context(road, other, L, 1.72, ego_far, {}, 80.0, {})
     assert len(red.row_segs) and red.stop_s == pytest.approx(road.lane_end(road.lane_index("south_in_0")))
     assert len(green.row_segs) == 0 and len(unknown.row_segs) == 0
+
+
+@pytest.mark.parametrize("net,ego_links", [(PRIORITY_NET, "priority"), (SIGNAL_NET, "red")])
+def test_predictions_of_a_vehicle_that_owes_its_stop_line_stop_before_it(net, ego_links):
+    """26 m before the line at 10 m/s (2.1 m/s^2 stops it): every particle of a compliant
+    vehicle stops before the line within the 6 s horizon. Without the norm's own braking among
+    the candidates, most of them ran the line: the walk's candidates could not brake enough."""
+    road = Road.from_net_file(net)
+    other = np.array([1.75, -33.5, np.pi / 2, 10.0])  # on south_in, the line at y = -7.5
+    ego = np.array([-33.5, -1.75, 0.0, 10.0, 0.0])
+    if ego_links == "priority":
+        ctx = norm_context(road, other, 4.5, 1.8, ego, road.route_link(WEST_EAST), 80.0)
+    else:
+        ctx = norm_context(road, other, 4.5, 1.8, ego, {}, 80.0, signals("G", "r"))
+    assert len(ctx.row_segs)
+    front = []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        b = bf.init_belief(other[:4], P, rng, 4.5, 1.8)
+        traj = bf.predict(b, road, ctx, 1.0, P.horizon, P, rng)
+        front.append(traj[:, :, 1].max() + 2.25)
+    assert max(front) < -7.5 + STOP_TOLERANCE
 
 
 # -- runs through SUMO -----------------------------------------------------------------------------

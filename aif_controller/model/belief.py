@@ -15,7 +15,7 @@ import numpy as np
 
 from . import kernels
 from .kinematics import LIMITS, wrap_angle
-from .norms import NormContext
+from .norms import NormContext, stop_gap
 from .params import DriverParams
 from .road import COS_ALIGNED, Road
 
@@ -138,9 +138,10 @@ def _controls(model: Transition, particles, z):
     slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them, from the
     standard normals ``z`` (2, P, M) of :func:`.kernels.draw_normals`: by
     :func:`.kernels.controls`, ``beta`` in numpy (its ``tan`` and ``arctan`` differ from the C
-    library's in the last bit)."""
+    library's in the last bit), the first acceleration by :func:`norm_action`."""
     a, w, d1 = kernels.controls(particles, z, *_control_args(model), model.params.dt,
                                 LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
+    norm_action(model, particles, a)
     return a, w, d1, _slip(d1)
 
 
@@ -156,6 +157,21 @@ def _slip(d1, out=None) -> np.ndarray:
     out = np.tan(d1, out=out)
     np.multiply(out, 0.5, out=out)
     return np.arctan(out, out=out)
+
+
+def norm_action(model: Transition, particles, a) -> None:
+    """Where the vehicle owes a stop line (``ctx.row_segs``), set the first candidate's
+    acceleration ``a[:, 0]`` (P, M) to the norm's own action instead of a draw: the constant
+    deceleration ``v^2 / (2 gap)`` that stops it at the line (docs/model.md, "Transition
+    model"). The walk moves a predicted acceleration by about 0.3 m/s^2 per step, so once the
+    norm asked for braking no drawn candidate could comply, every one scored alike, and the
+    prediction ran the line."""
+    if not len(model.ctx.row_segs) or not float(model.cap) > model.params.norm_p_gross:
+        return
+    gap = stop_gap(model.road, model.ctx, particles)
+    v = np.maximum(particles[:, 3], 0.0)
+    ahead = gap > 0
+    a[ahead, 0] = np.maximum(-v[ahead] ** 2 / (2.0 * gap[ahead]), -LIMITS.accel)
 
 
 def _pick(weights, rng: np.random.Generator) -> np.ndarray:
@@ -287,6 +303,7 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     ctrl = _control_args(model)
     a, w, d1 = kernels.controls(p, z[0], *ctrl, params.dt, LIMITS.accel, LIMITS.steer_rate,
                                 LIMITS.steer)
+    norm_action(model, p, a)
     ctrl += (LIMITS.steer_rate, LIMITS.steer)
     args = model.kernel_args
     beta = np.empty_like(d1)
@@ -295,6 +312,8 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
         # one call per step: the step and the next step's controls (_transition, in two calls)
         p, a, w, d1 = kernels.predict_step(p, a, w, d1, _slip(d1, beta), u[k],
                                            z[k + 1] if k + 1 < horizon else last, *ctrl, *args)
+        if k + 1 < horizon:
+            norm_action(model, p, a)
         out[:, k] = p
     return out
 

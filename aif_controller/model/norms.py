@@ -115,8 +115,9 @@ def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np
     return p
 
 
-def right_of_way(road: Road, ctx: NormContext, states, params: DriverParams) -> np.ndarray:
-    """Right-of-way compliance (N,) of states approaching a stop line they must respect."""
+def stop_gap(road: Road, ctx: NormContext, states) -> np.ndarray:
+    """Distance (N,) from the fronts of states (N, >=2) on their approach lane to its stop line
+    (negative past it); ``ctx.row_segs`` must not be empty."""
     dist, s = road.frame(states[:, :2], ctx.row_segs)
     k = np.argmin(dist, axis=1)
     s = s[np.arange(len(states)), k]
@@ -125,7 +126,12 @@ def right_of_way(road: Road, ctx: NormContext, states, params: DriverParams) -> 
     end = road.seg_b[last]
     beyond = np.maximum((states[:, :2] - end) @ road.seg_dir[last], 0.0)
     s = np.where(s >= road.seg_s0[last] + road.seg_len[last] - 1e-9, s + beyond, s)
-    gap = ctx.stop_s - (s + 0.5 * ctx.length)
+    return ctx.stop_s - (s + 0.5 * ctx.length)
+
+
+def right_of_way(road: Road, ctx: NormContext, states, params: DriverParams) -> np.ndarray:
+    """Right-of-way compliance (N,) of states approaching a stop line they must respect."""
+    gap = stop_gap(road, ctx, states)
     v = np.maximum(states[:, 3], 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         req = np.where(gap > 0, v * v / (2.0 * np.maximum(gap, 1e-9)), np.inf)
