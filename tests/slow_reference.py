@@ -162,7 +162,7 @@ def lane_term(ego, s, params):
             a, d = road.seg_a[g], road.seg_dir[g]
             along = road.seg_s0[g] + min(max((s[i, :2] - a) @ d, 0.0), road.seg_len[g])
             front_in = (not lane.startswith(":") and bool(road.lane_links[li])
-                        and along + 0.5 * ego.length > road.lane_length[li])
+                        and along + 0.5 * ego.length > road.lane_length[li] and ego.stop is None)
             if ((lane.startswith(":") or front_in) and frac[i] < 1.0
                     and s[i, 3] < params.junction_standing_speed):
                 out[i] += params.g_junction_standing

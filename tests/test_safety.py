@@ -15,6 +15,7 @@ from aif_controller.model.planner import (EgoModel, Other, cem_replan, collision
                                           safety_deficit,
                                           safety_terms, speed_term)
 from aif_controller.model.road import Road
+from aif_controller.model.rules import StopLine
 
 ROOT = Path(__file__).resolve().parents[1]
 P = resolve_params().driver
@@ -222,3 +223,21 @@ def test_standing_inside_a_junction_costs_g_junction_standing():
     assert lane_g(g, P.junction_standing_speed) == pytest.approx(lane_g(g, 2.0))
     # on a normal lane standing costs nothing of its own
     assert lane_g(approach, 0.0) == pytest.approx(lane_g(approach, 2.0))
+
+
+def test_standing_with_the_front_over_a_stop_line_costs_only_without_a_rule_to_wait():
+    """The front past the stop line counts as in the junction, unless a rule (red, stop, yield)
+    tells the ego to wait at that line: then entering is no cheaper than waiting there."""
+    road = Road.from_net_file(ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml")
+    lane = road.lane_index("west_in_0")
+    segs = road.lane_segments(lane)
+    end = road.seg_b[segs[-1]]
+    d = road.seg_dir[segs[-1]]
+    state = np.array([[*(end - (0.5 * L - 0.2) * d), np.arctan2(d[1], d[0]), 0.0, 0.0]])
+    red = StopLine(end, d, "red")
+    for stop, cost in ((None, P.g_junction_standing), (red, 0.0)):
+        ego = EgoModel(road, L, W, 10.0, segs, segs, stop)
+        moving = state.copy()
+        moving[0, 3] = 2.0
+        standing_g = lane_term(ego, state, P)[0][0] - lane_term(ego, moving, P)[0][0]
+        assert standing_g == pytest.approx(cost)

@@ -164,9 +164,12 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
         out += params.g_lane_change * fj
         kappa = np.where(aligned.any(axis=1), seg_kappa[j], np.nan)
         # standing inside a junction blocks it: the footprint inside it (the centre on an
-        # internal lane, or the front past the stop line of a lane that leads into a junction)
+        # internal lane, or the front past the stop line of a lane that leads into a junction;
+        # not while a rule tells the ego to wait at that line: a nose over the line at red
+        # waits there rather than enter)
         lane = road.seg_lane[segs[j]]
-        front_in = along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane]
+        front_in = ((along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane])
+                    & (ego.stop is None))
         inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
         out += np.where(inside & (s[:, 3] < params.junction_standing_speed),
                         params.g_junction_standing, 0.0)
