@@ -242,6 +242,32 @@ def safety_deficit_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: Driv
     return deficit, contact
 
 
+
+def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
+                 params: DriverParams, step_slice=slice(None), collided=None, kappa=None):
+    """``planner.safety_terms`` as it was: every pair's deficit and contact in dense (M, h, P)
+    arrays (:func:`safety_deficit_pairs`), the contacts seen by each step accumulated along the
+    horizon and the weighted sums over the particles as matrix products."""
+    from aif_controller.model.planner import speed_term
+
+    m, h = ego_traj.shape[:2]
+    g = np.zeros((m, h))
+    free = np.ones((m, h))
+    for j, o in enumerate(others):
+        deficit, contact = safety_deficit_pairs(ego_traj, ego_len, ego_wid, o.traj[:, step_slice],
+                                                o.length, o.width, params, kappa)
+        u = np.minimum(np.asarray(deficit, dtype=np.float32) / params.safety_deficit_scale, 1.0)
+        seen = np.logical_or.accumulate(contact, axis=1)
+        if collided is not None:
+            seen = seen | collided[j][:, None, :]
+        u = np.where(seen, 1.0, u)
+        g += params.g_safety * (u @ o.weights)
+        free *= 1.0 - np.minimum(seen @ o.weights, 1.0)
+    v = ego_traj[..., 3]
+    g += (1.0 - free) * (speed_term(0.0, v_des, params) - speed_term(v, v_des, params))
+    return g
+
+
 def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float = SPEED_GAIN,
                     offset=0.0, brake: float | None = None) -> np.ndarray:
     """``planner.route_following`` as it was: one policy, a Python loop of H steps."""

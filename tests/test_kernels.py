@@ -186,14 +186,10 @@ def test_route_following_matches_the_reference(net):
         assert trial == 4 or np.abs(many[:, :, 1]).max() > 0  # the steering is exercised
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_safety_deficit_matches_every_pair(seed):
-    """The deficits from the pairs :func:`kernels.safety_pairs` keeps are those of every pair,
-    to the last bit, for steered and lane-curvature paths, far from the origin too."""
-    from aif_controller.model.planner import _safety_deficit
-
-    rng = np.random.default_rng(seed)
-    m, h, n = 40, 10, 30
+def safety_case(rng, m: int, h: int = 10, n: int = 30, far: float = 80.0):
+    """Ego states (M, H, 5), steered and straight, one vehicle's particles spread over
+    ``-20..far`` m ahead (P, H, 7), the same bunched around one of them (whole groups culled),
+    and lane curvatures (M, H), NaN (off the route) for some; far from the origin at times."""
     origin = rng.choice([0.0, 3000.0])
     ego = np.zeros((m, h, 5))
     ego[..., 0] = origin + np.linspace(0, 40, h)[None] + rng.normal(0, 2.0, (m, 1))
@@ -202,14 +198,27 @@ def test_safety_deficit_matches_every_pair(seed):
     ego[..., 3] = rng.uniform(0, 20, (m, h))
     ego[..., 4] = rng.choice([0.0, 1e-12, 0.02, -0.3, 0.6], (m, h))
     traj = np.zeros((n, h, 7))
-    traj[..., 0] = origin + rng.uniform(-20, 80, (n, h))
+    traj[..., 0] = origin + rng.uniform(-20, far, (n, h))
     traj[..., 1] = origin + rng.normal(0, 4.0, (n, h))
     traj[..., 2] = rng.uniform(-np.pi, np.pi, (n, h))
     traj[..., 3] = rng.uniform(0, 20, (n, h))
-    # particles of one vehicle, close together: whole steps are skipped by their centre's test
     bunch = traj.copy()
     bunch[..., :2] = traj[:1, :, :2] + rng.normal(0, 0.5, (n, h, 2))
     kappa = np.where(rng.random((m, h)) < 0.3, np.nan, rng.choice([0.0, 0.01, -0.1, 1e-10], (m, h)))
+    return ego, traj, bunch, kappa
+
+
+@pytest.mark.parametrize("seed,m,far", [(0, 40, 80.0), (1, 40, 80.0), (2, 40, 300.0),
+                                        (3, 3, 80.0), (4, 3, 300.0)])
+def test_safety_deficit_matches_every_pair(seed, m, far):
+    """The deficits of the pairs :func:`kernels.safety_path` keeps and
+    :func:`kernels.gap_deficits` computes are those of every pair computed in numpy, to the
+    last bit, for steered and lane-curvature paths, far from the origin too, with particles
+    grouped (many ego states) and not (few), up to 300 m ahead (the gap's bound skips them)."""
+    from aif_controller.model.planner import _safety_deficit
+
+    rng = np.random.default_rng(seed)
+    ego, traj, bunch, kappa = safety_case(rng, m, far=far)
     in_path = 0
     for k, traj in ((None, traj), (kappa, traj), (None, bunch), (kappa, bunch)):
         want_d, want_c = ref.safety_deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
@@ -217,7 +226,32 @@ def test_safety_deficit_matches_every_pair(seed):
         np.testing.assert_array_equal(got_d, np.asarray(want_d, dtype=np.float32))
         np.testing.assert_array_equal(got_c, want_c)
         in_path += int((want_d > 0).sum())
-    assert in_path > 50 and (want_d == 0).mean() > 0.5  # both branches exercised
+    assert in_path > 20 and (want_d == 0).mean() > 0.5  # both branches exercised
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_safety_terms_match_the_reference(seed):
+    """The safety term from the kept pairs' sums (:func:`kernels.safety_sums`) against the dense
+    arrays and matrix products it replaced: the same to floating-point noise (the sums run in
+    particle order, the matrix products in BLAS's), for whole horizons and for the last step
+    with particles already in contact before it, per policy or for all."""
+    from aif_controller.model.planner import Other, safety_terms
+
+    rng = np.random.default_rng(seed)
+    m, h, n = 40, 10, 30
+    ego, traj, bunch, kappa = safety_case(rng, m, h, n)
+    others = [Other("a", traj, rng.dirichlet(np.ones(n)), 4.5, 1.8),
+              Other("b", bunch, rng.dirichlet(np.ones(n)), 4.2, 1.72)]
+    wb = P.wheelbase_ratio * 4.2
+    for step_slice, collided in ((slice(None), None),
+                                 (slice(h - 1, h), [rng.random((1, n)) < 0.2 for _ in others]),
+                                 (slice(h - 1, h), [rng.random((m, n)) < 0.2 for _ in others])):
+        e = ego[:, step_slice]
+        k = kappa[:, step_slice]
+        want = ref.safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k)
+        got = safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k, wb)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+        assert (want < 0).any()
 
 
 @pytest.mark.parametrize("single", [True, False])

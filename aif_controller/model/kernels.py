@@ -725,95 +725,318 @@ def nearest_aligned(pts, dirs, x, y, c, s, cos_aligned):
     return jb
 
 
-#: the rounding of :func:`safety_pairs`' single-precision counterpart is bounded by this
-#: factor (about 800 times float32's unit roundoff) times the magnitudes it works with
+#: the rounding of the safety term's single-precision arithmetic is bounded by this factor
+#: (about 800 times float32's unit roundoff) times the magnitudes it works with: the margin of
+#: :func:`safety_path`'s tests that skip a pair
 SAFETY_TOL = 1e-4
 
 
+#: particles per group of :func:`safety_path`'s culling
+SAFETY_GROUP = 8
+
+
 @njit(cache=True)
-def safety_pairs(x0, y0, c, sn, kappa, straight, pts, half_len, lateral):
-    """The pairs (ego state, particle) that may be in the ego's path, as index arrays ``m``,
-    ``h``, ``p`` (N,) in row-major order: a superset of those that
-    :func:`~aif_controller.model.planner.path_frame`, computed in single precision, finds
-    ahead (``valid``, ``s >= -half_len``) within ``|d| <= lateral``.
+def _particle_groups(pts, o_speed, a_min, size):
+    """The particles of each step (``pts`` (H, P, 2)) in groups of ``size`` neighbours along
+    the longer side of their box (one group in index order where ``size >= P``): ``members``
+    (H, P), the particle indices group by group,
+    and per step and group its centre ``gx``, ``gy``, radius ``grad`` (every member within it,
+    in double precision from the single-precision positions) and the longest stopping distance
+    ``greach`` of a member, ``v^2 / (2 a_min)`` (H, G)."""
+    h, n = pts.shape[0], pts.shape[1]
+    ng = (n + size - 1) // size
+    members = np.empty((h, n), dtype=np.int64)
+    gx = np.zeros((h, ng))
+    gy = np.zeros((h, ng))
+    grad = np.zeros((h, ng))
+    greach = np.zeros((h, ng))
+    key = np.empty(n)
+    for k in range(h):
+        lx, hx, ly, hy = np.inf, -np.inf, np.inf, -np.inf
+        for j in range(n):
+            px, py = np.float64(pts[k, j, 0]), np.float64(pts[k, j, 1])
+            lx, hx, ly, hy = min(lx, px), max(hx, px), min(ly, py), max(hy, py)
+        if ng > 1:
+            axis = 0 if hx - lx >= hy - ly else 1
+            for j in range(n):
+                key[j] = pts[k, j, axis]
+            members[k] = np.argsort(key, kind="mergesort")
+        else:
+            members[k] = np.arange(n)
+        for g in range(ng):
+            lx, hx, ly, hy = np.inf, -np.inf, np.inf, -np.inf
+            top = 0.0
+            for q in range(g * size, min((g + 1) * size, n)):
+                j = members[k, q]
+                px, py = np.float64(pts[k, j, 0]), np.float64(pts[k, j, 1])
+                lx, hx, ly, hy = min(lx, px), max(hx, px), min(ly, py), max(hy, py)
+                v = np.float64(o_speed[k, j])
+                top = max(top, v * v / (2.0 * a_min))
+            gx[k, g], gy[k, g] = 0.5 * (lx + hx), 0.5 * (ly + hy)
+            grad[k, g] = 0.5 * math.hypot(hx - lx, hy - ly) * (1.0 + 1e-12) + 1e-9
+            greach[k, g] = top
+    return members, gx, gy, grad, greach
 
-    ``x0``, ``y0``, ``c``, ``sn`` (cos and sine of the heading), ``kappa`` (M, H): the path of
-    each ego state in single precision, ``straight`` (M, H) where ``|kappa| < 1e-9`` there;
-    ``pts`` (H, P, 2): the particles' positions in single precision. The test is made in double
-    precision from the same inputs with a margin of ``SAFETY_TOL`` times the magnitudes of the
-    terms (distances ``R = |dx| + |dy|``, ``|kappa| R^2``, ``|s|``), far above the rounding of
-    the single-precision arithmetic; a pair outside it is out of the path there too.
 
-    ``d`` is the signed distance to the path's circle, so it changes by at most the distance
-    moved: where the particles of a step lie within ``r`` of their centre and the centre's
-    ``|d|`` exceeds ``lateral + r`` plus the largest margin of any of them (and its own
-    rounding), every pair of that ego state and step fails the test above, and none is
-    looked at."""
+@njit(cache=True, inline="always")
+def _group_near(gx, gy, grad, greach, ax, ay, c, sn, kappa, lateral, far, ego_stop, tol):
+    """False where no particle within ``grad`` of ``(gx, gy)`` can make a pair of
+    :func:`safety_path` with the ego state at ``(ax, ay)`` on the path of heading ``(c, sn)`` and
+    curvature ``kappa``: its centre is farther from the path's circle than ``lateral + grad``,
+    or farther from the ego than ``far + grad + greach`` (``far``: ``min_gap``, the ego's
+    stopping distance, ``lateral`` and three half lengths), each with the margin of
+    ``SAFETY_TOL``."""
+    dx = gx - ax
+    dy = gy - ay
+    r = abs(dx) + abs(dy) + 2.0 * grad  # >= the distance of every member
+    ak = abs(kappa)
+    marg = 2.0 * tol * (1.0 + r + ak * r * r)
+    reach = far + grad + greach + marg + tol * (ego_stop + greach)
+    if dx * dx + dy * dy > reach * reach:
+        return False
+    x = c * dx + sn * dy
+    y = -sn * dx + c * dy
+    if kappa == 0.0:
+        d = y
+    else:
+        u = 1.0 - kappa * y
+        d = (2.0 * y - kappa * (x * x + y * y)) / (1.0 + math.sqrt(u * u + kappa * kappa * x * x))
+    return abs(d) <= lateral + grad + marg
+
+
+@njit(cache=True)
+def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve, half_len,
+                half_wid, lateral, min_gap, a_min, brake, response):
+    """The pairs (ego state, particle) that the safety term needs, with their path coordinates
+    in single precision, computed as :func:`~aif_controller.model.planner.path_frame` computes
+    them operation for operation (``hypot`` and ``atan2`` are the C library's in numpy and
+    numba alike).
+
+    ``x0``, ``y0``, ``th``, ``c``, ``sn`` (the heading's cosine and sine), ``kappa`` (M, H):
+    the path of each ego state, ``straight`` (M, H) where ``|kappa| < 1e-9`` there; ``pts``
+    (H, P, 2), ``o_heading``, ``o_speed`` (H, P): the particles; ``ve`` (M, H): the ego's
+    speeds, all float32; ``half_len``, ``half_wid`` and ``lateral`` (the half width plus the
+    lateral margin) float32; ``min_gap``, ``a_min`` (the lowest braking a particle is
+    granted), ``brake``, ``response`` float64.
+
+    A pair is kept where it is in the path (``valid``, ``s >= -half_len``, ``|d| <= lateral``)
+    unless it provably has no deficit and no contact: the gap the safety test finds is at least
+    ``s - half_len - v_e t_r - v_e^2 / (2 b) - v_o^2 / (2 a_min)`` (the ego stops within its
+    stopping distance, the particle comes at most its own towards it), so a pair whose bound
+    exceeds ``min_gap`` by more than ``SAFETY_TOL`` times the magnitudes (far above the rounding
+    of single precision) has none.
+
+    Groups of particles are culled first (:func:`_particle_groups`): where a group's members lie
+    within ``r`` of its centre, and the centre is farther from the path's circle than
+    ``lateral + r`` (``d`` is the signed distance to the circle, so it moves by at most the
+    distance moved), or so far from the ego that ``s`` (at least the distance less
+    ``lateral`` and ``2 half_len``) leaves that bound above ``min_gap``, with the margin, no
+    member is kept, and none is looked at.
+
+    Returns index arrays ``m``, ``h``, ``p`` (N,) in row-major order, ``s`` (N,), ``rel`` (N,),
+    the particle's heading less the path's there (float32; its cosine is numpy's, computed by
+    the caller), and ``contact`` (N,): within the half widths and ``s <= half_len``."""
     m, h = x0.shape
     n = pts.shape[1]
     size = m * h * n
     om = np.empty(size, dtype=np.int64)
     oh = np.empty(size, dtype=np.int64)
     op = np.empty(size, dtype=np.int64)
+    os_ = np.empty(size, dtype=np.float32)
+    orel = np.empty(size, dtype=np.float32)
+    oc = np.empty(size, dtype=np.bool_)
     cnt = 0
     tol = SAFETY_TOL
-    # the particles' centre and radius at each step
-    cx = np.zeros(h)
-    cy = np.zeros(h)
-    rad = np.zeros(h)
-    for k in range(h):
-        lx, hx, ly, hy = np.inf, -np.inf, np.inf, -np.inf
-        for j in range(n):
-            px, py = np.float64(pts[k, j, 0]), np.float64(pts[k, j, 1])
-            lx, hx, ly, hy = min(lx, px), max(hx, px), min(ly, py), max(hy, py)
-        cx[k], cy[k] = 0.5 * (lx + hx), 0.5 * (ly + hy)
-        rad[k] = 0.5 * math.hypot(hx - lx, hy - ly) * (1.0 + 1e-12) + 1e-9
+    one = np.float32(1.0)
+    two = np.float32(2.0)
+    zero = np.float32(0.0)
+    neg_half_len = -half_len
+    hl = np.float64(half_len)
+    lat64 = np.float64(lateral)
+    # groups pay where many ego states look at them
+    gsize = SAFETY_GROUP if m >= 8 else max(n, 1)
+    members, gx, gy, grad, greach = _particle_groups(pts, o_speed, a_min, gsize)
+    ng = gx.shape[1]
+    _, sx, sy, srad, sreach = _particle_groups(pts, o_speed, a_min, max(n, 1))
+    sx, sy, srad, sreach = sx[:, 0], sy[:, 0], srad[:, 0], sreach[:, 0]
+    cand = np.empty(n, dtype=np.int64)
     for i in range(m):
         for k in range(h):
-            ax, ay = np.float64(x0[i, k]), np.float64(y0[i, k])
-            cc, ss, kk = np.float64(c[i, k]), np.float64(sn[i, k]), np.float64(kappa[i, k])
-            ak = abs(kk)
+            ax, ay = x0[i, k], y0[i, k]
+            cc, ss, kk = c[i, k], sn[i, k], kappa[i, k]
             st = straight[i, k]
-            if n > 1:
-                dx = cx[k] - ax
-                dy = cy[k] - ay
-                x = cc * dx + ss * dy
-                y = -ss * dx + cc * dy
-                u = 1.0 - kk * y
-                d = (2.0 * y - kk * (x * x + y * y)) / (1.0 + math.sqrt(u * u + kk * kk * x * x))
-                r = abs(dx) + abs(dy) + 2.0 * rad[k]  # >= R of every particle
-                if abs(d) > lateral + rad[k] + tol * (1.0 + r + ak * r * r) + 1e-9 * (1.0 + r + ak * r * r):
+            v = np.float64(ve[i, k])
+            ego_stop = v * response + v * v / (2.0 * brake)
+            # the groups that may hold a kept pair (the whole step first: one group)
+            nc = 0
+            axd, ayd = np.float64(ax), np.float64(ay)
+            cd, sd, kd = np.float64(cc), np.float64(ss), np.float64(kk)
+            far = min_gap + ego_stop + lat64 + 3.0 * hl
+            if not _group_near(sx[k], sy[k], srad[k], sreach[k], axd, ayd, cd, sd, kd, lat64,
+                               far, ego_stop, tol):
+                continue
+            for g in range(ng if ng > 1 else 0):
+                if not _group_near(gx[k, g], gy[k, g], grad[k, g], greach[k, g], axd, ayd, cd,
+                                   sd, kd, lat64, far, ego_stop, tol):
                     continue
-            for j in range(n):
-                dx = np.float64(pts[k, j, 0]) - ax
-                dy = np.float64(pts[k, j, 1]) - ay
-                r = abs(dx) + abs(dy)
-                x = cc * dx + ss * dy
-                y = -ss * dx + cc * dy
-                kx = kk * x
-                ky = kk * y
-                u = 1.0 - ky
-                e = tol * (1.0 + r)
-                if u <= -(tol * (1.0 + abs(ky)) + ak * e):
-                    continue  # beyond the half circle
-                q = math.sqrt(u * u + kx * kx)
-                d = (2.0 * y - kk * (x * x + y * y)) / (1.0 + q)
-                if not abs(d) <= lateral + tol * (1.0 + r + ak * r * r):
+                for q in range(g * gsize, min((g + 1) * gsize, n)):
+                    j = members[k, q]
+                    pos = nc
+                    while pos > 0 and cand[pos - 1] > j:
+                        cand[pos] = cand[pos - 1]
+                        pos -= 1
+                    cand[pos] = j
+                    nc += 1
+            if ng == 1:
+                for j in range(n):
+                    cand[j] = j
+                nc = n
+            for q in range(nc):
+                j = cand[q]
+                # path_frame, in single precision
+                dxf = pts[k, j, 0] - ax
+                dyf = pts[k, j, 1] - ay
+                xf = cc * dxf + ss * dyf
+                yf = -ss * dxf + cc * dyf
+                uf = one - kk * yf
+                if not uf > zero:
+                    continue  # beyond the half circle: not valid
+                # hypot(1, 0) is 1: the C library's hypot is not called on a straight line
+                qf = one if kk == zero else math.hypot(uf, kk * xf)
+                df = (two * yf - kk * (xf * xf + yf * yf)) / (one + qf)
+                if not abs(df) <= lateral:
                     continue  # beside the path
                 if st:
-                    s = x
-                    ts = e
+                    sf = xf
+                    ang = zero
                 else:
-                    s = math.atan2(kx, u) / kk
-                    den = max(kx * kx + u * u, 1e-300)
-                    ts = tol * ((r + abs(x)) * (1.0 + ak * r) / den + abs(s) + 1.0)
-                if s < -half_len - ts:
+                    ang = math.atan2(kk * xf, uf)
+                    sf = ang / kk
+                if not sf >= neg_half_len:
                     continue  # behind the ego
+                # the lower bound on the gap: no deficit where it leaves min_gap
+                s64 = np.float64(sf)
+                vp = np.float64(o_speed[k, j])
+                reach = vp * vp / (2.0 * a_min)
+                lb = s64 - hl - ego_stop - reach
+                if lb > min_gap + tol * (1.0 + abs(s64) + ego_stop + reach + hl):
+                    continue
                 om[cnt] = i
                 oh[cnt] = k
                 op[cnt] = j
+                os_[cnt] = sf
+                orel[cnt] = o_heading[k, j] - (th[i, k] + ang)
+                oc[cnt] = abs(df) <= half_wid and sf <= half_len
                 cnt += 1
-    return om[:cnt], oh[:cnt], op[:cnt]
+    return om[:cnt], oh[:cnt], op[:cnt], os_[:cnt], orel[:cnt], oc[:cnt]
+
+
+@njit(cache=True, inline="always")
+def _gap_deficit(s, cos_rel, vo, ve, half_len, min_gap, lead, oncoming, crossing, b, tr):
+    """The deficit (float64) of one pair in the path, as ``planner._gap_deficit`` computes it
+    (single precision where its operands are, double where numpy promotes them): ``s``,
+    ``cos_rel``, ``vo`` (the particle's speed along the path), ``ve``, ``half_len`` float32,
+    the rest float64."""
+    gap0 = s - half_len
+    a = lead if cos_rel > np.float32(0.5) else (oncoming if cos_rel < np.float32(-0.5) else crossing)
+    ego_stop = ve * np.float32(tr) + ve * ve / np.float32(2.0 * b)
+    end = np.float64(gap0) + np.float64(vo * abs(vo)) / (2.0 * a) - np.float64(ego_stop)
+    g0 = np.float64(gap0)
+    gap_min = g0 if g0 < end else end  # numpy.minimum (no NaN here)
+    if vo > np.float32(0.0) and a < b:
+        t2 = np.float64(ve + np.float32(b * tr) - vo) / (b - a)
+        lim = np.float64(np.float32(tr) + ve / np.float32(b))
+        voa = np.float64(vo) / a
+        hi = lim if lim < voa else voa
+        top = hi if hi > tr else tr
+        t2 = min(max(t2, tr), top)
+        tb = t2 - tr
+        g2 = (np.float64(gap0) + np.float64(vo) * t2 - 0.5 * a * t2 * t2 - np.float64(ve) * t2
+              + (0.5 * b) * tb * tb)
+        if hi >= tr and g2 < gap_min:
+            gap_min = g2
+    dv = min_gap - gap_min
+    return dv if dv > 0.0 else 0.0
+
+
+@njit(cache=True)
+def gap_deficits(oh, op, om, s, cos_rel, o_speed, ve, half_len, min_gap, lead, oncoming,
+                 crossing, b, tr):
+    """Deficits (N,) float32 of the pairs of :func:`safety_path` from the cosines ``cos_rel``
+    (N,) of their ``rel``, the particles' speeds ``o_speed`` (H, P) and the ego's ``ve`` (M, H),
+    float32: :func:`_gap_deficit` of each."""
+    n = s.shape[0]
+    out = np.empty(n, dtype=np.float32)
+    for q in range(n):
+        vo = o_speed[oh[q], op[q]] * cos_rel[q]
+        out[q] = np.float32(_gap_deficit(s[q], cos_rel[q], vo, ve[om[q], oh[q]], half_len,
+                                         min_gap, lead, oncoming, crossing, b, tr))
+    return out
+
+
+@njit(cache=True)
+def safety_sums(om, oh, op, deficit, contact, weights, collided, scale, m, h):
+    """The safety term's sums over one vehicle's particles: ``u_sum`` (M, H) of ``w_i u_i``
+    with ``u = min(deficit / scale, 1)`` (float32, as numpy computes it) and ``u = 1`` from a
+    particle's first contact on, and ``seen_sum`` (M, H) of ``w_i`` over the particles in
+    contact by then. ``om``, ``oh``, ``op``, ``deficit``, ``contact`` (N,): the pairs of
+    :func:`safety_path` in row-major order (particle indices into ``weights``); every other
+    pair has neither deficit nor contact. ``collided`` (M or 1, P): particles in contact before
+    the first step. Each sum runs over the particles in index order, as a plain loop over every
+    particle would."""
+    n = weights.shape[0]
+    u_sum = np.zeros((m, h))
+    seen_sum = np.zeros((m, h))
+    one = collided.shape[0] == 1
+    seen = np.zeros(n, dtype=np.bool_)
+    order = np.empty(n, dtype=np.int64)  # the particles seen so far, ascending
+    scale32 = np.float32(scale)
+    q = 0
+    total = om.shape[0]
+    for i in range(m):
+        bi = 0 if one else i
+        cnt = 0
+        for j in range(n):
+            seen[j] = collided[bi, j]
+            if seen[j]:
+                order[cnt] = j
+                cnt += 1
+        for k in range(h):
+            r0 = q
+            while q < total and om[q] == i and oh[q] == k:
+                q += 1
+            for t in range(r0, q):
+                j = op[t]
+                if contact[t] and not seen[j]:
+                    seen[j] = True
+                    pos = cnt
+                    while pos > 0 and order[pos - 1] > j:
+                        order[pos] = order[pos - 1]
+                        pos -= 1
+                    order[pos] = j
+                    cnt += 1
+            if cnt == 0 and r0 == q:
+                continue
+            acc = 0.0
+            acc_seen = 0.0
+            a = 0
+            t = r0
+            while a < cnt or t < q:
+                ja = order[a] if a < cnt else n
+                jt = op[t] if t < q else n
+                if ja <= jt:
+                    acc += weights[ja]
+                    acc_seen += weights[ja]
+                    a += 1
+                    if ja == jt:
+                        t += 1
+                else:
+                    u = min(deficit[t] / scale32, np.float32(1.0))
+                    acc += np.float64(u) * weights[jt]
+                    t += 1
+            u_sum[i, k] = acc
+            seen_sum[i, k] = acc_seen
+    return u_sum, seen_sum
 
 
 @njit(cache=True)
@@ -843,19 +1066,6 @@ def route_lookup(pts, dirs, kappa, s, c, sn, fx, fy, cos_aligned, curve_decel):
         k_ahead[i] = best
     return j, j2, k_ahead
 
-
-
-@njit(cache=True)
-def or_accumulate(a):
-    """``numpy.logical_or.accumulate(a, axis=1)`` of a boolean (M, H, P) array: contacts
-    seen by each step."""
-    out = a.copy()
-    m, h, n = a.shape
-    for i in range(m):
-        for k in range(1, h):
-            for j in range(n):
-                out[i, k, j] = out[i, k, j] or out[i, k - 1, j]
-    return out
 
 
 @njit(cache=True)
@@ -986,8 +1196,15 @@ def warm_up() -> None:
                  np.zeros(2), np.zeros(2), np.zeros(2), 0.5, 2.0)
     on_lanes(np.zeros((2, 2)), seg)
     f = np.zeros((2, 3), dtype=np.float32)
-    or_accumulate(np.zeros((2, 3, 2), dtype=np.bool_))
-    safety_pairs(f, f, f + 1, f, f, f == 0, np.zeros((3, 2, 2), dtype=np.float32), 4.2, 2.2)
+    f32 = np.float32(1.0)
+    mi, hi, j, sp, rel, cv = safety_path(f, f, f, f + 1, f, f, f == 0,
+                                         np.zeros((3, 2, 2), dtype=np.float32),
+                                         np.zeros((3, 2), dtype=np.float32),
+                                         np.zeros((3, 2), dtype=np.float32), f, f32, f32, f32,
+                                         2.0, 4.0, 8.0, 1.0)
+    dv = gap_deficits(hi, j, mi, sp, np.cos(rel), np.zeros((3, 2), dtype=np.float32), f, f32,
+                      2.0, 8.0, 4.0, 6.0, 8.0, 1.0)
+    safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)
     zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)

@@ -336,32 +336,53 @@ def safety_deficit(ego_traj, ego_len: float, ego_wid: float, traj, o_len: float,
     ``wheelbase_ratio`` times ``ego_len``) gives the path's curvature where ``kappa`` is not
     finite (:func:`path_frame`).
     """
-    p = params
     m, h = ego_traj.shape[:2]
-    traj = np.asarray(traj)
-    # only particles that come within reach of some candidate's box at some step can matter
-    reach = (0.5 * (ego_len + o_len + ego_wid + o_wid) + p.safety_lateral_margin + p.safety_min_gap
-             + _stop_distance(float(np.max(ego_traj[..., 3], initial=0.0)), p.safety_brake,
-                              p.safety_response_time)
-             + _stop_distance(float(np.max(traj[..., 3], initial=0.0)),
-                              min(p.safety_decel_lead, p.safety_decel_crossing, p.safety_decel_oncoming), 0.0))
-    lo, hi = ego_traj[..., :2].min(axis=0), ego_traj[..., :2].max(axis=0)  # (H, 2)
-    out = np.maximum(np.maximum(lo[None] - traj[..., :2], traj[..., :2] - hi[None]), 0.0)  # (P, H, 2)
-    keep = np.nonzero(((out ** 2).sum(axis=-1) <= reach * reach).any(axis=1))[0]
     n = len(traj)
     deficit = np.zeros((m, h, n), dtype=np.float32)
     contact = np.zeros((m, h, n), dtype=bool)
-    if len(keep):
-        mh, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj[keep], o_len, o_wid, p, kappa,
-                                      wheelbase)
-        flat = mh * n + keep[j]
-        deficit.reshape(-1)[flat] = dv
-        contact.reshape(-1)[flat] = cv
+    mi, hi, j, dv, cv = _safety_values(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params,
+                                       kappa, wheelbase)
+    flat = (mi * h + hi) * n + j
+    deficit.reshape(-1)[flat] = dv
+    contact.reshape(-1)[flat] = cv
     return deficit, contact
+
+
+def _near_particles(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams) -> np.ndarray:
+    """Indices of the particles of ``traj`` (P, H, >= 4) that come within reach of the box of
+    the ego's states ``ego_traj`` (M, H, 5) at some step: no other has a deficit or a contact."""
+    reach = (0.5 * (ego_len + o_len + ego_wid + o_wid) + p.safety_lateral_margin + p.safety_min_gap
+             + _stop_distance(float(np.max(ego_traj[..., 3], initial=0.0)), p.safety_brake,
+                              p.safety_response_time)
+             + _stop_distance(float(np.max(traj[..., 3], initial=0.0)), _decel_min(p), 0.0))
+    lo, hi = ego_traj[..., :2].min(axis=0), ego_traj[..., :2].max(axis=0)  # (H, 2)
+    out = np.maximum(np.maximum(lo[None] - traj[..., :2], traj[..., :2] - hi[None]), 0.0)  # (P, H, 2)
+    return np.nonzero(((out ** 2).sum(axis=-1) <= reach * reach).any(axis=1))[0]
+
+
+def _decel_min(p: DriverParams) -> float:
+    """The lowest braking the safety test grants another vehicle (m/s^2)."""
+    return min(p.safety_decel_lead, p.safety_decel_crossing, p.safety_decel_oncoming)
 
 
 def _stop_distance(v: float, decel: float, response: float) -> float:
     return v * response + v * v / (2.0 * decel)
+
+
+def _safety_values(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
+                   wheelbase=None):
+    """The pairs of :func:`safety_deficit` that may have a deficit or a contact (every other
+    pair has neither): ego-state indices ``mi``, ``hi`` into (M, H), particle indices ``j`` into
+    ``traj`` and their deficits (float32) and contacts (N,), in row-major order; only the
+    particles of :func:`_near_particles` are looked at."""
+    traj = np.asarray(traj)
+    keep = _near_particles(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p)
+    if len(keep) == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty, np.zeros(0, dtype=np.float32), np.zeros(0, dtype=bool)
+    mi, hi, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj[keep], o_len, o_wid, p,
+                                      kappa, wheelbase)
+    return mi, hi, keep[j], dv, cv
 
 
 def _safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
@@ -371,77 +392,48 @@ def _safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverPar
     m, h, n = ego_traj.shape[0], ego_traj.shape[1], len(traj)
     deficit = np.zeros((m, h, n), dtype=np.float32)
     contact = np.zeros((m, h, n), dtype=bool)
-    mh, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p, kappa, wheelbase)
-    deficit.reshape(-1)[mh * n + j] = dv
-    contact.reshape(-1)[mh * n + j] = cv
+    mi, hi, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p, kappa,
+                                      wheelbase)
+    flat = (mi * h + hi) * n + j
+    deficit.reshape(-1)[flat] = dv
+    contact.reshape(-1)[flat] = cv
     return deficit, contact
 
 
 def _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
                   wheelbase=None):
-    """The deficits and contacts of the pairs that may be in the ego's path: flat ego-state
-    indices ``mh`` (into (M, H)), particle indices ``j`` and their deficits and contacts (N,);
-    every other pair has neither. ``wheelbase`` (m, None: ``wheelbase_ratio`` times ``ego_len``)
-    gives the path's curvature off the route."""
+    """The deficits and contacts of the pairs that may have either (:func:`.kernels.safety_path`):
+    ego-state indices ``mi``, ``hi``, particle indices ``j`` and their deficits (float32) and
+    contacts (N,), in row-major order; every other pair has neither. In single precision,
+    each the value :func:`path_frame` and the gap of :func:`safety_deficit` give it computed
+    over every pair in numpy (``tests/slow_reference.py``). ``wheelbase`` (m, None: ``wheelbase_ratio`` times ``ego_len``) gives
+    the path's curvature off the route."""
     if wheelbase is None:
         wheelbase = p.wheelbase_ratio * ego_len
     # single precision: half the memory traffic; positions of a net a few km across keep mm
     traj = np.ascontiguousarray(traj, dtype=np.float32)
     ego_traj = np.asarray(ego_traj, dtype=np.float32)
-    h = ego_traj.shape[1]
     k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
     # the path of every ego state, as path_frame computes it over (M, H, P)
     x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
                               _path_circle(ego_traj[:, :, None, :], wheelbase, k))
-    half_len = 0.5 * (ego_len + o_len)
+    half_len = np.float32(0.5 * (ego_len + o_len))
     half_wid = 0.5 * (ego_wid + o_wid)
-    # only the pairs that may be in the path (a bound on the rounding of single precision,
-    # docs/model.md "Implementation and speed") are computed; the others have no deficit and
-    # no contact (the margin is >= 0, so a contact is in the path)
     pts = np.ascontiguousarray(traj[:, :, :2].transpose(1, 0, 2))  # (H, P, 2)
-    mi, hi, j = kernels.safety_pairs(x0, y0, c, sn, kap, np.abs(kap) < 1e-9, pts, half_len,
-                                     half_wid + p.safety_lateral_margin)
-    mh = mi * h + hi
-    if len(mh) == 0:
-        return mh, j, np.zeros(0, dtype=np.float32), np.zeros(0, dtype=bool)
-    hp = hi * traj.shape[0] + j
-    ph = (j * h + hi) * traj.shape[2]
-    s, d, path_heading, valid = _path_coords(
-        x0.take(mh), y0.take(mh), th.take(mh), c.take(mh), sn.take(mh), kap.take(mh),
-        pts.reshape(-1, 2)[hp])
-    dv, cv = _gap_deficit(s, d, path_heading, valid, traj.take(ph + 2), traj.take(ph + 3),
-                          ego_traj[:, :, 3].take(mh), half_len, half_wid, p)
-    return mh, j, dv, cv
-
-
-def _gap_deficit(s, d, path_heading, valid, o_heading, o_speed, ve, half_len, half_wid,
-                 p: DriverParams):
-    """Deficits and contacts of :func:`safety_deficit` from the path coordinates (N,) of
-    :func:`_path_coords`, the particles' headings and speeds and the ego's speeds (N,)."""
-    ahead = valid & (s >= -half_len)
-    ad = np.abs(d)
-    in_path = ahead & (ad <= half_wid + p.safety_lateral_margin)
-    contact = ahead & (ad <= half_wid) & (s <= half_len)
-    if not in_path.any():
-        return np.zeros(in_path.shape), contact
-    gap0 = s - half_len
-    cos_rel = np.cos(o_heading - path_heading)
-    vo = o_speed * cos_rel  # signed speed along the path
-    a = np.where(cos_rel > 0.5, p.safety_decel_lead,
-                 np.where(cos_rel < -0.5, p.safety_decel_oncoming, p.safety_decel_crossing))
-    b, tr = p.safety_brake, p.safety_response_time
-    ego_stop = ve * tr + ve * ve / (2.0 * b)
-    gap_min = np.minimum(gap0, gap0 + vo * np.abs(vo) / (2.0 * a) - ego_stop)
-    both = in_path & (vo > 0) & (a < b)
-    if both.any():
-        t2 = (ve + b * tr - vo) / np.where(both, b - a, 1.0)
-        hi = np.minimum(tr + ve / b, np.where(both, vo / a, 0.0))
-        t2 = np.clip(t2, tr, np.maximum(hi, tr))  # within the phase in which both brake
-        tb = t2 - tr
-        g2 = gap0 + vo * t2 - 0.5 * a * t2 * t2 - ve * t2 + 0.5 * b * tb * tb
-        gap_min = np.where(both & (hi >= tr), np.minimum(gap_min, g2), gap_min)
-    deficit = np.where(in_path, np.maximum(p.safety_min_gap - gap_min, 0.0), 0.0)
-    return deficit, contact
+    o_heading = np.ascontiguousarray(traj[:, :, 2].T)  # (H, P)
+    o_speed = np.ascontiguousarray(traj[:, :, 3].T)
+    ve = np.ascontiguousarray(ego_traj[:, :, 3])
+    mi, hi, j, s, rel, cv = kernels.safety_path(
+        x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, pts, o_heading, o_speed, ve, half_len,
+        np.float32(half_wid), np.float32(half_wid + p.safety_lateral_margin),
+        float(p.safety_min_gap), float(_decel_min(p)), float(p.safety_brake),
+        float(p.safety_response_time))
+    # numpy's single-precision cosine (a vectorised one, not the C library's)
+    dv = kernels.gap_deficits(hi, j, mi, s, np.cos(rel), o_speed, ve, half_len,
+                              float(p.safety_min_gap), float(p.safety_decel_lead),
+                              float(p.safety_decel_oncoming), float(p.safety_decel_crossing),
+                              float(p.safety_brake), float(p.safety_response_time))
+    return mi, hi, j, dv, cv
 
 
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
@@ -466,15 +458,17 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     g = np.zeros((m, h))
     free = np.ones((m, h))  # probability of no contact so far
     for j, o in enumerate(others):
-        deficit, contact = safety_deficit(ego_traj, ego_len, ego_wid, o.traj[:, step_slice],
-                                          o.length, o.width, params, kappa, wheelbase)
-        u = np.minimum(deficit / params.safety_deficit_scale, 1.0)
-        seen = kernels.or_accumulate(contact)  # np.logical_or.accumulate(contact, axis=1)
-        if collided is not None:
-            seen = seen | collided[j][:, None, :]
-        u = np.where(seen, 1.0, u)
-        g += params.g_safety * (u @ o.weights)
-        free *= 1.0 - np.minimum(seen @ o.weights, 1.0)
+        mi, hi, pj, dv, cv = _safety_values(ego_traj, ego_len, ego_wid, o.traj[:, step_slice],
+                                            o.length, o.width, params, kappa, wheelbase)
+        before = (np.zeros((1, len(o.weights)), dtype=bool) if collided is None
+                  else np.ascontiguousarray(collided[j], dtype=bool))
+        if len(mi) == 0 and not before.any():
+            continue  # no deficit, no contact: nothing to add
+        u_sum, seen_sum = kernels.safety_sums(mi, hi, pj, dv, cv,
+                                              np.ascontiguousarray(o.weights, dtype=float),
+                                              before, float(params.safety_deficit_scale), m, h)
+        g += params.g_safety * u_sum
+        free *= 1.0 - np.minimum(seen_sum, 1.0)
     v = ego_traj[..., 3]
     g += (1.0 - free) * (speed_term(0.0, v_des, params) - speed_term(v, v_des, params))
     return g
