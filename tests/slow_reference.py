@@ -10,8 +10,11 @@ from aif_controller.model.kinematics import LIMITS, bicycle_step, wrap_angle
 from aif_controller.model.norms import NormContext, compliance
 from aif_controller.model.params import DriverParams
 from aif_controller.model.planner import (CURVE_DECEL, SPEED_GAIN, STEER_TIME, TRACK_FREQ, EgoModel,
+                                          _internal, _stop_line_arc, comfort_term, curve_speed,
+                                          segment_arc, segment_curvature, speed_term,
                                           Other, _route_samples, ego_boxes)
-from aif_controller.model.road import COS_ALIGNED, Road
+from aif_controller.model.road import ALIGNED, COS_ALIGNED, Road
+from aif_controller.model.rules import stop_line_term
 
 
 def candidates(model: Transition, particles, rng: np.random.Generator):
@@ -401,3 +404,57 @@ def looming_epistemic_value(ego_traj, others, params):
         c = j @ cov[None] @ np.swapaxes(j, -1, -2) + r
         out += 0.5 * (np.linalg.slogdet(c)[1] - np.sum(np.log(np.diag(r))))
     return out
+
+
+def ego_terms_numpy(ego: EgoModel, states, actions, params: DriverParams, speed_weight: float = 1.0):
+    """``planner._ego_terms`` as it was, in numpy: the ego terms (...,) and the route lane's
+    curvature (...,) (:func:`lane_term_numpy`)."""
+    shape = states.shape[:-1]
+    s = states.reshape(-1, 5)
+    u = actions.reshape(-1, 2)
+    g_lane, kappa = lane_term_numpy(ego, s, params)
+    g = speed_weight * speed_term(s[:, 3], ego.v_des, params, curve_speed(np.nan_to_num(kappa), params))
+    g += comfort_term(u[:, 0], params.pref_sigma_accel, params.pref_accel_quadratic_max)
+    g += comfort_term(u[:, 1], params.pref_sigma_steer_rate, params.pref_steer_rate_quadratic_max)
+    g += g_lane
+    g += stop_line_term(ego.stop, s, ego.length, params)
+    return g.reshape(shape), kappa.reshape(shape)
+
+
+def lane_term_numpy(ego: EgoModel, s, params: DriverParams):
+    """``planner.lane_term`` as it was, in numpy: the lane, junction-standing and off-road
+    terms (N,) and the route lane's curvature (N,)."""
+    road = ego.road
+    out = np.zeros(len(s))
+    kappa = np.full(len(s), np.nan)
+    if len(ego.route_segs):
+        segs = ego.route_segs
+        seg_kappa = segment_curvature(road, segs)
+        dist, along = road.frame(s[:, :2], segs, kappa=segment_arc(road, segs)[1])
+        aligned = np.abs(wrap_angle(s[:, 2, None] - road.seg_heading[segs][None])) <= ALIGNED
+        # a junction has no lane markings: its notional lanes are wider
+        half = (road.seg_half_width[segs] * np.where(_internal(road)[road.seg_lane[segs]],
+                                                     params.junction_lane_width_factor, 1.0))[None]
+        frac = np.where(aligned, np.minimum(dist / half, 1.0), 1.0)
+        j = frac.argmin(axis=1)
+        fj = frac[np.arange(len(s)), j]
+        out += params.g_lane_change * fj
+        kappa = np.where(aligned.any(axis=1), seg_kappa[j], np.nan)
+        # standing inside a junction blocks it: the footprint inside it (the centre on an
+        # internal lane, or the front past the stop line of a lane that leads into a junction;
+        # not while a rule tells the ego to wait at that line: a nose over the line at red
+        # waits there rather than enter)
+        lane = road.seg_lane[segs[j]]
+        front_in = ((along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane])
+                    & (ego.stop is None))
+        inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
+        out += np.where(inside & (s[:, 3] < params.junction_standing_speed),
+                        params.g_junction_standing, 0.0)
+    else:
+        out += params.g_lane_change
+    if len(ego.road_segs):
+        on = road.on_road(s[:, :2], ego.road_segs)
+    else:
+        on = np.zeros(len(s), dtype=bool)
+    out += np.where(on, 0.0, params.g_off_road)
+    return out, kappa

@@ -159,6 +159,42 @@ def test_lane_term_matches_the_reference(net):
 
 
 @pytest.mark.parametrize("net", list(NETS))
+def test_ego_terms_match_numpy(net):
+    """The ego terms and the lane term of :func:`kernels.ego_terms` and
+    :func:`kernels.lane_terms` are those of the numpy code they replaced, to the last bit:
+    states on and off the route, aligned and not, standing and moving inside junctions, with
+    and without a stop line, at a cost-to-go weight of the speed term too."""
+    from aif_controller.model.planner import EgoModel, _ego_terms, lane_term
+    from aif_controller.model.rules import StopLine
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(12)
+    for trial in range(6):
+        centre = road.seg_a[rng.integers(len(road.seg_a))]
+        near = road.segments_near(centre, 60.0)
+        route = near[rng.random(len(near)) < 0.5] if trial < 5 else near[:0]
+        stop = StopLine(centre, np.array([1.0, 0.0]), "red") if trial % 2 else None
+        ego = EgoModel(road, 4.2, 1.72, rng.uniform(5, 20), route, near, stop)
+        s = np.zeros((7, 60, 5))
+        s[..., :2] = centre + rng.normal(0, 8.0, (7, 60, 2))
+        heading = road.seg_heading[rng.choice(near)] if len(near) else 0.0
+        s[..., 2] = np.where(rng.random((7, 60)) < 0.5, heading + rng.normal(0, 0.3, (7, 60)),
+                             rng.uniform(-4, 4, (7, 60)))
+        s[..., 3] = rng.choice([0.0, 0.5, 3.0, 12.0, 25.0]) + rng.uniform(0.0, 2.0, (7, 60))
+        s[..., 4] = rng.normal(0, 0.1, (7, 60))
+        u = rng.normal(0, 2.0, (7, 60, 2)) * rng.choice([0.01, 1.0], (7, 60, 1))
+        for params, weight in ((P, 1.0), (replace(P, junction_lane_width_factor=1.0), 3.7)):
+            want, want_k = ref.ego_terms_numpy(ego, s, u, params, weight)
+            got, got_k = _ego_terms(ego, s, u, params, weight)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(got_k, want_k)
+            w_lane, w_kappa = ref.lane_term_numpy(ego, s.reshape(-1, 5), params)
+            g_lane, g_kappa = lane_term(ego, s.reshape(-1, 5), params)
+            np.testing.assert_array_equal(g_lane, w_lane)
+            np.testing.assert_array_equal(g_kappa, w_kappa)
+
+
+@pytest.mark.parametrize("net", list(NETS))
 def test_route_following_matches_the_reference(net):
     """The anchors of a replan, stepped together, are the policies of the plain loop (a kernel
     for its nearest-sample and curve look-ups), one by one, to the last bit."""

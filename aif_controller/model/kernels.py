@@ -860,6 +860,7 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
     _, sx, sy, srad, sreach = _particle_groups(pts, o_speed, a_min, max(n, 1))
     sx, sy, srad, sreach = sx[:, 0], sy[:, 0], srad[:, 0], sreach[:, 0]
     cand = np.empty(n, dtype=np.int64)
+    flag = np.zeros(n, dtype=np.bool_)
     for i in range(m):
         for k in range(h):
             ax, ay = x0[i, k], y0[i, k]
@@ -875,19 +876,18 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
             if not _group_near(sx[k], sy[k], srad[k], sreach[k], axd, ayd, cd, sd, kd, lat64,
                                far, ego_stop, tol):
                 continue
-            for g in range(ng if ng > 1 else 0):
-                if not _group_near(gx[k, g], gy[k, g], grad[k, g], greach[k, g], axd, ayd, cd,
+            if ng > 1:
+                for g in range(ng):
+                    if _group_near(gx[k, g], gy[k, g], grad[k, g], greach[k, g], axd, ayd, cd,
                                    sd, kd, lat64, far, ego_stop, tol):
-                    continue
-                for q in range(g * gsize, min((g + 1) * gsize, n)):
-                    j = members[k, q]
-                    pos = nc
-                    while pos > 0 and cand[pos - 1] > j:
-                        cand[pos] = cand[pos - 1]
-                        pos -= 1
-                    cand[pos] = j
-                    nc += 1
-            if ng == 1:
+                        for q in range(g * gsize, min((g + 1) * gsize, n)):
+                            flag[members[k, q]] = True
+                for j in range(n):  # in index order
+                    if flag[j]:
+                        flag[j] = False
+                        cand[nc] = j
+                        nc += 1
+            else:
                 for j in range(n):
                     cand[j] = j
                 nc = n
@@ -1037,6 +1037,100 @@ def safety_sums(om, oh, op, deficit, contact, weights, collided, scale, m, h):
             u_sum[i, k] = acc
             seen_sum[i, k] = acc_seen
     return u_sum, seen_sum
+
+
+#: columns of the route-segment rows of :func:`ego_terms` (``planner._lane_rows``)
+(LANE_AX, LANE_AY, LANE_DX, LANE_DY, LANE_LEN, LANE_S0, LANE_ARC, LANE_HEADING, LANE_HALF,
+ LANE_KAPPA, LANE_INTERNAL, LANE_STOP) = range(12)
+
+
+@njit(cache=True, inline="always")
+def _comfort(x, sigma2, q):
+    """``planner.comfort_term`` of one value; ``sigma2`` = ``2 sigma^2``."""
+    x = abs(x)
+    return -(x * x if x <= q else 2.0 * q * x - q * q) / sigma2
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    """``kinematics.wrap_angle`` of one angle (numpy's and Python's float remainder agree)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def lane_terms(s, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
+               standing_speed, g_off_road):
+    """``planner.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
+    off-road terms (N,) and the curvature (N,) of the nearest aligned route lane (NaN where
+    none is), operation for operation as the numpy code. ``rows`` (K, 12): the route's
+    segments (columns ``LANE_*``: start, direction, length, arc length of the start, the arc's
+    curvature (:meth:`~aif_controller.model.road.Road.frame`), heading, half width (widened in
+    junctions), the lane's curvature, 1 on a junction's lane, the arc length of its stop line);
+    ``on`` (N,): on a lane or junction (``Road.on_road``); ``half_length`` half the ego's
+    length; ``stop_none``: no rule makes the ego stop."""
+    n = s.shape[0]
+    k_n = rows.shape[0]
+    out = np.empty(n)
+    kap = np.empty(n)
+    for i in range(n):
+        px, py, th, v = s[i, 0], s[i, 1], s[i, 2], s[i, 3]
+        g = 0.0
+        if k_n > 0:
+            best = 1.0
+            jb = -1
+            tb = 0.0
+            any_aligned = False
+            for k in range(k_n):
+                dx, dy, ln = rows[k, LANE_DX], rows[k, LANE_DY], rows[k, LANE_LEN]
+                rx = px - rows[k, LANE_AX]
+                ry = py - rows[k, LANE_AY]
+                proj = rx * dx + ry * dy
+                t = min(max(proj, 0.0), ln)
+                if abs(_wrap(th - rows[k, LANE_HEADING])) <= aligned:
+                    any_aligned = True
+                    left = ry * dx - rx * dy
+                    lat = left + 0.5 * rows[k, LANE_ARC] * t * (ln - t)
+                    e = proj - t
+                    frac = min(math.sqrt(e * e + lat * lat) / rows[k, LANE_HALF], 1.0)
+                else:
+                    frac = 1.0
+                if jb < 0 or frac < best:  # numpy's argmin: the first smallest
+                    best, jb, tb = frac, k, t
+            g = g + g_lane_change * best
+            kap[i] = rows[jb, LANE_KAPPA] if any_aligned else np.nan
+            front_in = rows[jb, LANE_S0] + tb + half_length > rows[jb, LANE_STOP] and stop_none
+            inside = (rows[jb, LANE_INTERNAL] != 0.0 or front_in) and best < 1.0
+            g = g + (g_standing if inside and v < standing_speed else 0.0)
+        else:
+            g = g + g_lane_change
+            kap[i] = np.nan
+        out[i] = g + (0.0 if on[i] else g_off_road)
+    return out, kap
+
+
+@njit(cache=True)
+def ego_terms(s, u, g_lane, kappa, v_des, speed_weight, a_lat, sigma2_v, q_v, sigma2_a, q_a,
+              sigma2_w, q_w):
+    """``planner.ego_terms`` but the stop-line term (N,), operation for operation as the numpy
+    code: the speed term (``speed_term`` with ``curve_speed`` of ``kappa``, NaN as 0) times
+    ``speed_weight``, the comfort terms of the actions ``u`` (N, 2) and ``g_lane`` (N,) of
+    :func:`lane_terms`; ``sigma2_*`` = ``2 sigma^2`` and ``q_*`` the Huber knees of the speed,
+    acceleration and steering-rate terms."""
+    n = s.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        k = kappa[i]
+        k = 0.0 if np.isnan(k) else abs(k)
+        v_curve = math.sqrt(a_lat / k) if k > 0.0 else np.inf
+        v = s[i, 3]
+        vt = v_des if v_des <= v_curve else v_curve
+        short = v_des - (v if v <= vt else vt)
+        excess = max(v - vt, 0.0)
+        g = speed_weight * (_comfort(short, sigma2_v, q_v) + _comfort(excess, sigma2_v, q_v))
+        g += _comfort(u[i, 0], sigma2_a, q_a)
+        g += _comfort(u[i, 1], sigma2_w, q_w)
+        out[i] = g + g_lane[i]
+    return out
 
 
 @njit(cache=True)

@@ -54,6 +54,8 @@ class EgoModel:
     stop: StopLine | None = None  # the line a traffic rule makes the ego stop at (rules.py)
     pedals: motor.MotorState = motor.MotorState()  # the pedal state its policies start from
     wheelbase: float | None = None
+    #: the route's segments as the lane term's kernel reads them (:func:`_lane_rows`)
+    lane_rows: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
         if self.wheelbase is None:
@@ -94,15 +96,19 @@ def ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight
 
 
 def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight: float = 1.0):
-    """:func:`ego_terms` (...,) and the route lane's curvature (...,) of :func:`lane_term`."""
+    """:func:`ego_terms` (...,) and the route lane's curvature (...,) of :func:`lane_term`,
+    computed by :func:`.kernels.ego_terms` operation for operation as :func:`speed_term`,
+    :func:`curve_speed` and :func:`comfort_term` compute them."""
     shape = states.shape[:-1]
-    s = states.reshape(-1, 5)
-    u = actions.reshape(-1, 2)
+    s = np.ascontiguousarray(states.reshape(-1, 5), dtype=float)
+    u = np.ascontiguousarray(actions.reshape(-1, 2), dtype=float)
     g_lane, kappa = lane_term(ego, s, params)
-    g = speed_weight * speed_term(s[:, 3], ego.v_des, params, curve_speed(np.nan_to_num(kappa), params))
-    g += comfort_term(u[:, 0], params.pref_sigma_accel, params.pref_accel_quadratic_max)
-    g += comfort_term(u[:, 1], params.pref_sigma_steer_rate, params.pref_steer_rate_quadratic_max)
-    g += g_lane
+    p = params
+    g = kernels.ego_terms(s, u, g_lane, kappa, float(ego.v_des), float(speed_weight),
+                          float(p.comfort_lateral_accel), 2 * p.pref_sigma_speed ** 2,
+                          float(p.pref_speed_quadratic_max), 2 * p.pref_sigma_accel ** 2,
+                          float(p.pref_accel_quadratic_max), 2 * p.pref_sigma_steer_rate ** 2,
+                          float(p.pref_steer_rate_quadratic_max))
     g += stop_line_term(ego.stop, s, ego.length, params)
     return g.reshape(shape), kappa.reshape(shape)
 
@@ -145,42 +151,47 @@ def comfort_term(x, sigma: float, quadratic_max: float):
 def lane_term(ego: EgoModel, s, params: DriverParams):
     """Lane position, junction-standing and off-road terms (N,) for ego states (N, 5), and the
     curvature (N,) (1/m) of the nearest aligned route lane at each state
-    (:func:`segment_curvature`; NaN off the route). ``g_junction_standing`` is added where that
-    lane is inside a junction and the ego is slower than ``junction_standing_speed``."""
+    (:func:`segment_curvature`; NaN off the route).
+
+    ``g_lane_change`` times the distance to the nearest route lane aligned with the ego (to the
+    arc through its segment's ends, :meth:`Road.frame`) over its half width, at most 1 (1 off
+    the route); a junction has no lane markings, so its notional lanes are
+    ``junction_lane_width_factor`` wider. ``g_junction_standing`` is added where the ego is
+    slower than ``junction_standing_speed`` with its footprint inside a junction, which blocks
+    it: the centre on an internal lane, or the front past the stop line of a lane that leads
+    into a junction, but not while a rule tells the ego to wait at that line (a nose over the
+    line at red waits there rather than enter). ``g_off_road`` where the centre is on no lane
+    and no junction. Computed by :func:`.kernels.lane_terms`."""
     road = ego.road
-    out = np.zeros(len(s))
-    kappa = np.full(len(s), np.nan)
-    if len(ego.route_segs):
-        segs = ego.route_segs
-        seg_kappa = segment_curvature(road, segs)
-        dist, along = road.frame(s[:, :2], segs, kappa=segment_arc(road, segs)[1])
-        aligned = np.abs(wrap_angle(s[:, 2, None] - road.seg_heading[segs][None])) <= ALIGNED
-        # a junction has no lane markings: its notional lanes are wider
-        half = (road.seg_half_width[segs] * np.where(_internal(road)[road.seg_lane[segs]],
-                                                     params.junction_lane_width_factor, 1.0))[None]
-        frac = np.where(aligned, np.minimum(dist / half, 1.0), 1.0)
-        j = frac.argmin(axis=1)
-        fj = frac[np.arange(len(s)), j]
-        out += params.g_lane_change * fj
-        kappa = np.where(aligned.any(axis=1), seg_kappa[j], np.nan)
-        # standing inside a junction blocks it: the footprint inside it (the centre on an
-        # internal lane, or the front past the stop line of a lane that leads into a junction;
-        # not while a rule tells the ego to wait at that line: a nose over the line at red
-        # waits there rather than enter)
-        lane = road.seg_lane[segs[j]]
-        front_in = ((along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane])
-                    & (ego.stop is None))
-        inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
-        out += np.where(inside & (s[:, 3] < params.junction_standing_speed),
-                        params.g_junction_standing, 0.0)
-    else:
-        out += params.g_lane_change
+    s = np.ascontiguousarray(s, dtype=float)
     if len(ego.road_segs):
         on = road.on_road(s[:, :2], ego.road_segs)
     else:
         on = np.zeros(len(s), dtype=bool)
-    out += np.where(on, 0.0, params.g_off_road)
-    return out, kappa
+    return kernels.lane_terms(s, _lane_rows(ego, params), on, 0.5 * ego.length, ego.stop is None,
+                              ALIGNED, float(params.g_lane_change),
+                              float(params.g_junction_standing),
+                              float(params.junction_standing_speed), float(params.g_off_road))
+
+
+def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
+    """The route's segments as the rows (K, 12) of :func:`.kernels.lane_terms` (columns
+    ``kernels.LANE_*``), kept with ``ego`` per ``junction_lane_width_factor`` (a policy search
+    scores many states against the same segments)."""
+    factor = float(params.junction_lane_width_factor)
+    rows = ego.lane_rows.get(factor)
+    if rows is None:
+        road, segs = ego.road, ego.route_segs
+        internal = _internal(road)[road.seg_lane[segs]]
+        # a junction has no lane markings: its notional lanes are wider
+        half = road.seg_half_width[segs] * np.where(internal, params.junction_lane_width_factor, 1.0)
+        rows = np.ascontiguousarray(np.column_stack(
+            [road.seg_a[segs], road.seg_dir[segs], road.seg_len[segs], road.seg_s0[segs],
+             segment_arc(road, segs)[1], road.seg_heading[segs], half,
+             segment_curvature(road, segs), internal.astype(float),
+             _stop_line_arc(road)[road.seg_lane[segs]]]).reshape(-1, 12))
+        ego.lane_rows[factor] = rows
+    return rows
 
 
 def _internal(road: Road) -> np.ndarray:
