@@ -265,6 +265,68 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
     assert in_path > 20 and (want_d == 0).mean() > 0.5  # both branches exercised
 
 
+@pytest.mark.parametrize("net", list(NETS))
+def test_on_lanes_matches_numpy(net):
+    """The points on a lane (:func:`kernels.on_lanes`, which tries the segment of the point
+    before first) are those whose distance to some segment (``Road.frame``) is within its half
+    width, for trajectories and scattered points."""
+    from aif_controller.model import kernels
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        centre = road.seg_a[rng.integers(len(road.seg_a))]
+        segs = road.segments_near(centre, 60.0)
+        walk = centre + np.cumsum(rng.normal(0, 1.5, (300, 2)), axis=0)
+        for pts in (walk, centre + rng.normal(0, 10.0, (300, 2))):
+            want = (road.frame(pts, segs)[0] <= road.seg_half_width[segs][None]).any(axis=1)
+            got = kernels.on_lanes(np.ascontiguousarray(pts), road.seg_rows(segs))
+            np.testing.assert_array_equal(got, want)
+            assert want.any() and not want.all()
+
+
+@pytest.mark.parametrize("knots", [1, 2, 6, 11])
+def test_knot_policies_match_numpy(knots):
+    """A replan's candidates from their knot offsets (:func:`kernels.knot_policies`) are
+    ``clip_policy(reference + einsum(W, z))``, to the last bit, signed zeros too."""
+    from aif_controller.model import kernels
+    from aif_controller.model.kinematics import LIMITS
+    from aif_controller.model.planner import clip_policy, interpolation_matrix
+
+    rng = np.random.default_rng(knots)
+    w = interpolation_matrix(30, knots)
+    reference = rng.normal(0, 2.0, (30, 2)) * rng.choice([0.0, 1.0], (30, 2))
+    for scale in (0.01, 1.0, 30.0):
+        z = rng.normal(0, scale, (100, knots, 2))
+        want = clip_policy(reference[None] + np.einsum("hk,mkc->mhc", w, z))
+        got = kernels.knot_policies(reference, w, z, LIMITS.accel, LIMITS.steer_rate)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_touched_are_the_contacts(seed):
+    """The particles a policy's first steps touch, from the pairs in contact alone
+    (``planner._touched``), are those with a contact among every pair computed in numpy."""
+    from aif_controller.model.planner import EgoModel, Other, _touched
+
+    rng = np.random.default_rng(seed)
+    ego_traj, traj, bunch, _ = safety_case(rng, 1, h=12, n=40, far=40.0)
+    traj[:20, :, :2] = ego_traj[0, None, :, :2] + rng.normal(0, 2.0, (20, 12, 2))
+    road = Road.from_net_file(NETS["road"])
+    ego = EgoModel(road, 4.2, 1.72, 15.0, np.zeros(0, dtype=int), np.zeros(0, dtype=int))
+    others = [Other("a", traj, np.full(40, 1 / 40), 4.5, 1.8),
+              Other("b", bunch, np.full(40, 1 / 40), 4.2, 1.72)]
+    got = _touched(ego_traj[:, :11], ego, others, P)
+    touched = 0
+    for o, mask in zip(others, got):
+        want = ref.safety_deficit_pairs(ego_traj[:, :11], 4.2, 1.72, o.traj[:, :11], o.length,
+                                        o.width, P)[1].any(axis=1)
+        np.testing.assert_array_equal(mask, want)
+        touched += int(want.sum())
+    assert touched > 0
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_safety_terms_match_the_reference(seed):
     """The safety term from the kept pairs' sums (:func:`kernels.safety_sums`) against the dense

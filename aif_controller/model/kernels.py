@@ -698,13 +698,20 @@ def _seg_dist(px, py, seg, k):
 @njit(cache=True)
 def on_lanes(points, seg):
     """(N,) True where a point of ``points`` (N, >= 2) is within the half width of a segment of
-    ``seg`` (K, 6)."""
+    ``seg`` (K, 6). The segment that held the point before is tried first (the points of a
+    trajectory follow each other; which segment holds a point does not change the answer)."""
     n = points.shape[0]
+    k_n = seg.shape[0]
     out = np.zeros(n, dtype=np.bool_)
+    last = 0
     for i in range(n):
-        for k in range(seg.shape[0]):
-            if _seg_dist(points[i, 0], points[i, 1], seg, k) <= seg[k, 5]:
+        if k_n > 0 and _seg_dist(points[i, 0], points[i, 1], seg, last) <= seg[last, 5]:
+            out[i] = True
+            continue
+        for k in range(k_n):
+            if k != last and _seg_dist(points[i, 0], points[i, 1], seg, k) <= seg[k, 5]:
                 out[i] = True
+                last = k
                 break
     return out
 
@@ -736,13 +743,15 @@ SAFETY_GROUP = 8
 
 
 @njit(cache=True)
-def _particle_groups(pts, o_speed, a_min, size):
+def _groups(pts, o_speed, a_min, size):
     """The particles of each step (``pts`` (H, P, 2)) in groups of ``size`` neighbours along
     the longer side of their box (one group in index order where ``size >= P``): ``members``
     (H, P), the particle indices group by group,
     and per step and group its centre ``gx``, ``gy``, radius ``grad`` (every member within it,
     in double precision from the single-precision positions) and the longest stopping distance
-    ``greach`` of a member, ``v^2 / (2 a_min)`` (H, G)."""
+    ``greach`` of a member, ``v^2 / (2 a_min)`` (H, G); then the same of the whole step as
+    one group, ``sx``, ``sy``, ``srad``, ``sreach`` (H,). What :func:`safety_path` culls with;
+    they depend on the particles alone, so a policy search computes them once per vehicle."""
     h, n = pts.shape[0], pts.shape[1]
     ng = (n + size - 1) // size
     members = np.empty((h, n), dtype=np.int64)
@@ -778,6 +787,15 @@ def _particle_groups(pts, o_speed, a_min, size):
     return members, gx, gy, grad, greach
 
 
+@njit(cache=True)
+def particle_groups(pts, o_speed, a_min, size):
+    """``size`` and :func:`_groups` of ``size`` and of the whole step: ``members``, ``gx``,
+    ``gy``, ``grad``, ``greach`` (H, G) and ``sx``, ``sy``, ``srad``, ``sreach`` (H,)."""
+    members, gx, gy, grad, greach = _groups(pts, o_speed, a_min, size)
+    _, sx, sy, srad, sreach = _groups(pts, o_speed, a_min, max(pts.shape[1], 1))
+    return size, members, gx, gy, grad, greach, sx[:, 0], sy[:, 0], srad[:, 0], sreach[:, 0]
+
+
 @njit(cache=True, inline="always")
 def _group_near(gx, gy, grad, greach, ax, ay, c, sn, kappa, lateral, far, ego_stop, tol):
     """False where no particle within ``grad`` of ``(gx, gy)`` can make a pair of
@@ -805,8 +823,8 @@ def _group_near(gx, gy, grad, greach, ax, ay, c, sn, kappa, lateral, far, ego_st
 
 
 @njit(cache=True)
-def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve, half_len,
-                half_wid, lateral, min_gap, a_min, brake, response):
+def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
+                half_len, half_wid, lateral, min_gap, a_min, brake, response, contact_only=False):
     """The pairs (ego state, particle) that the safety term needs, with their path coordinates
     in single precision, computed as :func:`~aif_controller.model.planner.path_frame` computes
     them operation for operation (``hypot`` and ``atan2`` are the C library's in numpy and
@@ -814,8 +832,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
 
     ``x0``, ``y0``, ``th``, ``c``, ``sn`` (the heading's cosine and sine), ``kappa`` (M, H):
     the path of each ego state, ``straight`` (M, H) where ``|kappa| < 1e-9`` there; ``pts``
-    (H, P, 2), ``o_heading``, ``o_speed`` (H, P): the particles; ``ve`` (M, H): the ego's
-    speeds, all float32; ``half_len``, ``half_wid`` and ``lateral`` (the half width plus the
+    (H, P, 2), ``o_heading``, ``o_speed`` (H, P): the particles, ``groups`` their
+    :func:`particle_groups`; ``ve`` (M, H): the ego's speeds, all float32; ``half_len``, ``half_wid`` and ``lateral`` (the half width plus the
     lateral margin) float32; ``min_gap``, ``a_min`` (the lowest braking a particle is
     granted), ``brake``, ``response`` float64.
 
@@ -826,7 +844,7 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
     exceeds ``min_gap`` by more than ``SAFETY_TOL`` times the magnitudes (far above the rounding
     of single precision) has none.
 
-    Groups of particles are culled first (:func:`_particle_groups`): where a group's members lie
+    Groups of particles are culled first (:func:`particle_groups`): where a group's members lie
     within ``r`` of its centre, and the centre is farther from the path's circle than
     ``lateral + r`` (``d`` is the signed distance to the circle, so it moves by at most the
     distance moved), or so far from the ego that ``s`` (at least the distance less
@@ -835,7 +853,10 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
 
     Returns index arrays ``m``, ``h``, ``p`` (N,) in row-major order, ``s`` (N,), ``rel`` (N,),
     the particle's heading less the path's there (float32; its cosine is numpy's, computed by
-    the caller), and ``contact`` (N,): within the half widths and ``s <= half_len``."""
+    the caller), and ``contact`` (N,): within the half widths and ``s <= half_len``. With
+    ``contact_only`` the pairs in contact alone, and a group is skipped where its centre is
+    farther from the ego than ``half_len + half_wid`` plus its radius (``s`` is at least the
+    distance less ``|d|``)."""
     m, h = x0.shape
     n = pts.shape[1]
     size = m * h * n
@@ -853,12 +874,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
     neg_half_len = -half_len
     hl = np.float64(half_len)
     lat64 = np.float64(lateral)
-    # groups pay where many ego states look at them
-    gsize = SAFETY_GROUP if m >= 8 else max(n, 1)
-    members, gx, gy, grad, greach = _particle_groups(pts, o_speed, a_min, gsize)
+    gsize, members, gx, gy, grad, greach, sx, sy, srad, sreach = groups
     ng = gx.shape[1]
-    _, sx, sy, srad, sreach = _particle_groups(pts, o_speed, a_min, max(n, 1))
-    sx, sy, srad, sreach = sx[:, 0], sy[:, 0], srad[:, 0], sreach[:, 0]
     cand = np.empty(n, dtype=np.int64)
     flag = np.zeros(n, dtype=np.bool_)
     for i in range(m):
@@ -872,14 +889,17 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
             nc = 0
             axd, ayd = np.float64(ax), np.float64(ay)
             cd, sd, kd = np.float64(cc), np.float64(ss), np.float64(kk)
-            far = min_gap + ego_stop + lat64 + 3.0 * hl
-            if not _group_near(sx[k], sy[k], srad[k], sreach[k], axd, ayd, cd, sd, kd, lat64,
-                               far, ego_stop, tol):
+            if contact_only:
+                far, stop, grow = hl + np.float64(half_wid), 0.0, 0.0
+            else:
+                far, stop, grow = min_gap + ego_stop + lat64 + 3.0 * hl, ego_stop, 1.0
+            if not _group_near(sx[k], sy[k], srad[k], grow * sreach[k], axd, ayd, cd, sd, kd,
+                               lat64, far, stop, tol):
                 continue
             if ng > 1:
                 for g in range(ng):
-                    if _group_near(gx[k, g], gy[k, g], grad[k, g], greach[k, g], axd, ayd, cd,
-                                   sd, kd, lat64, far, ego_stop, tol):
+                    if _group_near(gx[k, g], gy[k, g], grad[k, g], grow * greach[k, g], axd, ayd,
+                                   cd, sd, kd, lat64, far, stop, tol):
                         for q in range(g * gsize, min((g + 1) * gsize, n)):
                             flag[members[k, q]] = True
                 for j in range(n):  # in index order
@@ -921,12 +941,15 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, ve,
                 lb = s64 - hl - ego_stop - reach
                 if lb > min_gap + tol * (1.0 + abs(s64) + ego_stop + reach + hl):
                     continue
+                touch = abs(df) <= half_wid and sf <= half_len
+                if contact_only and not touch:
+                    continue
                 om[cnt] = i
                 oh[cnt] = k
                 op[cnt] = j
                 os_[cnt] = sf
                 orel[cnt] = o_heading[k, j] - (th[i, k] + ang)
-                oc[cnt] = abs(df) <= half_wid and sf <= half_len
+                oc[cnt] = touch
                 cnt += 1
     return om[:cnt], oh[:cnt], op[:cnt], os_[:cnt], orel[:cnt], oc[:cnt]
 
@@ -1134,6 +1157,27 @@ def ego_terms(s, u, g_lane, kappa, v_des, speed_weight, a_lat, sigma2_v, q_v, si
 
 
 @njit(cache=True)
+def knot_policies(reference, w, z, a_lim, w_lim):
+    """Candidate policies (S, H, 2) of a replan: ``reference`` (H, 2) plus the knot offsets
+    ``z`` (S, K, 2) interpolated by ``w`` (H, K), clipped to the actuation limits
+    (``planner.clip_policy``). Each step's offset is the plain sum over the knots, which is
+    ``numpy.einsum``'s: an interpolation row has at most two nonzero weights, so the order of
+    the sum cannot matter."""
+    h, k = w.shape
+    n = z.shape[0]
+    out = np.empty((n, h, 2))
+    lim = (a_lim, w_lim)
+    for i in range(n):
+        for t in range(h):
+            for c in range(2):
+                acc = 0.0
+                for q in range(k):
+                    acc += w[t, q] * z[i, q, c]
+                out[i, t, c] = min(max(reference[t, c] + acc, -lim[c]), lim[c])
+    return out
+
+
+@njit(cache=True)
 def route_lookup(pts, dirs, kappa, s, c, sn, fx, fy, cos_aligned, curve_decel):
     """For each of A states ``s`` (A, 5) with heading cosines and sines ``c``, ``sn`` (A,):
     the index of the route sample of ``pts`` (N, 2) nearest the state among those aligned
@@ -1289,13 +1333,16 @@ def warm_up() -> None:
     route_lookup(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros((2, 5)), np.ones(2),
                  np.zeros(2), np.zeros(2), np.zeros(2), 0.5, 2.0)
     on_lanes(np.zeros((2, 2)), seg)
+    knot_policies(np.zeros((3, 2)), np.ones((3, 2)), np.zeros((2, 2, 2)), 8.0, 1.22)
     f = np.zeros((2, 3), dtype=np.float32)
     f32 = np.float32(1.0)
-    mi, hi, j, sp, rel, cv = safety_path(f, f, f, f + 1, f, f, f == 0,
-                                         np.zeros((3, 2, 2), dtype=np.float32),
-                                         np.zeros((3, 2), dtype=np.float32),
-                                         np.zeros((3, 2), dtype=np.float32), f, f32, f32, f32,
-                                         2.0, 4.0, 8.0, 1.0)
+    pts, z32 = np.zeros((3, 2, 2), dtype=np.float32), np.zeros((3, 2), dtype=np.float32)
+    for size in (1, 2):
+        groups = particle_groups(pts, z32, 4.0, size)
+        for only in (False, True):
+            mi, hi, j, sp, rel, cv = safety_path(f, f, f, f + 1, f, f, f == 0, pts, z32, z32,
+                                                 groups, f, f32, f32, f32, 2.0, 4.0, 8.0, 1.0,
+                                                 only)
     dv = gap_deficits(hi, j, mi, sp, np.cos(rel), np.zeros((3, 2), dtype=np.float32), f, f32,
                       2.0, 8.0, 4.0, 6.0, 8.0, 1.0)
     safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)

@@ -34,6 +34,8 @@ class Other:
     weights: np.ndarray
     length: float
     width: float
+    #: the particles as the safety term's kernel reads them, per horizon slice (:func:`_particles`)
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -343,32 +345,98 @@ def safety_deficit(ego_traj, ego_len: float, ego_wid: float, traj, o_len: float,
     and ``b > a``, where the speeds become equal with both braking,
     ``t2 = (v_e + b t_r - v_o) / (b - a)``. ``contact`` (M, H, P): in the path without the
     margin and with a gap ≤ 0 (touching). Computed in single precision, and only for the
-    particles that come within reach of some candidate at some step. ``wheelbase`` (m; None:
+    pairs that can have either (:func:`_safety_values`). ``wheelbase`` (m; None:
     ``wheelbase_ratio`` times ``ego_len``) gives the path's curvature where ``kappa`` is not
     finite (:func:`path_frame`).
     """
+    other = Other("", np.asarray(traj), np.zeros(len(traj)), o_len, o_wid)
+    return _scatter(ego_traj, len(traj), *_safety_values(
+        _ego_path(ego_traj, ego_len, params, kappa, wheelbase), ego_len, ego_wid, other,
+        slice(None), params))
+
+
+def _scatter(ego_traj, n: int, mi, hi, j, dv, cv):
+    """(M, H, P) deficits and contacts from the pairs that have them (:func:`_safety_pairs`)."""
     m, h = ego_traj.shape[:2]
-    n = len(traj)
     deficit = np.zeros((m, h, n), dtype=np.float32)
     contact = np.zeros((m, h, n), dtype=bool)
-    mi, hi, j, dv, cv = _safety_values(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params,
-                                       kappa, wheelbase)
     flat = (mi * h + hi) * n + j
     deficit.reshape(-1)[flat] = dv
     contact.reshape(-1)[flat] = cv
     return deficit, contact
 
 
-def _near_particles(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams) -> np.ndarray:
-    """Indices of the particles of ``traj`` (P, H, >= 4) that come within reach of the box of
-    the ego's states ``ego_traj`` (M, H, 5) at some step: no other has a deficit or a contact."""
+@dataclass(frozen=True)
+class EgoPath:
+    """The ego's side of the safety test, shared by every vehicle: the path of each of its
+    states (M, H) as :func:`_path_circle` gives it, in single precision and contiguous, as
+    :func:`.kernels.safety_path` reads it (``x0``, ``y0``, ``th``, ``c``, ``sn``, ``kappa``,
+    ``straight`` where ``|kappa| < 1e-9``, the speeds ``ve``), and the box of its positions
+    at each step ``lo``, ``hi`` (H, 2) and its top speed ``v_max``, in double precision."""
+
+    x0: np.ndarray
+    y0: np.ndarray
+    th: np.ndarray
+    c: np.ndarray
+    sn: np.ndarray
+    kappa: np.ndarray
+    straight: np.ndarray
+    ve: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    v_max: float
+
+
+def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=None) -> EgoPath:
+    """The :class:`EgoPath` of ego states (M, H, 5); ``kappa`` (M, H) and ``wheelbase`` (m,
+    None: ``wheelbase_ratio`` times ``ego_len``) as in :func:`safety_deficit`."""
+    if wheelbase is None:
+        wheelbase = p.wheelbase_ratio * ego_len
+    # single precision: half the memory traffic; positions of a net a few km across keep mm
+    e32 = np.asarray(ego_traj, dtype=np.float32)
+    k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
+    # the path of every ego state, as path_frame computes it over (M, H, P)
+    x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
+                              _path_circle(e32[:, :, None, :], wheelbase, k))
+    return EgoPath(x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, np.ascontiguousarray(e32[:, :, 3]),
+                   ego_traj[..., :2].min(axis=0), ego_traj[..., :2].max(axis=0),
+                   float(np.max(ego_traj[..., 3], initial=0.0)))
+
+
+def _particles(traj, m: int, p: DriverParams) -> tuple:
+    """The particles ``traj`` (P, H, >= 4) as :func:`.kernels.safety_path` reads them: their
+    positions (H, P, 2), headings and speeds (H, P) in single precision and their
+    :func:`.kernels.particle_groups` (groups of ``SAFETY_GROUP`` for M >= 8 ego policies, else
+    one)."""
+    t32 = np.asarray(traj, dtype=np.float32)
+    pts = np.ascontiguousarray(t32[:, :, :2].transpose(1, 0, 2))
+    o_speed = np.ascontiguousarray(t32[:, :, 3].T)
+    size = kernels.SAFETY_GROUP if m >= 8 else max(len(t32), 1)
+    return (pts, np.ascontiguousarray(t32[:, :, 2].T), o_speed,
+            kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size))
+
+
+def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> tuple:
+    """:func:`_particles` of ``o``'s predictions at the steps ``step_slice``, kept with ``o``:
+    a policy search looks at the same particles in every iteration."""
+    key = (step_slice.start, step_slice.stop, step_slice.step, m >= 8, _decel_min(p))
+    out = o.cache.get(key)
+    if out is None:
+        out = o.cache[key] = _particles(o.traj[:, step_slice], m, p)
+    return out
+
+
+def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams) -> bool:
+    """False where no particle comes within reach of the box of the ego's states at any step
+    (the circle of each step's particles against that box, ``kernels.particle_groups``): the
+    distance less the half sizes, the lateral margin, ``safety_min_gap`` and both stopping
+    distances (with a relative margin of 1e-4); then no pair has a deficit or a contact."""
+    sx, sy, srad, sreach = groups[6:]
     reach = (0.5 * (ego_len + o_len + ego_wid + o_wid) + p.safety_lateral_margin + p.safety_min_gap
-             + _stop_distance(float(np.max(ego_traj[..., 3], initial=0.0)), p.safety_brake,
-                              p.safety_response_time)
-             + _stop_distance(float(np.max(traj[..., 3], initial=0.0)), _decel_min(p), 0.0))
-    lo, hi = ego_traj[..., :2].min(axis=0), ego_traj[..., :2].max(axis=0)  # (H, 2)
-    out = np.maximum(np.maximum(lo[None] - traj[..., :2], traj[..., :2] - hi[None]), 0.0)  # (P, H, 2)
-    return np.nonzero(((out ** 2).sum(axis=-1) <= reach * reach).any(axis=1))[0]
+             + _stop_distance(path.v_max, p.safety_brake, p.safety_response_time) + sreach)
+    c = np.stack([sx, sy], axis=1)
+    out = np.maximum(np.maximum(path.lo - c, c - path.hi), 0.0)  # (H, 2)
+    return bool((np.hypot(out[:, 0], out[:, 1]) - srad <= reach * (1.0 + 1e-4) + 1e-4).any())
 
 
 def _decel_min(p: DriverParams) -> float:
@@ -380,67 +448,66 @@ def _stop_distance(v: float, decel: float, response: float) -> float:
     return v * response + v * v / (2.0 * decel)
 
 
-def _safety_values(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
-                   wheelbase=None):
-    """The pairs of :func:`safety_deficit` that may have a deficit or a contact (every other
-    pair has neither): ego-state indices ``mi``, ``hi`` into (M, H), particle indices ``j`` into
-    ``traj`` and their deficits (float32) and contacts (N,), in row-major order; only the
-    particles of :func:`_near_particles` are looked at."""
-    traj = np.asarray(traj)
-    keep = _near_particles(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p)
-    if len(keep) == 0:
+def _safety_values(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
+                   p: DriverParams, contact_only: bool = False):
+    """The pairs of :func:`safety_deficit` of the ego's states and ``o``'s particles at the
+    steps ``step_slice`` that may have a deficit or a contact (every other pair has neither):
+    ego-state indices ``mi``, ``hi`` into (M, H), particle indices ``j`` and their deficits
+    (float32) and contacts (N,), in row-major order; none where the vehicle is out of reach
+    (:func:`_near`). ``contact_only``: the pairs in contact alone, and no deficits (None)."""
+    parts = _vehicle_particles(o, step_slice, path.x0.shape[0], p)
+    if not _near(path, ego_len, ego_wid, o.length, o.width, parts[3], p):
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, empty, np.zeros(0, dtype=np.float32), np.zeros(0, dtype=bool)
-    mi, hi, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj[keep], o_len, o_wid, p,
-                                      kappa, wheelbase)
-    return mi, hi, keep[j], dv, cv
+    return _safety_pairs(path, ego_len, ego_wid, parts, o.length, o.width, p, contact_only)
+
+
+def _touched(ego_traj, ego: EgoModel, others: list[Other], params: DriverParams) -> list:
+    """Per vehicle the (1, P) mask of the particles that the ego's states (1, h, 5) touch at
+    some step of :func:`safety_deficit`'s test (``ego_traj`` at the first h predicted steps),
+    from the pairs in contact alone."""
+    h = ego_traj.shape[1]
+    path = _ego_path(ego_traj, ego.length, params, wheelbase=ego.wheelbase) if others else None
+    out = []
+    for o in others:
+        j = _safety_values(path, ego.length, ego.width, o, slice(0, h), params,
+                           contact_only=True)[2]
+        mask = np.zeros((1, o.traj.shape[0]), dtype=bool)
+        mask[0, j] = True
+        out.append(mask)
+    return out
 
 
 def _safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
                     wheelbase=None):
     """(M, H, P) deficits and contacts of every pair of ego states (M, H, 5) and particles
     ``traj`` (P, H, >= 4): :func:`_safety_pairs` scattered."""
-    m, h, n = ego_traj.shape[0], ego_traj.shape[1], len(traj)
-    deficit = np.zeros((m, h, n), dtype=np.float32)
-    contact = np.zeros((m, h, n), dtype=bool)
-    mi, hi, j, dv, cv = _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p, kappa,
-                                      wheelbase)
-    flat = (mi * h + hi) * n + j
-    deficit.reshape(-1)[flat] = dv
-    contact.reshape(-1)[flat] = cv
-    return deficit, contact
+    return _scatter(ego_traj, len(traj), *_safety_pairs(
+        _ego_path(ego_traj, ego_len, p, kappa, wheelbase), ego_len, ego_wid,
+        _particles(traj, len(ego_traj), p), o_len, o_wid, p))
 
 
-def _safety_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
-                  wheelbase=None):
+def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: DriverParams,
+                  contact_only: bool = False):
     """The deficits and contacts of the pairs that may have either (:func:`.kernels.safety_path`):
     ego-state indices ``mi``, ``hi``, particle indices ``j`` and their deficits (float32) and
     contacts (N,), in row-major order; every other pair has neither. In single precision,
     each the value :func:`path_frame` and the gap of :func:`safety_deficit` give it computed
-    over every pair in numpy (``tests/slow_reference.py``). ``wheelbase`` (m, None: ``wheelbase_ratio`` times ``ego_len``) gives
-    the path's curvature off the route."""
-    if wheelbase is None:
-        wheelbase = p.wheelbase_ratio * ego_len
-    # single precision: half the memory traffic; positions of a net a few km across keep mm
-    traj = np.ascontiguousarray(traj, dtype=np.float32)
-    ego_traj = np.asarray(ego_traj, dtype=np.float32)
-    k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
-    # the path of every ego state, as path_frame computes it over (M, H, P)
-    x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
-                              _path_circle(ego_traj[:, :, None, :], wheelbase, k))
+    over every pair in numpy (``tests/slow_reference.py``). ``parts``: the particles'
+    :func:`_particles`. ``contact_only``: the pairs in contact alone, and no deficits (None)."""
+    pts, o_heading, o_speed, groups = parts
     half_len = np.float32(0.5 * (ego_len + o_len))
     half_wid = 0.5 * (ego_wid + o_wid)
-    pts = np.ascontiguousarray(traj[:, :, :2].transpose(1, 0, 2))  # (H, P, 2)
-    o_heading = np.ascontiguousarray(traj[:, :, 2].T)  # (H, P)
-    o_speed = np.ascontiguousarray(traj[:, :, 3].T)
-    ve = np.ascontiguousarray(ego_traj[:, :, 3])
     mi, hi, j, s, rel, cv = kernels.safety_path(
-        x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, pts, o_heading, o_speed, ve, half_len,
-        np.float32(half_wid), np.float32(half_wid + p.safety_lateral_margin),
-        float(p.safety_min_gap), float(_decel_min(p)), float(p.safety_brake),
-        float(p.safety_response_time))
+        path.x0, path.y0, path.th, path.c, path.sn, path.kappa, path.straight, pts, o_heading,
+        o_speed, groups, path.ve, half_len, np.float32(half_wid),
+        np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
+        float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time),
+        contact_only)
+    if contact_only:
+        return mi, hi, j, None, cv
     # numpy's single-precision cosine (a vectorised one, not the C library's)
-    dv = kernels.gap_deficits(hi, j, mi, s, np.cos(rel), o_speed, ve, half_len,
+    dv = kernels.gap_deficits(hi, j, mi, s, np.cos(rel), o_speed, path.ve, half_len,
                               float(p.safety_min_gap), float(p.safety_decel_lead),
                               float(p.safety_decel_oncoming), float(p.safety_decel_crossing),
                               float(p.safety_brake), float(p.safety_response_time))
@@ -468,9 +535,9 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     free = np.ones((m, h))  # probability of no contact so far
+    path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase) if others else None
     for j, o in enumerate(others):
-        mi, hi, pj, dv, cv = _safety_values(ego_traj, ego_len, ego_wid, o.traj[:, step_slice],
-                                            o.length, o.width, params, kappa, wheelbase)
+        mi, hi, pj, dv, cv = _safety_values(path, ego_len, ego_wid, o, step_slice, params)
         before = (np.zeros((1, len(o.weights)), dtype=bool) if collided is None
                   else np.ascontiguousarray(collided[j], dtype=bool))
         if len(mi) == 0 and not before.any():
@@ -590,7 +657,10 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     sd = np.tile([params.cem_std_accel, params.cem_std_steer_rate], (k, 1))
 
     def score(z):
-        pol = clip_policy(reference[None] + np.einsum("hk,mkc->mhc", W, z))
+        # clip_policy(reference[None] + np.einsum("hk,mkc->mhc", W, z)), compiled
+        pol = kernels.knot_policies(np.ascontiguousarray(reference, dtype=float), W,
+                                    np.ascontiguousarray(z, dtype=float), float(LIMITS.accel),
+                                    float(LIMITS.steer_rate))
         return pol, evaluate(ego_state, pol, ego, others, g_epist, params).efe
 
     return cem_search(score, np.zeros((k, 2)), sd, REPLAN_STD_FLOOR * sd, iterations, params, rng,
@@ -773,10 +843,7 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
     pre_traj = rollout(ego_state, done[:, 0], done[:, 1], params.dt, ego.wheelbase)  # (H-1, 5)
     _, hits = collision_terms(pre_traj[None], ego.length, ego.width, others, params,
                               step_slice=slice(0, h - 1))
-    touched = [np.logical_or.accumulate(safety_deficit(pre_traj[None], ego.length, ego.width,
-                                                       o.traj[:, : h - 1], o.length, o.width,
-                                                       params, wheelbase=ego.wheelbase)[1],
-                                        axis=1)[:, -1] for o in others]
+    touched = _touched(pre_traj[None], ego, others, params)
     last = pre_traj[-1]
 
     def score(cand):
