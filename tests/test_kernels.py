@@ -285,6 +285,23 @@ def test_on_lanes_matches_numpy(net):
             assert want.any() and not want.all()
 
 
+def test_standstill_matches_numpy():
+    """The collision's end of the trip in the safety term (:func:`kernels.standstill`) is the
+    numpy expression it replaced, to the last bit."""
+    from aif_controller.model import kernels
+    from aif_controller.model.planner import speed_term
+
+    rng = np.random.default_rng(3)
+    for v_des in (0.0, 8.0, 17.88, 30.0):
+        v = rng.uniform(0, 35, (50, 30)) * rng.choice([0.0, 1.0], (50, 30), p=[0.1, 0.9])
+        free = np.where(rng.random((50, 30)) < 0.5, 1.0, rng.random((50, 30)))
+        g = rng.normal(0, 100, (50, 30))
+        want = g + (1.0 - free) * (speed_term(0.0, v_des, P) - speed_term(v, v_des, P))
+        kernels.standstill(g, free, v, v_des, 2 * P.pref_sigma_speed ** 2,
+                           P.pref_speed_quadratic_max)
+        np.testing.assert_array_equal(g, want)
+
+
 @pytest.mark.parametrize("knots", [1, 2, 6, 11])
 def test_knot_policies_match_numpy(knots):
     """A replan's candidates from their knot offsets (:func:`kernels.knot_policies`) are

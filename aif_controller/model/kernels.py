@@ -823,6 +823,14 @@ def _group_near(gx, gy, grad, greach, ax, ay, c, sn, kappa, lateral, far, ego_st
 
 
 @njit(cache=True)
+def _grow(a, size):
+    """``a`` (N,) copied into a new array of ``size`` >= N elements."""
+    out = np.empty(size, dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@njit(cache=True)
 def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
                 half_len, half_wid, lateral, min_gap, a_min, brake, response, contact_only=False):
     """The pairs (ego state, particle) that the safety term needs, with their path coordinates
@@ -859,7 +867,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     distance less ``|d|``)."""
     m, h = x0.shape
     n = pts.shape[1]
-    size = m * h * n
+    # the outputs grow as needed: a buffer for every pair would be fresh memory each call
+    size = min(m * h * n, 4096)
     om = np.empty(size, dtype=np.int64)
     oh = np.empty(size, dtype=np.int64)
     op = np.empty(size, dtype=np.int64)
@@ -944,6 +953,10 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
                 touch = abs(df) <= half_wid and sf <= half_len
                 if contact_only and not touch:
                     continue
+                if cnt == size:
+                    size *= 2
+                    om, oh, op = _grow(om, size), _grow(oh, size), _grow(op, size)
+                    os_, orel, oc = _grow(os_, size), _grow(orel, size), _grow(oc, size)
                 om[cnt] = i
                 oh[cnt] = k
                 op[cnt] = j
@@ -1075,6 +1088,27 @@ def _comfort(x, sigma2, q):
 
 
 @njit(cache=True, inline="always")
+def _speed(v, v_des, v_curve, sigma2, q):
+    """``planner.speed_term`` of one speed ``v`` where the route's curve allows ``v_curve``."""
+    vt = v_des if v_des <= v_curve else v_curve
+    short = v_des - (v if v <= vt else vt)
+    excess = max(v - vt, 0.0)
+    return _comfort(short, sigma2, q) + _comfort(excess, sigma2, q)
+
+
+@njit(cache=True)
+def standstill(g, free, v, v_des, sigma2, q):
+    """Add to the safety term ``g`` (M, H) the collision's end of the trip: ``(1 - free)
+    (speed_term(0) - speed_term(v))`` with ``free`` (M, H) the probability of no contact so far
+    and ``v`` (M, H) the ego's speeds, as ``planner.safety_terms`` computed it in numpy."""
+    st0 = _speed(0.0, v_des, np.inf, sigma2, q)
+    m, h = g.shape
+    for i in range(m):
+        for k in range(h):
+            g[i, k] += (1.0 - free[i, k]) * (st0 - _speed(v[i, k], v_des, np.inf, sigma2, q))
+
+
+@njit(cache=True, inline="always")
 def _wrap(a):
     """``kinematics.wrap_angle`` of one angle (numpy's and Python's float remainder agree)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
@@ -1145,11 +1179,7 @@ def ego_terms(s, u, g_lane, kappa, v_des, speed_weight, a_lat, sigma2_v, q_v, si
         k = kappa[i]
         k = 0.0 if np.isnan(k) else abs(k)
         v_curve = math.sqrt(a_lat / k) if k > 0.0 else np.inf
-        v = s[i, 3]
-        vt = v_des if v_des <= v_curve else v_curve
-        short = v_des - (v if v <= vt else vt)
-        excess = max(v - vt, 0.0)
-        g = speed_weight * (_comfort(short, sigma2_v, q_v) + _comfort(excess, sigma2_v, q_v))
+        g = speed_weight * _speed(s[i, 3], v_des, v_curve, sigma2_v, q_v)
         g += _comfort(u[i, 0], sigma2_a, q_a)
         g += _comfort(u[i, 1], sigma2_w, q_w)
         out[i] = g + g_lane[i]
@@ -1334,6 +1364,7 @@ def warm_up() -> None:
                  np.zeros(2), np.zeros(2), np.zeros(2), 0.5, 2.0)
     on_lanes(np.zeros((2, 2)), seg)
     knot_policies(np.zeros((3, 2)), np.ones((3, 2)), np.zeros((2, 2, 2)), 8.0, 1.22)
+    standstill(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), 10.0, 0.5, 1.0)
     f = np.zeros((2, 3), dtype=np.float32)
     f32 = np.float32(1.0)
     pts, z32 = np.zeros((3, 2, 2), dtype=np.float32), np.zeros((3, 2), dtype=np.float32)

@@ -35,7 +35,7 @@ class Other:
     length: float
     width: float
     #: the particles as the safety term's kernel reads them, per horizon slice (:func:`_particles`)
-    cache: dict = field(default_factory=dict, compare=False, repr=False)
+    cache: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ class EgoModel:
     pedals: motor.MotorState = motor.MotorState()  # the pedal state its policies start from
     wheelbase: float | None = None
     #: the route's segments as the lane term's kernel reads them (:func:`_lane_rows`)
-    lane_rows: dict = field(default_factory=dict, compare=False, repr=False)
+    lane_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         if self.wheelbase is None:
@@ -547,8 +547,8 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
                                               before, float(params.safety_deficit_scale), m, h)
         g += params.g_safety * u_sum
         free *= 1.0 - np.minimum(seen_sum, 1.0)
-    v = ego_traj[..., 3]
-    g += (1.0 - free) * (speed_term(0.0, v_des, params) - speed_term(v, v_des, params))
+    kernels.standstill(g, free, np.ascontiguousarray(ego_traj[..., 3], dtype=float), float(v_des),
+                       2 * params.pref_sigma_speed ** 2, float(params.pref_speed_quadratic_max))
     return g
 
 
