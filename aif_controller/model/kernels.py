@@ -841,9 +841,10 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     ``x0``, ``y0``, ``th``, ``c``, ``sn`` (the heading's cosine and sine), ``kappa`` (M, H):
     the path of each ego state, ``straight`` (M, H) where ``|kappa| < 1e-9`` there; ``pts``
     (H, P, 2), ``o_heading``, ``o_speed`` (H, P): the particles, ``groups`` their
-    :func:`particle_groups`; ``ve`` (M, H): the ego's speeds, all float32; ``half_len``, ``half_wid`` and ``lateral`` (the half width plus the
-    lateral margin) float32; ``min_gap``, ``a_min`` (the lowest braking a particle is
-    granted), ``brake``, ``response`` float64.
+    :func:`particle_groups`; ``ve`` (M, H): the ego's speeds, all float32; ``half_len``,
+    ``half_wid`` and ``lateral`` (the half width plus the lateral margin) float32;
+    ``min_gap``, ``a_min`` (the lowest braking a particle is granted), ``brake``,
+    ``response`` float64.
 
     A pair is kept where it is in the path (``valid``, ``s >= -half_len``, ``|d| <= lateral``)
     unless it provably has no deficit and no contact: the gap the safety test finds is at least
@@ -974,7 +975,8 @@ def _gap_deficit(s, cos_rel, vo, ve, half_len, min_gap, lead, oncoming, crossing
     ``cos_rel``, ``vo`` (the particle's speed along the path), ``ve``, ``half_len`` float32,
     the rest float64."""
     gap0 = s - half_len
-    a = lead if cos_rel > np.float32(0.5) else (oncoming if cos_rel < np.float32(-0.5) else crossing)
+    a = (lead if cos_rel > np.float32(0.5) else
+         (oncoming if cos_rel < np.float32(-0.5) else crossing))
     ego_stop = ve * np.float32(tr) + ve * ve / np.float32(2.0 * b)
     end = np.float64(gap0) + np.float64(vo * abs(vo)) / (2.0 * a) - np.float64(ego_stop)
     g0 = np.float64(gap0)

@@ -186,7 +186,8 @@ def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
         road, segs = ego.road, ego.route_segs
         internal = _internal(road)[road.seg_lane[segs]]
         # a junction has no lane markings: its notional lanes are wider
-        half = road.seg_half_width[segs] * np.where(internal, params.junction_lane_width_factor, 1.0)
+        half = road.seg_half_width[segs] * np.where(internal, params.junction_lane_width_factor,
+                                                    1.0)
         rows = np.ascontiguousarray(np.column_stack(
             [road.seg_a[segs], road.seg_dir[segs], road.seg_len[segs], road.seg_s0[segs],
              segment_arc(road, segs)[1], road.seg_heading[segs], half,
