@@ -12,7 +12,7 @@ import pytest
 from aif_controller.model.params import resolve_params
 from aif_controller.model.planner import (EgoModel, Other, cem_replan, collision_terms,
                                           curve_speed, ego_terms, evaluate, lane_term,
-                                          safety_deficit,
+                                          route_following, safety_deficit,
                                           safety_terms, speed_term)
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
@@ -202,6 +202,53 @@ def test_when_every_candidate_collides_the_chosen_policy_brakes(road):
     first = np.argmax(ev.g_collision != 0, axis=1)
     assert first[0] > first[1]
     assert ev.ego_traj[0, first[0], 3] < ev.ego_traj[1, first[1], 3] - 3.0
+
+
+@pytest.mark.parametrize("distance", [20.0, 30.0, 40.0])
+def test_a_certain_collision_is_mitigated_not_driven_into(road, distance):
+    """The oncoming lorry of the test above, 0.2 to 1 s away: every candidate collides, and the
+    chosen policy's impact speed is no higher than hard braking's. Before the comfort terms
+    after a predicted contact counted as a standstill's (none), the braking beyond the impact
+    cost more than the lower impact speed saved, and the ego hit it at 17.88 m/s without
+    braking (hard braking: 10.2 to 16.4 m/s)."""
+    ego_state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+    near = road.segments_near(ego_state[:2], 200.0)
+    route = near[[road.lane_ids[road.seg_lane[s]] == "east_0" for s in near]]
+    ego = EgoModel(road, L, W, 17.88, route, near)
+    n = 11
+    t = P.dt * np.arange(1, P.horizon + 1)
+    traj = np.zeros((n, P.horizon, 7))
+    traj[..., 0] = distance - 17.88 * t[None]
+    traj[..., 1] = np.linspace(-0.5, 0.5, n)[:, None]
+    traj[..., 2] = np.pi
+    traj[..., 3] = 17.88
+    others = [Other("o", traj, np.full(n, 1 / n), 10.0, 9.0)]
+    keep = np.zeros((P.horizon, 2))
+    chosen, _ = cem_replan(ego_state, keep, ego, others, np.zeros(P.horizon), P,
+                           np.random.default_rng(0), P.cem_iterations_replan)
+    hard = route_following(ego_state, ego, P, brake=8.0)
+    ev = evaluate(ego_state, np.stack([chosen, hard]), ego, others, np.zeros(P.horizon), P)
+    assert all(h.all() for h in ev.hit[0])  # both hit every particle
+    first = np.argmax(ev.g_collision != 0, axis=1)
+    impact = ev.ego_traj[np.arange(2), first, 3]
+    assert impact[0] <= impact[1] + 0.1
+    assert impact[1] < 17.88 - 1.0  # braking does lower it
+
+
+def test_comfort_after_a_predicted_contact_counts_as_a_standstill():
+    """From the step after the first contact, with the probability q of a contact by then, the
+    actions' comfort residuals are removed (docs/model.md, Safety preference)."""
+    ego_traj = np.array([[[0, -1.825, 0, 15, 0], [3, -1.825, 0, 15, 0], [6, -1.825, 0, 15, 0]]],
+                        dtype=float)
+    traj = np.array([[[3.5, -1.825, 0, 0, 0, 0, 0]] * 3])
+    other = Other("o", traj, np.array([1.0]), L, W)
+    actions = np.array([[[-2.0, 0.0], [-3.0, 0.0], [-4.0, 0.1]]])
+    plain = safety_terms(ego_traj, L, W, 15.0, [other], P)
+    with_actions = safety_terms(ego_traj, L, W, 15.0, [other], P, actions=actions)
+    # in contact from step 0: the actions leading to steps 1 and 2 are after it
+    g_a = -(2 * 1 * np.array([2.0, 3.0, 4.0]) - 1) / (2 * P.pref_sigma_accel ** 2)
+    g_w = np.array([0.0, 0.0, -(2 * 0.05 * 0.1 - 0.0025) / (2 * P.pref_sigma_steer_rate ** 2)])
+    np.testing.assert_allclose(with_actions[0] - plain[0], [0.0, -g_a[1], -(g_a[2] + g_w[2])])
 
 
 def test_standing_inside_a_junction_costs_g_junction_standing():

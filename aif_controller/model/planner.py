@@ -115,6 +115,14 @@ def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weigh
     return g.reshape(shape), kappa.reshape(shape)
 
 
+def action_terms(actions, params: DriverParams):
+    """The comfort residuals of the acceleration and of the steering rate (each (...,)) of
+    ``actions`` (..., 2) (:func:`comfort_term`, ``docs/model.md`` Preferences)."""
+    return (comfort_term(actions[..., 0], params.pref_sigma_accel, params.pref_accel_quadratic_max),
+            comfort_term(actions[..., 1], params.pref_sigma_steer_rate,
+                         params.pref_steer_rate_quadratic_max))
+
+
 def curve_speed(kappa, params: DriverParams):
     """The speed (broadcasts, m/s) at which a route curve of curvature ``kappa`` (1/m) needs the
     lateral acceleration ``comfort_lateral_accel``: ``sqrt(a_lat / |kappa|)``, inf on a straight."""
@@ -517,7 +525,7 @@ def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: Drive
 
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
                  params: DriverParams, step_slice=slice(None), collided=None, kappa=None,
-                 wheelbase=None) -> np.ndarray:
+                 wheelbase=None, actions=None) -> np.ndarray:
     """Safety part of ``g_prag`` (M, H).
 
     ``g_safety * sum_i w_i u_i`` over every vehicle's particles, with
@@ -526,7 +534,12 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     the trip: with ``q`` the probability that the ego has been in contact with some particle by
     step tau, the step's speed residual counts as a standstill's with probability ``q``, i.e.
     ``q * (speed_term(0) - speed_term(v))`` is added; a predicted crash does not drive on
-    through the other vehicle at ``v_des``.
+    through the other vehicle at ``v_des``. With ``actions`` (M, h, 2), the actions leading to
+    the states, their comfort residuals (:func:`action_terms`) count as a standstill's (none)
+    once the trip has ended before them, with the probability ``q`` of a contact by the step
+    before, i.e. ``q_prev * (g_accel + g_steer)`` is subtracted: braking after the impact
+    costs nothing, and braking that lowers the impact speed is not charged for the braking
+    beyond it.
 
     ``ego_traj`` (M, h, 5) holds the horizon steps ``step_slice`` of the predictions;
     ``collided``: per vehicle (M, P) or (1, P) masks of particles already in contact before its
@@ -536,6 +549,7 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     free = np.ones((m, h))  # probability of no contact so far
+    free0 = np.ones((m, 1))  # probability of no contact before the first step
     path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase) if others else None
     for j, o in enumerate(others):
         mi, hi, pj, dv, cv = _safety_values(path, ego_len, ego_wid, o, step_slice, params)
@@ -548,8 +562,13 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
                                               before, float(params.safety_deficit_scale), m, h)
         g += params.g_safety * u_sum
         free *= 1.0 - np.minimum(seen_sum, 1.0)
+        free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
     kernels.standstill(g, free, np.ascontiguousarray(ego_traj[..., 3], dtype=float), float(v_des),
                        2 * params.pref_sigma_speed ** 2, float(params.pref_speed_quadratic_max))
+    if actions is not None and (np.any(free < 1.0) or np.any(free0 < 1.0)):
+        ended = 1.0 - np.concatenate([np.broadcast_to(free0, (m, 1)), free[:, :-1]], axis=1)
+        g_accel, g_steer = action_terms(actions, params)
+        g -= ended * (g_accel + g_steer)
     return g
 
 
@@ -586,7 +605,7 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
     kappa = kappa if others else None
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
-                          wheelbase=ego.wheelbase)
+                          wheelbase=ego.wheelbase, actions=policies)
     g_prag = g_ego + g_coll + g_safe
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
     efe = -(g_prag + params.epistemic_weight * g_epist).sum(axis=1)
@@ -855,7 +874,8 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
         gc, _ = collision_terms(s[:, None], ego.length, ego.width, others, params,
                                 step_slice=slice(h - 1, h), already=hits)
         gs = safety_terms(s[:, None], ego.length, ego.width, ego.v_des, others, params,
-                          step_slice=slice(h - 1, h), collided=touched, wheelbase=ego.wheelbase)
+                          step_slice=slice(h - 1, h), collided=touched, wheelbase=ego.wheelbase,
+                          actions=act[:, None])
         ge = policy_epistemic_value(s[:, None], [_last_step(o, h) for o in others], np.zeros(1), params)
         return cand, -(g + gc[:, 0] + gs[:, 0] + params.epistemic_weight * ge[:, 0])
 
