@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aif_controller.model.belief import Belief, Transition, norm_action, step_sigmas
+from aif_controller.model.belief import Belief, Transition, norm_action, step_sigmas, steer_decay
 from aif_controller.model.geometry import obb_overlap
 from aif_controller.model.kinematics import LIMITS, bicycle_step, wrap_angle
 from aif_controller.model.norms import NormContext, compliance
@@ -37,7 +37,8 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     steer_walk, accel_decay = model.steer_walk, model.accel_decay
     n, m = len(particles), params.norm_candidates
     a0 = accel_decay * particles[:, 5, None]
-    w0 = particles[:, 6, None] if steer_walk else 0.0
+    w0 = (particles[:, 6, None] if steer_walk
+          else -(1.0 - model.steer_decay) * particles[:, 4, None] / params.dt)
     a = np.clip(a0 + sigma_accel * rng.standard_normal((n, m)), -LIMITS.accel, LIMITS.accel)
     w = np.clip(w0 + sigma_steer_rate * rng.standard_normal((n, m)), -LIMITS.steer_rate, LIMITS.steer_rate)
     norm_action(model, particles, a)
@@ -89,7 +90,8 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     steer_walk = params.prediction_steering == "walk"
     tau = params.prediction_accel_decay_time
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
-    model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay)
+    model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay,
+                       steer_decay=steer_decay(cap, params))
     for k in range(horizon):
         p = transition(model, p, rng)
         out[:, k] = p

@@ -59,7 +59,7 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead)
     for trial in range(6):
         p, ctx = random_case(road, rng, row)
         model = bf.Transition(road, ctx, cap, 1.5, 0.3, params, steer_walk=bool(trial % 2),
-                              accel_decay=0.9)
+                              accel_decay=0.9, steer_decay=(1.0, 0.8)[trial % 4 // 2])
         seed = int(rng.integers(2**32))
         s_ref, sc_ref = ref.candidates(model, p, np.random.default_rng(seed))
         s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
@@ -78,12 +78,13 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead)
 def test_predict_matches_the_reference(net):
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(7)
-    for row in (False, True):
+    # trusted, and no longer trusted (the held steering angle decays, docs/model.md)
+    for row, cap in ((False, 1.0), (True, 1.0), (False, P.norm_p_gross)):
         p, ctx = random_case(road, rng, row, n=P.particles)
         belief = bf.Belief(p, np.full(len(p), 1.0 / len(p)), 4.2, 1.72)
         ra, rb = np.random.default_rng(3), np.random.default_rng(3)
-        a = ref.predict(belief, road, ctx, 1.0, 12, P, ra)
-        b = bf.predict(belief, road, ctx, 1.0, 12, P, rb)
+        a = ref.predict(belief, road, ctx, cap, 12, P, ra)
+        b = bf.predict(belief, road, ctx, cap, 12, P, rb)
         np.testing.assert_array_equal(b, a)
         # the whole horizon's numbers drawn at once leave the stream where step by step does
         assert ra.bit_generator.state == rb.bit_generator.state

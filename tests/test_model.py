@@ -218,3 +218,30 @@ def test_surprise_triggers_a_replan_on_a_collision_course_but_not_on_an_empty_ro
     assert drive(lambda k: [], 30) is None
     head_on = lambda k: [Percept("o", np.array([120.0 - 17.88 * P.dt * k, -1.825, np.pi, 17.88]), 4.2, 1.72)]
     assert drive(head_on, 17) is not None
+
+
+def test_the_predictions_of_a_vehicle_no_longer_trusted_straighten_out(road):
+    """docs/model.md, Transition model: once trust is lost the predicted steering angle decays
+    (prediction_steer_decay_time); held, the belief's uncertainty about it (about 0.008 rad)
+    fanned an oncoming car driving straight in the ego's lane over both lanes within 3 s."""
+    rng = np.random.default_rng(5)
+    n = P.particles
+    p = np.zeros((n, 7))
+    p[:, 0] = 140.0 + 0.1 * rng.standard_normal(n)
+    p[:, 1] = -2.325 + 0.1 * rng.standard_normal(n)  # in the ego's lane, heading west
+    p[:, 2] = np.pi + 0.003 * rng.standard_normal(n)
+    p[:, 3] = 17.88
+    p[:, 4] = 0.008 * rng.standard_normal(n)
+    belief = bf.Belief(p, np.full(n, 1.0 / n), 4.2, 1.72)
+    ego = np.array([60.0, -1.825, 0.0, 15.0, 0.0])
+    ctx = norm_context(road, p[0, :4], 4.2, 1.72, ego, {}, 130.0)
+
+    def spread(tau):
+        params = resolve_params([("prediction_steer_decay_time", tau, "test")]).driver
+        traj = bf.predict(belief, road, ctx, params.norm_p_gross, params.horizon, params,
+                          np.random.default_rng(0))
+        q10, q90 = np.percentile(traj[:, 14, 1], [10, 90])  # 3 s ahead
+        return q90 - q10
+
+    assert spread("1") < 3.5  # decaying: half as wide as held
+    assert spread("0") > 5.0  # held: over most of the 7.3 m road

@@ -83,7 +83,8 @@ class Transition:
     score; ``sigma_accel`` (m/s^2), ``sigma_steer_rate`` (rad/s): the per-step spread of the
     controls' random walk (:func:`step_sigmas`); ``steer_walk``: the steering rate walks on
     (True) or is drawn around zero (False); ``accel_decay``: factor on the acceleration the walk
-    starts from.
+    starts from; ``steer_decay``: without ``steer_walk``, factor on the steering angle the walk
+    starts from (1: held).
     """
 
     road: Road
@@ -94,6 +95,7 @@ class Transition:
     params: DriverParams
     steer_walk: bool = True
     accel_decay: float = 1.0
+    steer_decay: float = 1.0
 
     @functools.cached_property
     def kernel_args(self) -> tuple:
@@ -148,7 +150,7 @@ def _controls(model: Transition, particles, z):
 def _control_args(model: Transition) -> tuple:
     """The spread and the start of the controls' walk, as :func:`.kernels.controls` takes them."""
     return (float(model.sigma_accel), float(model.sigma_steer_rate), bool(model.steer_walk),
-            float(model.accel_decay))
+            float(model.accel_decay), float(model.steer_decay))
 
 
 def _slip(d1, out=None) -> np.ndarray:
@@ -286,6 +288,9 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     acceleration keeps walking, so that the norms can make a prediction brake for a stop line,
     but decays towards zero with the time constant ``prediction_accel_decay_time`` where nothing
     holds it: a walk left alone would have a followed car stop or speed off within the horizon.
+    Of a vehicle the ego no longer trusts (``cap <= norm_p_gross``: no norm holds its
+    predictions) the held steering angle decays towards zero with the time constant
+    ``prediction_steer_decay_time`` (:func:`steer_decay`).
     Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
     planning step.
     """
@@ -295,7 +300,8 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     steer_walk = params.prediction_steering == "walk"
     tau = params.prediction_accel_decay_time
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
-    model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay)
+    model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay,
+                       steer_decay=steer_decay(cap, params))
     # every step's random numbers in one call: the generator is handed to compiled code once
     z, u = kernels.draw_normals(rng, len(p), params.norm_candidates, horizon, True)
     if horizon == 0:
@@ -316,6 +322,17 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
             norm_action(model, p, a)
         out[:, k] = p
     return out
+
+
+def steer_decay(cap: float, params: DriverParams) -> float:
+    """The factor (per step) on the steering angle of the predictions of a vehicle with trust
+    cap ``cap`` (``docs/model.md``, Transition model): ``exp(-dt / prediction_steer_decay_time)``
+    once trust is lost (``cap <= norm_p_gross``), else 1 (the angle is held, and the norms keep
+    a trusted vehicle on its lane's curve); 1 also with ``prediction_steer_decay_time = 0``."""
+    tau = params.prediction_steer_decay_time
+    if tau <= 0 or cap > params.norm_p_gross:
+        return 1.0
+    return float(np.exp(-params.dt / tau))
 
 
 def weighted_cov(x, w) -> np.ndarray:

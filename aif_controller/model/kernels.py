@@ -470,12 +470,14 @@ def draw_normals(rng, n, m, steps, uniforms):
 
 
 @njit(cache=True)
-def controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, dt, a_lim, w_lim,
-             steer_lim):
+def controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay, dt, a_lim,
+             w_lim, steer_lim):
     """The controls of the candidates of particles ``p`` (P, 7) from standard normals ``z``
     (2, P, M) (:func:`draw_normals`): ``a``, ``w`` (P, M) clipped to ``a_lim``, ``w_lim`` and
     the new steering angle ``d1`` (P, M) clipped to ``steer_lim``, as ``belief.candidates``
-    computed them in numpy."""
+    computed them in numpy. Without ``steer_walk`` the steering rate is drawn around
+    ``-(1 - steer_decay) delta / dt``, which takes the steering angle ``delta`` to
+    ``steer_decay * delta`` (1: held)."""
     n, m = z.shape[1], z.shape[2]
     a = np.empty((n, m))
     w = np.empty((n, m))
@@ -485,7 +487,7 @@ def controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, dt, a
         for j in range(m):
             a[i, j] = min(max(a0 + sigma_accel * z[0, i, j], -a_lim), a_lim)
     for i in range(n):
-        w0 = p[i, 6] if steer_walk else 0.0
+        w0 = p[i, 6] if steer_walk else -(1.0 - steer_decay) * p[i, 4] / dt
         for j in range(m):
             wj = min(max(w0 + sigma_steer_rate * z[1, i, j], -w_lim), w_lim)
             w[i, j] = wj
@@ -541,7 +543,7 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
 
 @njit(cache=True)
 def predict_step(p, a, w, d1, beta, u, z, sigma_accel, sigma_steer_rate, steer_walk,
-                 accel_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                 accel_decay, steer_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
                  stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """One step of the predictions: :func:`transition_step`, then the controls ``a``, ``w``,
     ``d1`` (P', M) of the next step from its normals ``z`` (2, P', M) (:func:`controls`, with
@@ -550,7 +552,7 @@ def predict_step(p, a, w, d1, beta, u, z, sigma_accel, sigma_steer_rate, steer_w
     q = transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
                         stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
     a2, w2, d2 = controls(q[: z.shape[1]], z, sigma_accel, sigma_steer_rate, steer_walk,
-                          accel_decay, dt, a_max, w_lim, steer_lim)
+                          accel_decay, steer_decay, dt, a_max, w_lim, steer_lim)
     return q, a2, w2, d2
 
 
@@ -1381,9 +1383,9 @@ def warm_up() -> None:
     safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)
     zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
-    controls(p, zn[0], 1.0, 0.1, True, 1.0, 0.2, 8.0, 1.2, 0.6)
+    controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
     for r in (row, row[:0]):
-        predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
+        predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
                      1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         transition_step(p, z, z, z, z, un[0], 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)

@@ -71,7 +71,8 @@ RANGES: dict[str, Range] = {
     "obs_sigma_speed": _r(0, 50, True), "belief_sigma_accel": _r(0, 50),
     "belief_sigma_steer_rate": _r(0, 10), "accel_walk_time": _r(0, 1e4, True),
     "steer_walk_time": _r(0, 1e4, True), "prediction_noise_scale": _r(0, 10),
-    "prediction_accel_decay_time": _r(0, 1e4), "jitter_pos": _r(0, 100),
+    "prediction_accel_decay_time": _r(0, 1e4), "prediction_steer_decay_time": _r(0, 1e4),
+    "jitter_pos": _r(0, 100),
     "jitter_heading": _r(0, 3.15), "jitter_speed": _r(0, 50), "jitter_steer": _r(0, 0.6),
     "jitter_accel": _r(0, 16), "jitter_steer_rate": _r(0, 2.44), "norm_candidates": _r(1, 256),
     "norm_lookahead": _r(0, 10), "norm_p_marginal": _r(0, 1, True), "norm_p_gross": _r(0, 1, True),
@@ -158,6 +159,7 @@ class DriverParams:
     steer_walk_time: float = 25.0  # the steering rate's walk reaches belief_sigma_steer_rate after this time (s)
     prediction_noise_scale: float = 0.2  # the random walk's scale over the horizon
     prediction_accel_decay_time: float = 2.0  # predicted accelerations decay with this time constant (s); 0: pure walk
+    prediction_steer_decay_time: float = 1.0  # of a vehicle no longer trusted, the predicted steering angle decays with this time constant (s); 0: held
     prediction_steering: str = "hold"  # predictions hold the steering angle ("hold") or walk its rate ("walk")
     jitter_pos: float = 0.1  # regularisation jitter of x, y after resampling (m)
     jitter_heading: float = 0.003  # (rad)
