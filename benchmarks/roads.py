@@ -324,7 +324,7 @@ def parse_args(argv=None):
     ap.add_argument("--nets", default=",".join(NETS), help=f"comma list of {', '.join(NETS)}")
     ap.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per net (1-100)")
     ap.add_argument("--duration", type=float, default=60.0,
-                    help="simulated seconds the ego drives (10-600; the issue asks for 60-90)")
+                    help="at most this many simulated seconds for the ego: a run ends when it arrives (10-600)")
     ap.add_argument("--warmup", type=float, default=20.0,
                     help="seconds of SUMO traffic before the ego departs (0-600)")
     ap.add_argument("--period", type=float, default=4.0,

@@ -97,6 +97,14 @@ def test_ego_departing_after_the_end(scenario_copy, tmp_path):
                       "never depart")
 
 
+def test_ego_arrival_position_that_is_not_a_number(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    edit(cfg.with_name("noncompliant.rou.xml"), r'(<vehicle id="ego"[^>]*?)depart="0"',
+         r'\1depart="0" arrivalPos="end"')
+    assert_user_error(run(cfg, tmp_path / "o"), "noncompliant.rou.xml", "arrivalPos 'end'",
+                      "'max' or 'random'")
+
+
 def test_ego_that_sumo_cannot_insert(scenario_copy, tmp_path):
     """A parked vehicle blocks the ego's start for the whole run: it never departs."""
     cfg = scenario_copy("lateral_incursion", "noncompliant")

@@ -245,3 +245,46 @@ def test_the_predictions_of_a_vehicle_no_longer_trusted_straighten_out(road):
 
     assert spread("1") < 3.5  # decaying: half as wide as held
     assert spread("0") > 5.0  # held: over most of the 7.3 m road
+
+
+def test_the_route_end_is_a_line_across_its_last_edge_at_the_arrival_position():
+    from aif_controller.model.road import DEAD_END_EXTENSION, Road
+    road = Road.from_net_file(ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml")
+    end = road.route_end(("west_in",))  # lane west_in_0: (-150, -1.75) -> (-7.5, -1.75)
+    np.testing.assert_allclose(end.point, [-7.5, -1.75], atol=1e-6)
+    np.testing.assert_allclose(end.direction, [1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(road.route_end(("west_in",), 100.0).point, [-50.0, -1.75], atol=1e-6)
+    np.testing.assert_allclose(road.route_end(("west_in",), -20.0).point, [-27.5, -1.75], atol=1e-6)
+    np.testing.assert_allclose(road.route_end(("west_in",), 1e6).point, end.point)  # clamped
+    # the front bumper (4.2 m car: centre + 2.1 m) past the line, across the edge's width
+    states = np.array([[-9.7, -1.75, 0, 5], [-9.5, -1.75, 0, 5], [-5.0, -1.75, 0, 5],
+                       [-9.5, -1.75 - 7.0, 0, 5], [-9.5 + end.DEPTH + 1.0, -1.75, 0, 5],
+                       [-5.5, -1.75, np.pi, 5]])
+    assert end.reached(states, 4.2).tolist() == [False, True, True, False, False, False]
+    # a dead end's line is where the net ends, not at the end of its extension
+    dead = [li for li in range(len(road.lane_ids))
+            if not road.lane_internal[li] and not road.lane_links[li]][0]
+    e = road.route_end((road.lane_edge[dead],))
+    segs = road.lane_segments(dead)
+    far = road.seg_b[segs[-1]]
+    assert abs(np.hypot(*(far - e.point)) - DEAD_END_EXTENSION) < 1e-6
+
+
+def test_no_preference_counts_once_a_predicted_trip_has_ended():
+    from aif_controller.model.planner import EgoModel, arrived, evaluate
+    from aif_controller.model.road import Road
+    road = Road.from_net_file(ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml")
+    near = road.segments_near(np.array([-30.0, -1.75]), 80.0)
+    route = near[np.isin(road.seg_lane[near], [road.lane_index("west_in_0")])]
+    ego_state = np.array([-30.0, -1.75, 0.0, 10.0, 0.0])
+    policy = np.zeros((1, resolve_params([]).driver.horizon, 2))
+    p = resolve_params([]).driver
+    plain = evaluate(ego_state, policy, EgoModel(road, 4.2, 1.72, 10.0, route, near), [], np.zeros(p.horizon), p)
+    ego = EgoModel(road, 4.2, 1.72, 10.0, route, near, route_end=road.route_end(("west_in",)))
+    ev = evaluate(ego_state, policy, ego, [], np.zeros(p.horizon), p)
+    done = arrived(ego, ev.ego_traj)[0]
+    # at 10 m/s the front (x = -27.9) reaches the line at x = -7.5 after 2.04 s: step 10 (t = 2.2 s)
+    assert not done[:10].any() and done[10:].all()
+    np.testing.assert_array_equal(ev.g_prag[0, :10], plain.g_prag[0, :10])
+    assert (ev.g_prag[0, 10:] == 0).all()
+    assert plain.g_prag[0, 12:].min() < -100  # beyond the route the lane term counted

@@ -109,3 +109,31 @@ def test_tight_right_turn_from_a_standstill_and_from_speed(tmp_path):
         assert (inside.ego_speed > 0.3).all(), name  # never stopped inside
         end = t.iloc[-1]
         assert abs(math.remainder(end.ego_heading - math.radians(-60), 2 * math.pi)) < 0.15, name
+
+
+def test_the_ego_drives_to_the_end_of_its_route_and_arrives(tmp_path):
+    # the route west_in ends at the junction's stop line (x = -7.5 m): SUMO does not let a
+    # vehicle it does not drive arrive, and the model has no lane beyond its route, so without
+    # the route's end the ego stopped short of the line and stood there (docs/model.md, The end
+    # of the route); arrivalPos="100" ends the trip 100 m along the edge (x = -50 m)
+    net = NETS / "priority_crossing" / "priority_crossing.net.xml"
+    cases = {"end": "", "at100": ' arrivalPos="100"'}
+    def one(name):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "r.rou.xml").write_text(EGO.format(pos=20.0, v=10.0, route="west_in", extra="")
+                                     .replace('departSpeed="10.0"', 'departSpeed="10.0"' + cases[name]))
+        (d / "c.sumocfg").write_text(CONFIG.format(net=net, end=40))
+        proc = run_cli("run", d / "c.sumocfg", "--out", d / "out", timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return pd.read_csv(d / "out" / "summary.csv").iloc[0], pd.read_csv(d / "out" / "trace.csv")
+    with ThreadPoolExecutor(2) as pool:
+        (s_end, t_end), (s_100, t_100) = pool.map(one, cases)
+    for s, t, x_front in ((s_end, t_end, -7.5), (s_100, t_100, -50.0)):
+        assert s.end_reason == "ego_arrived", (x_front, s.end_reason)
+        last = t.iloc[-1]
+        # it drove through its destination rather than stopping before it
+        assert last.ego_speed > 5.0, (x_front, last.ego_speed)
+        front = last.ego_x + 2.1
+        assert x_front - 0.2 * last.ego_speed - 0.5 <= front <= x_front + 0.5, (x_front, front)
+    assert s_100.end_time < s_end.end_time

@@ -36,7 +36,8 @@ class ActiveInferenceController:
             v_des = context.ego_departure_speed  # only until the ego is on a lane of its route
         model_rng, obs_rng = context.rng.spawn(2)
         self.driver = Driver(road, params, context.ego_length, context.ego_width, v_des,
-                             model_rng, obs_rng, route=tuple(context.ego_route))
+                             model_rng, obs_rng, route=tuple(context.ego_route),
+                             arrival_pos=context.ego_arrival_pos)
         self.save = params.driver.save_predictions
         self.records: list[tuple] = []
 

@@ -74,6 +74,7 @@ class RunContext:
     ego_departure_speed: float  # m/s
     out_dir: Path
     ego_route: tuple[str, ...] = ()  # the ego's route edges (SUMO edge ids)
+    ego_arrival_pos: float | None = None  # where on the last edge its trip ends (m); None: the end
 
 
 @dataclass(frozen=True)

@@ -27,8 +27,10 @@ Outcome (summary ``outcome``):
 
 The run ends at the first collision, at the sumocfg's ``end`` time (one hour of simulated time if
 it has none), or when the ego leaves the net (its centre more than ``LEAVE_MARGIN`` m outside the
-net's bounding box) or SUMO lets it arrive (``ego_arrived``) or removes it otherwise
-(``ego_removed``, e.g. with a sumocfg that sets ``collision.action remove``).
+net's bounding box) or arrives (``ego_arrived``: its front bumper reaches the end of its route,
+:class:`~aif_controller.model.road.RouteEnd`, where the runner ends a trip it drives, SUMO one
+its own driver drives) or SUMO removes it otherwise (``ego_removed``, e.g. with a sumocfg that
+sets ``collision.action remove``).
 
 Outputs in ``out_dir``: ``trace.csv`` (one row per planning step; a run that ends in a collision
 between two planning steps gets one last row at the collision instant, with ``collision = 1`` and
@@ -52,6 +54,7 @@ import numpy as np
 from ..errors import SimulationError, UserError
 from ..model.kinematics import bicycle_step, clip_controls
 from ..model.params import resolve_params
+from ..model.road import Road, RouteEnd
 from .controllers import make_controller
 from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
@@ -87,6 +90,14 @@ def _planning_ratio(scenario: Scenario, dt: float, step_length: float) -> int:
     return k
 
 
+def _route_end(scenario: Scenario, route: tuple[str, ...]) -> RouteEnd | None:
+    try:
+        road = Road.from_net_file(scenario.net_file)
+    except ValueError as exc:
+        raise UserError(f"{exc}; the ego needs a network with lanes for passenger cars") from None
+    return road.route_end(route, scenario.ego_arrival_pos)
+
+
 class _IntegratedEgo:
     """The controller drives the ego: the runner integrates it and places it in SUMO, with the
     wheelbase of the driver's model of it (``wheelbase_ratio`` times its length)."""
@@ -96,6 +107,7 @@ class _IntegratedEgo:
     def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float):
         self.sumo, self.ego_id, self.step_length = sumo, ego_id, step_length
         self.wheelbase_ratio = wheelbase_ratio
+        self.end: RouteEnd | None = None
 
     def start(self, ego: VehicleView) -> VehicleView:
         self.sumo.take_control(self.ego_id)
@@ -110,6 +122,14 @@ class _IntegratedEgo:
                              self.wheelbase_ratio * ego.length)
         self.sumo.place(self.ego_id, *state[:4], ego.length)
         return replace(ego, state=state)
+
+    def arrive_at(self, end: RouteEnd | None) -> None:
+        self.end = end
+
+    def arrived(self, ego: VehicleView) -> bool:
+        """Has the ego's front reached the end of its route? SUMO never lets a vehicle it does not
+        move arrive (``moveToXY`` replaces its route), so the runner ends the trip there."""
+        return self.end is not None and bool(self.end.reached(ego.state[None], ego.length)[0])
 
     def after_step(self, ego: VehicleView) -> VehicleView:
         # SUMO would snap the ego to a lane: only the lane it maps the ego to is read back
@@ -132,6 +152,12 @@ class _SumoEgo:
 
     def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
         return ego
+
+    def arrive_at(self, end: RouteEnd | None) -> None:
+        pass
+
+    def arrived(self, ego: VehicleView) -> bool:
+        return False  # SUMO lets the vehicles it drives arrive
 
     def after_step(self, ego: VehicleView) -> VehicleView:
         return self.sumo.read(self.ego_id)
@@ -265,11 +291,14 @@ class _Run:
         first = self.wait_for_ego(sumo)
         t = sumo.state_time()
         ego = mode.start(first)
+        route = sumo.route(self.ego_id)
         ctrl.start(RunContext(net_file=self.scenario.net_file, params=self.params,
                               rng=np.random.default_rng(self.seed), dt=self.dt,
                               ego_length=ego.length, ego_width=ego.width,
                               ego_departure_speed=float(first.state[3]), out_dir=self.out_dir,
-                              ego_route=sumo.route(self.ego_id)))
+                              ego_route=route, ego_arrival_pos=self.scenario.ego_arrival_pos))
+        if ctrl.drives_ego:
+            mode.arrive_at(_route_end(self.scenario, route))
         step = 0
         others, truth, collided = self.observe(sumo, t, ego, sumo.vehicle_ids())
         if self.view is not None:
@@ -294,6 +323,8 @@ class _Run:
                 if self.ego_id not in ids:
                     return ("ego_arrived" if self.ego_id in sumo.arrived_ids() else "ego_removed"), t
                 ego = mode.after_step(ego)
+                if mode.arrived(ego):
+                    return "ego_arrived", t
                 others, truth, collided = self.observe(sumo, t, ego, ids)
                 if collided:
                     break

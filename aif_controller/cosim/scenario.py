@@ -45,6 +45,7 @@ class Scenario:
     ego_depart: float | None  # None: not a fixed time ("triggered", ...)
     ego_overrides: tuple[tuple[str, str, str], ...]  # (name, value, source) for resolve_params
     maneuvers: dict[str, ManeuverSpec] = field(default_factory=dict)  # by vehicle or flow id
+    ego_arrival_pos: float | None = None  # its arrivalPos (m); None: the end of its last edge
     type_maneuvers: dict[str, ManeuverSpec] = field(default_factory=dict)  # by vType id
     vehicle_types: dict[str, str] = field(default_factory=dict)  # vehicle / flow id -> vType id
     config_options: frozenset[str] = frozenset()  # option names set in the sumocfg
@@ -286,6 +287,8 @@ def load_scenario(sumocfg, ego: str | None = None,
         raise UserError(f"{ego_path}: the ego '{ego_id}' departs at {ego_depart:g} s, after the "
                         f"end of the simulation ({end:g} s in {cfg}); it would never depart")
 
+    ego_arrival_pos = _arrival_pos(ego_elem.get("arrivalPos"), f"{ego_path}: the ego '{ego_id}'")
+
     # its model parameters: vType first, then the vehicle
     overrides: list[tuple[str, str, str]] = []
     type_id = ego_elem.get("type", "")
@@ -334,7 +337,24 @@ def load_scenario(sumocfg, ego: str | None = None,
     return Scenario(
         sumocfg=cfg, name=cfg.resolve().parent.name, variant=cfg.stem, net_file=net_file,
         route_files=tuple(route_files), step_length=step_length, begin=begin, end=end,
-        ego_id=ego_id, ego_depart=ego_depart, ego_overrides=tuple(overrides),
+        ego_id=ego_id, ego_depart=ego_depart, ego_arrival_pos=ego_arrival_pos, ego_overrides=tuple(overrides),
         maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
         config_options=frozenset(options), net_boundary=boundary,
     )
+
+
+def _arrival_pos(text: str | None, owner: str) -> float | None:
+    """The ego's ``arrivalPos`` as the runner honours it (``docs/scenarios.md``): a position on
+    its last edge (m, negative from its end), or None for the end of the edge: SUMO's default,
+    ``max``, and the random choices (``random``, ``random_free``), which only SUMO's own
+    insertion would draw."""
+    if text is None or text.strip() in ("", "max", "random", "random_free"):
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise UserError(f"{owner} has arrivalPos '{text}'; use a position on its last edge in m "
+                        f"(negative: from its end), 'max' or 'random'")
+    return value

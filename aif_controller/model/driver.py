@@ -113,11 +113,14 @@ class Driver:
     ``road``: the network; ``route``: the ego's route edges (empty: every lane counts as the
     ego's); ``length``, ``width``: the ego's size (m); ``v_des``: desired speed (m/s);
     ``rng``: the model's own random generator (particles, candidates, CEM samples);
-    ``obs_rng``: the generator of the observation noise (the simulated sensor).
+    ``obs_rng``: the generator of the observation noise (the simulated sensor);
+    ``arrival_pos``: where on the route's last edge the trip ends (SUMO's ``arrivalPos``, m;
+    None: its end; :meth:`.Road.route_end`).
     """
 
     def __init__(self, road: Road, params: Params, length: float, width: float, v_des: float,
-                 rng: np.random.Generator, obs_rng: np.random.Generator, route: tuple[str, ...] = ()):
+                 rng: np.random.Generator, obs_rng: np.random.Generator, route: tuple[str, ...] = (),
+                 arrival_pos: float | None = None):
         self.road = road
         self.params = params
         self.p = params.driver
@@ -128,6 +131,7 @@ class Driver:
         self.route_all = not route or len(self.route_lanes) == 0
         self.ego_links = road.route_link(route) if route else {}
         self.rules = Rules(road, route, length)
+        self.route_end = road.route_end(route, arrival_pos) if route else None
         # without aif.v_des the desired speed is the speed limit of the ego's lane
         self.follow_limit = bool(np.isnan(self.p.v_des))
         self._planned_v_des = v_des
@@ -155,8 +159,11 @@ class Driver:
         reach = ego_state[3] * p.horizon * p.dt + 30.0
         near = self.road.segments_near(ego_state[:2], reach)
         route_segs = near if self.route_all else near[self._route_mask[near]]
+        end = self.route_end
+        if end is not None and np.hypot(*(end.point - ego_state[:2])) > reach + end.DEPTH:
+            end = None  # beyond anything the horizon can reach
         ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals,
-                       self.wheelbase)
+                       self.wheelbase, end)
 
         # (with looming observations each policy has its own, computed in evaluate)
         g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"

@@ -16,7 +16,7 @@ import numpy as np
 from . import kernels, looming, motor
 from .kinematics import LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
-from .road import ALIGNED, COS_ALIGNED, Road
+from .road import ALIGNED, COS_ALIGNED, Road, RouteEnd
 from .rules import StopLine, stop_line_term
 
 #: the standard deviations of a CEM search never fall below this fraction of their start: a full
@@ -56,6 +56,7 @@ class EgoModel:
     stop: StopLine | None = None  # the line a traffic rule makes the ego stop at (rules.py)
     pedals: motor.MotorState = motor.MotorState()  # the pedal state its policies start from
     wheelbase: float | None = None
+    route_end: RouteEnd | None = None  # where the trip ends (None: beyond the horizon's reach)
     #: the route's segments as the lane term's kernel reads them (:func:`_lane_rows`)
     lane_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -607,9 +608,22 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
                           wheelbase=ego.wheelbase, actions=policies)
     g_prag = g_ego + g_coll + g_safe
+    done = arrived(ego, traj)
+    if done is not None:
+        g_prag, g_coll, g_safe = (np.where(done, 0.0, g) for g in (g_prag, g_coll, g_safe))
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
     efe = -(g_prag + params.epistemic_weight * g_epist).sum(axis=1)
     return Evaluation(g_prag, g_coll, efe, traj, hits, g_safe, policies, g_epist)
+
+
+def arrived(ego: EgoModel, traj) -> np.ndarray | None:
+    """(M, H) True from the step on which the ego's predicted states ``traj`` (M, H, 5) reach the
+    end of its route (:meth:`.RouteEnd.reached`), where SUMO lets it arrive and its trip ends:
+    no preference counts there any more (``docs/model.md``, The end of the route). None when
+    the route's end is out of reach."""
+    if ego.route_end is None:
+        return None
+    return np.logical_or.accumulate(ego.route_end.reached(traj, ego.length), axis=1)
 
 
 def policy_epistemic_value(ego_traj, others: list[Other], g_epist, params: DriverParams) -> np.ndarray:
@@ -865,6 +879,8 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
                               step_slice=slice(0, h - 1))
     touched = _touched(pre_traj[None], ego, others, params)
     last = pre_traj[-1]
+    ended = arrived(ego, pre_traj[None])
+    over = ended is not None and bool(ended[0, -1])  # the trip ends within the prefix
 
     def score(cand):
         act = cand.copy()
@@ -877,7 +893,10 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
                           step_slice=slice(h - 1, h), collided=touched, wheelbase=ego.wheelbase,
                           actions=act[:, None])
         ge = policy_epistemic_value(s[:, None], [_last_step(o, h) for o in others], np.zeros(1), params)
-        return cand, -(g + gc[:, 0] + gs[:, 0] + params.epistemic_weight * ge[:, 0])
+        g_prag = g + gc[:, 0] + gs[:, 0]
+        if ego.route_end is not None:
+            g_prag = np.where(over | ego.route_end.reached(s, ego.length), 0.0, g_prag)
+        return cand, -(g_prag + params.epistemic_weight * ge[:, 0])
 
     score.pedals = pedals  # the pedal state the prefix leaves (motor.py)
     return prefix, last, score

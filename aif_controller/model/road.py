@@ -56,6 +56,35 @@ class Link:
 
 
 @dataclass(frozen=True)
+class RouteEnd:
+    """Where the ego's trip ends: the line across its route's last edge at SUMO's arrival
+    position (``docs/model.md``, The end of the route).
+
+    ``point`` (2,) on the centreline of the edge's first lane, ``direction`` (2,) the unit vector
+    of travel there, ``half_width`` (m) how far from ``point`` across the edge the line reaches.
+    """
+
+    point: np.ndarray
+    direction: np.ndarray
+    half_width: float
+
+    #: a front bumper at most this far (m) past the line has just crossed it (a planning step
+    #: covers less than this at any speed the model allows)
+    DEPTH = 15.0
+
+    def reached(self, states, length: float) -> np.ndarray:
+        """(...,) True where states (..., >=3) have the front bumper past the line, within the
+        edge's width and at most ``DEPTH`` beyond it."""
+        states = np.asarray(states, float)
+        th = states[..., 2]
+        fx = states[..., 0] + 0.5 * length * np.cos(th) - self.point[0]
+        fy = states[..., 1] + 0.5 * length * np.sin(th) - self.point[1]
+        along = fx * self.direction[0] + fy * self.direction[1]
+        across = fy * self.direction[0] - fx * self.direction[1]
+        return (along >= 0.0) & (along <= self.DEPTH) & (np.abs(across) <= self.half_width)
+
+
+@dataclass(frozen=True)
 class Junction:
     id: str
     centre: np.ndarray  # (2,)
@@ -78,7 +107,7 @@ class Road:
     def __init__(self, net, source: str = "<net>"):
         self.source = source
         self.lane_ids: list[str] = []
-        widths, internal, to_junction, links = [], [], [], []
+        widths, internal, to_junction, links, offsets = [], [], [], [], []
         seg_a, seg_b, seg_lane, seg_s0 = [], [], [], []
         self.junctions: list[Junction] = []
         junction_index: dict[str, int] = {}
@@ -111,6 +140,7 @@ class Road:
                 if len(shape) < 2:
                     continue
                 outgoing = lane.getOutgoing()
+                offset = 0.0
                 if not is_internal:
                     if not outgoing:
                         d = shape[-1] - shape[-2]
@@ -118,6 +148,8 @@ class Road:
                     if not lane.getIncoming():
                         d = shape[1] - shape[0]
                         shape = np.vstack([shape[0] - DEAD_END_EXTENSION * d / np.linalg.norm(d), shape])
+                        offset = DEAD_END_EXTENSION
+                offsets.append(offset)
                 li = len(self.lane_ids)
                 self._lane_index[lane.getID()] = li
                 self.lane_ids.append(lane.getID())
@@ -145,6 +177,9 @@ class Road:
         if not seg_a:
             raise ValueError(f"{source}: the network has no lane a passenger car may use")
         self.lane_width = np.asarray(widths, dtype=float)
+        #: arc length (m) at which each lane's own shape starts (a lane without incoming lanes
+        #: is extended backwards by DEAD_END_EXTENSION)
+        self.lane_offset = np.asarray(offsets, dtype=float)
         self.lane_internal = np.asarray(internal, dtype=bool)
         self.lane_to_junction = np.asarray(to_junction, dtype=int)
         self.lane_links = links
@@ -317,6 +352,30 @@ class Road:
                         nxt = [c for c in net.getLane(via).getOutgoing()]
                         via = nxt[0].getViaLaneID() if nxt else ""
         return np.asarray(sorted({l for l in lanes if l >= 0}), dtype=int)
+
+    def route_end(self, edges: tuple[str, ...], arrival_pos: float | None = None) -> RouteEnd | None:
+        """The :class:`RouteEnd` of a route (edge ids): at ``arrival_pos`` (m along the last edge,
+        SUMO's ``arrivalPos``; negative counts from the end; None: the end, SUMO's default),
+        clamped to the edge. None if the last edge is not in the net or has no passenger lane.
+        A dead end's last edge ends where the net's does, not at its :data:`DEAD_END_EXTENSION`."""
+        if not edges:
+            return None
+        lanes = [li for li in range(len(self.lane_ids)) if self.lane_edge[li] == edges[-1]]
+        if not lanes:
+            return None
+        first = min(lanes, key=lambda li: self.lane_ids[li])
+        end = self.lane_end(first)
+        start = float(self.lane_offset[first])
+        s = end if arrival_pos is None else start + float(arrival_pos) + (end - start if arrival_pos < 0 else 0.0)
+        s = min(max(s, start), end)
+        segs = self.lane_segments(first)
+        k = segs[min(int(np.searchsorted(self.seg_s0[segs], s, side="right")) - 1, len(segs) - 1)]
+        point = self.seg_a[k] + (s - self.seg_s0[k]) * self.seg_dir[k]
+        # the edge's lanes lie side by side: the line spans all of them, with a lane to spare
+        centres = np.array([self.seg_a[self.lane_segments(li)[0]] for li in lanes])
+        spread = float(np.max(np.hypot(*(centres - self.seg_a[segs[0]]).T))) if len(lanes) > 1 else 0.0
+        half = spread + 1.5 * float(np.max(self.lane_width[lanes]))
+        return RouteEnd(point, self.seg_dir[k].copy(), half)
 
     def route_link(self, edges: tuple[str, ...]) -> dict[int, str]:
         """Junction index -> the state of the link the route takes through it."""
