@@ -175,10 +175,10 @@ def test_every_term_of_the_preference_prior_by_hand(road):
     assert P.g_safety < 0 and P.g_collision < 0 and P.g_lane_change < 0 and P.g_off_road < 0
 
 
-def test_when_every_candidate_collides_the_chosen_policy_brakes(road):
-    # an oncoming lorry as wide as the road, its centre 50 m ahead, closes at 36 m/s: no swerve
-    # misses it, and only braking lowers the impact speed (the impact comes after 1.2 s; the
-    # jerk limit takes 0.6 s of them to build up the braking, docs/model.md "Motor limits")
+def _oncoming_lorry(road, distance: float):
+    """The ego at 17.88 m/s in east_0 and an oncoming lorry as wide as the road (10 m x 9 m), its
+    centre ``distance`` m ahead at 17.88 m/s, its particles spread over 1 m across: the ego's
+    state, its EgoModel and the lorry."""
     ego_state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
     near = road.segments_near(ego_state[:2], 200.0)
     route = near[[road.lane_ids[road.seg_lane[s]] == "east_0" for s in near]]
@@ -186,11 +186,18 @@ def test_when_every_candidate_collides_the_chosen_policy_brakes(road):
     n = 11
     t = P.dt * np.arange(1, P.horizon + 1)
     traj = np.zeros((n, P.horizon, 7))
-    traj[..., 0] = 50.0 - 17.88 * t[None]
+    traj[..., 0] = distance - 17.88 * t[None]
     traj[..., 1] = np.linspace(-0.5, 0.5, n)[:, None]
     traj[..., 2] = np.pi
     traj[..., 3] = 17.88
-    others = [Other("o", traj, np.full(n, 1 / n), 10.0, 9.0)]
+    return ego_state, ego, [Other("o", traj, np.full(n, 1 / n), 10.0, 9.0)]
+
+
+def test_when_every_candidate_collides_the_chosen_policy_brakes(road):
+    # an oncoming lorry as wide as the road, its centre 50 m ahead, closes at 36 m/s: no swerve
+    # misses it, and only braking lowers the impact speed (the impact comes after 1.2 s; the
+    # jerk limit takes 0.6 s of them to build up the braking, docs/model.md "Motor limits")
+    ego_state, ego, others = _oncoming_lorry(road, 50.0)
     keep = np.zeros((P.horizon, 2))
     chosen, _ = cem_replan(ego_state, keep, ego, others, np.zeros(P.horizon), P,
                            np.random.default_rng(0), P.cem_iterations_replan)
@@ -211,18 +218,7 @@ def test_a_certain_collision_is_mitigated_not_driven_into(road, distance):
     after a predicted contact counted as a standstill's (none), the braking beyond the impact
     cost more than the lower impact speed saved, and the ego hit it at 17.88 m/s without
     braking (hard braking: 10.2 to 16.4 m/s)."""
-    ego_state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
-    near = road.segments_near(ego_state[:2], 200.0)
-    route = near[[road.lane_ids[road.seg_lane[s]] == "east_0" for s in near]]
-    ego = EgoModel(road, L, W, 17.88, route, near)
-    n = 11
-    t = P.dt * np.arange(1, P.horizon + 1)
-    traj = np.zeros((n, P.horizon, 7))
-    traj[..., 0] = distance - 17.88 * t[None]
-    traj[..., 1] = np.linspace(-0.5, 0.5, n)[:, None]
-    traj[..., 2] = np.pi
-    traj[..., 3] = 17.88
-    others = [Other("o", traj, np.full(n, 1 / n), 10.0, 9.0)]
+    ego_state, ego, others = _oncoming_lorry(road, distance)
     keep = np.zeros((P.horizon, 2))
     chosen, _ = cem_replan(ego_state, keep, ego, others, np.zeros(P.horizon), P,
                            np.random.default_rng(0), P.cem_iterations_replan)
