@@ -171,6 +171,12 @@ def lane_term(ego, s, params):
             if ((lane.startswith(":") or front_in) and frac[i] < 1.0
                     and s[i, 3] < params.junction_standing_speed):
                 out[i] += params.g_junction_standing
+            # on a lane that does not lead to the route's next edge: the closer its end, the
+            # dearer, in full within lane_choice_distance
+            if ego.off_route is not None and ego.off_route[li] and frac[i] < 1.0:
+                left = road.lane_end(int(li)) - along
+                out[i] += params.g_lane_choice * min(1.0, params.lane_choice_distance / left) \
+                    if left > 0 else params.g_lane_choice
     else:
         out += params.g_lane_change
     if len(ego.road_segs):
@@ -452,6 +458,12 @@ def lane_term_numpy(ego: EgoModel, s, params: DriverParams):
         inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
         out += np.where(inside & (s[:, 3] < params.junction_standing_speed),
                         params.g_junction_standing, 0.0)
+        if ego.off_route is not None:
+            left = (np.array([road.lane_end(int(li)) for li in lane])
+                    - along[np.arange(len(s)), j])
+            w = np.where(left <= params.lane_choice_distance, 1.0,
+                         params.lane_choice_distance / np.maximum(left, 1e-300))
+            out += np.where(ego.off_route[lane] & (fj < 1.0), params.g_lane_choice * w, 0.0)
     else:
         out += params.g_lane_change
     if len(ego.road_segs):

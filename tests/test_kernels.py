@@ -148,7 +148,9 @@ def test_lane_term_matches_the_reference(net):
         centre = road.seg_a[rng.integers(len(road.seg_a))]
         near = road.segments_near(centre, 60.0)
         route = near[rng.random(len(near)) < 0.5]
-        ego = EgoModel(road, 4.2, 1.72, 15.0, route, near)
+        # normal lanes that do not lead on (as Road.lanes_off_route gives: never a junction's)
+        off = (rng.random(len(road.lane_ids)) < 0.3) & ~road.lane_internal
+        ego = EgoModel(road, 4.2, 1.72, 15.0, route, near, off_route=off)
         s = np.zeros((400, 5))
         s[:, :2] = centre + rng.normal(0, 8.0, (400, 2))
         s[:, 2] = rng.uniform(-4, 4, 400)
@@ -164,7 +166,8 @@ def test_ego_terms_match_numpy(net):
     """The ego terms and the lane term of :func:`kernels.ego_terms` and
     :func:`kernels.lane_terms` are those of the numpy code they replaced, to the last bit:
     states on and off the route, aligned and not, standing and moving inside junctions, with
-    and without a stop line, at a cost-to-go weight of the speed term too."""
+    and without a stop line, on lanes that lead on and lanes that do not, at a cost-to-go
+    weight of the speed term too."""
     from aif_controller.model.planner import EgoModel, _ego_terms, lane_term
     from aif_controller.model.rules import StopLine
 
@@ -175,7 +178,8 @@ def test_ego_terms_match_numpy(net):
         near = road.segments_near(centre, 60.0)
         route = near[rng.random(len(near)) < 0.5] if trial < 5 else near[:0]
         stop = StopLine(centre, np.array([1.0, 0.0]), "red") if trial % 2 else None
-        ego = EgoModel(road, 4.2, 1.72, rng.uniform(5, 20), route, near, stop)
+        off = (rng.random(len(road.lane_ids)) < 0.3) & ~road.lane_internal if trial % 3 else None
+        ego = EgoModel(road, 4.2, 1.72, rng.uniform(5, 20), route, near, stop, off_route=off)
         s = np.zeros((7, 60, 5))
         s[..., :2] = centre + rng.normal(0, 8.0, (7, 60, 2))
         heading = road.seg_heading[rng.choice(near)] if len(near) else 0.0

@@ -20,7 +20,7 @@ CONFIG = """<configuration>
 EGO = """<routes>
     <vType id="car" vClass="passenger" length="4.2" width="1.72" sigma="0" speedFactor="1"
            speedDev="0" maxSpeed="30"/>
-    <vehicle id="ego" type="car" depart="0" departLane="0" departPos="{pos}" departSpeed="{v}">
+    <vehicle id="ego" type="car" depart="0" departLane="{lane}" departPos="{pos}" departSpeed="{v}">
         <route edges="{route}"/>
         <param key="aif.controller" value="active_inference"/>{extra}
     </vehicle>
@@ -31,9 +31,10 @@ EGO = """<routes>
 TURN_TIME = 14.0
 
 
-def _run(d: Path, net, route: str, pos: float, v: float, end: float, extra: str = ""):
+def _run(d: Path, net, route: str, pos: float, v: float, end: float, extra: str = "",
+         lane: int = 0):
     d.mkdir()
-    (d / "r.rou.xml").write_text(EGO.format(pos=pos, v=v, route=route, extra=extra))
+    (d / "r.rou.xml").write_text(EGO.format(pos=pos, v=v, route=route, extra=extra, lane=lane))
     (d / "c.sumocfg").write_text(CONFIG.format(net=net, end=end))
     proc = run_cli("run", d / "c.sumocfg", "--out", d / "out", timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -121,7 +122,7 @@ def test_the_ego_drives_to_the_end_of_its_route_and_arrives(tmp_path):
     def one(name):
         d = tmp_path / name
         d.mkdir()
-        (d / "r.rou.xml").write_text(EGO.format(pos=20.0, v=10.0, route="west_in", extra="")
+        (d / "r.rou.xml").write_text(EGO.format(pos=20.0, v=10.0, route="west_in", extra="", lane=0)
                                      .replace('departSpeed="10.0"', 'departSpeed="10.0"' + cases[name]))
         (d / "c.sumocfg").write_text(CONFIG.format(net=net, end=40))
         proc = run_cli("run", d / "c.sumocfg", "--out", d / "out", timeout=300)
@@ -137,3 +138,57 @@ def test_the_ego_drives_to_the_end_of_its_route_and_arrives(tmp_path):
         front = last.ego_x + 2.1
         assert x_front - 0.2 * last.ego_speed - 0.5 <= front <= x_front + 0.5, (x_front, front)
     assert s_100.end_time < s_end.end_time
+
+
+#: a crossing whose two-lane approach WC leads right from lane 0 only and left from lane 1 only
+#: (both go straight on); the other arms have one lane each way
+CHOICE_NODES = """<nodes>
+    <node id="C" x="0" y="0" type="priority"/>
+    <node id="W" x="-250" y="0"/><node id="E" x="100" y="0"/>
+    <node id="N" x="0" y="100"/><node id="S" x="0" y="-100"/>
+</nodes>
+"""
+CHOICE_EDGES = """<edges>
+    <edge id="WC" from="W" to="C" numLanes="2" speed="13.89" priority="2"/>
+    <edge id="CE" from="C" to="E" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="CN" from="C" to="N" numLanes="1" speed="13.89" priority="1"/>
+    <edge id="CS" from="C" to="S" numLanes="1" speed="13.89" priority="1"/>
+</edges>
+"""
+CHOICE_CONNECTIONS = """<connections>
+    <connection from="WC" to="CS" fromLane="0" toLane="0"/>
+    <connection from="WC" to="CE" fromLane="0" toLane="0"/>
+    <connection from="WC" to="CE" fromLane="1" toLane="0"/>
+    <connection from="WC" to="CN" fromLane="1" toLane="0"/>
+</connections>
+"""
+
+
+def test_the_ego_changes_to_the_lane_its_turn_needs_before_the_junction(tmp_path):
+    # docs/model.md, Choosing the lane: departing 100 m before the stop line in the lane that
+    # does not lead to its next edge, the ego changes lanes before the line and turns; without
+    # the lane-choice term it kept its lane and either stood at the line or went straight on
+    import subprocess
+
+    from conftest import netconvert
+
+    (tmp_path / "c.nod.xml").write_text(CHOICE_NODES)
+    (tmp_path / "c.edg.xml").write_text(CHOICE_EDGES)
+    (tmp_path / "c.con.xml").write_text(CHOICE_CONNECTIONS)
+    net = tmp_path / "c.net.xml"
+    subprocess.run([netconvert(), "-n", "c.nod.xml", "-e", "c.edg.xml", "-x", "c.con.xml",
+                    "--no-turnarounds", "-o", net.name], cwd=tmp_path, check=True,
+                   capture_output=True)
+    # WC is about 243 m long to its stop line: the ego departs 143 m along it at 10 m/s
+    runs = {"right": ("WC CS", 1, "CS_0"), "left": ("WC CN", 0, "CN_0")}
+
+    with ThreadPoolExecutor(2) as pool:
+        traces = dict(zip(runs, pool.map(
+            lambda k: _run(tmp_path / k, net, runs[k][0], 143.0, 10.0, 25.0, lane=runs[k][1]), runs)))
+    for name, t in traces.items():
+        route, lane, exit_lane = runs[name]
+        on_wc = t[t.ego_lane.str.startswith("WC_")]
+        last = on_wc.iloc[-1]
+        assert last.ego_lane == f"WC_{1 - lane}", f"{name}: reached the junction on {last.ego_lane}"
+        assert (t.ego_lane == exit_lane).any(), f"{name}: never on {exit_lane} ({t.ego_lane.iloc[-1]})"
+        assert not t.ego_lane.str.startswith("CE").any(), name

@@ -132,6 +132,8 @@ class Driver:
         self.ego_links = road.route_link(route) if route else {}
         self.rules = Rules(road, route, length)
         self.route_end = road.route_end(route, arrival_pos) if route else None
+        off = road.lanes_off_route(route) if route else None
+        self.off_route = off if off is not None and off.any() else None
         # without aif.v_des the desired speed is the speed limit of the ego's lane
         self.follow_limit = bool(np.isnan(self.p.v_des))
         self._planned_v_des = v_des
@@ -163,7 +165,7 @@ class Driver:
         if end is not None and np.hypot(*(end.point - ego_state[:2])) > reach + end.DEPTH:
             end = None  # beyond anything the horizon can reach
         ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals,
-                       self.wheelbase, end)
+                       self.wheelbase, end, self.off_route)
 
         # (with looming observations each policy has its own, computed in evaluate)
         g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"

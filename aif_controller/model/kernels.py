@@ -1081,7 +1081,7 @@ def safety_sums(om, oh, op, deficit, contact, weights, collided, scale, m, h):
 
 #: columns of the route-segment rows of :func:`ego_terms` (``planner._lane_rows``)
 (LANE_AX, LANE_AY, LANE_DX, LANE_DY, LANE_LEN, LANE_S0, LANE_ARC, LANE_HEADING, LANE_HALF,
- LANE_KAPPA, LANE_INTERNAL, LANE_STOP) = range(12)
+ LANE_KAPPA, LANE_INTERNAL, LANE_STOP, LANE_LEAVE) = range(13)
 
 
 @njit(cache=True, inline="always")
@@ -1120,15 +1120,18 @@ def _wrap(a):
 
 @njit(cache=True)
 def lane_terms(s, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
-               standing_speed, g_off_road):
+               standing_speed, g_off_road, g_choice, choice_distance):
     """``planner.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
     off-road terms (N,) and the curvature (N,) of the nearest aligned route lane (NaN where
-    none is), operation for operation as the numpy code. ``rows`` (K, 12): the route's
+    none is), operation for operation as the numpy code, and the lane-choice term. ``rows``
+    (K, 13): the route's
     segments (columns ``LANE_*``: start, direction, length, arc length of the start, the arc's
     curvature (:meth:`~aif_controller.model.road.Road.frame`), heading, half width (widened in
-    junctions), the lane's curvature, 1 on a junction's lane, the arc length of its stop line);
+    junctions), the lane's curvature, 1 on a junction's lane, the arc length of its stop line,
+    the arc length by which a lane off the route must be left (inf on the others));
     ``on`` (N,): on a lane or junction (``Road.on_road``); ``half_length`` half the ego's
-    length; ``stop_none``: no rule makes the ego stop."""
+    length; ``stop_none``: no rule makes the ego stop; ``g_choice`` times
+    ``min(1, choice_distance / d)`` on a lane off the route, ``d`` (m) before its end."""
     n = s.shape[0]
     k_n = rows.shape[0]
     out = np.empty(n)
@@ -1162,6 +1165,10 @@ def lane_terms(s, rows, on, half_length, stop_none, aligned, g_lane_change, g_st
             front_in = rows[jb, LANE_S0] + tb + half_length > rows[jb, LANE_STOP] and stop_none
             inside = (rows[jb, LANE_INTERNAL] != 0.0 or front_in) and best < 1.0
             g = g + (g_standing if inside and v < standing_speed else 0.0)
+            leave = rows[jb, LANE_LEAVE]
+            if leave < np.inf and best < 1.0:
+                d = leave - (rows[jb, LANE_S0] + tb)
+                g = g + (g_choice if d <= choice_distance else g_choice * (choice_distance / d))
         else:
             g = g + g_lane_change
             kap[i] = np.nan

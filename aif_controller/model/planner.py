@@ -9,7 +9,7 @@ Array axes: ``M`` candidate policies, ``H`` horizon steps, ``P`` particles. A po
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -57,6 +57,9 @@ class EgoModel:
     pedals: motor.MotorState = motor.MotorState()  # the pedal state its policies start from
     wheelbase: float | None = None
     route_end: RouteEnd | None = None  # where the trip ends (None: beyond the horizon's reach)
+    #: (n_lanes,) True for the route's lanes that do not lead to its next edge
+    #: (:meth:`.Road.lanes_off_route`); None: every route lane leads on
+    off_route: np.ndarray | None = None
     #: the route's segments as the lane term's kernel reads them (:func:`_lane_rows`)
     lane_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -172,7 +175,9 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
     it: the centre on an internal lane, or the front past the stop line of a lane that leads
     into a junction, but not while a rule tells the ego to wait at that line (a nose over the
     line at red waits there rather than enter). ``g_off_road`` where the centre is on no lane
-    and no junction. Computed by :func:`.kernels.lane_terms`."""
+    and no junction. ``g_lane_choice`` times ``min(1, lane_choice_distance / d)`` where the
+    nearest route lane does not lead to the route's next edge and ends ``d`` metres ahead
+    (``docs/model.md``, Choosing the lane). Computed by :func:`.kernels.lane_terms`."""
     road = ego.road
     s = np.ascontiguousarray(s, dtype=float)
     if len(ego.road_segs):
@@ -182,11 +187,12 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
     return kernels.lane_terms(s, _lane_rows(ego, params), on, 0.5 * ego.length, ego.stop is None,
                               ALIGNED, float(params.g_lane_change),
                               float(params.g_junction_standing),
-                              float(params.junction_standing_speed), float(params.g_off_road))
+                              float(params.junction_standing_speed), float(params.g_off_road),
+                              float(params.g_lane_choice), float(params.lane_choice_distance))
 
 
 def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
-    """The route's segments as the rows (K, 12) of :func:`.kernels.lane_terms` (columns
+    """The route's segments as the rows (K, 13) of :func:`.kernels.lane_terms` (columns
     ``kernels.LANE_*``), kept with ``ego`` per ``junction_lane_width_factor`` (a policy search
     scores many states against the same segments)."""
     factor = float(params.junction_lane_width_factor)
@@ -201,7 +207,8 @@ def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
             [road.seg_a[segs], road.seg_dir[segs], road.seg_len[segs], road.seg_s0[segs],
              segment_arc(road, segs)[1], road.seg_heading[segs], half,
              segment_curvature(road, segs), internal.astype(float),
-             _stop_line_arc(road)[road.seg_lane[segs]]]).reshape(-1, 12))
+             _stop_line_arc(road)[road.seg_lane[segs]],
+             _leave_arc(road, ego.off_route)[road.seg_lane[segs]]]).reshape(-1, 13))
         ego.lane_rows[factor] = rows
     return rows
 
@@ -224,6 +231,16 @@ def _stop_line_arc(road: Road) -> np.ndarray:
         arc = np.where(leads & ~_internal(road), road.lane_length, np.inf)
         road._stop_line_arcs = arc
     return arc
+
+
+def _leave_arc(road: Road, off_route: np.ndarray | None) -> np.ndarray:
+    """(n_lanes,) the arc length of the end (:meth:`.Road.lane_end`) of each lane in
+    ``off_route``, which the ego must leave by there; inf for the other lanes."""
+    out = np.full(len(road.lane_ids), np.inf)
+    if off_route is not None:
+        for li in np.nonzero(off_route)[0]:
+            out[li] = road.lane_end(int(li))
+    return out
 
 
 def segment_curvature(road: Road, segs: np.ndarray) -> np.ndarray:
@@ -668,7 +685,8 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     Candidates are ``base + W z`` with ``z`` (K, 2) knot offsets drawn from a Gaussian whose
     mean starts at 0; ``base`` is the best of the anchors, all candidates themselves: the
     reference, :func:`route_following` at its own speed gain and at the
-    :func:`preferred_speed_gain`, the two :func:`swerves` and, with other vehicles
+    :func:`preferred_speed_gain` and along the lanes that lead on (:func:`_leading_on`), the
+    two :func:`swerves` and, with other vehicles
     perceived, braking along the route at each of ``BRAKE_ANCHORS``. The standard
     deviations start at ``cem_std_accel``, ``cem_std_steer_rate``; each iteration refits it to the
     ``cem_elites`` lowest-G samples. Returns the best policy seen (H, 2) and its G.
@@ -676,14 +694,19 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     h, k = params.horizon, params.cem_knots
     W = interpolation_matrix(h, k)
     # anchor the search at the best of the reference, policies that follow the route (one
-    # approaching v_des as the preferences would), two swerves and braking along the route
+    # approaching v_des as the preferences would, one along the lanes that lead on where a
+    # lane near the ego does not), two swerves and braking along the route
     # (gently, comfortably, hard): offsets of a few knots around a straight reference rarely
     # find a 90° turn, an evasive swerve, a gentle change of speed or a stop behind a car, and
     # when every candidate collides, hard braking gives the lowest impact speed
     specs = ([(SPEED_GAIN, 0.0, None), (preferred_speed_gain(params), 0.0, None)]
              + ([(SPEED_GAIN, 0.0, b) for b in BRAKE_ANCHORS] if others else [])
              + [(SPEED_GAIN, o, None) for o in swerves(ego, params)])
-    anchors = np.concatenate([reference[None], route_following_many(ego_state, ego, params, specs)])
+    anchors = [reference[None], route_following_many(ego_state, ego, params, specs)]
+    leading = _leading_on(ego)
+    if leading is not None:  # a lane change onto the lanes that lead on along the route
+        anchors.append(route_following_many(ego_state, leading, params, specs[:1]))
+    anchors = np.concatenate(anchors)
     ev0 = evaluate(ego_state, anchors, ego, others, g_epist, params)
     base = int(np.argmin(ev0.efe))
     best, best_g = anchors[base], float(ev0.efe[base])
@@ -726,6 +749,17 @@ def cem_search(score, mu, sd, floor, iterations: int, params: DriverParams,
         mu = el.mean(axis=0)
         sd = np.maximum(el.std(axis=0), floor)
     return best, best_g
+
+
+def _leading_on(ego: EgoModel) -> EgoModel | None:
+    """``ego`` with only the route segments of lanes that lead on along the route, where some
+    near it do not (:attr:`EgoModel.off_route`); None where all do, or none does."""
+    if ego.off_route is None or len(ego.route_segs) == 0:
+        return None
+    off = ego.off_route[ego.road.seg_lane[ego.route_segs]]
+    if not off.any() or off.all():
+        return None
+    return replace(ego, route_segs=ego.route_segs[~off])
 
 
 def preferred_speed_gain(params: DriverParams) -> float:

@@ -353,6 +353,27 @@ class Road:
                         via = nxt[0].getViaLaneID() if nxt else ""
         return np.asarray(sorted({l for l in lanes if l >= 0}), dtype=int)
 
+    def lanes_off_route(self, edges: tuple[str, ...]) -> np.ndarray:
+        """(n_lanes,) True for the lanes of a route's edges (ids) from which the route's next
+        edge cannot be reached: a driver in one must change lanes before the junction. A lane of
+        an edge the route takes twice counts only if it is wrong both times; the last edge's
+        lanes and a next edge that no lane of the edge reaches (a route SUMO would reject) count
+        as leading on."""
+        out = np.zeros(len(self.lane_ids), dtype=bool)
+        ok = np.zeros(len(self.lane_ids), dtype=bool)
+        for k in range(len(edges) - 1):
+            lanes = [li for li in range(len(self.lane_ids)) if self.lane_edge[li] == edges[k]
+                     and not self.lane_internal[li]]
+            leads = {li for li in lanes
+                     if any(self.lane_edge[self.lane_index(c.to_lane)] == edges[k + 1]
+                            for c in self.lane_conns[li] if self.lane_index(c.to_lane) >= 0)}
+            for li in lanes:
+                if not leads or li in leads:
+                    ok[li] = True
+                else:
+                    out[li] = True
+        return out & ~ok
+
     def route_end(self, edges: tuple[str, ...], arrival_pos: float | None = None) -> RouteEnd | None:
         """The :class:`RouteEnd` of a route (edge ids): at ``arrival_pos`` (m along the last edge,
         SUMO's ``arrivalPos``; negative counts from the end; None: the end, SUMO's default),
