@@ -12,7 +12,8 @@ from aif_controller.model import belief as bf
 from aif_controller.model.norms import STOP_TOLERANCE, norm_context
 from aif_controller.model.params import DriverParams
 from aif_controller.model.road import Road
-from aif_controller.model.rules import Rules, Seen, StopLine, stop_line_term, strictest
+from aif_controller.model.rules import (STOP_MARGIN, Rules, Seen, StopLine, stop_line_term,
+                                        strictest)
 
 from conftest import NETS, SCENARIOS, netconvert, read_csv, run_cli
 
@@ -74,7 +75,9 @@ def decide(char: str, front_x: float, v: float, rules: Rules | None = None, othe
 def test_red_stops_the_ego_at_its_stop_line():
     stop, v_limit, _ = decide("r", -40.0, 10.0)
     assert stop is not None and stop.reason == "red"
-    assert stop.point[0] == pytest.approx(STOP_X) and stop.direction @ [1, 0] == pytest.approx(1.0)
+    # the ego aims to stop STOP_MARGIN before the line
+    assert stop.point[0] == pytest.approx(STOP_X - STOP_MARGIN)
+    assert stop.direction @ [1, 0] == pytest.approx(1.0)
     assert v_limit == pytest.approx(13.89)  # the lane's speed limit
     # red-yellow is still red
     assert decide("u", -40.0, 10.0)[0].reason == "red"
@@ -90,6 +93,21 @@ def test_red_too_close_to_stop_even_at_full_braking_is_driven_through():
     assert decide("r", STOP_X - 2.0, 10.0)[0] is None
     # ... but standing still at the line it waits
     assert decide("r", STOP_X - 0.3, 0.0)[0].reason == "red"
+
+
+def test_a_front_rolled_over_the_line_at_red_stops_where_it_is():
+    # roads benchmark, grid seed 8: the ego came to rest with its front a few centimetres past
+    # the line; every policy then paid the stop-line term alike, the speed term made it roll on,
+    # and above 0.5 m/s "cannot stop before the line" released the red: it entered on red
+    for over, v in ((0.05, 0.2), (0.3, 0.7), (1.0, 2.0)):
+        stop, _, _ = decide("r", STOP_X + over, v)
+        assert stop is not None and stop.reason == "red", (over, v)
+        # the line is where the front is: standing costs nothing, rolling on costs
+        assert stop.point[0] == pytest.approx(STOP_X + over)
+        standing, rolling = ego_at(STOP_X + over, 0.0), ego_at(STOP_X + over + 0.2, 0.0)
+        assert stop_line_term(stop, np.stack([standing, rolling]), L, P).tolist() == [0.0, P.g_stop_line]
+    # in the margin before the line, too, the line is the front
+    assert decide("r", STOP_X - 0.2, 0.0)[0].point[0] == pytest.approx(STOP_X - 0.2)
 
 
 def test_yellow_stops_the_ego_only_when_it_can_stop_comfortably():
@@ -120,7 +138,7 @@ def test_give_way_link_yields_to_a_coming_foe_only():
     foe_stopped = Seen(np.array([-10.0, -1.75, 0.0, 0.0]), L)
     stop, _ = Rules(road, route, L).update(minor_ego(-30.0, 8.0), {}, [foe_near], P)
     assert stop is not None and stop.reason == "yield"
-    assert stop.point[1] == pytest.approx(-7.5)
+    assert stop.point[1] == pytest.approx(-7.5 - STOP_MARGIN)  # STOP_MARGIN before the line
     assert Rules(road, route, L).update(minor_ego(-30.0, 8.0), {}, [foe_far], P)[0] is None
     assert Rules(road, route, L).update(minor_ego(-30.0, 8.0), {}, [foe_stopped], P)[0] is None
     # the major road does not yield to the minor one

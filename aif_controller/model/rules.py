@@ -30,6 +30,9 @@ STOP_STATES = frozenset("s")
 GIVE_WAY_STATES = frozenset("mwgo=")
 #: the ego counts as having entered the junction once its front is this far past the line (m)
 ENTERED = 2.0
+#: the ego stops with its front this far before a line it must stop at (m), so that the metre
+#: by metre approach of a stop does not end with the nose over the line
+STOP_MARGIN = 0.5
 #: a stop at a stop link counts when the ego is this slow (m/s) within this distance of the line (m)
 STOPPED_SPEED = 0.3
 STOPPED_GAP = 3.0
@@ -148,13 +151,16 @@ class Rules:
             return None, self.v_limit
         v = max(float(ego_state[3]), 0.0)
         need = v * v / (2.0 * max(gap, 1e-3)) if v > 0.5 else 0.0  # deceleration to stop at the line
+        # at red the ego drives on only if even row_max_decel would not stop it before it counts
+        # as having entered: a car whose front rolled a little over the line stops there
+        need_red = v * v / (2.0 * max(gap + ENTERED, 1e-3))
         own = [c for c in links if c.from_lane == road.lane_ids[lane]] or links
         state = strictest(link_state(c, signals) for c in own)
         self.link_state = state
         key = own[0].key
         reason = ""
         if state in SIGNAL_RED:
-            if key not in self.committed and need <= params.row_max_decel:
+            if key not in self.committed and need_red <= params.row_max_decel:
                 reason = "red"
         elif state in SIGNAL_YELLOW:
             if key not in self.committed:
@@ -177,7 +183,10 @@ class Rules:
         if not reason:
             return None, self.v_limit
         self.reason = reason
-        return StopLine(point.copy(), direction.copy(), reason), self.v_limit
+        # STOP_MARGIN before the line; a front already past that cannot back up: the line is
+        # where the front is, so that standing costs nothing and rolling on costs as crossing does
+        shift = STOP_MARGIN + min(gap - STOP_MARGIN, 0.0)
+        return StopLine(point - shift * direction, direction.copy(), reason), self.v_limit
 
     def _links(self, lane: int) -> list[Link]:
         """The links from the ego's edge to the next edge of its route (every link without a route)."""
