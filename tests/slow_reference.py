@@ -9,8 +9,8 @@ from aif_controller.model.geometry import obb_overlap
 from aif_controller.model.kinematics import LIMITS, bicycle_step, wrap_angle
 from aif_controller.model.norms import NormContext, compliance
 from aif_controller.model.params import DriverParams
-from aif_controller.model.planner import (CURVE_DECEL, SPEED_GAIN, STEER_TIME, TRACK_FREQ, EgoModel,
-                                          _internal, _stop_line_arc, comfort_term, curve_speed,
+from aif_controller.model.planner import (CURVE_DECEL, SPEED_GAIN, STARTING_ACCEL, STEER_TIME,
+                                          TRACK_FREQ, EgoModel, _internal, _stop_line_arc, comfort_term, curve_speed,
                                           segment_arc, segment_curvature, speed_term,
                                           Other, _route_samples, ego_boxes)
 from aif_controller.model.road import ALIGNED, COS_ALIGNED, Road
@@ -420,7 +420,7 @@ def ego_terms_numpy(ego: EgoModel, states, actions, params: DriverParams, speed_
     shape = states.shape[:-1]
     s = states.reshape(-1, 5)
     u = actions.reshape(-1, 2)
-    g_lane, kappa = lane_term_numpy(ego, s, params)
+    g_lane, kappa = lane_term_numpy(ego, s, params, accel=u[:, 0])
     g = speed_weight * speed_term(s[:, 3], ego.v_des, params, curve_speed(np.nan_to_num(kappa), params))
     g += comfort_term(u[:, 0], params.pref_sigma_accel, params.pref_accel_quadratic_max)
     g += comfort_term(u[:, 1], params.pref_sigma_steer_rate, params.pref_steer_rate_quadratic_max)
@@ -429,9 +429,10 @@ def ego_terms_numpy(ego: EgoModel, states, actions, params: DriverParams, speed_
     return g.reshape(shape), kappa.reshape(shape)
 
 
-def lane_term_numpy(ego: EgoModel, s, params: DriverParams):
+def lane_term_numpy(ego: EgoModel, s, params: DriverParams, accel=None):
     """``planner.lane_term`` as it was, in numpy: the lane, junction-standing and off-road
-    terms (N,) and the route lane's curvature (N,)."""
+    terms (N,) and the route lane's curvature (N,); ``accel`` (N,) the acceleration that led to
+    each state (None: 0)."""
     road = ego.road
     out = np.zeros(len(s))
     kappa = np.full(len(s), np.nan)
@@ -456,8 +457,10 @@ def lane_term_numpy(ego: EgoModel, s, params: DriverParams):
         front_in = ((along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane])
                     & (ego.stop is None))
         inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
-        out += np.where(inside & (s[:, 3] < params.junction_standing_speed),
-                        params.g_junction_standing, 0.0)
+        # slow, and not starting up (reached accelerating at STARTING_ACCEL or more)
+        standing = (s[:, 3] < params.junction_standing_speed) & (
+            (np.zeros(len(s)) if accel is None else np.asarray(accel)) < STARTING_ACCEL)
+        out += np.where(inside & standing, params.g_junction_standing, 0.0)
         if ego.off_route is not None:
             left = (np.array([road.lane_end(int(li)) for li in lane])
                     - along[np.arange(len(s)), j])

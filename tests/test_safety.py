@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (EgoModel, Other, cem_replan, collision_terms,
+from aif_controller.model.planner import (STARTING_ACCEL, EgoModel, Other, cem_replan, collision_terms,
                                           curve_speed, ego_terms, evaluate, lane_term,
                                           route_following, safety_deficit,
                                           safety_terms, speed_term)
@@ -266,6 +266,14 @@ def test_standing_inside_a_junction_costs_g_junction_standing():
     assert lane_g(g, P.junction_standing_speed) == pytest.approx(lane_g(g, 2.0))
     # on a normal lane standing costs nothing of its own
     assert lane_g(approach, 0.0) == pytest.approx(lane_g(approach, 2.0))
+
+    # starting up is not standing: a slow state reached accelerating at STARTING_ACCEL or more
+    # costs nothing, one reached coasting or braking does
+    mid = road.seg_a[g] + 0.5 * road.seg_len[g] * road.seg_dir[g]
+    slow = np.array([[mid[0], mid[1], road.seg_heading[g], 0.5, 0.0]] * 3)
+    accel = np.array([STARTING_ACCEL, STARTING_ACCEL - 0.01, -2.0])
+    got = lane_term(ego, slow, P, accel=accel)[0] - lane_g(g, 2.0)
+    np.testing.assert_allclose(got, [0.0, P.g_junction_standing, P.g_junction_standing], atol=1e-9)
 
 
 def test_standing_with_the_front_over_a_stop_line_costs_only_without_a_rule_to_wait():

@@ -84,7 +84,9 @@ TIGHT_TURN_TIME = 8.0
 
 def test_tight_right_turn_from_a_standstill_and_from_speed(tmp_path):
     # docs/model.md, Kinematics: with the wheelbase of the car's length (smallest radius 6.5 m)
-    # the ego stood at the entry of this turn for good (roads benchmark, spider seed 0)
+    # the ego stood at the entry of this turn for good (roads benchmark, spider seed 0); and
+    # with its front at the line it stood there while the start-up through the line counted
+    # as standing in the junction (docs/model.md, Standing inside a junction)
     import subprocess
 
     from conftest import netconvert
@@ -94,9 +96,10 @@ def test_tight_right_turn_from_a_standstill_and_from_speed(tmp_path):
     net = tmp_path / "t.net.xml"
     subprocess.run([netconvert(), "-n", "t.nod.xml", "-e", "t.edg.xml", "--no-turnarounds",
                     "-o", net.name], cwd=tmp_path, check=True, capture_output=True)
-    # AC_0 is 90.5 m long: the ego departs with its front 5.7 m before its end at rest, or 46.5 m
-    # before it at 10 m/s
-    runs = {"standstill": (84.8, 0.0, 14.0), "speed": (44.0, 10.0, 14.0)}
+    # AC_0 is 90.5 m long: the ego departs with its front 5.7 m before its end at rest, 0.2 m
+    # before it at rest (where a queue's first car waits), or 46.5 m before it at 10 m/s
+    runs = {"standstill": (84.8, 0.0, 14.0), "at the line": (90.3, 0.0, 16.0),
+            "speed": (44.0, 10.0, 14.0)}
     with ThreadPoolExecutor(2) as pool:
         traces = dict(zip(runs, pool.map(
             lambda k: _run(tmp_path / k, net, "AC CB", *runs[k]), runs)))

@@ -1119,8 +1119,8 @@ def _wrap(a):
 
 
 @njit(cache=True)
-def lane_terms(s, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
-               standing_speed, g_off_road, g_choice, choice_distance):
+def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
+               standing_speed, start_accel, g_off_road, g_choice, choice_distance):
     """``planner.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
     off-road terms (N,) and the curvature (N,) of the nearest aligned route lane (NaN where
     none is), operation for operation as the numpy code, and the lane-choice term. ``rows``
@@ -1130,7 +1130,8 @@ def lane_terms(s, rows, on, half_length, stop_none, aligned, g_lane_change, g_st
     junctions), the lane's curvature, 1 on a junction's lane, the arc length of its stop line,
     the arc length by which a lane off the route must be left (inf on the others));
     ``on`` (N,): on a lane or junction (``Road.on_road``); ``half_length`` half the ego's
-    length; ``stop_none``: no rule makes the ego stop; ``g_choice`` times
+    length; ``stop_none``: no rule makes the ego stop; a state slower than ``standing_speed``
+    stands unless reached accelerating at ``start_accel`` or more (``accel`` (N,)); ``g_choice`` times
     ``min(1, choice_distance / d)`` on a lane off the route, ``d`` (m) before its end."""
     n = s.shape[0]
     k_n = rows.shape[0]
@@ -1164,7 +1165,8 @@ def lane_terms(s, rows, on, half_length, stop_none, aligned, g_lane_change, g_st
             kap[i] = rows[jb, LANE_KAPPA] if any_aligned else np.nan
             front_in = rows[jb, LANE_S0] + tb + half_length > rows[jb, LANE_STOP] and stop_none
             inside = (rows[jb, LANE_INTERNAL] != 0.0 or front_in) and best < 1.0
-            g = g + (g_standing if inside and v < standing_speed else 0.0)
+            standing = v < standing_speed and accel[i] < start_accel
+            g = g + (g_standing if inside and standing else 0.0)
             leave = rows[jb, LANE_LEAVE]
             if leave < np.inf and best < 1.0:
                 d = leave - (rows[jb, LANE_S0] + tb)

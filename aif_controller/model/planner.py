@@ -108,7 +108,7 @@ def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weigh
     shape = states.shape[:-1]
     s = np.ascontiguousarray(states.reshape(-1, 5), dtype=float)
     u = np.ascontiguousarray(actions.reshape(-1, 2), dtype=float)
-    g_lane, kappa = lane_term(ego, s, params)
+    g_lane, kappa = lane_term(ego, s, params, accel=u[:, 0])
     p = params
     g = kernels.ego_terms(s, u, g_lane, kappa, float(ego.v_des), float(speed_weight),
                           float(p.comfort_lateral_accel), 2 * p.pref_sigma_speed ** 2,
@@ -162,7 +162,12 @@ def comfort_term(x, sigma: float, quadratic_max: float):
     return -np.where(x <= q, x * x, 2 * q * x - q * q) / (2 * sigma ** 2)
 
 
-def lane_term(ego: EgoModel, s, params: DriverParams):
+#: a state reached accelerating at this rate or more (m/s^2) is starting up, not standing, however
+#: slow (docs/model.md, Standing inside a junction)
+STARTING_ACCEL = 0.5
+
+
+def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
     """Lane position, junction-standing and off-road terms (N,) for ego states (N, 5), and the
     curvature (N,) (1/m) of the nearest aligned route lane at each state
     (:func:`segment_curvature`; NaN off the route).
@@ -171,7 +176,9 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
     arc through its segment's ends, :meth:`Road.frame`) over its half width, at most 1 (1 off
     the route); a junction has no lane markings, so its notional lanes are
     ``junction_lane_width_factor`` wider. ``g_junction_standing`` is added where the ego is
-    slower than ``junction_standing_speed`` with its footprint inside a junction, which blocks
+    slower than ``junction_standing_speed``, unless it got there accelerating at
+    ``STARTING_ACCEL`` or more (``accel`` (N,), the acceleration that led to each state; None:
+    none did), with its footprint inside a junction, which blocks
     it: the centre on an internal lane, or the front past the stop line of a lane that leads
     into a junction, but not while a rule tells the ego to wait at that line (a nose over the
     line at red waits there rather than enter). ``g_off_road`` where the centre is on no lane
@@ -184,10 +191,12 @@ def lane_term(ego: EgoModel, s, params: DriverParams):
         on = road.on_road(s[:, :2], ego.road_segs)
     else:
         on = np.zeros(len(s), dtype=bool)
-    return kernels.lane_terms(s, _lane_rows(ego, params), on, 0.5 * ego.length, ego.stop is None,
-                              ALIGNED, float(params.g_lane_change),
+    accel = np.zeros(len(s)) if accel is None else np.ascontiguousarray(accel, dtype=float)
+    return kernels.lane_terms(s, accel, _lane_rows(ego, params), on, 0.5 * ego.length,
+                              ego.stop is None, ALIGNED, float(params.g_lane_change),
                               float(params.g_junction_standing),
-                              float(params.junction_standing_speed), float(params.g_off_road),
+                              float(params.junction_standing_speed), STARTING_ACCEL,
+                              float(params.g_off_road),
                               float(params.g_lane_choice), float(params.lane_choice_distance))
 
 
