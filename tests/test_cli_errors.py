@@ -61,6 +61,18 @@ def test_not_a_net(scenario_copy, tmp_path):
     assert_user_error(run(cfg, tmp_path / "o"), "two_lane_road.net.xml", "no edges")
 
 
+def test_net_without_a_lane_for_passenger_cars(scenario_copy, tmp_path):
+    # SUMO drives a truck there; the driver model needs lanes a car may use
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    net = tmp_path / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"
+    edit(net, r'<lane id="(\w+)" index="0"', r'<lane id="\1" index="0" allow="truck"', count=0)
+    edit(tmp_path / "scenarios" / "lateral_incursion" / "noncompliant.rou.xml",
+         'vClass="passenger"', 'vClass="truck"', count=0)
+    for controller in ("active_inference", "constant"):
+        proc = run_cli("run", cfg, "--out", tmp_path / controller, "--controller", controller)
+        assert_user_error(proc, "two_lane_road.net.xml", "lanes for passenger cars")
+
+
 def test_malformed_route_file(scenario_copy, tmp_path):
     cfg = scenario_copy("lateral_incursion", "noncompliant")
     edit(cfg.with_name("noncompliant.rou.xml"), r"</routes>", "</route>")

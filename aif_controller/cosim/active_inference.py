@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SimulationError, UserError
+from ..errors import SimulationError
 from ..model.driver import BeliefError, Driver
-from ..model.road import Road
 from .interface import Decision, DriverView, Observation, RunContext
 from .outputs import driver_columns, write_atomic
+from .scenario import load_road
 
 
 class ActiveInferenceController:
@@ -26,10 +26,7 @@ class ActiveInferenceController:
     drives_ego = True
 
     def start(self, context: RunContext) -> None:
-        try:
-            road = Road.from_net_file(context.net_file)
-        except ValueError as exc:
-            raise UserError(f"{exc}; the ego needs a network with lanes for passenger cars") from None
+        road = load_road(context.net_file)
         params = context.params
         v_des = params.driver.v_des
         if math.isnan(v_des):

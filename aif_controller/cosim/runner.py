@@ -54,7 +54,7 @@ import numpy as np
 from ..errors import SimulationError, UserError
 from ..model.kinematics import bicycle_step, clip_controls
 from ..model.params import resolve_params
-from ..model.road import Road, RouteEnd
+from ..model.road import RouteEnd
 from .controllers import make_controller
 from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
@@ -62,7 +62,7 @@ from .metrics import Tally, Truth, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
                       claim_directory, column_order, run_id, summary_row, trace_row,
                       write_csv_atomic)
-from .scenario import GUI_OPTIONS, Scenario, load_scenario
+from .scenario import GUI_OPTIONS, Scenario, load_road, load_scenario
 from .sumo import COLLISION_OPTIONS, SumoAdapter
 
 LEAVE_MARGIN = 10.0  # m
@@ -91,11 +91,7 @@ def _planning_ratio(scenario: Scenario, dt: float, step_length: float) -> int:
 
 
 def _route_end(scenario: Scenario, route: tuple[str, ...]) -> RouteEnd | None:
-    try:
-        road = Road.from_net_file(scenario.net_file)
-    except ValueError as exc:
-        raise UserError(f"{exc}; the ego needs a network with lanes for passenger cars") from None
-    return road.route_end(route, scenario.ego_arrival_pos)
+    return load_road(scenario.net_file).route_end(route, scenario.ego_arrival_pos)
 
 
 class _IntegratedEgo:

@@ -198,6 +198,17 @@ def _read_net(path: Path):
     return float(xmin), float(ymin), float(xmax), float(ymax)
 
 
+def load_road(net_file):
+    """The driver model's :class:`~aif_controller.model.road.Road` of a scenario's net file
+    (read by :func:`load_scenario` before); a net without a lane for passenger cars is bad input."""
+    from ..model.road import Road
+
+    try:
+        return Road.from_net_file(net_file)
+    except ValueError as exc:
+        raise UserError(f"{exc}; the ego needs a network with lanes for passenger cars") from None
+
+
 def load_scenario(sumocfg, ego: str | None = None,
                   allow_options: frozenset[str] = frozenset()) -> Scenario:
     """Read and check a scenario; see the module docstring. Raises UserError.
