@@ -50,8 +50,20 @@ CASES = [(net, row, cap, lookahead) for net in NETS for row in (False, True)
          for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for lookahead in (2.0, 0.0)]
 
 
+@pytest.fixture(params=[True, False], ids=["one-call", "slip-in-numpy"])
+def one_call(request, monkeypatch):
+    """Both ways of ``belief``: the whole prediction (or update) in one compiled call with the C
+    library's slip angles, where they are numpy's (``kernels.libm_slip``), and compiled steps
+    around numpy's slip angles."""
+    from aif_controller.model import kernels
+    if request.param and not kernels.libm_slip():
+        pytest.skip("numpy's tan and arctan are not the C library's here")
+    monkeypatch.setattr(kernels, "_LIBM_SLIP", request.param)
+    return request.param
+
+
 @pytest.mark.parametrize("net,row,cap,lookahead", CASES)
-def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead):
+def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead, one_call):
     road = Road.from_net_file(NETS[net])
     params = replace(P, norm_lookahead=lookahead)
     rng = np.random.default_rng(zlib.crc32(repr((net, row, cap, lookahead)).encode()))  # hash() varies per process
@@ -75,7 +87,7 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead)
 
 
 @pytest.mark.parametrize("net", list(NETS))
-def test_predict_matches_the_reference(net):
+def test_predict_matches_the_reference(net, one_call):
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(7)
     # trusted, and no longer trusted (the held steering angle decays, docs/model.md)

@@ -79,9 +79,10 @@ def _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross):
     return p_marg if any_centre else p_gross
 
 
-@njit(cache=True)
-def _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross):
-    """Right-of-way compliance of one state, as :func:`norms.right_of_way` computes it."""
+@njit(cache=True, inline="always")
+def _stop_gap(px, py, row, row_s0, stop_s, length):
+    """The distance of the front of a state at ``(px, py)`` to the stop line, as
+    :func:`norms.stop_gap` computes it (``row`` not empty)."""
     best = np.inf
     s_best = 0.0
     for k in range(row.shape[0]):
@@ -99,7 +100,13 @@ def _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p
     s = s_best
     if s >= row_s0[last] + row[last, 4] - 1e-9:
         s = s + max((px - ex) * row[last, 2] + (py - ey) * row[last, 3], 0.0)
-    gap = stop_s - (s + 0.5 * length)
+    return stop_s - (s + 0.5 * length)
+
+
+@njit(cache=True)
+def _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross):
+    """Right-of-way compliance of one state, as :func:`norms.right_of_way` computes it."""
+    gap = _stop_gap(px, py, row, row_s0, stop_s, length)
     v = max(v, 0.0)
     if v < 0.5 and gap > -0.5:
         return 1.0
@@ -569,6 +576,140 @@ def candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, 
         for j in range(m):
             _next_state(p, i, a, w, d1, beta, j, dt, 0.5 * length, states[i, j])
     return states, score
+
+
+@njit(cache=True, inline="always")
+def _slip(d1, beta):
+    """The slip angles ``beta = atan(tan(d1) / 2)`` (P, M) of steering angles ``d1`` into
+    ``beta``, with the C library's ``tan`` and ``atan``: ``belief._slip`` where numpy's are the
+    C library's (:func:`libm_slip`)."""
+    n, m = d1.shape
+    for i in range(n):
+        for j in range(m):
+            beta[i, j] = math.atan(math.tan(d1[i, j]) * 0.5)
+
+
+@njit(cache=True, inline="always")
+def _norm_action(p, a, row, row_s0, stop_s, length, a_max):
+    """``belief.norm_action``: where the front of particle ``i`` of ``p`` (P, 7) is before
+    the stop line (``row`` not empty), its first candidate's acceleration ``a[i, 0]`` is the
+    constant deceleration that stops it there, at most ``a_max``."""
+    for i in range(p.shape[0]):
+        gap = _stop_gap(p[i, 0], p[i, 1], row, row_s0, stop_s, length)
+        if gap > 0:
+            v = max(p[i, 3], 0.0)
+            a[i, 0] = max(-(v * v) / (2.0 * gap), -a_max)
+
+
+@njit(cache=True, inline="always")
+def _draw(rng, z, u):
+    """Standard normals into ``z`` (2, P, M) and, where ``u`` is not empty, uniforms into ``u``
+    (P,), in the order of one step of :func:`draw_normals`."""
+    for c in range(2):
+        for i in range(z.shape[1]):
+            for j in range(z.shape[2]):
+                z[c, i, j] = rng.standard_normal()
+    for i in range(u.shape[0]):
+        u[i] = rng.random()
+
+
+@njit(cache=True)
+def predict(p, rng, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
+            steer_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
+            stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
+    """The predictions (P, H) of ``horizon`` norm-conditioned steps of particles ``p`` (P, 7)
+    with ``m`` candidates each, in one call: what ``belief.predict`` computes with
+    :func:`draw_normals`, :func:`controls`, ``belief.norm_action``, ``belief._slip`` and
+    :func:`predict_step` (arguments as theirs), drawing each step's numbers from ``rng`` when
+    the step needs them (the same numbers in the same order). The slip angles are those of
+    the C library's ``tan`` and ``atan`` (:func:`libm_slip` tells where they are numpy's)."""
+    n = p.shape[0]
+    out = np.empty((n, horizon, 7))
+    if horizon == 0:
+        return out
+    z = np.empty((2, n, m))
+    u = np.empty(n)
+    beta = np.empty((n, m))
+    act = row.shape[0] > 0 and cap > p_gross
+    _draw(rng, z, u)
+    a, w, d1 = controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
+                        steer_decay, dt, a_max, w_lim, steer_lim)
+    if act:
+        _norm_action(p, a, row, row_s0, stop_s, length, a_max)
+    for k in range(horizon):
+        _slip(d1, beta)
+        q = transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row,
+                            row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross,
+                            cap, a_max)
+        out[:, k] = q
+        p = q
+        if k + 1 < horizon:
+            _draw(rng, z, u)
+            a, w, d1 = controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
+                                steer_decay, dt, a_max, w_lim, steer_lim)
+            if act:
+                _norm_action(p, a, row, row_s0, stop_s, length, a_max)
+    return out
+
+
+@njit(cache=True)
+def candidates(p, rng, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay,
+               w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
+               cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
+    """``belief.candidates`` in one call (its draws, controls, the norm's action, the slip
+    angles of the C library as in :func:`predict`, and :func:`candidate_step`): ``states``
+    (P, M, 7) and ``score`` (P, M)."""
+    n = p.shape[0]
+    z = np.empty((2, n, m))
+    _draw(rng, z, z[0, 0, :0])
+    a, w, d1 = controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
+                        steer_decay, dt, a_max, w_lim, steer_lim)
+    if row.shape[0] > 0 and cap > p_gross:
+        _norm_action(p, a, row, row_s0, stop_s, length, a_max)
+    beta = np.empty((n, m))
+    _slip(d1, beta)
+    return candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                          stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
+
+
+@njit(cache=True)
+def _libm_slip_values(d):
+    out = np.empty_like(d)
+    for i in range(d.shape[0]):
+        out[i] = math.atan(math.tan(d[i]) * 0.5)
+    return out
+
+
+def libm_slip() -> bool:
+    """True where numpy's float64 ``tan`` and ``arctan`` are the C library's, as the compiled
+    :func:`predict` and :func:`candidates` call them: numpy dispatches neither to a SIMD
+    version of its own (``numpy.lib.introspect``, numpy >= 2; on CPUs with AVX-512 it does),
+    and the two agree on a grid of steering angles. Elsewhere ``belief`` computes the slip
+    angles in numpy between compiled steps."""
+    global _LIBM_SLIP
+    if _LIBM_SLIP is None:
+        _LIBM_SLIP = _check_libm_slip()
+    return _LIBM_SLIP
+
+
+_LIBM_SLIP = None
+
+
+def _check_libm_slip() -> bool:
+    try:
+        from numpy.lib.introspect import opt_func_info
+    except ImportError:
+        return False
+    info = opt_func_info(func_name="^(tan|arctan)$", signature="^float64$")
+    if set(info) != {"tan", "arctan"}:
+        return False
+    for name in ("tan", "arctan"):
+        current = info[name].get("dd", {}).get("current", "")
+        if not current.startswith("baseline"):
+            return False
+    d = np.concatenate([np.linspace(-0.7, 0.7, 20001), np.random.default_rng(0).uniform(
+        -0.7, 0.7, 20000)])
+    return bool(np.array_equal(_libm_slip_values(d), np.arctan(np.tan(d) * 0.5)))
 
 
 @njit(cache=True)
@@ -1393,6 +1534,7 @@ def warm_up() -> None:
     zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
+    libm_slip()
     for r in (row, row[:0]):
         predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
                      1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
@@ -1400,3 +1542,8 @@ def warm_up() -> None:
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
+        predict(p, np.random.default_rng(0), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
+                2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
+        candidates(p, np.random.default_rng(0), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
+                   2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0,
+                   8.0)
