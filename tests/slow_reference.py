@@ -57,6 +57,20 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     return states, np.minimum(score, cap)
 
 
+def draw_normals(rng: np.random.Generator, n: int, m: int, steps: int, uniforms: bool):
+    """The random numbers of ``steps`` norm-conditioned steps, drawn as the numpy code drew them
+    step by step: the normals of the accelerations and of the steering rates (2, n, m), then
+    with ``uniforms`` the ``n`` uniforms of the pick. Returns ``z`` (steps, 2, n, m) and ``u``
+    (steps, n) ((steps, 0) without ``uniforms``)."""
+    z = np.empty((steps, 2, n, m))
+    u = np.empty((steps, n if uniforms else 0))
+    for k in range(steps):
+        z[k] = rng.standard_normal((2, n, m))
+        if uniforms:
+            u[k] = rng.random(n)
+    return z, u
+
+
 def _pick(weights, rng: np.random.Generator) -> np.ndarray:
     """One column index per row of non-negative ``weights`` (P, M), in proportion to them."""
     cum = np.cumsum(weights, axis=1)

@@ -102,6 +102,27 @@ def test_predict_matches_the_reference(net, one_call):
         assert ra.bit_generator.state == rb.bit_generator.state
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_pcg64_draws_are_numpy_s(seed):
+    """The compiled PCG64 and ziggurat draw numpy's numbers (millions of normals: the
+    ziggurat's rare branches, its tail and wedges, are taken thousands of times) and leave the
+    generator where numpy does, whatever it drew before (its buffered 32-bit half too)."""
+    from aif_controller.model import kernels
+    rng, ref_rng = np.random.default_rng(seed), np.random.default_rng(seed)
+    for g in (rng, ref_rng):
+        g.standard_normal(seed)
+        g.integers(0, 10, dtype=np.uint32)  # leaves a buffered uint32
+    for uniforms in (True, False):
+        st = kernels.pcg64_state(rng)
+        z, u = kernels.draw_pcg64(st, 75, 32, 250, uniforms)
+        kernels.set_pcg64_state(rng, st)
+        z_ref, u_ref = ref.draw_normals(ref_rng, 75, 32, 250, uniforms)
+        np.testing.assert_array_equal(z, z_ref)
+        np.testing.assert_array_equal(u, u_ref)
+        assert rng.bit_generator.state == ref_rng.bit_generator.state
+    assert kernels.pcg64_state(np.random.Generator(np.random.MT19937(seed))) is None
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_collision_terms_match_the_reference(seed):
     from aif_controller.model.planner import Other, collision_terms

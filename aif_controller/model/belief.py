@@ -130,11 +130,13 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     Returns ``(states (P, M, 7), score (P, M))``. The work is done by
     :func:`.kernels.candidate_step`.
     """
-    if kernels.libm_slip():
-        return kernels.candidates(np.ascontiguousarray(particles, dtype=float), rng,
-                                  model.params.norm_candidates,
-                                  *_control_args(model), LIMITS.steer_rate, LIMITS.steer,
-                                  *model.kernel_args)
+    st = kernels.pcg64_state(rng) if kernels.libm_slip() else None
+    if st is not None:
+        out = kernels.candidates(np.ascontiguousarray(particles, dtype=float), st,
+                                 model.params.norm_candidates, *_control_args(model),
+                                 LIMITS.steer_rate, LIMITS.steer, *model.kernel_args)
+        kernels.set_pcg64_state(rng, st)
+        return out
     z, _ = kernels.draw_normals(rng, len(particles), model.params.norm_candidates, 1, False)
     a, w, d1, beta = _controls(model, particles, z[0])
     return kernels.candidate_step(particles, a, w, d1, beta, *model.kernel_args)
@@ -307,11 +309,14 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
     model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay,
                        steer_decay=steer_decay(cap, params))
-    if kernels.libm_slip():
-        # the whole horizon in one compiled call
-        return kernels.predict(np.ascontiguousarray(p, dtype=float), rng, horizon,
-                               params.norm_candidates, *_control_args(model), LIMITS.steer_rate,
-                               LIMITS.steer, *model.kernel_args)
+    st = kernels.pcg64_state(rng) if kernels.libm_slip() else None
+    if st is not None:
+        # the whole horizon in one compiled call, which draws from the generator's state
+        out = kernels.predict(np.ascontiguousarray(p, dtype=float), st, horizon,
+                              params.norm_candidates, *_control_args(model), LIMITS.steer_rate,
+                              LIMITS.steer, *model.kernel_args)
+        kernels.set_pcg64_state(rng, st)
+        return out
     # every step's random numbers in one call: the generator is handed to compiled code once
     z, u = kernels.draw_normals(rng, len(p), params.norm_candidates, horizon, True)
     if horizon == 0:

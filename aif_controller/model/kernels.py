@@ -38,7 +38,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
+from numba.np.random import _constants as _zig
 
 #: how far (m) a state computed by :func:`_score_fast` may be from the exact one, and its
 #: heading's cosine and sine: far above their difference (below 1e-10 m and 1e-12 with
@@ -578,6 +582,148 @@ def candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, 
     return states, score
 
 
+# numpy's PCG64 (its 128-bit LCG and XSL-RR output) and the ziggurat of its standard_normal
+# (numpy/random/src/distributions/distributions.c, with the tables of ziggurat_constants.h that
+# numba's own Generator support copies), inline: numba's Generator calls numpy's bit generator
+# through a function pointer for every number
+_KI = _zig.ki_double.astype(np.uint64)
+_WI = _zig.wi_double.astype(np.float64)
+_FI = _zig.fi_double.astype(np.float64)
+_ZIG_R = float(_zig.ziggurat_nor_r)
+_ZIG_INV_R = float(_zig.ziggurat_nor_inv_r)
+_U1 = np.uint64(1)
+_U8 = np.uint64(8)
+_U11 = np.uint64(11)
+_U58 = np.uint64(58)
+_U63 = np.uint64(63)
+_U64 = np.uint64(64)
+_U255 = np.uint64(0xFF)
+_U52 = np.uint64(0x000FFFFFFFFFFFFF)
+_TO_DOUBLE = 1.0 / 9007199254740992.0
+
+
+_PCG_MUL = (0x2360ED051FC65DA4 << 64) | 0x4385DF649FCCF645
+
+
+@intrinsic
+def _lcg128(typingctx, hi, lo, inc_hi, inc_lo):
+    """One step ``state * _PCG_MUL + inc`` (mod 2^128) of PCG64's LCG, on the state and the
+    increment as their high and low uint64: the new state's ``(hi, lo)``, in 128-bit integer
+    arithmetic (which numba has no type for)."""
+    u64 = types.uint64
+    sig = types.UniTuple(u64, 2)(u64, u64, u64, u64)
+
+    def codegen(context, builder, signature, args):
+        i64, i128 = ir.IntType(64), ir.IntType(128)
+        shift = ir.Constant(i128, 64)
+
+        def join(h, l):
+            return builder.or_(builder.shl(builder.zext(h, i128), shift), builder.zext(l, i128))
+        s = builder.add(builder.mul(join(args[0], args[1]), ir.Constant(i128, _PCG_MUL)),
+                        join(args[2], args[3]))
+        return context.make_tuple(builder, signature.return_type,
+                                  [builder.trunc(builder.lshr(s, shift), i64),
+                                   builder.trunc(s, i64)])
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def _next_uint64(hi, lo, inc_hi, inc_lo):
+    """numpy's ``pcg64_next64``: the next uint64 of the PCG64 state ``(hi, lo)`` with the
+    increment ``(inc_hi, inc_lo)``, and the advanced state (kept in locals by the callers: in
+    an array, every store of a draw would make the compiler reload it)."""
+    hi, lo = _lcg128(hi, lo, inc_hi, inc_lo)
+    x = hi ^ lo
+    rot = hi >> _U58
+    return (x >> rot) | (x << ((_U64 - rot) & _U63)), hi, lo
+
+
+@njit(cache=True, inline="always")
+def _next_double(hi, lo, inc_hi, inc_lo):
+    """numpy's ``next_double`` of PCG64, a uniform in [0, 1) from the top 53 bits, and the
+    advanced state."""
+    r, hi, lo = _next_uint64(hi, lo, inc_hi, inc_lo)
+    # below 2^53: converted exactly, and through int64, which the CPU converts in one step
+    return np.float64(np.int64(r >> _U11)) * _TO_DOUBLE, hi, lo
+
+
+@njit(cache=True, inline="always")
+def _zig_fast(r):
+    """The ziggurat's first try from the uint64 ``r``: ``(x, accepted, idx, rabs)``."""
+    idx = np.intp(r & _U255)
+    r = r >> _U8
+    rabs = (r >> _U1) & _U52
+    # rabs < 2^52: exact; the sign's factor instead of a branch (x * -1.0 is -x)
+    x = np.float64(np.int64(rabs)) * _WI[idx] * (1.0 - 2.0 * np.float64(np.int64(r & _U1)))
+    return x, rabs < _KI[idx], idx, rabs
+
+
+@njit(cache=True)
+def _normal_slow(hi, lo, inc_hi, inc_lo, idx, rabs, x):
+    """The rare branches of numpy's ``random_standard_normal`` (the tail and the wedges) after
+    a first try ``idx``, ``rabs``, ``x`` that was not accepted, and its further tries: the
+    normal and the advanced state."""
+    while True:
+        if idx == 0:
+            while True:
+                u1, hi, lo = _next_double(hi, lo, inc_hi, inc_lo)
+                u2, hi, lo = _next_double(hi, lo, inc_hi, inc_lo)
+                xx = -_ZIG_INV_R * np.log1p(-u1)
+                yy = -np.log1p(-u2)
+                if yy + yy > xx * xx:
+                    if (rabs >> _U8) & _U1:
+                        return -(_ZIG_R + xx), hi, lo
+                    return _ZIG_R + xx, hi, lo
+        u1, hi, lo = _next_double(hi, lo, inc_hi, inc_lo)
+        if (_FI[idx - 1] - _FI[idx]) * u1 + _FI[idx] < np.exp(-0.5 * x * x):
+            return x, hi, lo
+        r, hi, lo = _next_uint64(hi, lo, inc_hi, inc_lo)
+        x, ok, idx, rabs = _zig_fast(r)
+        if ok:
+            return x, hi, lo
+
+
+@njit(cache=True, inline="always")
+def _normal(hi, lo, inc_hi, inc_lo):
+    """numpy's ``random_standard_normal`` from the PCG64 state: the normal and the advanced
+    state."""
+    r, hi, lo = _next_uint64(hi, lo, inc_hi, inc_lo)
+    x, ok, idx, rabs = _zig_fast(r)
+    if ok:
+        return x, hi, lo
+    return _normal_slow(hi, lo, inc_hi, inc_lo, idx, rabs, x)
+
+
+@njit(cache=True)
+def draw_pcg64(st, n, m, steps, uniforms):
+    """:func:`draw_normals` from the PCG64 state ``st`` (uint64 (4,), :func:`pcg64_state`),
+    which it advances as numpy's generator would advance."""
+    z = np.empty((steps, 2, n, m))
+    u = np.empty((steps, n if uniforms else 0))
+    for k in range(steps):
+        _draw(st, z[k], u[k])
+    return z, u
+
+
+def pcg64_state(rng: np.random.Generator):
+    """The state of ``rng``'s bit generator as the uint64 (4,) of the compiled draws, or None
+    where it is not a PCG64."""
+    bg = rng.bit_generator
+    if type(bg) is not np.random.PCG64:
+        return None
+    s = bg.state["state"]
+    m = (1 << 64) - 1
+    return np.array([s["state"] >> 64, s["state"] & m, s["inc"] >> 64, s["inc"] & m],
+                    dtype=np.uint64)
+
+
+def set_pcg64_state(rng: np.random.Generator, st) -> None:
+    """Move ``rng`` on to the state ``st`` that compiled draws advanced (:func:`pcg64_state`)."""
+    state = rng.bit_generator.state
+    state["state"]["state"] = (int(st[0]) << 64) | int(st[1])
+    rng.bit_generator.state = state
+
+
 @njit(cache=True, inline="always")
 def _slip(d1, beta):
     """The slip angles ``beta = atan(tan(d1) / 2)`` (P, M) of steering angles ``d1`` into
@@ -602,25 +748,29 @@ def _norm_action(p, a, row, row_s0, stop_s, length, a_max):
 
 
 @njit(cache=True, inline="always")
-def _draw(rng, z, u):
+def _draw(st, z, u):
     """Standard normals into ``z`` (2, P, M) and, where ``u`` is not empty, uniforms into ``u``
-    (P,), in the order of one step of :func:`draw_normals`."""
+    (P,) from the PCG64 state ``st`` (:func:`pcg64_state`), in the order of one step of
+    :func:`draw_normals`."""
+    hi, lo, inc_hi, inc_lo = st[0], st[1], st[2], st[3]
     for c in range(2):
         for i in range(z.shape[1]):
             for j in range(z.shape[2]):
-                z[c, i, j] = rng.standard_normal()
+                z[c, i, j], hi, lo = _normal(hi, lo, inc_hi, inc_lo)
     for i in range(u.shape[0]):
-        u[i] = rng.random()
+        u[i], hi, lo = _next_double(hi, lo, inc_hi, inc_lo)
+    st[0] = hi
+    st[1] = lo
 
 
 @njit(cache=True)
-def predict(p, rng, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
+def predict(p, st, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
             steer_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
             stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """The predictions (P, H) of ``horizon`` norm-conditioned steps of particles ``p`` (P, 7)
     with ``m`` candidates each, in one call: what ``belief.predict`` computes with
     :func:`draw_normals`, :func:`controls`, ``belief.norm_action``, ``belief._slip`` and
-    :func:`predict_step` (arguments as theirs), drawing each step's numbers from ``rng`` when
+    :func:`predict_step` (arguments as theirs), drawing each step's numbers from the PCG64 state ``st`` (:func:`pcg64_state`) when
     the step needs them (the same numbers in the same order). The slip angles are those of
     the C library's ``tan`` and ``atan`` (:func:`libm_slip` tells where they are numpy's)."""
     n = p.shape[0]
@@ -631,7 +781,7 @@ def predict(p, rng, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel
     u = np.empty(n)
     beta = np.empty((n, m))
     act = row.shape[0] > 0 and cap > p_gross
-    _draw(rng, z, u)
+    _draw(st, z, u)
     a, w, d1 = controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
                         steer_decay, dt, a_max, w_lim, steer_lim)
     if act:
@@ -644,7 +794,7 @@ def predict(p, rng, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel
         out[:, k] = q
         p = q
         if k + 1 < horizon:
-            _draw(rng, z, u)
+            _draw(st, z, u)
             a, w, d1 = controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
                                 steer_decay, dt, a_max, w_lim, steer_lim)
             if act:
@@ -653,7 +803,7 @@ def predict(p, rng, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel
 
 
 @njit(cache=True)
-def candidates(p, rng, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay,
+def candidates(p, st, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay,
                w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
                cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """``belief.candidates`` in one call (its draws, controls, the norm's action, the slip
@@ -661,7 +811,7 @@ def candidates(p, rng, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay
     (P, M, 7) and ``score`` (P, M)."""
     n = p.shape[0]
     z = np.empty((2, n, m))
-    _draw(rng, z, z[0, 0, :0])
+    _draw(st, z, z[0, 0, :0])
     a, w, d1 = controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
                         steer_decay, dt, a_max, w_lim, steer_lim)
     if row.shape[0] > 0 and cap > p_gross:
@@ -1533,6 +1683,7 @@ def warm_up() -> None:
     safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)
     zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
+    draw_pcg64(pcg64_state(np.random.default_rng(0)), 2, 3, 1, True)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
     libm_slip()
     for r in (row, row[:0]):
@@ -1542,8 +1693,8 @@ def warm_up() -> None:
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        predict(p, np.random.default_rng(0), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
+        predict(p, pcg64_state(np.random.default_rng(0)), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
                 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        candidates(p, np.random.default_rng(0), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
+        candidates(p, pcg64_state(np.random.default_rng(0)), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
                    2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0,
                    8.0)
