@@ -412,14 +412,16 @@ def test_lane_bounds_decide_as_the_states(single):
     """The bounds that score a candidate without its states (``kernels._lane_bounds``) against
     the plain scores of those states (``slow_reference.candidates``): every value they decide
     is the plain one; with one segment in reach they decide compliant, marginal and gross
-    candidates (most of them), with more only compliant ones."""
+    candidates (most of them), with more only compliant ones. The same from the steering
+    angles, the slip angles bounded without a library call (``kernels._slip_bound``): nearly
+    as many decided."""
     from aif_controller.model import kernels
 
     road = Road.from_net_file(NETS["road"])
     rng = np.random.default_rng(17 + single)
     params = replace(P, norm_p_marginal=0.25, norm_p_gross=0.125)  # exact in binary
     args = None
-    decided, values = 0, set()
+    decided, values, decided_steer = 0, set(), 0
     for trial in range(8):
         k = int(rng.integers(len(road.seg_a)))
         n = 60
@@ -438,7 +440,7 @@ def test_lane_bounds_decide_as_the_states(single):
         seed = int(rng.integers(2**32))
         _, want = ref.candidates(model, p, np.random.default_rng(seed))
         z, _ = kernels.draw_normals(np.random.default_rng(seed), n, P.norm_candidates, 1, False)
-        a, _, _, beta = bf._controls(model, p, z[0])
+        a, _, d1, beta = bf._controls(model, p, z[0])
         args = model.kernel_args
         dt, la_dt, n_la, length, width = args[:5]
         q = np.empty(a.shape[1])
@@ -446,13 +448,32 @@ def test_lane_bounds_decide_as_the_states(single):
         for i in range(n):
             rx, ry = p[i, 0] - seg[0], p[i, 1] - seg[1]
             c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
-            kernels._lane_bounds(rx * seg[2] + ry * seg[3], ry * seg[2] - rx * seg[3],
-                                 np.arctan2(s * seg[2] - c * seg[3], c * seg[2] + s * seg[3]),
-                                 p[i, 3], a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
+            frame = (rx * seg[2] + ry * seg[3], ry * seg[2] - rx * seg[3],
+                     np.arctan2(s * seg[2] - c * seg[3], c * seg[2] + s * seg[3]), p[i, 3])
+            kernels._lane_bounds(*frame, a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
                                  seg[5], single, params.norm_p_marginal, params.norm_p_gross, q)
             ok = q >= 0
             np.testing.assert_array_equal(q[ok], want[i, ok])
             decided += int(ok.sum())
             values |= set(q[ok])
+            q2 = np.empty_like(q)
+            kernels._lane_bounds(*frame, a[i], d1[i], dt, la_dt, n_la, length, width, seg[4],
+                                 seg[5], single, params.norm_p_marginal, params.norm_p_gross, q2,
+                                 True)
+            np.testing.assert_array_equal(q2[q2 >= 0], want[i, q2 >= 0])
+            decided_steer += int((q2 >= 0).sum())
     assert decided > (0.8 if single else 0.3) * 8 * 60 * P.norm_candidates
     assert values == ({1.0, 0.25, 0.125} if single else {1.0})
+    assert decided_steer >= decided - 8 * 60 // 2
+
+
+def test_slip_bound_bounds_the_slip_angle():
+    """``kernels._slip_bound`` against numpy's slip angle, over every steering angle."""
+    from aif_controller.model import kernels
+    d = np.concatenate([np.linspace(-0.6, 0.6, 200001), np.geomspace(1e-12, 0.6, 5000)])
+    want = np.arctan(0.5 * np.tan(d))
+    for x, w in zip(d, want):
+        b, eps = kernels._slip_bound(x)
+        assert abs(b - w) <= eps
+        b, eps = kernels._slip_bound(-x)
+        assert abs(b + w) <= eps

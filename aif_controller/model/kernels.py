@@ -266,10 +266,22 @@ INV120 = 1.0 / 120.0
 
 
 @njit(cache=True, inline="always")
-def _bound_step(h, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, q, bad, length, width,
-                ln, half, single, p_marg, p_gross):
+def _slip_bound(d):
+    """The slip angle ``f(d) = atan(tan(d) / 2)`` of a steering angle ``d`` without a library
+    call: ``(b, eps)`` with ``|f(d) - b| <= eps``. From ``f'(d) = 4 / (5 + 3 cos 2d) = 1 +
+    2 sum_n (-1/3)^n cos 2nd``, ``f(d) = d/2 + d^3/8 + g(d)`` with ``|g^(5)| <= 32 sum_n n^4
+    3^-n = 480``, so ``|g(d)| <= 4 |d|^5``; 1e-15 more covers the rounding of ``b`` and the
+    C library's own error (below an ulp of |f| <= 0.35)."""
+    d2 = d * d
+    return 0.5 * d + 0.125 * d * d2, 4.0 * d2 * d2 * abs(d) + 1e-15
+
+
+@njit(cache=True, inline="always")
+def _bound_step(h, aj, bj, sb, eb, eps, vs, e, de, phi, dphi, s_lo, s_hi, q, bad, length,
+                width, ln, half, single, p_marg, p_gross):
     """One step of :func:`_lane_bounds` for one candidate: the state after it and its
-    judgement folded into ``q`` (the lowest value so far) and ``bad`` (undecided)."""
+    judgement folded into ``q`` (the lowest value so far) and ``bad`` (undecided). ``eps``:
+    how far the slip angle ``bj`` may be from the exact one (0: exact)."""
     tol = POS_TOL
     trig = TRIG_TOL
     inv_lr = 2.0 / length
@@ -279,8 +291,8 @@ def _bound_step(h, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, q, bad, len
     m2 = mj * mj
     am = abs(mj)
     e = e + step_len * (mj - mj * m2 * SIXTH)
-    de = de + step_len * (m2 * m2 * am * INV120 + dphi)
-    mm = am + dphi
+    de = de + step_len * (m2 * m2 * am * INV120 + (dphi + eps))
+    mm = am + (dphi + eps)
     s_lo = s_lo + step_len * (1.0 - 0.5 * mm * mm)
     s_hi = s_hi + step_len
     phi = phi + step_len * inv_lr * sb
@@ -311,7 +323,7 @@ def _bound_step(h, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, q, bad, len
 
 @njit(cache=True)
 def _lane_bounds(s0, e0, phi0, v, a, b, dt, la_dt, n_la, length, width, ln, half, single,
-                 p_marg, p_gross, q):
+                 p_marg, p_gross, q, steer=False):
     """Lane-keeping ``p_n`` (M,) into ``q`` of the ``M`` candidates with accelerations ``a``
     and slip angles ``b`` (M,) of one particle at arc length ``s0``, lateral offset ``e0`` (m)
     and heading ``phi0`` (rad) relative to a segment of length ``ln`` and half width ``half``,
@@ -334,26 +346,32 @@ def _lane_bounds(s0, e0, phi0, v, a, b, dt, la_dt, n_la, length, width, ln, half
     - |x|^3/6 <= |sin x| <= |x|`` and ``1 - x^2/2 <= |cos x| <= 1``. NaN inputs give -1.
     Written for ``n_la`` 0 and 2
     (what :class:`~aif_controller.model.belief.Transition` passes) as straight code, so that the
-    loop over the candidates keeps its states in registers; other ``n_la`` give -1."""
+    loop over the candidates keeps its states in registers; other ``n_la`` give -1.
+
+    With ``steer``, ``b`` holds the candidates' steering angles ``d`` instead, and the slip
+    angle ``atan(tan(d) / 2)`` is bounded without a library call (:func:`_slip_bound`)."""
     m = a.shape[0]
     if n_la != 0 and n_la != 2:
         q[:] = -1.0
         return
     for j in range(m):
         aj = a[j]
-        bj = b[j]
+        if steer:
+            bj, eps = _slip_bound(b[j])
+        else:
+            bj, eps = b[j], 0.0
         b2 = bj * bj
         sb = bj - bj * b2 * SIXTH
-        eb = b2 * b2 * abs(bj) * INV120
+        eb = b2 * b2 * abs(bj) * INV120 + eps
         vs, e, de, phi, dphi, s_lo, s_hi, qj, bad = _bound_step(
-            dt, aj, bj, sb, eb, v, e0, POS_TOL, phi0, TRIG_TOL, s0, s0, 1.0, False, length,
+            dt, aj, bj, sb, eb, eps, v, e0, POS_TOL, phi0, TRIG_TOL, s0, s0, 1.0, False, length,
             width, ln, half, single, p_marg, p_gross)
         if n_la == 2:
             vs, e, de, phi, dphi, s_lo, s_hi, qj, bad = _bound_step(
-                la_dt, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, qj, bad, length,
+                la_dt, aj, bj, sb, eb, eps, vs, e, de, phi, dphi, s_lo, s_hi, qj, bad, length,
                 width, ln, half, single, p_marg, p_gross)
             vs, e, de, phi, dphi, s_lo, s_hi, qj, bad = _bound_step(
-                la_dt, aj, bj, sb, eb, vs, e, de, phi, dphi, s_lo, s_hi, qj, bad, length,
+                la_dt, aj, bj, sb, eb, eps, vs, e, de, phi, dphi, s_lo, s_hi, qj, bad, length,
                 width, ln, half, single, p_marg, p_gross)
         q[j] = -1.0 if bad else qj
 
@@ -402,10 +420,15 @@ def _nearest_first(x, y, seg, out):
 
 @njit(cache=True)
 def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s, cos_aligned,
-            comfort, max_decel, p_marg, p_gross, cap, a_max):
-    """Scores ``min(p_n, cap)`` (P, M) of every candidate."""
+            comfort, max_decel, p_marg, p_gross, cap, a_max, d1=None):
+    """Scores ``min(p_n, cap)`` (P, M) of every candidate. With the steering angles ``d1``
+    (P, M), ``beta`` is filled here: the C library's slip angles (:func:`_slip1`) of the
+    candidates whose states are computed, NaN for those that bounds decide (their slip angles
+    bounded by :func:`_slip_bound`)."""
     n, m = a.shape
     score = np.empty((n, m))
+    if d1 is not None:
+        beta[:] = np.nan
     if not cap > p_gross:
         score[:] = cap
         return score
@@ -434,16 +457,22 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
                 single = single and _seg_dist(x, y, own, k) > reach + own[k, 5]
             rx, ry = x - own[0, 0], y - own[0, 1]
             dx, dy = own[0, 2], own[0, 3]
-            _lane_bounds(rx * dx + ry * dy, ry * dx - rx * dy,
-                         math.atan2(s * dx - c * dy, c * dx + s * dy), v, a[i], beta[i], dt,
-                         la_dt, n_la, length, width, own[0, 4], own[0, 5], single, p_marg,
-                         p_gross, qb)
+            s0, e0 = rx * dx + ry * dy, ry * dx - rx * dy
+            phi0 = math.atan2(s * dx - c * dy, c * dx + s * dy)
+            if d1 is not None:
+                _lane_bounds(s0, e0, phi0, v, a[i], d1[i], dt, la_dt, n_la, length, width,
+                             own[0, 4], own[0, 5], single, p_marg, p_gross, qb, True)
+            else:
+                _lane_bounds(s0, e0, phi0, v, a[i], beta[i], dt, la_dt, n_la, length, width,
+                             own[0, 4], own[0, 5], single, p_marg, p_gross, qb)
         for j in range(m):
             aj = a[i, j]
-            b = beta[i, j]
             if bounds and qb[j] >= 0.0:
                 score[i, j] = min(qb[j], cap)
                 continue
+            if d1 is not None:
+                beta[i, j] = _slip1(d1[i, j])
+            b = beta[i, j]
             v1 = max(v + dt * aj, 0.0)
             q = -1.0
             if fast:
@@ -522,7 +551,8 @@ def _next_state(p, i, a, w, d1, beta, k, dt, l_r, out):
 
 @njit(cache=True)
 def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
-                    stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
+                    stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max,
+                    lazy=False):
     """One norm-conditioned step of particles ``p`` (P, 7) → (P, 7).
 
     ``a``, ``w`` (P, M): the candidates' controls, clipped to the actuation limits; ``d1``,
@@ -530,11 +560,17 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
     draws (:func:`draw_normals`) that pick one candidate per particle (``numpy.cumsum`` order,
     as in ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
     ``p_gross``: every score is ``cap`` and no norm is judged; ``a_max``: the acceleration
-    limit (m/s^2).
+    limit (m/s^2). With ``lazy``, ``beta`` (P, M) is filled here instead, with the C library's
+    slip angles of the candidates whose states are computed (:func:`_scores`) and of the drawn
+    ones, NaN for the others.
     """
     n, m = a.shape
-    score = _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
-                    cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
+    if lazy:
+        score = _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
+                        cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max, d1)
+    else:
+        score = _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
+                        cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
     out = np.empty((n, 7))
     cum = np.empty(m)
     for i in range(n):
@@ -548,7 +584,10 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
         for j in range(m):
             if cum[j] < thr:
                 k += 1
-        _next_state(p, i, a, w, d1, beta, min(k, m - 1), dt, 0.5 * length, out[i])
+        k = min(k, m - 1)
+        if lazy and math.isnan(beta[i, k]):
+            beta[i, k] = _slip1(d1[i, k])
+        _next_state(p, i, a, w, d1, beta, k, dt, 0.5 * length, out[i])
     return out
 
 
@@ -725,6 +764,14 @@ def set_pcg64_state(rng: np.random.Generator, st) -> None:
 
 
 @njit(cache=True, inline="always")
+def _slip1(d):
+    """The slip angle ``atan(tan(d) / 2)`` of a steering angle ``d`` with the C library's
+    ``tan`` and ``atan``, as ``belief._slip`` computes it in numpy where numpy's are the C
+    library's (:func:`libm_slip`)."""
+    return math.atan(math.tan(d) * 0.5)
+
+
+@njit(cache=True, inline="always")
 def _slip(d1, beta):
     """The slip angles ``beta = atan(tan(d1) / 2)`` (P, M) of steering angles ``d1`` into
     ``beta``, with the C library's ``tan`` and ``atan``: ``belief._slip`` where numpy's are the
@@ -732,7 +779,7 @@ def _slip(d1, beta):
     n, m = d1.shape
     for i in range(n):
         for j in range(m):
-            beta[i, j] = math.atan(math.tan(d1[i, j]) * 0.5)
+            beta[i, j] = _slip1(d1[i, j])
 
 
 @njit(cache=True, inline="always")
@@ -787,10 +834,10 @@ def predict(p, st, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_
     if act:
         _norm_action(p, a, row, row_s0, stop_s, length, a_max)
     for k in range(horizon):
-        _slip(d1, beta)
+        # the slip angles of the candidates whose states are computed alone
         q = transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row,
                             row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross,
-                            cap, a_max)
+                            cap, a_max, True)
         out[:, k] = q
         p = q
         if k + 1 < horizon:
