@@ -323,6 +323,32 @@ def test_on_lanes_matches_numpy(net):
             assert want.any() and not want.all()
 
 
+@pytest.mark.parametrize("net", list(NETS))
+def test_on_road_tests_every_junction_near(net):
+    """``Road.on_road``, which skips the junctions where the box of the points is too far from
+    them, against every junction's area tested as before (the junctions near the points'
+    mean within the points' spread)."""
+    import shapely
+
+    from aif_controller.model.road import _spread
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(9)
+    hits = 0
+    for k in range(40):
+        centre = (road.junctions[k % len(road.junctions)].centre if k % 2 and road.junctions
+                  else road.seg_a[rng.integers(len(road.seg_a))])
+        segs = road.segments_near(centre, 60.0)
+        pts = centre + rng.normal(0, rng.choice([0.5, 5.0, 30.0]), (rng.integers(1, 200), 2))
+        want = (road.frame(pts, segs)[0] <= road.seg_half_width[segs][None]).any(axis=1)
+        for j in road.junctions_near(pts.mean(axis=0), 0.0, spread=_spread(pts)):
+            want |= shapely.contains_xy(road.junctions[j].area, pts[:, 0], pts[:, 1])
+        got = road.on_road(pts, segs)
+        np.testing.assert_array_equal(got, want)
+        hits += int(want.sum())
+    assert hits > 0
+
+
 def test_standstill_matches_numpy():
     """The collision's end of the trip in the safety term (:func:`kernels.standstill`) is the
     numpy expression it replaced, to the last bit."""

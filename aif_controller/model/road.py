@@ -268,8 +268,13 @@ class Road:
             inside = kernels.on_lanes(np.ascontiguousarray(points), self.seg_rows(segs))
         else:
             inside = (dist <= self.seg_half_width[segs][None]).any(axis=1)
-        for j in self.junctions_near(points.mean(axis=0) if len(points) else np.zeros(2), 0.0,
-                                     spread=_spread(points)):
+        if not self.junctions:
+            return inside
+        centre = points.mean(axis=0) if len(points) else np.zeros(2)
+        # the box's diagonal bounds the spread: where no junction is near even with it, none is
+        if len(points) and not self.junctions_near(centre, 0.0, spread=_spread_bound(points)):
+            return inside
+        for j in self.junctions_near(centre, 0.0, spread=_spread(points)):
             inside |= shapely.contains_xy(self.junctions[j].area, points[:, 0], points[:, 1])
         return inside
 
@@ -460,6 +465,12 @@ def _spread(points) -> float:
     if len(points) == 0:
         return 0.0
     return float(np.max(np.hypot(*(points - points.mean(axis=0)).T)))
+
+
+def _spread_bound(points) -> float:
+    """An upper bound of :func:`_spread` (points not empty): the diagonal of their box."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return float(np.hypot(hi[0] - lo[0], hi[1] - lo[1])) * (1.0 + 1e-9) + 1e-9
 
 
 def _point_segment_distance(points, a, b, d, length):
