@@ -892,21 +892,49 @@ def libm_slip() -> bool:
 _LIBM_SLIP = None
 
 
-def _check_libm_slip() -> bool:
+def _numpy_is_libm(names) -> bool:
+    """True where numpy dispatches none of its float64 ufuncs ``names`` to a SIMD version of
+    its own (``numpy.lib.introspect``, numpy >= 2): it calls the C library's."""
     try:
         from numpy.lib.introspect import opt_func_info
     except ImportError:
         return False
-    info = opt_func_info(func_name="^(tan|arctan)$", signature="^float64$")
-    if set(info) != {"tan", "arctan"}:
+    info = opt_func_info(func_name="^(" + "|".join(names) + ")$", signature="^float64$")
+    if set(info) != set(names):
         return False
-    for name in ("tan", "arctan"):
-        current = info[name].get("dd", {}).get("current", "")
-        if not current.startswith("baseline"):
-            return False
+    return all(info[name].get("dd", {}).get("current", "").startswith("baseline")
+               for name in names)
+
+
+def _check_libm_slip() -> bool:
+    if not _numpy_is_libm(("tan", "arctan")):
+        return False
     d = np.concatenate([np.linspace(-0.7, 0.7, 20001), np.random.default_rng(0).uniform(
         -0.7, 0.7, 20000)])
     return bool(np.array_equal(_libm_slip_values(d), np.arctan(np.tan(d) * 0.5)))
+
+
+@njit(cache=True)
+def _libm_asin_values(x):
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        out[i] = math.asin(x[i])
+    return out
+
+
+def libm_route() -> bool:
+    """:func:`libm_slip`, and numpy's float64 ``arcsin`` the C library's too: where
+    :func:`route_following` computes what ``planner.route_following_many`` does in numpy."""
+    global _LIBM_ROUTE
+    if _LIBM_ROUTE is None:
+        x = np.concatenate([np.linspace(-1.0, 1.0, 20001), np.random.default_rng(1).uniform(
+            -1.0, 1.0, 20000)])
+        _LIBM_ROUTE = (libm_slip() and _numpy_is_libm(("arcsin",))
+                       and bool(np.array_equal(_libm_asin_values(x), np.arcsin(x))))
+    return _LIBM_ROUTE
+
+
+_LIBM_ROUTE = None
 
 
 @njit(cache=True)
@@ -1588,6 +1616,70 @@ def route_lookup(pts, dirs, kappa, s, c, sn, fx, fy, cos_aligned, curve_decel):
 
 
 @njit(cache=True)
+def route_following(s0, pts, dirs, heading, kappa, gain, offset, brake, h, dt, l_r, v_des,
+                    a_lat, steer_time, track_freq, cos_aligned, curve_decel, a_lim, w_lim,
+                    steer_lim):
+    """``planner.route_following_many`` with route lanes (``pts``, ``dirs``, ``heading``,
+    ``kappa`` its ``_route_samples``): the policies (A, H, 2) of the A specs ``gain``,
+    ``offset`` (A, H) and ``brake`` (A,) (NaN: none) from the ego state ``s0`` (5,), each step
+    as the numpy code computes it operation for operation, :func:`route_lookup`'s look-ups and
+    ``bicycle_step``'s step of every policy; ``arctan``, ``tan``, ``arcsin`` those of the C
+    library (where numpy's are: :func:`libm_route`)."""
+    n = gain.shape[0]
+    out = np.zeros((n, h, 2))
+    s = np.empty((n, 5))
+    for i in range(n):
+        s[i] = s0
+    beta_max = math.atan(0.5 * math.tan(steer_lim))
+    sb_max = math.sin(beta_max)
+    c = np.empty(n)
+    sn = np.empty(n)
+    fx = np.empty(n)
+    fy = np.empty(n)
+    for k in range(h):
+        for i in range(n):
+            c[i] = math.cos(s[i, 2])
+            sn[i] = math.sin(s[i, 2])
+            fx[i] = s[i, 0] + s[i, 3] * steer_time * c[i]
+            fy[i] = s[i, 1] + s[i, 3] * steer_time * sn[i]
+        j, j2, k_ahead = route_lookup(pts, dirs, kappa, s, c, sn, fx, fy, cos_aligned,
+                                      curve_decel)
+        for i in range(n):
+            jj = max(j[i], 0)
+            r0 = s[i, 0] - pts[jj, 0]
+            r1 = s[i, 1] - pts[jj, 1]
+            e = -dirs[jj, 1] * r0 + dirs[jj, 0] * r1 - offset[i, k]
+            slip = math.atan(0.5 * math.tan(s[i, 4]))
+            psi = _wrap(s[i, 2] + slip - heading[jj] - 0.5 * dt * s[i, 3] * math.sin(slip) / l_r)
+            v = max(s[i, 3], 1.0)
+            rate = (s[i, 3] * kappa[max(j2[i], 0)] - 2.0 * track_freq * psi
+                    - track_freq ** 2 * e / v)
+            beta = math.asin(min(max(rate * l_r / v, -sb_max), sb_max))
+            delta = math.atan(2.0 * math.tan(beta))
+            if j[i] >= 0:
+                out[i, k, 1] = min(max((delta - s[i, 4]) / steer_time, -w_lim), w_lim)
+            if k_ahead[i] > 0:
+                target = min(v_des, math.sqrt(a_lat / k_ahead[i]))
+            else:
+                target = v_des
+            if brake[i] == brake[i]:
+                out[i, k, 0] = -min(brake[i], s[i, 3] / dt)
+            else:
+                out[i, k, 0] = min(max(gain[i] * (target - s[i, 3]), -curve_decel), 1.0)
+            # bicycle_step
+            acc = min(max(out[i, k, 0], -a_lim), a_lim)
+            w = min(max(out[i, k, 1], -w_lim), w_lim)
+            v1 = max(s[i, 3] + dt * acc, 0.0)
+            d1 = min(max(s[i, 4] + dt * w, -steer_lim), steer_lim)
+            b = math.atan(0.5 * math.tan(d1))
+            x1 = s[i, 0] + dt * v1 * math.cos(s[i, 2] + b)
+            y1 = s[i, 1] + dt * v1 * math.sin(s[i, 2] + b)
+            th1 = s[i, 2] + dt * v1 / l_r * math.sin(b)
+            s[i, 0], s[i, 1], s[i, 2], s[i, 3], s[i, 4] = x1, y1, th1, v1, d1
+    return out
+
+
+@njit(cache=True)
 def motor_filter(a_cmd, a_prev, side, held, a0, n_hold, da):
     """Executed accelerations (N, H) of commanded ones ``a_cmd`` (N, H) under the pedal
     transition hold and the jerk limit (:mod:`~aif_controller.model.motor`), every row starting
@@ -1733,6 +1825,10 @@ def warm_up() -> None:
     draw_pcg64(pcg64_state(np.random.default_rng(0)), 2, 3, 1, True)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
     libm_slip()
+    libm_route()
+    route_following(np.zeros(5), np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros(2),
+                    np.ones(2), np.zeros((2, 3)), np.full(2, np.nan), 3, 0.2, 1.3, 10.0, 2.0,
+                    0.4, 1.0, 0.5, 2.0, 8.0, 1.22, 0.6)
     for r in (row, row[:0]):
         predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
                      1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)

@@ -833,6 +833,16 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
     pts, heading, kappa = _route_samples(road, segs)
     dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     l_r = 0.5 * ego.wheelbase
+    if kernels.libm_route():
+        # every step of every policy in one compiled call, where the C library's arctan, tan
+        # and arcsin are numpy's
+        return kernels.route_following(
+            np.ascontiguousarray(ego_state, dtype=float), np.ascontiguousarray(pts),
+            np.ascontiguousarray(dirs), np.ascontiguousarray(heading, dtype=float),
+            np.ascontiguousarray(kappa, dtype=float), gain, np.ascontiguousarray(offset),
+            brake, h, float(dt), float(l_r), float(ego.v_des),
+            float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
+            CURVE_DECEL, LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
     beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
     s = np.tile(np.asarray(ego_state, float), (n, 1))  # (A, 5)
     for k in range(h):
