@@ -232,10 +232,16 @@ def test_ego_terms_match_numpy(net):
             np.testing.assert_array_equal(g_kappa, w_kappa)
 
 
+@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "numpy-loop"])
 @pytest.mark.parametrize("net", list(NETS))
-def test_route_following_matches_the_reference(net):
+def test_route_following_matches_the_reference(net, one_call, monkeypatch):
     """The anchors of a replan, stepped together, are the policies of the plain loop (a kernel
-    for its nearest-sample and curve look-ups), one by one, to the last bit."""
+    for its nearest-sample and curve look-ups), one by one, to the last bit: in one compiled
+    call where numpy's arctan, tan and arcsin are the C library's, and in the numpy loop."""
+    from aif_controller.model import kernels
+    if one_call and not kernels.libm_route():
+        pytest.skip("numpy's arctan, tan or arcsin are not the C library's here")
+    monkeypatch.setattr(kernels, "_LIBM_ROUTE", one_call)
     from aif_controller.model.planner import (BRAKE_ANCHORS, SPEED_GAIN, EgoModel,
                                               route_following, route_following_many)
 
