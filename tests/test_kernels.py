@@ -156,7 +156,9 @@ def test_collision_terms_match_the_reference(seed):
 
 
 @pytest.mark.parametrize("shape", [(), (7,), (3, 4)])
-def test_rollout_matches_stepping(shape):
+def test_rollout_matches_stepping(shape, one_call):
+    """The rollout (one compiled call, or two around numpy's slip angles) is H steps of
+    ``bicycle_step``, to the last bit."""
     from aif_controller.model.kinematics import bicycle_step, rollout
 
     rng = np.random.default_rng(len(shape))
@@ -168,7 +170,7 @@ def test_rollout_matches_stepping(shape):
     s = np.broadcast_to(state, shape + (5,))
     for k in range(h):  # the plain definition: H steps of bicycle_step
         s = bicycle_step(s, accel[..., k], steer_rate[..., k], 0.2, 4.2)
-        np.testing.assert_allclose(got[..., k, :], s, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(got[..., k, :], s)
 
 
 @pytest.mark.parametrize("net", list(NETS))

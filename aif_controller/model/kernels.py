@@ -1054,6 +1054,34 @@ def rollout_positions(s0, v, d, beta, dt, l_r):
 
 
 @njit(cache=True)
+def rollout(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r):
+    """States (N, H, 5) of :func:`~aif_controller.model.kinematics.rollout` from ``s0``
+    (N, 5) under the controls ``accel``, ``steer_rate`` (N, H) (clipped here to ``a_lim``,
+    ``w_lim``) in one call: :func:`rollout_speed_steer` and :func:`rollout_positions` with the
+    C library's slip angles in between (where they are numpy's: :func:`libm_slip`)."""
+    n, h = accel.shape
+    out = np.empty((n, h, 5))
+    for i in range(n):
+        x, y, th, v, d = s0[i, 0], s0[i, 1], s0[i, 2], s0[i, 3], s0[i, 4]
+        for k in range(h):
+            a = min(max(accel[i, k], -a_lim), a_lim)
+            w = min(max(steer_rate[i, k], -w_lim), w_lim)
+            v = max(v + dt * a, 0.0)
+            d = min(max(d + dt * w, -steer), steer)
+            b = math.atan(0.5 * math.tan(d))
+            x1 = x + dt * v * math.cos(th + b)
+            y1 = y + dt * v * math.sin(th + b)
+            th = th + dt * v / l_r * math.sin(b)
+            x, y = x1, y1
+            out[i, k, 0] = x
+            out[i, k, 1] = y
+            out[i, k, 2] = th
+            out[i, k, 3] = v
+            out[i, k, 4] = d
+    return out
+
+
+@njit(cache=True)
 def _seg_dist(px, py, seg, k):
     """Distance of (px, py) to segment row ``k`` of ``seg``, as ``Road.frame`` computes it."""
     rx = px - seg[k, 0]
@@ -1801,6 +1829,7 @@ def warm_up() -> None:
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
                  np.ones(4))
     v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
+    rollout(np.zeros((2, 5)), z, z, 0.2, 8.0, 1.22, 0.6, 1.3)
     rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
     nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
     route_lookup(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros((2, 5)), np.ones(2),

@@ -81,13 +81,20 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
     lead = np.broadcast_shapes(np.shape(state)[:-1], accel.shape[:-1], steer_rate.shape[:-1])
     if np.ndim(wheelbase) == 0:
         s0 = np.ascontiguousarray(np.broadcast_to(state, lead + (5,)), dtype=float).reshape(-1, 5)
+        l_r = float(0.5 * np.asarray(wheelbase, dtype=float))
+        if kernels.libm_slip():
+            # in one call, where the C library's tan and arctan are numpy's
+            out = kernels.rollout(
+                s0, np.ascontiguousarray(np.broadcast_to(accel, lead + (horizon,))).reshape(-1, horizon),
+                np.ascontiguousarray(np.broadcast_to(steer_rate, lead + (horizon,))).reshape(-1, horizon),
+                float(dt), float(limits.accel), float(limits.steer_rate), float(limits.steer), l_r)
+            return out.reshape(lead + (horizon, 5))
         a, w = clip_controls(accel, steer_rate, limits)
         a = np.ascontiguousarray(np.broadcast_to(a, lead + (horizon,))).reshape(-1, horizon)
         w = np.ascontiguousarray(np.broadcast_to(w, lead + (horizon,))).reshape(-1, horizon)
         v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer))
         beta = np.arctan(0.5 * np.tan(delta))
-        out = kernels.rollout_positions(s0, v, delta, beta, float(dt),
-                                        float(0.5 * np.asarray(wheelbase, dtype=float)))
+        out = kernels.rollout_positions(s0, v, delta, beta, float(dt), l_r)
         return out.reshape(lead + (horizon, 5))
     out = np.empty(lead + (horizon, 5))
     s = np.broadcast_to(state, lead + (5,))
