@@ -465,10 +465,18 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             else:
                 _lane_bounds(s0, e0, phi0, v, a[i], beta[i], dt, la_dt, n_la, length, width,
                              own[0, 4], own[0, 5], single, p_marg, p_gross, qb)
+        todo = m
+        if bounds:
+            # the decided ones first, in a loop without branches
+            todo = 0
+            for j in range(m):
+                score[i, j] = min(qb[j], cap)
+                todo += qb[j] < 0.0
+        if todo == 0:
+            continue
         for j in range(m):
             aj = a[i, j]
             if bounds and qb[j] >= 0.0:
-                score[i, j] = min(qb[j], cap)
                 continue
             if d1 is not None:
                 beta[i, j] = _slip1(d1[i, j])
