@@ -128,7 +128,9 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     its lane cannot be told from one turning back into it.
 
     Returns ``(states (P, M, 7), score (P, M))``. The work is done by
-    :func:`.kernels.candidate_step`.
+    :func:`.kernels.candidate_step`; in one call of :func:`.kernels.candidates` (the draws
+    too) where numpy's slip angles are the C library's (:func:`.kernels.libm_slip`) and
+    ``rng`` is a PCG64 generator.
     """
     st = kernels.pcg64_state(rng) if kernels.libm_slip() else None
     if st is not None:
@@ -299,7 +301,9 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     predictions) the held steering angle decays towards zero with the time constant
     ``prediction_steer_decay_time`` (:func:`steer_decay`).
     Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
-    planning step.
+    planning step. The whole horizon is one call of :func:`.kernels.predict` where numpy's slip
+    angles are the C library's (:func:`.kernels.libm_slip`) and ``rng`` is a PCG64 generator;
+    else one call of :func:`.kernels.predict_step` per step around numpy's slip angles.
     """
     sa, sw = step_sigmas(params, params.prediction_noise_scale)
     out = np.empty((len(belief.particles), horizon, 7))

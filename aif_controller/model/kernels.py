@@ -11,8 +11,15 @@ update needs them all).
 The arithmetic is that of :func:`~aif_controller.model.kinematics.bicycle_step`,
 :meth:`~aif_controller.model.road.Road.frame` and :func:`~aif_controller.model.norms.compliance`
 operation for operation, so the results are the same to the last bit (``sin`` and ``cos`` are the
-C library's in both). ``tan`` and ``arctan`` are not: numpy uses its own vectorised versions, so
-the slip angle ``beta`` of every candidate is computed by the caller in numpy and passed in.
+C library's in both). ``tan`` and ``arctan`` are numpy's own vectorised versions on some CPUs
+(those with AVX-512): there the slip angle ``beta`` of every candidate is computed by the caller
+in numpy and passed in. Where numpy dispatches them to no SIMD version of its own it calls the C
+library's (:func:`libm_slip` checks both), and then one call of :func:`predict` computes a whole
+prediction, :func:`candidates` a belief update's candidates, :func:`rollout` the ego's rollout
+and :func:`route_following` a replan's anchors (with ``arcsin`` too, :func:`libm_route`),
+each with the C library's functions; :func:`predict` and :func:`candidates` draw numpy's
+numbers themselves, from the state of its PCG64 generator (:func:`pcg64_state`, the ziggurat of
+:func:`_normal`), the same numbers in the same order as numpy.
 
 Work that cannot change a result is skipped:
 
@@ -23,6 +30,9 @@ Work that cannot change a result is skipped:
 - a candidate whose every judged state is provably inside a lane (the bounds in :func:`_score`)
   scores 1 for lane keeping without its states being computed; only the drawn candidate's state
   is computed;
+- in :func:`predict`, the slip angles of the candidates whose scores the bounds decide are
+  bounded from their steering angles (:func:`_slip_bound`) rather than computed: only the
+  undecided and the drawn candidates need the C library's;
 - the look-ahead states of a candidate whose first state is a gross violation (the lowest score)
   are not judged;
 - the heading of a judged state is needed only where its centre is within a segment's half width.
