@@ -87,6 +87,25 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead,
 
 
 @pytest.mark.parametrize("net", list(NETS))
+@pytest.mark.parametrize("row", [False, True])
+def test_state_compliance_matches_numpy(net, row):
+    """The compliance of one state (``norms.state_compliance``, the trust cap) is
+    ``norms.compliance`` of it, for random states around random lanes (every value)."""
+    from aif_controller.model.norms import compliance, state_compliance
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(21 + row)
+    seen = set()
+    for _ in range(30):
+        p, ctx = random_case(road, rng, row)
+        want = compliance(road, ctx, p, P)
+        got = [state_compliance(road, ctx, s, P) for s in p]
+        np.testing.assert_array_equal(got, want)
+        seen |= set(want)
+    assert seen == {1.0, P.norm_p_marginal, P.norm_p_gross}
+
+
+@pytest.mark.parametrize("net", list(NETS))
 def test_predict_matches_the_reference(net, one_call):
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(7)

@@ -102,15 +102,10 @@ class Transition:
         """The arguments of :mod:`.kernels` that do not change over the planning step: the
         norm context as flat arrays (its lane segments, its stop-line lane) and the parameters."""
         road, ctx, p = self.road, self.ctx, self.params
-        segs, row = ctx.segs, ctx.row_segs
-        seg = road.seg_rows(segs)
-        row_arr = np.column_stack([road.seg_a[row], road.seg_dir[row], road.seg_len[row],
-                                   road.seg_b[row]]).reshape(-1, 7)
+        seg, row_arr, row_s0 = ctx.arrays(road)
         n_la = 2 if p.norm_lookahead > 0 else 0
         return (p.dt, 0.5 * p.norm_lookahead, n_la, float(ctx.length), float(ctx.width),
-                np.ascontiguousarray(seg), np.ascontiguousarray(row_arr),
-                np.ascontiguousarray(road.seg_s0[row], dtype=float), float(ctx.stop_s),
-                COS_ALIGNED, p.row_comfort_decel, p.row_max_decel, p.norm_p_marginal,
+                seg, row_arr, row_s0, float(ctx.stop_s), COS_ALIGNED, p.row_comfort_decel, p.row_max_decel, p.norm_p_marginal,
                 p.norm_p_gross, float(self.cap), LIMITS.accel)
 
 

@@ -19,7 +19,7 @@ from . import belief as bf
 from . import looming as lm
 from . import motor
 from .emotion import ValenceTracker, arousal, circumplex, kinematic_arousal
-from .norms import compliance, norm_context
+from .norms import norm_context, state_compliance
 from .params import Params
 from .planner import (EgoModel, Other, cem_replan, collision_terms, ego_terms, epistemic_value,
                       evaluate, extend_reference, relax_reference, safety_terms)
@@ -276,7 +276,7 @@ class Driver:
             reach = max(obs[3], 1.0) * p.horizon * p.dt + 20.0
             ctx = norm_context(self.road, obs, pc.length, pc.width, ego_state, self.ego_links, reach,
                                signals)
-            cap = float(compliance(self.road, ctx, obs[None], p)[0])
+            cap = state_compliance(self.road, ctx, obs, p)
             tr = self.tracked.get(pc.id)
             if tr is None:
                 b = bf.init_belief(obs, p, self.rng, pc.length, pc.width, look)

@@ -118,6 +118,18 @@ def _stop_gap(px, py, row, row_s0, stop_s, length):
 
 
 @njit(cache=True)
+def state_compliance(px, py, theta, v, seg, row, row_s0, stop_s, length, width, cos_aligned,
+                     comfort, max_decel, p_marg, p_gross):
+    """``norms.compliance`` of one state: :func:`_lane_p`, and with a stop line to respect
+    (``row`` not empty) the lower of it and :func:`_row_p`."""
+    p = _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross)
+    if row.shape[0] > 0:
+        p = min(p, _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg,
+                          p_gross))
+    return p
+
+
+@njit(cache=True)
 def _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross):
     """Right-of-way compliance of one state, as :func:`norms.right_of_way` computes it."""
     gap = _stop_gap(px, py, row, row_s0, stop_s, length)
@@ -1873,6 +1885,9 @@ def warm_up() -> None:
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
     libm_slip()
     libm_route()
+    for r in (row, row[:0]):
+        state_compliance(0.0, 0.0, 0.0, 10.0, seg, r, np.zeros(len(r)), 100.0, 4.2, 1.7, 0.5,
+                         3.0, 8.0, 1e-3, 1e-5)
     route_following(np.zeros(5), np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros(2),
                     np.ones(2), np.zeros((2, 3)), np.full(2, np.nan), 3, 0.2, 1.3, 10.0, 2.0,
                     0.4, 1.0, 0.5, 2.0, 8.0, 1.22, 0.6)

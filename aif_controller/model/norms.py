@@ -15,10 +15,11 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .params import DriverParams
 from .road import COS_ALIGNED, MAJOR_STATES, SIGNAL_RED, YIELD_STATES, Road
 
@@ -41,6 +42,23 @@ class NormContext:
     stop_s: float
     length: float
     width: float
+    #: its segments as the kernels read them, per road (:meth:`arrays`)
+    cache: dict = field(default_factory=dict, init=False, compare=False, repr=False)
+
+    def arrays(self, road: Road) -> tuple:
+        """The lane segments ``seg`` (K, 6) (:meth:`Road.seg_rows`), the stop-line lane ``row``
+        (R, 7) and its arc lengths ``row_s0`` (R,) as :mod:`.kernels` reads them, computed once
+        (the update, the prediction and the trust cap of a vehicle share them)."""
+        out = self.cache.get(id(road))
+        if out is None or out[0] is not road:
+            row = self.row_segs
+            out = (road, np.ascontiguousarray(road.seg_rows(self.segs)),
+                   np.ascontiguousarray(np.column_stack(
+                       [road.seg_a[row], road.seg_dir[row], road.seg_len[row],
+                        road.seg_b[row]]).reshape(-1, 7)),
+                   np.ascontiguousarray(road.seg_s0[row], dtype=float))
+            self.cache[id(road)] = out
+        return out[1:]
 
 
 def norm_context(road: Road, state, length: float, width: float, ego_state, ego_links: dict[int, str],
@@ -113,6 +131,17 @@ def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np
     if len(ctx.row_segs):
         p = np.minimum(p, right_of_way(road, ctx, states, params))
     return p
+
+
+def state_compliance(road: Road, ctx: NormContext, state, params: DriverParams) -> float:
+    """:func:`compliance` of one state (>= 4,), computed by :func:`.kernels.state_compliance`
+    (the arithmetic of :func:`compliance` operation for operation)."""
+    seg, row, row_s0 = ctx.arrays(road)
+    return float(kernels.state_compliance(
+        float(state[0]), float(state[1]), float(state[2]), float(state[3]), seg, row, row_s0,
+        float(ctx.stop_s), float(ctx.length), float(ctx.width), COS_ALIGNED,
+        float(params.row_comfort_decel), float(params.row_max_decel),
+        float(params.norm_p_marginal), float(params.norm_p_gross)))
 
 
 def stop_gap(road: Road, ctx: NormContext, states) -> np.ndarray:
