@@ -424,7 +424,8 @@ def _near_segments(p, seg, dt, la_dt, n_la, a_max):
 
 @njit(cache=True)
 def _nearest_first(x, y, seg, out):
-    """Copy the rows of ``seg`` (K, 6) into ``out`` with the one nearest (x, y) first."""
+    """Copy the rows of ``seg`` (K, 6) into ``out`` with the one nearest (x, y) first; returns
+    its index in ``seg``."""
     best, kb = np.inf, 0
     for k in range(seg.shape[0]):
         rx = x - seg[k, 0]
@@ -438,6 +439,7 @@ def _nearest_first(x, y, seg, out):
     out[:] = seg
     out[0, :] = seg[kb]
     out[kb, :] = seg[0]
+    return kb
 
 
 @njit(cache=True)
@@ -462,14 +464,20 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
     own = seg.copy()
     qb = np.empty(m)
     t_la = dt + n_la * la_dt
+    heading = np.empty(seg.shape[0])
+    for k in range(seg.shape[0]):
+        heading[k] = math.atan2(seg[k, 3], seg[k, 2])
     for i in range(n):
         x, y, th, v = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
-        c = math.cos(th)
-        s = math.sin(th)
+        # the heading's cosine and sine where a candidate's states are computed
+        trig = not bounds or not abs(th) <= 1e5
+        c = math.cos(th) if trig else 0.0
+        s = math.sin(th) if trig else 0.0
+        kb = 0
         if fast and seg.shape[0] > 1:
             # the segment nearest the particle first: the one that usually decides (the order
             # of the segments does not change a score)
-            _nearest_first(x, y, seg, own)
+            kb = _nearest_first(x, y, seg, own)
         if bounds:
             # every judged state lies within the path a candidate can drive (as in
             # _near_segments) of the particle: segments farther away cannot change a score
@@ -480,7 +488,12 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             rx, ry = x - own[0, 0], y - own[0, 1]
             dx, dy = own[0, 2], own[0, 3]
             s0, e0 = rx * dx + ry * dy, ry * dx - rx * dy
-            phi0 = math.atan2(s * dx - c * dy, c * dx + s * dy)
+            if trig:
+                phi0 = math.atan2(s * dx - c * dy, c * dx + s * dy)
+            else:
+                # the heading relative to the segment's, within an ulp of |th| (far below
+                # TRIG_TOL, which the bounds allow phi0) of the angle of (c, s) against it
+                phi0 = _wrap(th - heading[kb])
             if d1 is not None:
                 _lane_bounds(s0, e0, phi0, v, a[i], d1[i], dt, la_dt, n_la, length, width,
                              own[0, 4], own[0, 5], single, p_marg, p_gross, qb, True)
@@ -496,6 +509,9 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
                 todo += qb[j] < 0.0
         if todo == 0:
             continue
+        if not trig:
+            c = math.cos(th)
+            s = math.sin(th)
         for j in range(m):
             aj = a[i, j]
             if bounds and qb[j] >= 0.0:
