@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from aif_controller.model.belief import Belief, Transition, norm_action, step_sigmas, steer_decay
+from aif_controller.model.belief import (Belief, Transition, norm_action, obs_sigma, step_sigmas,
+                                         steer_decay)
 from aif_controller.model.geometry import obb_overlap
 from aif_controller.model.kinematics import LIMITS, bicycle_step, wrap_angle
 from aif_controller.model.norms import NormContext, compliance
@@ -69,6 +70,13 @@ def draw_normals(rng: np.random.Generator, n: int, m: int, steps: int, uniforms:
         if uniforms:
             u[k] = rng.random(n)
     return z, u
+
+
+def log_likelihood(obs, particles, params: DriverParams) -> np.ndarray:
+    """(P,) log p(o | s) up to a constant, the heading difference wrapped."""
+    d = np.asarray(obs, float)[None] - particles[:, :4]
+    d[:, 2] = wrap_angle(d[:, 2])
+    return -0.5 * np.sum((d / obs_sigma(params)) ** 2, axis=1)
 
 
 def _pick(weights, rng: np.random.Generator) -> np.ndarray:

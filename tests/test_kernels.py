@@ -86,6 +86,19 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead,
         assert scores == {1.0, P.norm_p_marginal, P.norm_p_gross}
 
 
+def test_log_likelihood_matches_the_reference():
+    """The belief update's log-likelihood (``kernels.log_likelihood``) against the numpy code,
+    to the last bit, headings far apart and wrapped among them."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        obs = np.array([*rng.normal(0, 50, 2), rng.uniform(-np.pi, np.pi), rng.uniform(0, 20)])
+        s = np.empty((2400, 7))
+        s[:, :2] = obs[:2] + rng.normal(0, rng.choice([0.1, 1.0, 10.0]), (2400, 2))
+        s[:, 2] = obs[2] + rng.normal(0, rng.choice([0.01, 3.0]), 2400)
+        s[:, 3:] = rng.normal(obs[3], 1.0, (2400, 4))
+        np.testing.assert_array_equal(bf.log_likelihood(obs, s, P), ref.log_likelihood(obs, s, P))
+
+
 @pytest.mark.parametrize("net", list(NETS))
 @pytest.mark.parametrize("row", [False, True])
 def test_state_compliance_matches_numpy(net, row):

@@ -258,10 +258,12 @@ def step_sigmas(params: DriverParams, scale: float) -> tuple[float, float]:
 
 
 def log_likelihood(obs, particles, params: DriverParams) -> np.ndarray:
-    """(P,) log p(o | s) up to a constant, the heading difference wrapped."""
-    d = np.asarray(obs, float)[None] - particles[:, :4]
-    d[:, 2] = wrap_angle(d[:, 2])
-    return -0.5 * np.sum((d / obs_sigma(params)) ** 2, axis=1)
+    """(P,) log p(o | s) up to a constant, the heading difference wrapped (computed by
+    :func:`.kernels.log_likelihood`)."""
+    return kernels.log_likelihood(np.ascontiguousarray(obs, dtype=float),
+                                  np.ascontiguousarray(particles, dtype=float),
+                                  obs_sigma(params))
+
 
 
 def systematic_resample(weights, rng: np.random.Generator) -> np.ndarray:

@@ -1559,6 +1559,26 @@ def _wrap(a):
 
 
 @njit(cache=True)
+def log_likelihood(obs, s, sigma):
+    """``belief.log_likelihood``: (N,) ``-1/2 sum ((o - s) / sigma)^2`` of states ``s``
+    (N, >= 4) for the observation ``obs`` (4,) with noise ``sigma`` (4,), the heading's
+    difference wrapped, operation for operation as numpy (its sum over the four terms from
+    the left)."""
+    n = s.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for q in range(4):
+            d = obs[q] - s[i, q]
+            if q == 2:
+                d = _wrap(d)
+            d = d / sigma[q]
+            acc = d * d if q == 0 else acc + d * d
+        out[i] = -0.5 * acc
+    return out
+
+
+@njit(cache=True)
 def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
                standing_speed, start_accel, g_off_road, g_choice, choice_distance):
     """``planner.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
@@ -1901,6 +1921,7 @@ def warm_up() -> None:
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
     libm_slip()
     libm_route()
+    log_likelihood(np.zeros(4), p, np.ones(4))
     for r in (row, row[:0]):
         state_compliance(0.0, 0.0, 0.0, 10.0, seg, r, np.zeros(len(r)), 100.0, 4.2, 1.7, 0.5,
                          3.0, 8.0, 1e-3, 1e-5)
