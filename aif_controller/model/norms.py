@@ -73,10 +73,10 @@ def norm_context(road: Road, state, length: float, width: float, ego_state, ego_
     """
     xy = np.asarray(state[:2], float)
     # only lanes the vehicle may drive on can make it compliant: the others need not be scored
-    segs = road.segments_ahead(xy, float(state[2]), reach)
+    lane = road.lane_at(xy, float(state[2]))
+    segs = road.segments_ahead(xy, float(state[2]), reach, lane=lane)
     row_segs = np.zeros(0, dtype=int)
     stop_s = 0.0
-    lane = road.lane_at(xy, float(state[2]))
     if lane >= 0 and not road.lane_internal[lane]:
         j = road.lane_to_junction[lane]
         states = set(road.lane_links[lane])

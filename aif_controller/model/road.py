@@ -322,10 +322,12 @@ class Road:
             frontier = nxt
         return sorted(best)
 
-    def segments_ahead(self, point, heading: float, distance: float) -> np.ndarray:
+    def segments_ahead(self, point, heading: float, distance: float, lane=None) -> np.ndarray:
         """Segments of :meth:`lanes_ahead` from the lane at ``point``; where no lane is aligned
-        with ``heading`` there, the aligned segments within ``distance``."""
-        lane = self.lane_at(point, heading)
+        with ``heading`` there, the aligned segments within ``distance``. ``lane``: that lane's
+        :meth:`lane_at`, if the caller has it."""
+        if lane is None:
+            lane = self.lane_at(point, heading)
         if lane < 0:
             segs = self.segments_near(point, distance)
             return segs[np.abs(wrap_angle(heading - self.seg_heading[segs])) <= ALIGNED]
