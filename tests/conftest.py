@@ -60,3 +60,18 @@ def netconvert() -> str:
     if not found:
         pytest.skip("netconvert not available")
     return found
+
+
+def build_net(directory: Path, nodes: str, edges: str, connections: str | None = None,
+              *options: str, name: str = "n") -> Path:
+    """``directory/NAME.net.xml`` built by netconvert from plain-XML ``nodes``, ``edges`` and
+    ``connections`` (file texts), without turnarounds, with extra netconvert ``options``."""
+    files = {"nod": nodes, "edg": edges} | ({"con": connections} if connections else {})
+    args = []
+    for kind, text in files.items():
+        (directory / f"{name}.{kind}.xml").write_text(text)
+        args += [{"nod": "-n", "edg": "-e", "con": "-x"}[kind], f"{name}.{kind}.xml"]
+    net = directory / f"{name}.net.xml"
+    subprocess.run([netconvert(), *args, "--no-turnarounds", *options, "-o", net.name],
+                   cwd=directory, check=True, capture_output=True)
+    return net

@@ -1,9 +1,7 @@
 """Any SUMO net and route file that marks an ego runs, with no code change (tiny nets built here)."""
-import subprocess
-
 import pytest
 
-from conftest import netconvert, read_csv, run_ok
+from conftest import build_net, read_csv, run_ok
 
 NODES = """<nodes>
   <node id="a" x="0" y="0" type="priority"/><node id="b" x="300" y="0" type="priority"/>
@@ -15,13 +13,8 @@ EDGES = """<edges>
 
 @pytest.fixture(scope="module")
 def tiny_net(tmp_path_factory):
-    d = tmp_path_factory.mktemp("tiny")
-    (d / "n.nod.xml").write_text(NODES)
-    (d / "n.edg.xml").write_text(EDGES)
-    subprocess.run([netconvert(), "-n", "n.nod.xml", "-e", "n.edg.xml", "-o", "n.net.xml",
-                    "--offset.disable-normalization", "--no-turnarounds"], cwd=d, check=True,
-                   capture_output=True)
-    return d / "n.net.xml"
+    return build_net(tmp_path_factory.mktemp("tiny"), NODES, EDGES, None,
+                     "--offset.disable-normalization")
 
 
 def write(tmp_path, net, time_block, routes):

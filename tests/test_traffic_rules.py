@@ -2,7 +2,6 @@
 links, junctions kept clear, lane speed limits; other vehicles facing red owe their stop line."""
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ from aif_controller.model.road import Road
 from aif_controller.model.rules import (STOP_MARGIN, Rules, Seen, StopLine, stop_line_term,
                                         strictest)
 
-from conftest import NETS, SCENARIOS, netconvert, read_csv, run_cli
+from conftest import NETS, SCENARIOS, build_net, read_csv, run_cli
 
 P = DriverParams()
 SIGNAL_NET = NETS / "signal_crossing" / "signal_crossing.net.xml"
@@ -274,11 +273,8 @@ STRAIGHT_EDGES = """<edges>
 
 
 def test_desired_speed_follows_the_lane_speed_limit(tmp_path):
-    (tmp_path / "s.nod.xml").write_text(STRAIGHT_NODES)
-    (tmp_path / "s.edg.xml").write_text(STRAIGHT_EDGES)
-    subprocess.run([netconvert(), "-n", "s.nod.xml", "-e", "s.edg.xml", "--no-turnarounds",
-                    "--offset.disable-normalization", "-o", "s.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True)
+    build_net(tmp_path, STRAIGHT_NODES, STRAIGHT_EDGES, None, "--offset.disable-normalization",
+              name="s")
     routes = EGO_ONLY.replace('departPos="87.1" departSpeed="10"', 'departPos="10" departSpeed="6"')
     routes = routes.replace("west_in east_out", "fast slow")
     cfg = config(tmp_path, tmp_path / "s.net.xml", routes, end=24.0)
@@ -308,11 +304,7 @@ STOP_EDGES = """<edges>
 
 
 def test_ego_comes_to_a_full_stop_at_a_stop_link_then_goes(tmp_path):
-    (tmp_path / "c.nod.xml").write_text(STOP_NODES)
-    (tmp_path / "c.edg.xml").write_text(STOP_EDGES)
-    subprocess.run([netconvert(), "-n", "c.nod.xml", "-e", "c.edg.xml", "--no-turnarounds",
-                    "--offset.disable-normalization", "-o", "c.net.xml"],
-                   cwd=tmp_path, check=True, capture_output=True)
+    build_net(tmp_path, STOP_NODES, STOP_EDGES, None, "--offset.disable-normalization", name="c")
     road = Road.from_net_file(tmp_path / "c.net.xml")
     states = {c.state for c in road.lane_conns[road.lane_index("s_in_0")]}
     assert states == {"s"}, states

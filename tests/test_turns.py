@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from conftest import NETS, run_cli
+from conftest import NETS, build_net, run_cli
 
 CONFIG = """<configuration>
     <input><net-file value="{net}"/><route-files value="r.rou.xml"/></input>
@@ -87,15 +87,7 @@ def test_tight_right_turn_from_a_standstill_and_from_speed(tmp_path):
     # the ego stood at the entry of this turn for good (roads benchmark, spider seed 0); and
     # with its front at the line it stood there while the start-up through the line counted
     # as standing in the junction (docs/model.md, Standing inside a junction)
-    import subprocess
-
-    from conftest import netconvert
-
-    (tmp_path / "t.nod.xml").write_text(TIGHT_NODES)
-    (tmp_path / "t.edg.xml").write_text(TIGHT_EDGES)
-    net = tmp_path / "t.net.xml"
-    subprocess.run([netconvert(), "-n", "t.nod.xml", "-e", "t.edg.xml", "--no-turnarounds",
-                    "-o", net.name], cwd=tmp_path, check=True, capture_output=True)
+    net = build_net(tmp_path, TIGHT_NODES, TIGHT_EDGES)
     # AC_0 is 90.5 m long: the ego departs with its front 5.7 m before its end at rest, 0.2 m
     # before it at rest (where a queue's first car waits), or 46.5 m before it at 10 m/s
     runs = {"standstill": (84.8, 0.0, 14.0), "at the line": (90.3, 0.0, 16.0),
@@ -171,17 +163,7 @@ def test_the_ego_changes_to_the_lane_its_turn_needs_before_the_junction(tmp_path
     # docs/model.md, Choosing the lane: departing 100 m before the stop line in the lane that
     # does not lead to its next edge, the ego changes lanes before the line and turns; without
     # the lane-choice term it kept its lane and either stood at the line or went straight on
-    import subprocess
-
-    from conftest import netconvert
-
-    (tmp_path / "c.nod.xml").write_text(CHOICE_NODES)
-    (tmp_path / "c.edg.xml").write_text(CHOICE_EDGES)
-    (tmp_path / "c.con.xml").write_text(CHOICE_CONNECTIONS)
-    net = tmp_path / "c.net.xml"
-    subprocess.run([netconvert(), "-n", "c.nod.xml", "-e", "c.edg.xml", "-x", "c.con.xml",
-                    "--no-turnarounds", "-o", net.name], cwd=tmp_path, check=True,
-                   capture_output=True)
+    net = build_net(tmp_path, CHOICE_NODES, CHOICE_EDGES, CHOICE_CONNECTIONS)
     # WC is about 243 m long to its stop line: the ego departs 143 m along it at 10 m/s
     runs = {"right": ("WC CS", 1, "CS_0"), "left": ("WC CN", 0, "CN_0")}
 
