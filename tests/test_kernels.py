@@ -155,6 +155,14 @@ def test_pcg64_draws_are_numpy_s(seed):
     assert kernels.pcg64_state(np.random.Generator(np.random.MT19937(seed))) is None
 
 
+def test_without_the_ziggurat_tables_the_numpy_draws_run(monkeypatch):
+    # numba.np.random._constants is not public API: a numba without it falls back to the
+    # per-step kernels and numpy's own draws (docs/model.md, Implementation and speed)
+    from aif_controller.model import kernels
+    monkeypatch.setattr(kernels, "_zig", None)
+    assert kernels.pcg64_state(np.random.default_rng(0)) is None
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_collision_terms_match_the_reference(seed):
     from aif_controller.model.planner import Other, collision_terms

@@ -52,7 +52,10 @@ from llvmlite import ir
 from numba import njit
 from numba.core import types
 from numba.extending import intrinsic
-from numba.np.random import _constants as _zig
+try:  # numpy's ziggurat tables, as numba's own Generator support copies them (not public API)
+    from numba.np.random import _constants as _zig
+except ImportError:  # pragma: no cover - another numba: the numpy draws (pcg64_state is None)
+    _zig = None
 
 #: how far (m) a state computed by :func:`_score_fast` may be from the exact one, and its
 #: heading's cosine and sine: far above their difference (below 1e-10 m and 1e-12 with
@@ -671,11 +674,16 @@ def candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, 
 # (numpy/random/src/distributions/distributions.c, with the tables of ziggurat_constants.h that
 # numba's own Generator support copies), inline: numba's Generator calls numpy's bit generator
 # through a function pointer for every number
-_KI = _zig.ki_double.astype(np.uint64)
-_WI = _zig.wi_double.astype(np.float64)
-_FI = _zig.fi_double.astype(np.float64)
-_ZIG_R = float(_zig.ziggurat_nor_r)
-_ZIG_INV_R = float(_zig.ziggurat_nor_inv_r)
+if _zig is not None:
+    _KI = _zig.ki_double.astype(np.uint64)
+    _WI = _zig.wi_double.astype(np.float64)
+    _FI = _zig.fi_double.astype(np.float64)
+    _ZIG_R = float(_zig.ziggurat_nor_r)
+    _ZIG_INV_R = float(_zig.ziggurat_nor_inv_r)
+else:
+    _KI = np.zeros(256, np.uint64)
+    _WI = _FI = np.zeros(256)
+    _ZIG_R = _ZIG_INV_R = 0.0
 _U1 = np.uint64(1)
 _U8 = np.uint64(8)
 _U11 = np.uint64(11)
@@ -792,9 +800,9 @@ def draw_pcg64(st, n, m, steps, uniforms):
 
 def pcg64_state(rng: np.random.Generator):
     """The state of ``rng``'s bit generator as the uint64 (4,) of the compiled draws, or None
-    where it is not a PCG64."""
+    where it is not a PCG64 (or numba lacks numpy's ziggurat tables)."""
     bg = rng.bit_generator
-    if type(bg) is not np.random.PCG64:
+    if type(bg) is not np.random.PCG64 or _zig is None:
         return None
     s = bg.state["state"]
     m = (1 << 64) - 1
@@ -1917,7 +1925,9 @@ def warm_up() -> None:
     safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)
     zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
-    draw_pcg64(pcg64_state(np.random.default_rng(0)), 2, 3, 1, True)
+    st0 = pcg64_state(np.random.default_rng(0))  # None without the ziggurat tables
+    if st0 is not None:
+        draw_pcg64(st0, 2, 3, 1, True)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
     libm_slip()
     libm_route()
@@ -1935,8 +1945,10 @@ def warm_up() -> None:
                         0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        predict(p, pcg64_state(np.random.default_rng(0)), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
+        if st0 is None:
+            continue
+        predict(p, st0.copy(), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
                 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        candidates(p, pcg64_state(np.random.default_rng(0)), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
+        candidates(p, st0.copy(), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
                    2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0,
                    8.0)
