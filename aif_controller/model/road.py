@@ -201,6 +201,7 @@ class Road:
         for li, eid in enumerate(edge_of):
             by_edge.setdefault(eid, []).append(li)
         self.lane_siblings = [by_edge[eid] for eid in edge_of]
+        self._edge_lanes = by_edge  # edge id -> its lanes (passenger lanes only)
         self.lane_edge = edge_of
         self.lane_speed = np.asarray(speeds, dtype=float)
         self._lane_segs = [np.nonzero(self.seg_lane == li)[0] for li in range(len(self.lane_ids))]
@@ -369,8 +370,7 @@ class Road:
         out = np.zeros(len(self.lane_ids), dtype=bool)
         ok = np.zeros(len(self.lane_ids), dtype=bool)
         for k in range(len(edges) - 1):
-            lanes = [li for li in range(len(self.lane_ids)) if self.lane_edge[li] == edges[k]
-                     and not self.lane_internal[li]]
+            lanes = [li for li in self._edge_lanes.get(edges[k], ()) if not self.lane_internal[li]]
             leads = {li for li in lanes
                      if any(self.lane_edge[self.lane_index(c.to_lane)] == edges[k + 1]
                             for c in self.lane_conns[li] if self.lane_index(c.to_lane) >= 0)}
@@ -388,7 +388,7 @@ class Road:
         A dead end's last edge ends where the net's does, not at its :data:`DEAD_END_EXTENSION`."""
         if not edges:
             return None
-        lanes = [li for li in range(len(self.lane_ids)) if self.lane_edge[li] == edges[-1]]
+        lanes = self._edge_lanes.get(edges[-1], [])
         if not lanes:
             return None
         first = min(lanes, key=lambda li: self.lane_ids[li])
