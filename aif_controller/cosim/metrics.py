@@ -28,37 +28,87 @@ CONFLICT_SAMPLE = 0.1  # s
 _EPS = 1e-9
 
 
-def gaps(ego: VehicleView, others: Sequence[VehicleView]) -> np.ndarray:
-    """Footprint gaps (n,) in m between the ego and each other vehicle; 0 where they overlap."""
+def _boxes(ego: VehicleView, others: Sequence[VehicleView]) -> np.ndarray:
+    """Footprint boxes (1 + n, 5): the ego's, then each other vehicle's."""
+    return np.array([ego.box] + [o.box for o in others])
+
+
+def gaps(ego: VehicleView, others: Sequence[VehicleView], boxes: np.ndarray | None = None) -> np.ndarray:
+    """Footprint gaps (n,) in m between the ego and each other vehicle; 0 where they overlap.
+
+    ``boxes``: :func:`_boxes` of the same vehicles, if the caller has them."""
     if not others:
         return np.zeros(0)
-    polys = shapely.polygons(obb_corners(np.array([o.box for o in others])))
-    return np.asarray(shapely.distance(shapely.polygons(obb_corners(ego.box)), polys), dtype=float)
+    polys = shapely.polygons(obb_corners(_boxes(ego, others) if boxes is None else boxes))
+    return np.asarray(shapely.distance(polys[0], polys[1:]), dtype=float)
 
 
-def overlaps(ego: VehicleView, others: Sequence[VehicleView]) -> np.ndarray:
+def overlaps(ego: VehicleView, others: Sequence[VehicleView], boxes: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: the ego's footprint overlaps each other vehicle's."""
     if not others:
         return np.zeros(0, dtype=bool)
-    return obb_overlap(ego.box[None, :], np.array([o.box for o in others]))
+    boxes = _boxes(ego, others) if boxes is None else boxes
+    return obb_overlap(boxes[:1], boxes[1:])
+
+
+_TAU = np.arange(0.0, CONFLICT_HORIZON + _EPS, CONFLICT_SAMPLE)[:, None]  # (T, 1) s
+_REACH = float(_TAU[-1, 0])
+_MARGIN = 1e-3  # m, far beyond the rounding of the extrapolated positions
+
+
+def _out_of_reach(ego: VehicleView, others: Sequence[VehicleView]) -> bool:
+    """No other vehicle's bounding circle can meet the ego's within the horizon: their centres
+    close by at most ``(|v_ego| + |v_other|) * tau``, so :func:`conflicts` is False for all."""
+    ex, ey, ev = float(ego.state[0]), float(ego.state[1]), abs(float(ego.state[3]))
+    er = 0.5 * math.hypot(ego.length, ego.width)
+    for o in others:
+        d = math.hypot(float(o.state[0]) - ex, float(o.state[1]) - ey)
+        reach = _REACH * (ev + abs(float(o.state[3]))) + er + 0.5 * math.hypot(o.length, o.width)
+        if not d > reach + _MARGIN:  # (NaN: not provably apart)
+            return False
+    return True
 
 
 def conflicts(ego: VehicleView, others: Sequence[VehicleView]) -> np.ndarray:
-    """(n,) bool: would the footprints overlap within CONFLICT_HORIZON at constant velocity?"""
-    if not others:
-        return np.zeros(0, dtype=bool)
-    tau = np.arange(0.0, CONFLICT_HORIZON + _EPS, CONFLICT_SAMPLE)[:, None]  # (T, 1)
+    """(n,) bool: would the footprints overlap within CONFLICT_HORIZON at constant velocity?
 
-    def extrapolate(vehicles):
-        s = np.array([v.state for v in vehicles])  # (n, 5)
-        size = np.array([[v.length, v.width] for v in vehicles])
-        x = s[:, 0] + tau * s[:, 3] * np.cos(s[:, 2])
-        y = s[:, 1] + tau * s[:, 3] * np.sin(s[:, 2])
-        theta = np.broadcast_to(s[:, 2], x.shape)
-        return np.stack([x, y, theta, np.broadcast_to(size[:, 0], x.shape),
-                         np.broadcast_to(size[:, 1], x.shape)], axis=-1)  # (T, n, 5)
-
-    return obb_overlap(extrapolate([ego]), extrapolate(others)).any(axis=0)
+    Both footprints are extrapolated to the times ``tau`` (every CONFLICT_SAMPLE s) and tested
+    with the arithmetic of :func:`~aif_controller.model.geometry.obb_overlap` (a bounding-circle
+    test, then the separating axes) on every (time, vehicle) pair at once; vehicles that cannot
+    come within reach of each other are not extrapolated at all (:func:`_out_of_reach`).
+    """
+    n = len(others)
+    if not n or _out_of_reach(ego, others):
+        return np.zeros(n, dtype=bool)
+    tau = _TAU
+    e = ego.state[None, :]  # (1, 5)
+    s = np.array([o.state for o in others])  # (n, 5)
+    length = np.array([o.length for o in others])
+    width = np.array([o.width for o in others])
+    xa = e[:, 0] + tau * e[:, 3] * np.cos(e[:, 2])  # (T, 1)
+    ya = e[:, 1] + tau * e[:, 3] * np.sin(e[:, 2])
+    xb = s[:, 0] + tau * s[:, 3] * np.cos(s[:, 2])  # (T, n)
+    yb = s[:, 1] + tau * s[:, 3] * np.sin(s[:, 2])
+    dx = xb - xa
+    dy = yb - ya
+    la, wa = np.float64(ego.length), np.float64(ego.width)
+    ra = 0.5 * np.hypot(la, wa)
+    rb = 0.5 * np.hypot(length, width)
+    near = dx * dx + dy * dy <= (ra + rb) ** 2
+    if not near.any():
+        return np.zeros(n, dtype=bool)
+    # geometry._sat on every pair (the headings and sizes hold over the horizon)
+    ca, sa = np.cos(e[:, 2]), np.sin(e[:, 2])
+    cb, sb = np.cos(s[:, 2]), np.sin(s[:, 2])
+    hla, hwa = 0.5 * la, 0.5 * wa
+    hlb, hwb = 0.5 * length, 0.5 * width
+    c = np.abs(ca * cb + sa * sb)
+    sn = np.abs(sa * cb - ca * sb)
+    sep = np.abs(dx * ca + dy * sa) > hla + hlb * c + hwb * sn
+    sep |= np.abs(-dx * sa + dy * ca) > hwa + hlb * sn + hwb * c
+    sep |= np.abs(dx * cb + dy * sb) > hlb + hla * c + hwa * sn
+    sep |= np.abs(-dx * sb + dy * cb) > hwb + hla * sn + hwa * c
+    return (near & ~sep).any(axis=0)
 
 
 def relative_speed(a: VehicleView, b: VehicleView) -> float:
@@ -79,7 +129,10 @@ class Truth:
 
 def measure(ego: VehicleView, others: Sequence[VehicleView]) -> Truth:
     """Gaps, conflicts and overlaps of the ego with every other vehicle, computed once."""
-    return Truth(gaps(ego, others), conflicts(ego, others), overlaps(ego, others))
+    if not others:
+        return Truth(gaps(ego, others), conflicts(ego, others), overlaps(ego, others))
+    boxes = _boxes(ego, others)
+    return Truth(gaps(ego, others, boxes), conflicts(ego, others), overlaps(ego, others, boxes))
 
 
 @dataclass
