@@ -129,7 +129,7 @@ class _IntegratedEgo:
 
     def after_step(self, ego: VehicleView) -> VehicleView:
         # SUMO would snap the ego to a lane: only the lane it maps the ego to is read back
-        return replace(ego, lane_id=self.sumo.read(self.ego_id).lane_id)
+        return replace(ego, lane_id=self.sumo.lane(self.ego_id))
 
 
 class _SumoEgo:

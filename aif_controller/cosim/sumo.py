@@ -297,6 +297,13 @@ class SumoAdapter:
         except self._errors as exc:
             raise self.fail(exc, f"reading vehicle '{vid}'") from None
 
+    def lane(self, vid: str) -> str:
+        """The id of the lane SUMO maps ``vid`` to now (the ``lane_id`` of :meth:`read`)."""
+        try:
+            return self._api.vehicle.getLaneID(vid)
+        except self._errors as exc:
+            raise self.fail(exc, f"reading vehicle '{vid}'") from None
+
     def route(self, vid: str) -> tuple[str, ...]:
         """The edge ids of ``vid``'s route."""
         try:
