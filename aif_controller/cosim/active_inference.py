@@ -65,6 +65,8 @@ class ActiveInferenceController:
             if rec[2] is not None:
                 other[k], weights[k] = rec[2], rec[3]
         buffer = io.BytesIO()
-        np.savez_compressed(buffer, time=np.array([rec[0] for rec in self.records]),
-                            ego_plan=ego_plan, other_pred=other, other_weights=weights)
+        # stored, not deflated: float32 particles compress by a fifth at 15 times the cost of
+        # writing them (70 ms of a run of 1.5 s)
+        np.savez(buffer, time=np.array([rec[0] for rec in self.records]),
+                 ego_plan=ego_plan, other_pred=other, other_weights=weights)
         write_atomic(Path(out_dir) / "predictions.npz", buffer.getvalue())

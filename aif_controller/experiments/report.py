@@ -745,7 +745,7 @@ def add_reproduce_parser(sub) -> None:
     add_controller_option(p)
     add_set_option(p, every_run=True)
     p.add_argument("--no-predictions", action="store_true",
-                   help="emotion: do not save predictions.npz (about 1 MB per run); the trajectory "
+                   help="emotion: do not save predictions.npz (about 1.4 MB per run); the trajectory "
                         "figures then show no predicted paths (collision-avoidance runs save none)")
     add_executor_options(p)
     p.set_defaults(func=_cmd_reproduce)
