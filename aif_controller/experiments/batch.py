@@ -464,7 +464,6 @@ def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
 
     ctx = multiprocessing.get_context("spawn")
     queue = list(todo)
-    idle: list = []  # (process, pipe) waiting for a run
     busy: dict = {}  # pipe -> (process, spec)
 
     def start():
@@ -488,7 +487,7 @@ def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
     try:
         while queue or busy:
             while queue and len(busy) < jobs:
-                proc, conn = idle.pop() if idle else start()
+                proc, conn = start()
                 spec = queue.pop(0)
                 conn.send(spec)
                 busy[conn] = (proc, spec)
@@ -508,19 +507,25 @@ def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
                     _record_error(spec, message)
                     result = {"run_id": spec.run_id, "ok": False, "error": message, "outcome": "error"}
                 elif result["ok"] and queue:
-                    idle.append((proc, conn))
+                    # the process takes its next run before this one's bookkeeping, not after it
+                    following = queue.pop(0)
+                    try:
+                        conn.send(following)
+                    except OSError:  # it died after reporting: the run goes to another process
+                        queue.insert(0, following)
+                        stop(proc, conn)
+                    else:
+                        busy[conn] = (proc, following)
                 else:  # a failed run's process is not reused; none is needed when all are given out
                     stop(proc, conn)
                 on_done(spec, result)
-        for proc, conn in idle:
-            stop(proc, conn)
     except BaseException:
         # interrupted: end the runs in flight; their directories have no summary.csv, so a
         # re-run redoes them
-        for proc, conn in [*busy.values(), *idle]:
+        for proc, _ in busy.values():
             if proc.is_alive():
                 proc.terminate()
-        for proc, conn in [*((p, c) for c, (p, _) in busy.items()), *idle]:
+        for conn, (proc, _) in busy.items():
             proc.join(10)
             conn.close()
         raise
