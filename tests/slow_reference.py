@@ -276,6 +276,33 @@ def safety_deficit_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: Driv
 
 
 
+
+def safety_sums(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, weights, collided,
+                p: DriverParams, kappa=None):
+    """``u_sum`` and ``seen_sum`` (M, H) of ``kernels.safety_sums`` from every pair's deficit and
+    contact (:func:`safety_deficit_pairs`) in a plain loop: per ego state, over the particles
+    in index order, ``w`` of a particle in contact by then (or in ``collided`` (M or 1, P)
+    before the first step), ``min(deficit / scale, 1) w`` (float32 ``u``) of the others."""
+    deficit, contact = safety_deficit_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p,
+                                            kappa)
+    deficit = np.asarray(deficit, dtype=np.float32)
+    m, h, n = deficit.shape
+    scale = np.float32(p.safety_deficit_scale)
+    u_sum, seen_sum = np.zeros((m, h)), np.zeros((m, h))
+    for i in range(m):
+        seen = collided[0 if len(collided) == 1 else i].copy()
+        for k in range(h):
+            seen |= contact[i, k]
+            acc = acc_seen = 0.0
+            for j in range(n):
+                if seen[j]:
+                    acc += weights[j]
+                    acc_seen += weights[j]
+                elif deficit[i, k, j] > 0:
+                    acc += float(min(deficit[i, k, j] / scale, np.float32(1.0))) * weights[j]
+            u_sum[i, k], seen_sum[i, k] = acc, acc_seen
+    return u_sum, seen_sum
+
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
                  params: DriverParams, step_slice=slice(None), collided=None, kappa=None):
     """``planner.safety_terms`` as it was: every pair's deficit and contact in dense (M, h, P)

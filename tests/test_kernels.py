@@ -481,6 +481,50 @@ def test_safety_terms_match_the_reference(seed):
         assert (want < 0).any()
 
 
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("from_rows", [True, False], ids=["rows", "pairs"])
+def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
+    """The safety term's sums of one vehicle (``planner._safety_sums``), straight from the pairs
+    (:func:`kernels.safety_rows`, :func:`kernels.safety_finish`) and from the kept pairs
+    (:func:`kernels.safety_sums`), are those of every pair in a plain loop in particle order,
+    to the last bit: particles in contact before the first step or by then, deficits across
+    0 and the full violation (``u = 1``), headings across every class of deceleration; the
+    rows' undecided pairs and their decided ones both exercised."""
+    from aif_controller.model import kernels
+    from aif_controller.model.planner import Other, _ego_path, _safety_sums
+
+    if from_rows and not kernels.cos_tol_holds():
+        pytest.skip("numpy's single-precision cosine is not as accurate as safety_rows assumes")
+    monkeypatch.setattr(kernels, "_COS_TOL", from_rows)
+    rows = kernels.safety_rows
+    calls = []
+    monkeypatch.setattr(kernels, "safety_rows", lambda *a: calls.append(rows(*a)) or calls[-1])
+    rng = np.random.default_rng(seed)
+    m, h, n = 40, 10, 30
+    ego, traj, bunch, kappa = safety_case(rng, m, h, n)
+    # oncoming, leading and crossing particles in the ego's lane, from touching to far ahead
+    traj[: n // 2, :, 1] = ego[0, :, 1][None] + rng.normal(0, 1.0, (n // 2, h))
+    traj[: n // 2, :, 2] = rng.choice([0.0, np.pi, 1.2, -2.1, np.pi / 3], (n // 2, 1))
+    wb = P.wheelbase_ratio * 4.2
+    decided = undecided = 0
+    for o_traj, k in ((traj, None), (traj, kappa), (bunch, kappa)):
+        weights = rng.dirichlet(np.ones(n))
+        other = Other("a", o_traj, weights, 4.5, 1.8)
+        for collided in (np.zeros((1, n), dtype=bool), rng.random((1, n)) < 0.2,
+                         rng.random((m, n)) < 0.1):
+            path = _ego_path(ego, 4.2, P, k, wb)
+            got = _safety_sums(path, 4.2, 1.72, other, slice(None), P, collided)
+            want = ref.safety_sums(ego, 4.2, 1.72, o_traj, 4.5, 1.8, weights, collided, P, k)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+            assert (want[0] > 0).any() and ((want[0] > 0) & (want[1] < want[0])).any()
+            if calls:
+                u_sum, _, ri, _, _, _, need = calls.pop()[:7]
+                undecided += int(need.sum())
+                decided += int((u_sum > 0).sum())
+    assert not from_rows or (decided > 20 and undecided > 20)
+
+
 @pytest.mark.parametrize("single", [True, False])
 def test_lane_bounds_decide_as_the_states(single):
     """The bounds that score a candidate without its states (``kernels._lane_bounds``) against

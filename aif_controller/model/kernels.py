@@ -1280,6 +1280,92 @@ def _grow(a, size):
     return out
 
 
+@njit(cache=True, inline="always")
+def _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid, lateral,
+                    min_gap, contact_only, cand, flag):
+    """The particles of step ``k`` that :func:`_group_near` does not cull for the ego state at
+    ``(ax, ay)`` on the path of heading ``(cc, ss)`` and curvature ``kk`` (float32) with the
+    stopping distance ``ego_stop`` (the whole step first, then each group of
+    :func:`particle_groups`), written to ``cand`` in index order (``flag``: False for every
+    particle, as it is left); their number. :func:`safety_path`'s culling."""
+    gsize, members, gx, gy, grad, greach, sx, sy, srad, sreach = groups
+    n = members.shape[1]
+    ng = gx.shape[1]
+    tol = SAFETY_TOL
+    hl = np.float64(half_len)
+    lat64 = np.float64(lateral)
+    axd, ayd = np.float64(ax), np.float64(ay)
+    cd, sd, kd = np.float64(cc), np.float64(ss), np.float64(kk)
+    if contact_only:
+        far, stop, grow = hl + np.float64(half_wid), 0.0, 0.0
+    else:
+        far, stop, grow = min_gap + ego_stop + lat64 + 3.0 * hl, ego_stop, 1.0
+    if not _group_near(sx[k], sy[k], srad[k], grow * sreach[k], axd, ayd, cd, sd, kd, lat64,
+                       far, stop, tol):
+        return 0
+    nc = 0
+    if ng > 1:
+        for g in range(ng):
+            if _group_near(gx[k, g], gy[k, g], grad[k, g], grow * greach[k, g], axd, ayd, cd, sd,
+                           kd, lat64, far, stop, tol):
+                for q in range(g * gsize, min((g + 1) * gsize, n)):
+                    flag[members[k, q]] = True
+        for j in range(n):  # in index order
+            if flag[j]:
+                flag[j] = False
+                cand[nc] = j
+                nc += 1
+    else:
+        for j in range(n):
+            cand[j] = j
+        nc = n
+    return nc
+
+
+@njit(cache=True, inline="always")
+def _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral, neg_half_len):
+    """Whether particle ``j`` of step ``k`` is in the path of the ego state at ``(ax, ay)``
+    (``valid``, ``|d| <= lateral``, ``s >= -half_len``), and its ``s``, ``d`` and the path's
+    turn ``ang`` there: :func:`~aif_controller.model.planner.path_frame` in single precision,
+    operation for operation (float32 throughout)."""
+    one = np.float32(1.0)
+    two = np.float32(2.0)
+    zero = np.float32(0.0)
+    dxf = pts[k, j, 0] - ax
+    dyf = pts[k, j, 1] - ay
+    xf = cc * dxf + ss * dyf
+    yf = -ss * dxf + cc * dyf
+    uf = one - kk * yf
+    if not uf > zero:
+        return False, zero, zero, zero  # beyond the half circle: not valid
+    # hypot(1, 0) is 1: the C library's hypot is not called on a straight line
+    qf = one if kk == zero else math.hypot(uf, kk * xf)
+    df = (two * yf - kk * (xf * xf + yf * yf)) / (one + qf)
+    if not abs(df) <= lateral:
+        return False, zero, zero, zero  # beside the path
+    if st:
+        sf = xf
+        ang = zero
+    else:
+        ang = math.atan2(kk * xf, uf)
+        sf = ang / kk
+    if not sf >= neg_half_len:
+        return False, zero, zero, zero  # behind the ego
+    return True, sf, df, ang
+
+
+@njit(cache=True, inline="always")
+def _beyond_gap(sf, speed, hl, ego_stop, min_gap, a_min):
+    """True where the lower bound on a pair's gap, ``s - half_len - ego_stop - v_o^2 / (2
+    a_min)``, exceeds ``min_gap`` by more than ``SAFETY_TOL`` times the magnitudes: no
+    deficit, and no contact."""
+    s64 = np.float64(sf)
+    vp = np.float64(speed)
+    reach = vp * vp / (2.0 * a_min)
+    lb = s64 - hl - ego_stop - reach
+    return lb > min_gap + SAFETY_TOL * (1.0 + abs(s64) + ego_stop + reach + hl)
+
+
 @njit(cache=True)
 def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
                 half_len, half_wid, lateral, min_gap, a_min, brake, response, contact_only=False):
@@ -1327,15 +1413,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     orel = np.empty(size, dtype=np.float32)
     oc = np.empty(size, dtype=np.bool_)
     cnt = 0
-    tol = SAFETY_TOL
-    one = np.float32(1.0)
-    two = np.float32(2.0)
-    zero = np.float32(0.0)
     neg_half_len = -half_len
     hl = np.float64(half_len)
-    lat64 = np.float64(lateral)
-    gsize, members, gx, gy, grad, greach, sx, sy, srad, sreach = groups
-    ng = gx.shape[1]
     cand = np.empty(n, dtype=np.int64)
     flag = np.zeros(n, dtype=np.bool_)
     for i in range(m):
@@ -1345,61 +1424,15 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
             st = straight[i, k]
             v = np.float64(ve[i, k])
             ego_stop = v * response + v * v / (2.0 * brake)
-            # the groups that may hold a kept pair (the whole step first: one group)
-            nc = 0
-            axd, ayd = np.float64(ax), np.float64(ay)
-            cd, sd, kd = np.float64(cc), np.float64(ss), np.float64(kk)
-            if contact_only:
-                far, stop, grow = hl + np.float64(half_wid), 0.0, 0.0
-            else:
-                far, stop, grow = min_gap + ego_stop + lat64 + 3.0 * hl, ego_stop, 1.0
-            if not _group_near(sx[k], sy[k], srad[k], grow * sreach[k], axd, ayd, cd, sd, kd,
-                               lat64, far, stop, tol):
-                continue
-            if ng > 1:
-                for g in range(ng):
-                    if _group_near(gx[k, g], gy[k, g], grad[k, g], grow * greach[k, g], axd, ayd,
-                                   cd, sd, kd, lat64, far, stop, tol):
-                        for q in range(g * gsize, min((g + 1) * gsize, n)):
-                            flag[members[k, q]] = True
-                for j in range(n):  # in index order
-                    if flag[j]:
-                        flag[j] = False
-                        cand[nc] = j
-                        nc += 1
-            else:
-                for j in range(n):
-                    cand[j] = j
-                nc = n
+            nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
+                                 lateral, min_gap, contact_only, cand, flag)
             for q in range(nc):
                 j = cand[q]
-                # path_frame, in single precision
-                dxf = pts[k, j, 0] - ax
-                dyf = pts[k, j, 1] - ay
-                xf = cc * dxf + ss * dyf
-                yf = -ss * dxf + cc * dyf
-                uf = one - kk * yf
-                if not uf > zero:
-                    continue  # beyond the half circle: not valid
-                # hypot(1, 0) is 1: the C library's hypot is not called on a straight line
-                qf = one if kk == zero else math.hypot(uf, kk * xf)
-                df = (two * yf - kk * (xf * xf + yf * yf)) / (one + qf)
-                if not abs(df) <= lateral:
-                    continue  # beside the path
-                if st:
-                    sf = xf
-                    ang = zero
-                else:
-                    ang = math.atan2(kk * xf, uf)
-                    sf = ang / kk
-                if not sf >= neg_half_len:
-                    continue  # behind the ego
-                # the lower bound on the gap: no deficit where it leaves min_gap
-                s64 = np.float64(sf)
-                vp = np.float64(o_speed[k, j])
-                reach = vp * vp / (2.0 * a_min)
-                lb = s64 - hl - ego_stop - reach
-                if lb > min_gap + tol * (1.0 + abs(s64) + ego_stop + reach + hl):
+                inside, sf, df, ang = _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral,
+                                                 neg_half_len)
+                if not inside:
+                    continue
+                if _beyond_gap(sf, o_speed[k, j], hl, ego_stop, min_gap, a_min):
                     continue
                 touch = abs(df) <= half_wid and sf <= half_len
                 if contact_only and not touch:
@@ -1419,11 +1452,11 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
 
 
 @njit(cache=True, inline="always")
-def _gap_deficit(s, cos_rel, vo, ve, half_len, min_gap, lead, oncoming, crossing, b, tr):
-    """The deficit (float64) of one pair in the path, as ``planner._gap_deficit`` computes it
-    (single precision where its operands are, double where numpy promotes them): ``s``,
-    ``cos_rel``, ``vo`` (the particle's speed along the path), ``ve``, ``half_len`` float32,
-    the rest float64."""
+def _gap_min(s, cos_rel, vo, ve, half_len, lead, oncoming, crossing, b, tr):
+    """The least gap (float64) of one pair in the path over the braking manoeuvre, as
+    ``planner._gap_deficit`` computes it (single precision where its operands are, double where
+    numpy promotes them): ``s``, ``cos_rel``, ``vo`` (the particle's speed along the path),
+    ``ve``, ``half_len`` float32, the rest float64."""
     gap0 = s - half_len
     a = (lead if cos_rel > np.float32(0.5) else
          (oncoming if cos_rel < np.float32(-0.5) else crossing))
@@ -1443,7 +1476,14 @@ def _gap_deficit(s, cos_rel, vo, ve, half_len, min_gap, lead, oncoming, crossing
               + (0.5 * b) * tb * tb)
         if hi >= tr and g2 < gap_min:
             gap_min = g2
-    dv = min_gap - gap_min
+    return gap_min
+
+
+@njit(cache=True, inline="always")
+def _gap_deficit(s, cos_rel, vo, ve, half_len, min_gap, lead, oncoming, crossing, b, tr):
+    """The deficit (float64) of one pair in the path, ``min_gap`` less :func:`_gap_min`, at
+    least 0."""
+    dv = min_gap - _gap_min(s, cos_rel, vo, ve, half_len, lead, oncoming, crossing, b, tr)
     return dv if dv > 0.0 else 0.0
 
 
@@ -1525,6 +1565,252 @@ def safety_sums(om, oh, op, deficit, contact, weights, collided, scale, m, h):
             u_sum[i, k] = acc
             seen_sum[i, k] = acc_seen
     return u_sum, seen_sum
+
+
+#: how far numpy's single-precision cosine of a pair's relative heading (``rel`` of
+#: :func:`safety_path`) may be from the estimate :func:`safety_rows` decides with: its error is a
+#: few units in the last place (6e-8 each) and the estimate's below 2e-6 (:func:`cos_tol_holds`)
+COS_TOL = 1e-5
+
+
+@njit(cache=True, inline="always")
+def _deficit_decided(sf, cr, speed, ve, half_len, min_gap, lead, oncoming, crossing, b, tr,
+                     scale, a_min):
+    """What the deficit of a pair in the path, whose cosine ``cos_rel`` is within ``COS_TOL``
+    of ``cr`` (float64), gives the safety term, where it is the same for every such cosine:
+    0 (no deficit: :func:`_gap_min` at least ``min_gap``), 1 (a full violation: a deficit of at
+    least ``scale``, ``u = 1``), else 2 (undecided: the exact cosine decides). The least gap is
+    continuous and non-decreasing in the particle's speed along the path ``vo`` (it moves
+    every point of the particle's braking curve away from the ego), so it lies between its
+    values at the ends of the range of ``vo``, each with the margin of ``SAFETY_TOL`` times the
+    magnitudes (far above single precision's rounding); the class of ``a`` (lead, oncoming,
+    crossing) and the sign of ``vo`` must not change within the range."""
+    e = COS_TOL
+    if abs(cr - 0.5) <= 2.0 * e or abs(cr + 0.5) <= 2.0 * e:
+        return 2
+    o = np.float64(speed)
+    v1 = o * (cr - 2.0 * e)
+    v2 = o * (cr + 2.0 * e)
+    lo, hi = min(v1, v2), max(v1, v2)
+    if lo <= 0.0 and hi > 0.0:
+        return 2
+    c32 = np.float32(cr)
+    g_lo = _gap_min(sf, c32, np.float32(lo), ve, half_len, lead, oncoming, crossing, b, tr)
+    g_hi = _gap_min(sf, c32, np.float32(hi), ve, half_len, lead, oncoming, crossing, b, tr)
+    v = np.float64(ve)
+    top = max(abs(lo), abs(hi))
+    mag = (1.0 + abs(np.float64(sf)) + np.float64(half_len) + v * tr + v * v / (2.0 * b)
+           + top * top / (2.0 * a_min) + (top + v) * (tr + v / b))
+    tol = SAFETY_TOL * mag
+    if min(g_lo, g_hi) >= min_gap + tol:
+        return 0
+    if max(g_lo, g_hi) <= min_gap - scale * (1.0 + 1e-6) - tol:
+        return 1
+    return 2
+
+
+@njit(cache=True)
+def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
+                half_len, half_wid, lateral, min_gap, a_min, brake, response, lead, oncoming,
+                crossing, weights, collided, scale, h_cos, h_sin):
+    """The sums of :func:`safety_sums` of one vehicle's particles straight from the pairs of
+    :func:`safety_path` (the same pairs, found the same way), without the pairs: ``u_sum``
+    (M, H) and ``seen_sum`` (M, H), each summed over the particles in index order as
+    :func:`safety_sums` sums them, so to the last bit.
+
+    A pair's ``u`` needs the cosine of its relative heading ``rel`` only where
+    :func:`_deficit_decided` cannot tell it from an estimate: ``cos(heading) cos(th) +
+    sin(heading) sin(th)`` from the particle's ``h_cos``, ``h_sin`` (H, P) (float64 of its
+    float32 heading) and the path's ``c``, ``sn`` on a straight path (with ``|rel| <= 16``,
+    where its single-precision rounding is below 1e-6), the C library's cosine of ``rel``
+    otherwise. A particle in contact so far counts in full and needs none. The rows (ego
+    states) with an undecided pair are left to :func:`safety_finish` (``u_sum`` 0 there):
+    their ``i``, ``k`` (R,) and ``start`` (R + 1,) into the particles ``ej`` (E,) that count in
+    each, in index order, ``need`` (E,) where the exact cosine decides, and per such pair in
+    turn its ``s`` and ``rel`` (float32), whose cosine numpy computes. Arguments as in
+    :func:`safety_path` and :func:`safety_sums`; ``lead``, ``oncoming``, ``crossing`` as in
+    :func:`gap_deficits`."""
+    m, h = x0.shape
+    n = pts.shape[1]
+    u_sum = np.zeros((m, h))
+    seen_sum = np.zeros((m, h))
+    size = 256
+    ri = np.empty(size, dtype=np.int64)
+    rk = np.empty(size, dtype=np.int64)
+    rstart = np.zeros(size + 1, dtype=np.int64)
+    nrow = 0
+    esize = 1024
+    ej = np.empty(esize, dtype=np.int64)
+    eneed = np.empty(esize, dtype=np.bool_)
+    ne = 0
+    nsize = 256
+    ns_ = np.empty(nsize, dtype=np.float32)
+    nrel = np.empty(nsize, dtype=np.float32)
+    nn = 0
+    neg_half_len = -half_len
+    hl = np.float64(half_len)
+    cand = np.empty(n, dtype=np.int64)
+    flag = np.zeros(n, dtype=np.bool_)
+    seen = np.zeros(n, dtype=np.bool_)
+    order = np.empty(n, dtype=np.int64)  # the particles seen so far, ascending
+    rj = np.empty(n, dtype=np.int64)  # the row's particles that count, not seen, ascending
+    rneed = np.empty(n, dtype=np.bool_)
+    rs = np.empty(n, dtype=np.float32)
+    rrel = np.empty(n, dtype=np.float32)
+    one = collided.shape[0] == 1
+    for i in range(m):
+        bi = 0 if one else i
+        cnt = 0
+        for j in range(n):
+            seen[j] = collided[bi, j]
+            if seen[j]:
+                order[cnt] = j
+                cnt += 1
+        for k in range(h):
+            ax, ay = x0[i, k], y0[i, k]
+            cc, ss, kk = c[i, k], sn[i, k], kappa[i, k]
+            st = straight[i, k]
+            v = np.float64(ve[i, k])
+            ego_stop = v * response + v * v / (2.0 * brake)
+            nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
+                                 lateral, min_gap, False, cand, flag)
+            nr = 0
+            pending = False
+            for q in range(nc):
+                j = cand[q]
+                if seen[j]:
+                    continue  # counts in full, whatever its pair
+                inside, sf, df, ang = _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral,
+                                                 neg_half_len)
+                if not inside:
+                    continue
+                if _beyond_gap(sf, o_speed[k, j], hl, ego_stop, min_gap, a_min):
+                    continue
+                if abs(df) <= half_wid and sf <= half_len:  # its first contact
+                    seen[j] = True
+                    pos = cnt
+                    while pos > 0 and order[pos - 1] > j:
+                        order[pos] = order[pos - 1]
+                        pos -= 1
+                    order[pos] = j
+                    cnt += 1
+                    continue
+                rel = o_heading[k, j] - (th[i, k] + ang)
+                if st and abs(rel) <= np.float32(16.0):
+                    cr = h_cos[k, j] * np.float64(cc) + h_sin[k, j] * np.float64(ss)
+                else:
+                    cr = math.cos(np.float64(rel))
+                dec = _deficit_decided(sf, cr, o_speed[k, j], ve[i, k], half_len, min_gap, lead,
+                                       oncoming, crossing, brake, response, scale, a_min)
+                if dec == 0:
+                    continue
+                rj[nr] = j
+                rneed[nr] = dec == 2
+                rs[nr] = sf
+                rrel[nr] = rel
+                nr += 1
+                pending = pending or dec == 2
+            if cnt == 0 and nr == 0:
+                continue
+            # the row's particles in index order: the seen ones and the others that count
+            acc = 0.0
+            acc_seen = 0.0
+            a = 0
+            t = 0
+            if pending:
+                if nrow == size:
+                    size *= 2
+                    ri, rk, rstart = _grow(ri, size), _grow(rk, size), _grow(rstart, size + 1)
+                if ne + cnt + nr > esize:
+                    esize = 2 * (ne + cnt + nr)
+                    ej, eneed = _grow(ej, esize), _grow(eneed, esize)
+                if nn + nr > nsize:
+                    nsize = 2 * (nn + nr)
+                    ns_, nrel = _grow(ns_, nsize), _grow(nrel, nsize)
+                ri[nrow] = i
+                rk[nrow] = k
+                rstart[nrow] = ne
+            while a < cnt or t < nr:
+                ja = order[a] if a < cnt else n
+                jt = rj[t] if t < nr else n
+                if ja < jt:
+                    acc += weights[ja]
+                    acc_seen += weights[ja]
+                    a += 1
+                    if pending:
+                        ej[ne] = ja
+                        eneed[ne] = False
+                        ne += 1
+                else:
+                    if pending:
+                        ej[ne] = jt
+                        eneed[ne] = rneed[t]
+                        ne += 1
+                        if rneed[t]:
+                            ns_[nn] = rs[t]
+                            nrel[nn] = rrel[t]
+                            nn += 1
+                    acc += weights[jt]  # u = 1 where decided
+                    t += 1
+            seen_sum[i, k] = acc_seen
+            if pending:
+                nrow += 1
+                rstart[nrow] = ne
+            else:
+                u_sum[i, k] = acc
+    return (u_sum, seen_sum, ri[:nrow], rk[:nrow], rstart[:nrow + 1], ej[:ne], eneed[:ne],
+            ns_[:nn], nrel[:nn])
+
+
+@njit(cache=True)
+def safety_finish(u_sum, ri, rk, rstart, ej, eneed, ns_, cos_rel, o_speed, ve, weights,
+                  half_len, min_gap, lead, oncoming, crossing, b, tr, scale):
+    """``u_sum`` (M, H) of the rows :func:`safety_rows` leaves, from the cosines ``cos_rel``
+    (numpy's, float32) of its undecided pairs: each particle that counts in turn, in index
+    order, ``u = min(deficit / scale, 1)`` (:func:`_gap_deficit`, float32) of an undecided pair
+    and 1 of the others, as :func:`safety_sums` sums them."""
+    scale32 = np.float32(scale)
+    q = 0
+    for r in range(ri.shape[0]):
+        i, k = ri[r], rk[r]
+        acc = 0.0
+        for t in range(rstart[r], rstart[r + 1]):
+            j = ej[t]
+            if eneed[t]:
+                cr = cos_rel[q]
+                vo = o_speed[k, j] * cr
+                dv = np.float32(_gap_deficit(ns_[q], cr, vo, ve[i, k], half_len, min_gap, lead,
+                                             oncoming, crossing, b, tr))
+                u = min(dv / scale32, np.float32(1.0))
+                acc += np.float64(u) * weights[j]
+                q += 1
+            else:
+                acc += weights[j]
+        u_sum[i, k] = acc
+
+
+def cos_tol_holds() -> bool:
+    """Whether numpy's single-precision cosine and sine are within a tenth of ``COS_TOL`` of
+    the double-precision ones over headings of -20..20 rad (on a grid of 400 001 and at the
+    multiples of pi/3, where the class of a pair's deceleration changes): what
+    :func:`safety_rows` relies on. Checked once (:func:`cos_tol`)."""
+    x = np.concatenate([np.linspace(-20.0, 20.0, 400001),
+                        np.arange(-19, 20) * (np.pi / 3.0)]).astype(np.float32)
+    x64 = x.astype(np.float64)
+    err = max(np.max(np.abs(np.cos(x).astype(np.float64) - np.cos(x64))),
+              np.max(np.abs(np.sin(x).astype(np.float64) - np.sin(x64))))
+    return bool(err <= 0.1 * COS_TOL)
+
+
+_COS_TOL = None
+
+
+def cos_tol() -> bool:
+    """:func:`cos_tol_holds`, computed once."""
+    global _COS_TOL
+    if _COS_TOL is None:
+        _COS_TOL = cos_tol_holds()
+    return _COS_TOL
 
 
 #: columns of the route-segment rows of :func:`ego_terms` (``planner._lane_rows``)
@@ -1923,6 +2209,13 @@ def warm_up() -> None:
     dv = gap_deficits(hi, j, mi, sp, np.cos(rel), np.zeros((3, 2), dtype=np.float32), f, f32,
                       2.0, 8.0, 4.0, 6.0, 8.0, 1.0)
     safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)
+    u_sum, _, ri, rk, start, ej, need, s, rel = safety_rows(
+        f, f, f, f + 1, f, f, f == 0, pts, z32, z32, groups, f, f32, f32, f32, 2.0, 4.0, 8.0, 1.0,
+        8.0, 4.0, 6.0, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, np.ones((3, 2)),
+        np.zeros((3, 2)))
+    safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), z32, f, np.full(2, 0.5), f32,
+                  2.0, 8.0, 4.0, 6.0, 8.0, 1.0, 5.0)
+    cos_tol()
     zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
     draw_normals(np.random.default_rng(0), 2, 3, 1, False)
     st0 = pcg64_state(np.random.default_rng(0))  # None without the ziggurat tables

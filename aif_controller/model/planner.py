@@ -443,13 +443,17 @@ def _particles(traj, m: int, p: DriverParams) -> tuple:
     """The particles ``traj`` (P, H, >= 4) as :func:`.kernels.safety_path` reads them: their
     positions (H, P, 2), headings and speeds (H, P) in single precision and their
     :func:`.kernels.particle_groups` (groups of ``SAFETY_GROUP`` for M >= 8 ego policies, else
-    one)."""
+    one); then the cosines and sines (H, P) of the headings in double precision
+    (:func:`.kernels.safety_rows`)."""
     t32 = np.asarray(traj, dtype=np.float32)
     pts = np.ascontiguousarray(t32[:, :, :2].transpose(1, 0, 2))
     o_speed = np.ascontiguousarray(t32[:, :, 3].T)
+    heading = np.ascontiguousarray(t32[:, :, 2].T)
     size = kernels.SAFETY_GROUP if m >= 8 else max(len(t32), 1)
-    return (pts, np.ascontiguousarray(t32[:, :, 2].T), o_speed,
-            kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size))
+    h64 = heading.astype(float)
+    return (pts, heading, o_speed,
+            kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size),
+            np.cos(h64), np.sin(h64))
 
 
 def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> tuple:
@@ -498,6 +502,42 @@ def _safety_values(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
     return _safety_pairs(path, ego_len, ego_wid, parts, o.length, o.width, p, contact_only)
 
 
+def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
+                 p: DriverParams, before):
+    """The sums of :func:`.kernels.safety_sums` (``u_sum``, ``seen_sum``, each (M, H)) of the
+    pairs of :func:`_safety_values`, with ``before`` (M or 1, P) the particles in contact
+    before the first step; None where there is nothing to add (no pair, none in contact).
+    Where numpy's single-precision cosine is as accurate as :func:`.kernels.safety_rows`
+    assumes (:func:`.kernels.cos_tol`), the sums come straight from the pairs, with numpy's
+    cosine only for the pairs it does not decide without it (:func:`.kernels.safety_finish`)."""
+    weights = np.ascontiguousarray(o.weights, dtype=float)
+    scale = float(p.safety_deficit_scale)
+    m, h = path.x0.shape
+    parts = _vehicle_particles(o, step_slice, m, p)
+    if kernels.cos_tol() and _near(path, ego_len, ego_wid, o.length, o.width, parts[3], p):
+        pts, o_heading, o_speed, groups, h_cos, h_sin = parts
+        half_len = np.float32(0.5 * (ego_len + o.length))
+        half_wid = 0.5 * (ego_wid + o.width)
+        decel = (float(p.safety_decel_lead), float(p.safety_decel_oncoming),
+                 float(p.safety_decel_crossing))
+        u_sum, seen_sum, ri, rk, start, ej, need, s, rel = kernels.safety_rows(
+            path.x0, path.y0, path.th, path.c, path.sn, path.kappa, path.straight, pts,
+            o_heading, o_speed, groups, path.ve, half_len, np.float32(half_wid),
+            np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
+            float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time), *decel,
+            weights, before, scale, h_cos, h_sin)
+        if len(ri):
+            # numpy's single-precision cosine (a vectorised one, not the C library's)
+            kernels.safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), o_speed,
+                                  path.ve, weights, half_len, float(p.safety_min_gap), *decel,
+                                  float(p.safety_brake), float(p.safety_response_time), scale)
+        return u_sum, seen_sum
+    mi, hi, pj, dv, cv = _safety_values(path, ego_len, ego_wid, o, step_slice, p)
+    if len(mi) == 0 and not before.any():
+        return None
+    return kernels.safety_sums(mi, hi, pj, dv, cv, weights, before, scale, m, h)
+
+
 def _touched(ego_traj, ego: EgoModel, others: list[Other], params: DriverParams) -> list:
     """Per vehicle the (1, P) mask of the particles that the ego's states (1, h, 5) touch at
     some step of :func:`safety_deficit`'s test (``ego_traj`` at the first h predicted steps),
@@ -531,7 +571,7 @@ def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: Drive
     each the value :func:`path_frame` and the gap of :func:`safety_deficit` give it computed
     over every pair in numpy (``tests/slow_reference.py``). ``parts``: the particles'
     :func:`_particles`. ``contact_only``: the pairs in contact alone, and no deficits (None)."""
-    pts, o_heading, o_speed, groups = parts
+    pts, o_heading, o_speed, groups = parts[:4]
     half_len = np.float32(0.5 * (ego_len + o_len))
     half_wid = 0.5 * (ego_wid + o_wid)
     mi, hi, j, s, rel, cv = kernels.safety_path(
@@ -579,14 +619,12 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     free0 = np.ones((m, 1))  # probability of no contact before the first step
     path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase) if others else None
     for j, o in enumerate(others):
-        mi, hi, pj, dv, cv = _safety_values(path, ego_len, ego_wid, o, step_slice, params)
         before = (np.zeros((1, len(o.weights)), dtype=bool) if collided is None
                   else np.ascontiguousarray(collided[j], dtype=bool))
-        if len(mi) == 0 and not before.any():
+        sums = _safety_sums(path, ego_len, ego_wid, o, step_slice, params, before)
+        if sums is None:
             continue  # no deficit, no contact: nothing to add
-        u_sum, seen_sum = kernels.safety_sums(mi, hi, pj, dv, cv,
-                                              np.ascontiguousarray(o.weights, dtype=float),
-                                              before, float(params.safety_deficit_scale), m, h)
+        u_sum, seen_sum = sums
         g += params.g_safety * u_sum
         free *= 1.0 - np.minimum(seen_sum, 1.0)
         free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
