@@ -181,7 +181,8 @@ def lane_term(ego, s, params):
         frac = fracs.min(axis=1)
         out += params.g_lane_change * frac
         # standing (slower than junction_standing_speed) on a junction's lane, the nearest, or
-        # with the front past the end of a lane that leads into a junction
+        # with the front past the end of a lane that leads into a junction, or within
+        # line_standing_distance of it
         for i in range(len(s)):
             g = ego.route_segs[int(np.argmin(fracs[i]))]
             li = road.seg_lane[g]
@@ -189,7 +190,8 @@ def lane_term(ego, s, params):
             a, d = road.seg_a[g], road.seg_dir[g]
             along = road.seg_s0[g] + min(max((s[i, :2] - a) @ d, 0.0), road.seg_len[g])
             front_in = (not lane.startswith(":") and bool(road.lane_links[li])
-                        and along + 0.5 * ego.length > road.lane_length[li] and ego.stop is None)
+                        and along + 0.5 * ego.length > road.lane_length[li] - params.line_standing_distance
+                        and ego.stop is None)
             if ((lane.startswith(":") or front_in) and frac[i] < 1.0
                     and s[i, 3] < params.junction_standing_speed):
                 out[i] += params.g_junction_standing
@@ -503,7 +505,8 @@ def lane_term_numpy(ego: EgoModel, s, params: DriverParams, accel=None):
         # not while a rule tells the ego to wait at that line: a nose over the line at red
         # waits there rather than enter)
         lane = road.seg_lane[segs[j]]
-        front_in = ((along[np.arange(len(s)), j] + 0.5 * ego.length > _stop_line_arc(road)[lane])
+        front_in = ((along[np.arange(len(s)), j] + 0.5 * ego.length
+                     > _stop_line_arc(road)[lane] - params.line_standing_distance)
                     & (ego.stop is None))
         inside = (_internal(road)[lane] | front_in) & (fj < 1.0)
         # slow, and not starting up (reached accelerating at STARTING_ACCEL or more)

@@ -277,8 +277,9 @@ def test_standing_inside_a_junction_costs_g_junction_standing():
 
 
 def test_standing_with_the_front_over_a_stop_line_costs_only_without_a_rule_to_wait():
-    """The front past the stop line counts as in the junction, unless a rule (red, stop, yield)
-    tells the ego to wait at that line: then entering is no cheaper than waiting there."""
+    """The front past the stop line, or within ``line_standing_distance`` before it, counts as in
+    the junction, unless a rule (red, stop, yield) tells the ego to wait at that line: then
+    entering is no cheaper than waiting there."""
     road = Road.from_net_file(ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml")
     lane = road.lane_index("west_in_0")
     segs = road.lane_segments(lane)
@@ -292,3 +293,15 @@ def test_standing_with_the_front_over_a_stop_line_costs_only_without_a_rule_to_w
         moving[0, 3] = 2.0
         standing_g = lane_term(ego, state, P)[0][0] - lane_term(ego, moving, P)[0][0]
         assert standing_g == pytest.approx(cost)
+    # and so does the front within line_standing_distance before the line without a rule (at
+    # the line, nothing on its lane is ahead of the ego to wait for); farther back, nothing
+    heading = np.arctan2(d[1], d[0])
+    for front_gap, rule_free_cost in ((P.line_standing_distance - 0.1, P.g_junction_standing),
+                                      (P.line_standing_distance + 0.1, 0.0)):
+        at = np.array([[*(end - (0.5 * L + front_gap) * d), heading, 0.0, 0.0]])
+        moving = at.copy()
+        moving[0, 3] = 2.0
+        for stop, cost in ((None, rule_free_cost), (red, 0.0)):
+            ego = EgoModel(road, L, W, 10.0, segs, segs, stop)
+            standing_g = lane_term(ego, at, P)[0][0] - lane_term(ego, moving, P)[0][0]
+            assert standing_g == pytest.approx(cost), (front_gap, stop)

@@ -6,8 +6,14 @@ import math
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+import pytest
 
+from aif_controller.model.driver import Driver
+from aif_controller.model.kinematics import bicycle_step
+from aif_controller.model.params import Params
+from aif_controller.model.road import Road
 from conftest import NETS, build_net, run_cli
 
 CONFIG = """<configuration>
@@ -105,6 +111,54 @@ def test_tight_right_turn_from_a_standstill_and_from_speed(tmp_path):
         assert (inside.ego_speed > 0.3).all(), name  # never stopped inside
         end = t.iloc[-1]
         assert abs(math.remainder(end.ego_heading - math.radians(-60), 2 * math.pi)) < 0.15, name
+
+
+#: the spider net's 3-way junctions: a minor arm A -> J meets a ring R2 - J - R6 (the major
+#: road, its edges at 120° to the arm); the arm's right turn onto J -> R6 is a 120° turn through
+#: an internal lane of 9.2 m, a give-way link (m)
+ARM_NODES = """<nodes>
+    <node id="J" x="0" y="0" type="priority"/>
+    <node id="A" x="-100" y="0"/><node id="R2" x="-150" y="259.81"/><node id="R6" x="-150" y="-259.81"/>
+</nodes>
+"""
+ARM_EDGES = """<edges>
+    <edge id="AJ" from="A" to="J" numLanes="1" speed="13.89" priority="1"/>
+    <edge id="JA" from="J" to="A" numLanes="1" speed="13.89" priority="1"/>
+    <edge id="R2J" from="R2" to="J" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="JR2" from="J" to="R2" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="R6J" from="R6" to="J" numLanes="1" speed="13.89" priority="2"/>
+    <edge id="JR6" from="J" to="R6" numLanes="1" speed="13.89" priority="2"/>
+</edges>
+"""
+
+
+@pytest.mark.parametrize("gap", [0.01, 0.5])
+def test_the_ego_moves_off_a_give_way_line_with_nothing_coming(tmp_path, gap):
+    # docs/model.md, Standing inside a junction: at rest with its front GAP m before the
+    # give-way line of the 120° turn, the road free and no rule telling it to wait, the ego
+    # stood: the turn's steering and lane terms cost more over the horizon than the speed it
+    # gains, and a start put off to the horizon's end costs nothing there (the roads
+    # benchmark's spider seed 5 stood 60 s at the line of C1D1_0; 1 cm from the line this
+    # ego stood 8 s and more). With the front near the line standing counts as in the
+    # junction: it moves off at once and turns
+    net = build_net(tmp_path, ARM_NODES, ARM_EDGES)
+    road = Road.from_net_file(net)
+    segs = road.lane_segments(road.lane_index("AJ_0"))
+    end, d = road.seg_b[segs[-1]], road.seg_dir[segs[-1]]
+    params = Params()
+    driver = Driver(road, params, 4.2, 1.72, 13.89, *np.random.default_rng(0).spawn(2),
+                    route=("AJ", "JR6"))
+    s = np.array([*(end - (2.1 + gap) * d), math.atan2(d[1], d[0]), 0.0, 0.1])
+    speeds, lanes = [], []
+    for k in range(30):  # 6 s
+        r = driver.step(k, s, [], {})
+        assert r.values.rule == ""  # nothing to give way to
+        s = bicycle_step(s, r.accel, r.steer_rate, params.driver.dt, driver.wheelbase)
+        speeds.append(s[3])
+        lanes.append(road.lane_ids[road.lane_at(s[:2], float(s[2]))])
+    assert max(speeds[:10]) > 0.5, speeds[:10]  # moving within 2 s
+    assert any(lane.startswith(":") for lane in lanes), lanes[-1]  # into the junction
+    assert min(speeds[lanes.index(next(x for x in lanes if x.startswith(":"))):]) > 0.3
 
 
 def test_the_ego_drives_to_the_end_of_its_route_and_arrives(tmp_path):

@@ -1874,7 +1874,7 @@ def log_likelihood(obs, s, sigma):
 
 @njit(cache=True)
 def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
-               standing_speed, start_accel, g_off_road, g_choice, choice_distance):
+               standing_speed, start_accel, g_off_road, g_choice, choice_distance, line_distance):
     """``planner.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
     off-road terms (N,) and the curvature (N,) of the nearest aligned route lane (NaN where
     none is), operation for operation as the numpy code, and the lane-choice term. ``rows``
@@ -1885,7 +1885,8 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
     the arc length by which a lane off the route must be left (inf on the others));
     ``on`` (N,): on a lane or junction (``Road.on_road``); ``half_length`` half the ego's
     length; ``stop_none``: no rule makes the ego stop; a state slower than ``standing_speed``
-    stands unless reached accelerating at ``start_accel`` or more (``accel`` (N,)); ``g_choice`` times
+    stands unless reached accelerating at ``start_accel`` or more (``accel`` (N,)), in the
+    junction too with its front within ``line_distance`` (m) of the stop line; ``g_choice`` times
     ``min(1, choice_distance / d)`` on a lane off the route, ``d`` (m) before its end."""
     n = s.shape[0]
     k_n = rows.shape[0]
@@ -1917,7 +1918,8 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
                     best, jb, tb = frac, k, t
             g = g + g_lane_change * best
             kap[i] = rows[jb, LANE_KAPPA] if any_aligned else np.nan
-            front_in = rows[jb, LANE_S0] + tb + half_length > rows[jb, LANE_STOP] and stop_none
+            front_in = (rows[jb, LANE_S0] + tb + half_length > rows[jb, LANE_STOP] - line_distance
+                        and stop_none)
             inside = (rows[jb, LANE_INTERNAL] != 0.0 or front_in) and best < 1.0
             standing = v < standing_speed and accel[i] < start_accel
             g = g + (g_standing if inside and standing else 0.0)

@@ -180,8 +180,9 @@ def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
     ``STARTING_ACCEL`` or more (``accel`` (N,), the acceleration that led to each state; None:
     none did), with its footprint inside a junction, which blocks
     it: the centre on an internal lane, or the front past the stop line of a lane that leads
-    into a junction, but not while a rule tells the ego to wait at that line (a nose over the
-    line at red waits there rather than enter). ``g_off_road`` where the centre is on no lane
+    into a junction or within ``line_standing_distance`` of it, but not while a rule tells the
+    ego to wait at that line (a nose over the line at red waits there rather than enter; with
+    no rule, nothing the ego could wait for is ahead of it at the line). ``g_off_road`` where the centre is on no lane
     and no junction. ``g_lane_choice`` times ``min(1, lane_choice_distance / d)`` where the
     nearest route lane does not lead to the route's next edge and ends ``d`` metres ahead
     (``docs/model.md``, Choosing the lane). Computed by :func:`.kernels.lane_terms`."""
@@ -197,7 +198,8 @@ def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
                               float(params.g_junction_standing),
                               float(params.junction_standing_speed), STARTING_ACCEL,
                               float(params.g_off_road),
-                              float(params.g_lane_choice), float(params.lane_choice_distance))
+                              float(params.g_lane_choice), float(params.lane_choice_distance),
+                              float(params.line_standing_distance))
 
 
 def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
