@@ -21,6 +21,11 @@ lights run and junctions entered against a stop, give-way or blocked-exit rule; 
 yellow light); off-road
 time; mean speed against mean v_des; whether the ego reached its route's end; real-time factor.
 
+The ego's route is one a driver can finish within ``--duration``: the first of 20 random trips
+whose expected driving time, twice its free-flow time (every edge at its speed limit) plus 30 s
+per traffic light on it, is at most the duration; if none is, the quickest of them
+(``docs/roads.md``, Traffic and the ego).
+
     python benchmarks/roads.py [--nets grid,spider,random,highway] [--seeds 10] [--duration 60]
                                [--warmup 20] [--period 4] [--jobs 2] [--out DIR]
 """
@@ -51,6 +56,11 @@ STEP_LENGTH = 0.1
 STUCK_SPEED, STUCK_TIME, AHEAD = 1.0, 10.0, 20.0
 #: the ego's route is at least this long in a straight line between its ends (m)
 EGO_MIN_DISTANCE = {"grid": 300.0, "spider": 300.0, "random": 300.0, "highway": 600.0}
+#: the ego's route is drawn from this many random trips: the first that fits the duration
+EGO_CANDIDATES = 20
+#: a route fits the duration when ROUTE_SLOWDOWN times its free-flow time (each edge at its
+#: speed limit) plus TLS_WAIT per traffic light on it is at most the duration (docs/roads.md)
+ROUTE_SLOWDOWN, TLS_WAIT = 2.0, 30.0
 
 NETGENERATE = {
     "grid": ["--grid", "--grid.number", "4", "--grid.length", "150", "--grid.attach-length", "80",
@@ -144,6 +154,26 @@ def random_trips(net: Path, out_routes: Path, seed: int, begin: float, end: floa
     subprocess.run(cmd, check=True, capture_output=True, env=tool_env())
 
 
+_NETS: dict = {}
+
+
+def route_net(net: Path):
+    """The sumolib net of ``net`` (read once per process)."""
+    import sumolib
+
+    if net not in _NETS:
+        _NETS[net] = sumolib.net.readNet(str(net))
+    return _NETS[net]
+
+
+def expected_time(sumo_net, edges: list[str]) -> float:
+    """The time (s) the ego is expected to need for the route ``edges``: ``ROUTE_SLOWDOWN``
+    times its free-flow time plus ``TLS_WAIT`` for every traffic light it passes."""
+    free = sum(sumo_net.getEdge(e).getLength() / sumo_net.getEdge(e).getSpeed() for e in edges)
+    lights = sum(sumo_net.getEdge(e).getToNode().getType() == "traffic_light" for e in edges[:-1])
+    return ROUTE_SLOWDOWN * free + TLS_WAIT * lights
+
+
 def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Path:
     """Traffic, the ego and the sumocfg of one run; the sumocfg's path."""
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -151,16 +181,22 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
     traffic = run_dir / "traffic.rou.xml"
     random_trips(net, traffic, seed, 0.0, end, args.period, "t", 50.0)
     ego_routes = run_dir / "ego_route.rou.xml"
-    edges = None
-    for attempt in range(20):  # a random trip between two ends at least EGO_MIN_DISTANCE apart
-        random_trips(net, ego_routes, 1000 * seed + attempt, 0.0, 1.0, 1.0, "ego",
-                     EGO_MIN_DISTANCE[net_name])
-        route = ET.parse(ego_routes).getroot().find(".//route")
-        if route is not None and len(route.get("edges", "").split()) >= 2:
-            edges = route.get("edges")
-            break
-    if edges is None:
+    # EGO_CANDIDATES random trips between two ends at least EGO_MIN_DISTANCE apart, in one call;
+    # the ego takes the first whose expected driving time fits the duration, else the quickest
+    random_trips(net, ego_routes, 1000 * seed, 0.0, float(EGO_CANDIDATES), 1.0, "ego",
+                 EGO_MIN_DISTANCE[net_name])
+    routes = [r.get("edges", "").split() for r in ET.parse(ego_routes).getroot().iter("route")]
+    routes = [r for r in routes if len(r) >= 2]
+    if not routes:
         raise SystemExit(f"roads.py: no route for the ego on {net_name} (seed {seed})")
+    sumo_net = route_net(net)
+    times = [expected_time(sumo_net, r) for r in routes]
+    fits = [k for k, t in enumerate(times) if t <= args.duration]
+    pick = fits[0] if fits else int(np.argmin(times))
+    edges = " ".join(routes[pick])
+    (run_dir / "ego_route.txt").write_text(
+        f"{edges}\nlength_m={sum(sumo_net.getEdge(e).getLength() for e in routes[pick]):.1f} "
+        f"expected_s={times[pick]:.1f} fits={bool(fits)} candidate={pick}\n")
     (run_dir / "ego.rou.xml").write_text(f"""<routes>
   <vType id="ego_car" vClass="passenger" length="{EGO_LENGTH}" width="{EGO_WIDTH}"/>
   <vehicle id="ego" type="ego_car" depart="{args.warmup}" departLane="best" departSpeed="max">
@@ -201,12 +237,18 @@ class Result:
     end_reason: str = ""
     sim_s: float = 0.0
     wall_s: float = math.nan
+    route_m: float = math.nan  # the ego's route length (m)
+    route_expected_s: float = math.nan  # its expected driving time (expected_time, s)
+    route_fits: bool = False  # some candidate route fitted the duration (else the quickest)
 
 
 def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) -> Result:
     summary = list(csv.DictReader((run_dir / "summary.csv").open()))[0]
     rows = list(csv.DictReader((run_dir / "trace.csv").open()))
     res = Result(net_name, seed, True)
+    info = dict(kv.split("=") for kv in (run_dir / "ego_route.txt").read_text().split("\n")[1].split())
+    res.route_m, res.route_expected_s = float(info["length_m"]), float(info["expected_s"])
+    res.route_fits = info["fits"] == "True"
     res.end_reason = summary["end_reason"]
     res.arrived = res.end_reason == "ego_arrived"
     res.wall_s = float(summary["wall_seconds"])
@@ -324,7 +366,10 @@ def parse_args(argv=None):
     ap.add_argument("--nets", default=",".join(NETS), help=f"comma list of {', '.join(NETS)}")
     ap.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per net (1-100)")
     ap.add_argument("--duration", type=float, default=60.0,
-                    help="at most this many simulated seconds for the ego: a run ends when it arrives (10-600)")
+                    help="at most this many simulated seconds for the ego: a run ends when it arrives "
+                         "(10-600); the ego's route is the first of 20 random trips expected to "
+                         f"take at most this long ({ROUTE_SLOWDOWN:g} x its free-flow time + "
+                         f"{TLS_WAIT:g} s per traffic light), else the quickest of them")
     ap.add_argument("--warmup", type=float, default=20.0,
                     help="seconds of SUMO traffic before the ego departs (0-600)")
     ap.add_argument("--period", type=float, default=4.0,
