@@ -200,3 +200,41 @@ def test_a_reused_run_process_writes_the_bytes_of_a_fresh_one(tmp_path, scenario
     fresh = (tmp_path / "fresh" / "trace.csv").read_bytes()
     assert len(fresh.splitlines()) > 20
     assert (reused / "trace.csv").read_bytes() == fresh
+
+
+def _finished_run(tmp_path, seed, columns, rows):
+    """A run directory with a trace of ``columns`` and its summary, checked and recorded as
+    finished (the files a run writes, without running one)."""
+    from aif_controller.cosim.outputs import SUMMARY_COLUMNS, write_csv_atomic
+    from aif_controller.experiments.batch import RunSpec, record_completion
+
+    spec = RunSpec("x.sumocfg", "sc", "var", seed, str(tmp_path / "runs" / f"seed{seed}"),
+                   "constant", None, ())
+    trace = [dict(zip(columns, values), run_id=spec.run_id) for values in rows]
+    write_csv_atomic(Path(spec.run_dir) / "trace.csv", trace, ["run_id"] + list(columns))
+    summary = {c: "" for c in SUMMARY_COLUMNS} | {"run_id": spec.run_id, "outcome": "avoided",
+                                                   "n_steps": len(rows), "end_reason": "end_time"}
+    write_csv_atomic(Path(spec.run_dir) / "summary.csv", [summary], list(SUMMARY_COLUMNS) + ["end_reason", "n_steps"])
+    assert record_completion(spec) is None
+    return spec
+
+
+def test_traces_aggregate_is_the_runs_rows_as_text(tmp_path):
+    """OUT/traces.csv holds every finished run's rows as they are in its trace.csv, under the
+    union of the columns, whether the runs share their columns (copied) or not (rewritten)."""
+    from aif_controller.cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS, column_order
+    from aif_controller.experiments.batch import _csv_bytes, _read_rows, write_traces
+
+    base = [c for c in TRACE_COLUMNS + TRACE_EXTRA_COLUMNS if c != "run_id"]
+    values = [[f"{i}.{k}" if k % 3 else ("a, \"quoted\" field" if i else "") for k, _ in enumerate(base)]
+              for i in range(3)]
+    for name, extra in (("same", [[], []]), ("mixed", [[], ["link_state"]])):
+        out = tmp_path / name
+        specs = [_finished_run(out, seed, base + more, [v + ["G"] * len(more) for v in values])
+                 for seed, more in enumerate(extra)]
+        path = write_traces(out, specs)
+        parts = [_read_rows(Path(s.run_dir) / "trace.csv") for s in specs]
+        columns = column_order([h for h, _ in parts], TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
+        assert path.read_bytes() == _csv_bytes(columns, (r for _, rows in parts for r in rows)), name
+        header, rows = _read_rows(path)
+        assert header == columns and len(rows) == 6

@@ -134,18 +134,22 @@ def is_finished(spec: RunSpec) -> bool:
     return verify_run(spec) is None
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
 
 
-def _check_files(spec: RunSpec) -> tuple[str | None, dict]:
+def _check_files(spec: RunSpec, files: dict[str, bytes] | None = None) -> tuple[str | None, dict]:
     """``(reason, record)``: why the run's trace and summary cannot be trusted (None: they can),
-    and what :func:`record_completion` writes: their checksums and the number of trace rows."""
+    and what :func:`record_completion` writes: their checksums and the number of trace rows.
+
+    ``files``: the bytes of ``summary.csv`` and ``trace.csv`` if the caller has read them; each
+    file missing from it is read here (and added to it)."""
     from ..cosim.outputs import SUMMARY_COLUMNS, TRACE_COLUMNS
 
     run_dir = Path(spec.run_dir)
+    files = {} if files is None else files
     try:
-        header, rows = _read_rows(run_dir / "summary.csv")
+        header, rows = _parse_rows(_file_bytes(run_dir, "summary.csv", files))
         missing = [c for c in SUMMARY_COLUMNS if c not in header]
         if missing or len(rows) != 1:
             return f"summary.csv has {len(rows)} rows, missing columns {missing}", {}
@@ -153,15 +157,21 @@ def _check_files(spec: RunSpec) -> tuple[str | None, dict]:
                                                          ("outcome", "n_steps", "end_reason")):
             return "summary.csv is incomplete", {}
         n_steps = int(rows[0]["n_steps"])
-        t_header, t_rows = _read_rows(run_dir / "trace.csv")
+        t_header, t_rows = _parse_rows(_file_bytes(run_dir, "trace.csv", files))
         if [c for c in TRACE_COLUMNS if c not in t_header] or len(t_rows) != n_steps:
             return f"trace.csv has {len(t_rows)} rows for n_steps {n_steps} or lacks columns", {}
         if any(len(r) != len(t_header) or None in r.values() for r in t_rows):
             return "trace.csv has rows of the wrong length", {}
     except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
         return f"unreadable files ({type(exc).__name__})", {}
-    return None, {"trace.csv": _sha256(run_dir / "trace.csv"),
-                  "summary.csv": _sha256(run_dir / "summary.csv"), "n_steps": n_steps}
+    return None, {"trace.csv": _sha256(files["trace.csv"]),
+                  "summary.csv": _sha256(files["summary.csv"]), "n_steps": n_steps}
+
+
+def _file_bytes(run_dir: Path, name: str, files: dict[str, bytes]) -> bytes:
+    if name not in files:
+        files[name] = (run_dir / name).read_bytes()
+    return files[name]
 
 
 def record_completion(spec: RunSpec) -> str | None:
@@ -175,21 +185,25 @@ def record_completion(spec: RunSpec) -> str | None:
     return reason
 
 
-def verify_run(spec: RunSpec) -> str | None:
+def verify_run(spec: RunSpec, files: dict[str, bytes] | None = None) -> str | None:
     """Why the run's files cannot be trusted, or None: ``summary.csv`` with the summary columns,
     one row of this run; ``trace.csv`` with the trace columns and ``n_steps`` rows; both with the
-    SHA-256 checksums recorded in ``complete.json`` when the run ended."""
+    SHA-256 checksums recorded in ``complete.json`` when the run ended.
+
+    ``files``: a dict that gets the bytes of the files read (each is read once), for a caller
+    that goes on to use them."""
     run_dir = Path(spec.run_dir)
+    files = {} if files is None else files
     if not (run_dir / "summary.csv").is_file():
         return "not finished"
     try:
         recorded = json.loads((run_dir / COMPLETE_FILE).read_text(encoding="utf-8"))
         for name in ("trace.csv", "summary.csv"):
-            if _sha256(run_dir / name) != recorded[name]:
+            if _sha256(_file_bytes(run_dir, name, files)) != recorded[name]:
                 return f"{name} changed since the run ended"
     except (OSError, ValueError, KeyError, TypeError):
         return f"no valid {COMPLETE_FILE}"
-    return _check_files(spec)[0]
+    return _check_files(spec, files)[0]
 
 
 def discard_damaged(spec: RunSpec) -> bool:
@@ -314,10 +328,14 @@ def store_files(spec: RunSpec, result: dict) -> dict:
 
 def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     """Header and rows of a CSV file, every value kept as its text."""
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, [])
-        return header, [dict(zip(header, row)) for row in reader]
+    return _parse_rows(Path(path).read_bytes())
+
+
+def _parse_rows(data: bytes) -> tuple[list[str], list[dict[str, str]]]:
+    """Header and rows of the bytes of a CSV file (UTF-8), every value kept as its text."""
+    reader = csv.reader(io.StringIO(data.decode("utf-8"), newline=""))
+    header = next(reader, [])
+    return header, [dict(zip(header, row)) for row in reader]
 
 
 def _csv_bytes(columns: Sequence[str], rows: Iterable[dict[str, str]]) -> bytes:
@@ -333,8 +351,9 @@ def summary_row(spec: RunSpec) -> dict[str, str] | None:
     """The aggregate summary row of a run: its summary.csv, an error row, or None (not run yet)."""
     run_dir = Path(spec.run_dir)
     path = run_dir / "summary.csv"
-    if path.is_file() and is_finished(spec):
-        header, rows = _read_rows(path)
+    files: dict[str, bytes] = {}
+    if path.is_file() and verify_run(spec, files) is None:
+        header, rows = _parse_rows(files["summary.csv"])
         if rows:
             return {**rows[0], "error": ""}
     error = run_dir / ERROR_FILE
@@ -364,13 +383,21 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
 
     headers, parts = [], []
     for spec in specs:
-        if is_finished(spec):
-            header, rows = _read_rows(Path(spec.run_dir) / "trace.csv")
-            headers.append(header)
-            parts.append(rows)
+        files: dict[str, bytes] = {}
+        if verify_run(spec, files) is None:
+            data = files["trace.csv"]
+            headers.append(next(csv.reader(io.StringIO(data.decode("utf-8"), newline="")), []))
+            parts.append(data)
     columns = column_order(headers, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
     path = Path(out) / "traces.csv"
-    write_atomic(path, _csv_bytes(columns, (row for rows in parts for row in rows)))
+    head = _csv_bytes(columns, ())
+    if all(data.startswith(head) for data in parts):
+        # every trace has the aggregate's header line, so its rows are already the aggregate's
+        # text of them (both written by the same csv writer): copied as they are
+        write_atomic(path, head + b"".join(data[len(head):] for data in parts))
+    else:
+        rows = (row for data in parts for row in _parse_rows(data)[1])
+        write_atomic(path, _csv_bytes(columns, rows))
     return path
 
 
