@@ -101,3 +101,17 @@ def test_emotion_figures_and_predictions(batch_dir, tmp_path):
 def test_plot_without_batch_is_a_user_error(tmp_path, capsys):
     assert cli.main(["plot", str(tmp_path)]) == 2
     assert "traces.csv" in capsys.readouterr().err
+
+
+def test_figures_drawn_in_processes_are_the_same_files(batch_dir, tmp_path):
+    """plot_batch(jobs=2) draws each scenario in a process of its own: the same PNGs, byte for
+    byte, in the same order as drawn one after the other here."""
+    import shutil
+
+    one, two = tmp_path / "one", tmp_path / "two"
+    shutil.copytree(batch_dir, one)
+    shutil.copytree(batch_dir, two)
+    here, there = plot_batch(one), plot_batch(two, jobs=2)
+    assert len(here) == 4 and [p.name for p in here] == [p.name for p in there]
+    for a, b in zip(here, there):
+        assert b.parent == two / "figures" and a.read_bytes() == b.read_bytes(), a.name

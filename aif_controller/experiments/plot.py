@@ -80,6 +80,19 @@ def _figure(width: float, height: float):
     return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
 
 
+def _lines(ax, curves, colours, lw: float, alpha: float) -> None:
+    """One thin line per ``(x, y)`` curve, in the colour of ``colours`` (one, or one per curve),
+    all in one collection: the picture of one ``ax.plot`` per curve in that order (the same caps,
+    joins and gaps at NaN), drawn and laid out as one artist."""
+    from matplotlib.collections import LineCollection
+
+    segments = [np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+                for x, y in curves]
+    if segments:
+        ax.add_collection(LineCollection(segments, colors=colours, linewidths=lw, alpha=alpha,
+                                         capstyle="projecting", joinstyle="round"))
+
+
 def _mean_series(traces, column: str):
     """Mean of ``column`` over runs at each time (times on the planning grid)."""
     t = traces["time"].round(6)
@@ -101,12 +114,14 @@ def _road_patches(out: Path, scenario: str):
             if key.split("/")[0] == scenario]
     for cfg in cfgs:
         try:
+            import sumolib
             from shapely.geometry import LineString
 
             from ..cosim.scenario import load_scenario
-            from ..model.road import load_net
 
-            net = load_net(load_scenario(Path(cfg)).net_file)
+            # the net as the model reads it (model.road.load_net), without importing the model
+            net = sumolib.net.readNet(str(Path(load_scenario(Path(cfg)).net_file).resolve()),
+                                      withInternal=True)
         except Exception:  # the road is decoration: a moved or changed scenario just loses it
             continue
         shapes = []
@@ -166,6 +181,7 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
     if not groups:
         return None
     data = traces[traces.run_id.isin(runs.run_id)]
+    by_run = dict(tuple(data.groupby("run_id", sort=False)))
     xs = np.concatenate([data.ego_x.dropna(), data.other_x.dropna()])
     ys = np.concatenate([data.ego_y.dropna(), data.other_y.dropna()])
     xlim = _span(xs.min(), xs.max(), pad=6.0, least=20.0)
@@ -183,14 +199,17 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
         for shape in road:
             ax.fill(shape[:, 0], shape[:, 1], color="#e4e4e4", lw=0.4, ec="#b8b8b8", zorder=0)
         alpha = max(0.15, min(0.8, 3.0 / len(ids)))
+        paths = []
         for rid in ids:
-            tr = data[data.run_id == rid]
-            ax.plot(tr.ego_x, tr.ego_y, color=EGO_COLOUR, lw=0.8, alpha=alpha)
-            ax.plot(tr.other_x, tr.other_y, color=OTHER_COLOUR, lw=0.8, alpha=alpha)
+            tr = by_run[rid]
+            paths += [(tr.ego_x, tr.ego_y), (tr.other_x, tr.other_y)]
+        _lines(ax, paths, [EGO_COLOUR, OTHER_COLOUR] * len(ids), 0.8, alpha)
+        for rid in ids:
+            tr = by_run[rid]
             hit = tr[tr.collision.fillna(0).astype(float) > 0]
             if len(hit):
                 ax.plot(hit.ego_x.iloc[-1], hit.ego_y.iloc[-1], "kx", ms=7, mew=1.5, zorder=5)
-        first = data[data.run_id == ids[0]]
+        first = by_run[ids[0]]
         ax.plot(first.ego_x.iloc[0], first.ego_y.iloc[0], "o", color=EGO_COLOUR, ms=5)
         if first.other_x.notna().any():
             o = first[first.other_x.notna()].iloc[0]
@@ -262,8 +281,8 @@ def _time_series_figure(scenario: str, traces, runs, panels, title: str, path: P
             if not sub[column].notna().any():
                 continue
             alpha = max(0.08, min(0.5, 2.0 / len(ids)))
-            for _, tr in sub.groupby("run_id", sort=False):
-                ax.plot(tr.time, tr[column], color=colour, lw=0.6, alpha=alpha)
+            _lines(ax, [(tr.time, tr[column]) for _, tr in sub.groupby("run_id", sort=False)],
+                   colour, 0.6, alpha)
             t, m = _mean_series(sub, column)
             ax.plot(t, m, color=colour, lw=2.2, label=label)
         if scale == "symlog":
@@ -320,12 +339,15 @@ def plot_circumplex(scenario, traces, runs, path) -> Path | None:
                     fontsize=7.5, color="0.35")
         sub = traces[traces.run_id.isin(ids)]
         alpha = max(0.1, min(0.6, 2.5 / len(ids)))
+        paths = []
         for _, tr in sub.groupby("run_id", sort=False):
             tr = tr[tr.emotion_x.notna() & tr.emotion_y.notna()]
-            if not len(tr):
-                continue
-            ax.plot(tr.emotion_x, tr.emotion_y, color=colour, lw=0.7, alpha=alpha)
-            ax.plot(tr.emotion_x.iloc[0], tr.emotion_y.iloc[0], "o", color=colour, ms=3, alpha=alpha)
+            if len(tr):
+                paths.append((tr.emotion_x.to_numpy(float), tr.emotion_y.to_numpy(float)))
+        _lines(ax, paths, colour, 0.7, alpha)
+        if paths:  # each run's start, over the lines
+            ax.plot([x[0] for x, _ in paths], [y[0] for _, y in paths], "o", ls="", color=colour,
+                    ms=3, alpha=alpha)
         tx, mx = _mean_series(sub, "emotion_x")
         _, my = _mean_series(sub, "emotion_y")
         ok = np.isfinite(mx) & np.isfinite(my)
@@ -390,20 +412,117 @@ def _read_checked(path: Path, needs, numbers):
     return df
 
 
-def plot_batch(out) -> list[Path]:
-    """Draw every figure of the batch in ``out`` into ``out/figures/``; returns the files written."""
+def plot_batch(out, jobs: int = 1) -> list[Path]:
+    """Draw every figure of the batch in ``out`` into ``out/figures/``; returns the files written.
+
+    ``jobs`` > 1: the scenarios are drawn in up to ``jobs`` processes at once (:func:`start_plots`).
+    """
+    return start_plots(out, jobs).wait()
+
+
+def start_plots(out, jobs: int = 1, batch=None) -> "Drawing":
+    """Start drawing the figures of the batch in ``out`` (:func:`plot_batch`); ``.wait()`` on the
+    result returns the files written.
+
+    With ``jobs`` > 1 and more than one scenario, each scenario's figures are drawn in a ``spawn``
+    process of their own, at most ``jobs`` at a time, while the caller goes on (the report's
+    measures, say); else they are drawn in this process when ``wait`` is called. The same files
+    either way: each figure is a function of its scenario's traces and runs alone. ``batch``:
+    :func:`load_batch` of ``out``, if the caller has read it already.
+    """
     out = Path(out)
-    traces, summary = load_batch(out)
+    traces, summary = load_batch(out) if batch is None else batch
     fig_dir = make_directory(out / FIGURES_DIR, "plot")
-    written = []
     finished = summary[summary.outcome != "error"]
+    work = []
     for scenario in dict.fromkeys(finished.scenario):
         runs = finished[finished.scenario == scenario]
         tr = traces[traces.run_id.isin(runs.run_id)]
-        if not len(tr):
-            continue
-        written += plot_scenario(out, scenario, tr, runs, fig_dir)
-    return written
+        if len(tr):
+            work.append((out, scenario, tr, runs, fig_dir))
+    return Drawing(work, jobs)
+
+
+class Drawing:
+    """The figures of :func:`start_plots` being drawn: one task per scenario."""
+
+    def __init__(self, work: list[tuple], jobs: int):
+        self.work = work
+        self.parallel = jobs > 1 and len(work) > 1
+        self.jobs = jobs
+        self.results: dict[int, list[Path]] = {}
+        self.running: dict = {}  # pipe -> (process, task index)
+        self.queue = list(range(len(work)))
+        if self.parallel:
+            self._fill()
+
+    def _fill(self) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        while self.queue and len(self.running) < self.jobs:
+            k = self.queue.pop(0)
+            here, there = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_draw_task, args=(there, self.work[k]), daemon=True,
+                               name="aif-plot")
+            proc.start()
+            there.close()
+            self.running[here] = (proc, k)
+
+    def wait(self) -> list[Path]:
+        """The files written, in the order of the scenarios (all drawn when it returns)."""
+        if not self.parallel:
+            return [p for task in self.work for p in plot_scenario(*task)]
+        from multiprocessing.connection import wait
+
+        try:
+            while self.running:
+                for conn in wait(list(self.running)):
+                    proc, k = self.running.pop(conn)
+                    try:
+                        kind, value = conn.recv()
+                    except (EOFError, OSError):
+                        kind, value = "died", None
+                    conn.close()
+                    proc.join()
+                    if kind == "ok":
+                        self.results[k] = [Path(p) for p in value]
+                    elif kind == "user":
+                        raise UserError(value)
+                    elif kind == "died":
+                        raise RuntimeError(f"the process drawing the {self.work[k][1]} figures "
+                                           f"died (exit code {proc.exitcode})")
+                    else:
+                        raise RuntimeError(f"drawing the {self.work[k][1]} figures failed:\n{value}")
+                    self._fill()
+        except BaseException:
+            self.cancel()
+            raise
+        return [p for k in range(len(self.work)) for p in self.results[k]]
+
+    def cancel(self) -> None:
+        """End the drawing processes still running (their figures stay as they were)."""
+        self.queue.clear()
+        for conn, (proc, _) in list(self.running.items()):
+            if proc.is_alive():
+                proc.terminate()
+            proc.join(10)
+            conn.close()
+        self.running.clear()
+
+
+def _draw_task(conn, task) -> None:
+    """Entry point of a drawing process: draw one scenario, send back the files or the error."""
+    try:
+        result = ("ok", [str(p) for p in plot_scenario(*task)])
+    except UserError as exc:
+        result = ("user", str(exc))
+    except Exception:
+        import traceback
+
+        result = ("error", traceback.format_exc())
+    conn.send(result)
+    conn.close()
 
 
 def plot_scenario(out, scenario: str, traces, runs, fig_dir: Path) -> list[Path]:
