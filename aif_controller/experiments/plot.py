@@ -433,6 +433,11 @@ def start_plots(out, jobs: int = 1, batch=None) -> "Drawing":
     out = Path(out)
     traces, summary = load_batch(out) if batch is None else batch
     fig_dir = make_directory(out / FIGURES_DIR, "plot")
+    return Drawing(_scenarios(out, traces, summary, fig_dir), jobs)
+
+
+def _scenarios(out: Path, traces, summary, fig_dir: Path) -> list[tuple]:
+    """The arguments of :func:`plot_scenario` for each scenario with finished runs, in order."""
     finished = summary[summary.outcome != "error"]
     work = []
     for scenario in dict.fromkeys(finished.scenario):
@@ -440,7 +445,7 @@ def start_plots(out, jobs: int = 1, batch=None) -> "Drawing":
         tr = traces[traces.run_id.isin(runs.run_id)]
         if len(tr):
             work.append((out, scenario, tr, runs, fig_dir))
-    return Drawing(work, jobs)
+    return work
 
 
 class Drawing:
@@ -463,8 +468,11 @@ class Drawing:
         while self.queue and len(self.running) < self.jobs:
             k = self.queue.pop(0)
             here, there = ctx.Pipe(duplex=False)
-            proc = ctx.Process(target=_draw_task, args=(there, self.work[k]), daemon=True,
-                               name="aif-plot")
+            out, scenario, _, _, fig_dir = self.work[k]
+            # the process reads the batch itself: the traces sent to it would hold this process
+            # until the other had started and imported pandas to read them
+            proc = ctx.Process(target=_draw_task, args=(there, out, scenario, fig_dir),
+                               daemon=True, name="aif-plot")
             proc.start()
             there.close()
             self.running[here] = (proc, k)
@@ -511,10 +519,12 @@ class Drawing:
         self.running.clear()
 
 
-def _draw_task(conn, task) -> None:
-    """Entry point of a drawing process: draw one scenario, send back the files or the error."""
+def _draw_task(conn, out: Path, scenario: str, fig_dir: Path) -> None:
+    """Entry point of a drawing process: draw the figures of one scenario of the batch in ``out``
+    and send back the files written, or the error."""
     try:
-        result = ("ok", [str(p) for p in plot_scenario(*task)])
+        work = [w for w in _scenarios(out, *load_batch(out), fig_dir) if w[1] == scenario]
+        result = ("ok", [str(p) for w in work for p in plot_scenario(*w)])
     except UserError as exc:
         result = ("user", str(exc))
     except Exception:
