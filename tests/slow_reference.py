@@ -527,3 +527,18 @@ def lane_term_numpy(ego: EgoModel, s, params: DriverParams, accel=None):
         on = np.zeros(len(s), dtype=bool)
     out += np.where(on, 0.0, params.g_off_road)
     return out, kappa
+
+
+def ego_box(ego_traj):
+    """``planner._ego_path``'s box of the ego's positions at each step and its top speed, as
+    it was computed in numpy."""
+    return (ego_traj[..., :2].min(axis=0), ego_traj[..., :2].max(axis=0),
+            float(np.max(ego_traj[..., 3], initial=0.0)))
+
+
+def path_kappa(ego_traj, wheelbase: float, kappa):
+    """The curvature of ``planner._path_circle`` as it was computed: the steering angle's of
+    every state, where ``kappa`` is not finite."""
+    delta = ego_traj[..., 4]
+    k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
+    return np.where(np.isfinite(kappa), kappa, k_steer).astype(k_steer.dtype)

@@ -505,16 +505,27 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
     # oncoming, leading and crossing particles in the ego's lane, from touching to far ahead
     traj[: n // 2, :, 1] = ego[0, :, 1][None] + rng.normal(0, 1.0, (n // 2, h))
     traj[: n // 2, :, 2] = rng.choice([0.0, np.pi, 1.2, -2.1, np.pi / 3], (n // 2, 1))
+    # ego states along a straight lane (whole groups decided) and one vehicle's particles
+    # bunched ahead in it, oncoming, leading or crossing, their gaps from touching to far
+    along = ego.copy()
+    along[..., 1] = rng.normal(0, 0.3, (m, h))
+    along[..., 2] = rng.normal(0, 0.01, (m, h))
+    lane = np.zeros((n, h, 7))
+    lane[..., 0] = ego[0, :, 0][None] + rng.uniform(0, 90, h)[None] + rng.normal(0, 0.3, (n, h))
+    lane[..., 1] = rng.normal(0, 0.3, (n, h))
+    lane[..., 2] = rng.choice([np.pi, 0.0, 1.5], h)[None] + rng.normal(0, 0.05, (n, h))
+    lane[..., 3] = rng.uniform(0, 20, (n, h))
     wb = P.wheelbase_ratio * 4.2
     decided = undecided = 0
-    for o_traj, k in ((traj, None), (traj, kappa), (bunch, kappa)):
+    for e, o_traj, k in ((ego, traj, None), (ego, traj, kappa), (ego, bunch, kappa),
+                         (along, lane, np.zeros((m, h)))):
         weights = rng.dirichlet(np.ones(n))
         other = Other("a", o_traj, weights, 4.5, 1.8)
         for collided in (np.zeros((1, n), dtype=bool), rng.random((1, n)) < 0.2,
                          rng.random((m, n)) < 0.1):
-            path = _ego_path(ego, 4.2, P, k, wb)
+            path = _ego_path(e, 4.2, P, k, wb)
             got = _safety_sums(path, 4.2, 1.72, other, slice(None), P, collided)
-            want = ref.safety_sums(ego, 4.2, 1.72, o_traj, 4.5, 1.8, weights, collided, P, k)
+            want = ref.safety_sums(e, 4.2, 1.72, o_traj, 4.5, 1.8, weights, collided, P, k)
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
             assert (want[0] > 0).any() and ((want[0] > 0) & (want[1] < want[0])).any()
@@ -523,6 +534,36 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
                 undecided += int(need.sum())
                 decided += int((u_sum > 0).sum())
     assert not from_rows or (decided > 20 and undecided > 20)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_ego_path_matches_numpy(seed):
+    """The box of the ego's states (:func:`kernels.ego_box`) and the paths' curvatures
+    (``planner._path_circle``, the steering angle's only where off the route) are numpy's, to
+    the last bit: NaN states, one policy, states all on the route, all off it and some."""
+    from aif_controller.model import kernels
+    from aif_controller.model.planner import _path_circle
+
+    rng = np.random.default_rng(seed)
+    for m, h in ((1, 30), (40, 10), (100, 30)):
+        traj = rng.normal(0, 50, (m, h, 5))
+        traj[..., 3] = rng.uniform(-1, 20, (m, h))
+        traj[..., 4] = rng.normal(0, 0.3, (m, h))
+        nan = traj.copy()
+        nan[rng.random((m, h, 5)) < 0.02] = np.nan
+        for t in (traj, nan, -np.abs(traj)):
+            got, want = kernels.ego_box(np.ascontiguousarray(t)), ref.ego_box(t)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+            assert got[2] == want[2] or (np.isnan(got[2]) and np.isnan(want[2]))
+        e32 = traj.astype(np.float32)[:, :, None, :]
+        for share in (0.0, 0.3, 1.0):
+            kappa = np.where(rng.random((m, h)) < share, np.nan, rng.normal(0, 0.05, (m, h)))
+            k = kappa.astype(np.float32)[:, :, None]
+            got = _path_circle(e32, 2.6, k)[5]
+            want = ref.path_kappa(e32, 2.6, k)
+            assert got.dtype == want.dtype
+            np.testing.assert_array_equal(got, want)
 
 
 @pytest.mark.parametrize("single", [True, False])

@@ -344,6 +344,14 @@ def _path_circle(ego_traj, wheelbase: float, kappa=None):
     """The path of :func:`path_frame` at each state of ``ego_traj`` (..., 5): its start
     ``x0``, ``y0``, heading ``th`` with its cosine and sine, and curvature, each (...)."""
     x0, y0, th, delta = (ego_traj[..., i] for i in (0, 1, 2, 4))
+    if kappa is not None and np.shape(kappa) == delta.shape:
+        # the steering angle's curvature only where the state is off the route (elementwise,
+        # so the same values as over every state)
+        kap = np.asarray(kappa).astype(np.result_type(delta, 0.5))
+        off = ~np.isfinite(kap)
+        if off.any():
+            kap[off] = np.sin(np.arctan(0.5 * np.tan(delta[off]))) / (0.5 * wheelbase)
+        return x0, y0, th, np.cos(th), np.sin(th), kap
     k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
     kappa = k_steer if kappa is None else np.where(np.isfinite(kappa), kappa, k_steer).astype(k_steer.dtype)
     return x0, y0, th, np.cos(th), np.sin(th), kappa
@@ -436,26 +444,27 @@ def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=N
     # the path of every ego state, as path_frame computes it over (M, H, P)
     x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
                               _path_circle(e32[:, :, None, :], wheelbase, k))
+    lo, hi, v_max = kernels.ego_box(np.ascontiguousarray(ego_traj, dtype=float))
     return EgoPath(x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, np.ascontiguousarray(e32[:, :, 3]),
-                   ego_traj[..., :2].min(axis=0), ego_traj[..., :2].max(axis=0),
-                   float(np.max(ego_traj[..., 3], initial=0.0)))
+                   lo, hi, v_max)
 
 
 def _particles(traj, m: int, p: DriverParams) -> tuple:
     """The particles ``traj`` (P, H, >= 4) as :func:`.kernels.safety_path` reads them: their
     positions (H, P, 2), headings and speeds (H, P) in single precision and their
     :func:`.kernels.particle_groups` (groups of ``SAFETY_GROUP`` for M >= 8 ego policies, else
-    one); then the cosines and sines (H, P) of the headings in double precision
-    (:func:`.kernels.safety_rows`)."""
+    one); then the cosines and sines (H, P) of the headings in double precision and the groups'
+    :func:`.kernels.group_motion` (:func:`.kernels.safety_rows`)."""
     t32 = np.asarray(traj, dtype=np.float32)
     pts = np.ascontiguousarray(t32[:, :, :2].transpose(1, 0, 2))
     o_speed = np.ascontiguousarray(t32[:, :, 3].T)
     heading = np.ascontiguousarray(t32[:, :, 2].T)
     size = kernels.SAFETY_GROUP if m >= 8 else max(len(t32), 1)
     h64 = heading.astype(float)
-    return (pts, heading, o_speed,
-            kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size),
-            np.cos(h64), np.sin(h64))
+    groups = kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size)
+    h_cos, h_sin = np.cos(h64), np.sin(h64)
+    return (pts, heading, o_speed, groups, h_cos, h_sin,
+            kernels.group_motion(groups, heading, o_speed, h_cos, h_sin))
 
 
 def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> tuple:
@@ -517,7 +526,7 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
     m, h = path.x0.shape
     parts = _vehicle_particles(o, step_slice, m, p)
     if kernels.cos_tol() and _near(path, ego_len, ego_wid, o.length, o.width, parts[3], p):
-        pts, o_heading, o_speed, groups, h_cos, h_sin = parts
+        pts, o_heading, o_speed, groups, h_cos, h_sin, motion = parts
         half_len = np.float32(0.5 * (ego_len + o.length))
         half_wid = 0.5 * (ego_wid + o.width)
         decel = (float(p.safety_decel_lead), float(p.safety_decel_oncoming),
@@ -527,7 +536,7 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
             o_heading, o_speed, groups, path.ve, half_len, np.float32(half_wid),
             np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
             float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time), *decel,
-            weights, before, scale, h_cos, h_sin)
+            weights, before, scale, h_cos, h_sin, motion)
         if len(ri):
             # numpy's single-precision cosine (a vectorised one, not the C library's)
             kernels.safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), o_speed,
