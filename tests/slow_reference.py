@@ -542,3 +542,12 @@ def path_kappa(ego_traj, wheelbase: float, kappa):
     delta = ego_traj[..., 4]
     k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
     return np.where(np.isfinite(kappa), kappa, k_steer).astype(k_steer.dtype)
+
+
+def near(lo, hi, sx, sy, srad, sreach, reach):
+    """``planner._near``'s test as numpy computed it: the circle of each step's particles
+    against the box ``lo``, ``hi`` (H, 2) of the ego's states."""
+    c = np.stack([sx, sy], axis=1)
+    out = np.maximum(np.maximum(lo - c, c - hi), 0.0)  # (H, 2)
+    return bool((np.hypot(out[:, 0], out[:, 1]) - srad <= (reach + sreach) * (1.0 + 1e-4)
+                 + 1e-4).any())

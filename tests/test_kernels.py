@@ -566,6 +566,50 @@ def test_ego_path_matches_numpy(seed):
             np.testing.assert_array_equal(got, want)
 
 
+def test_near_box_matches_numpy():
+    """Whether a vehicle's particles come within reach of the ego's states
+    (:func:`kernels.near_box`) as numpy decided it, near the edge of the reach and with NaN."""
+    from aif_controller.model import kernels
+
+    rng = np.random.default_rng(5)
+    decided = set()
+    for trial in range(400):
+        h = int(rng.integers(1, 31))
+        lo = rng.normal(0, 30, (h, 2))
+        hi = lo + rng.uniform(0, 20, (h, 2))
+        sx, sy = rng.normal(0, 40, h), rng.normal(0, 40, h)
+        srad, sreach = rng.uniform(0, 5, h), rng.uniform(0, 30, h)
+        if trial % 5 == 0:
+            sx[rng.random(h) < 0.3] = np.nan
+        reach = float(rng.uniform(0, 40))
+        want = ref.near(lo, hi, sx, sy, srad, sreach, reach)
+        assert kernels.near_box(lo, hi, sx, sy, srad, sreach, reach) == want
+        decided.add(want)
+    assert decided == {True, False}
+
+
+def test_particles_of_a_slice_are_the_sliced_ones():
+    """A vehicle's particles as the safety term reads them at some horizon steps
+    (``planner._vehicle_particles``, sliced from the whole horizon) are those computed from
+    the predictions at those steps alone."""
+    from aif_controller.model.planner import Other, _particles, _vehicle_particles
+
+    rng = np.random.default_rng(6)
+    traj = rng.normal(0, 20, (30, 12, 7))
+    o = Other("a", traj, np.full(30, 1 / 30), 4.5, 1.8)
+    for steps in (slice(None), slice(0, 11), slice(11, 12)):
+        for m in (1, 40):
+            got = _vehicle_particles(o, steps, m, P)
+            want = _particles(traj[:, steps], m, P)
+            flat = [(a, b) for a, b in zip(got, want) if not isinstance(a, tuple)]
+            flat += [(a, b) for ga, gb in zip(got, want) if isinstance(ga, tuple)
+                     for a, b in zip(ga, gb)]
+            for a, b in flat:
+                np.testing.assert_array_equal(a, b)
+                assert np.ndim(a) == 0 or a.flags.c_contiguous
+    assert any(key[:3] == (None, None, None) for key in o.cache)
+
+
 @pytest.mark.parametrize("single", [True, False])
 def test_lane_bounds_decide_as_the_states(single):
     """The bounds that score a candidate without its states (``kernels._lane_bounds``) against

@@ -1394,6 +1394,28 @@ def ego_box(traj):
 
 
 @njit(cache=True)
+def near_box(lo, hi, sx, sy, srad, sreach, reach):
+    """``planner._near``'s test: whether at some step the circle of the particles (centre
+    ``sx``, ``sy``, radius ``srad``, (H,)) comes within ``reach + sreach`` (with a relative
+    margin of 1e-4) of the box ``lo``, ``hi`` (H, 2) of the ego's states, as numpy computed it
+    (``maximum`` and a NaN: never near)."""
+    for k in range(lo.shape[0]):
+        ox = _nanmax(_nanmax(lo[k, 0] - sx[k], sx[k] - hi[k, 0]), 0.0)
+        oy = _nanmax(_nanmax(lo[k, 1] - sy[k], sy[k] - hi[k, 1]), 0.0)
+        if math.hypot(ox, oy) - srad[k] <= (reach + sreach[k]) * (1.0 + 1e-4) + 1e-4:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _nanmax(a, b):
+    """``numpy.maximum`` of two floats: a NaN wins."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@njit(cache=True)
 def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
                 half_len, half_wid, lateral, min_gap, a_min, brake, response, contact_only=False):
     """The pairs (ego state, particle) that the safety term needs, with their path coordinates
@@ -2349,7 +2371,8 @@ def warm_up() -> None:
     on_lanes(np.zeros((2, 2)), seg)
     knot_policies(np.zeros((3, 2)), np.ones((3, 2)), np.zeros((2, 2, 2)), 8.0, 1.22)
     standstill(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), 10.0, 0.5, 1.0)
-    ego_box(np.zeros((2, 3, 5)))
+    lo, hi, _ = ego_box(np.zeros((2, 3, 5)))
+    near_box(lo, hi, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
     f = np.zeros((2, 3), dtype=np.float32)
     f32 = np.float32(1.0)
     pts, z32 = np.zeros((3, 2, 2), dtype=np.float32), np.zeros((3, 2), dtype=np.float32)

@@ -473,8 +473,23 @@ def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> 
     key = (step_slice.start, step_slice.stop, step_slice.step, m >= 8, _decel_min(p))
     out = o.cache.get(key)
     if out is None:
-        out = o.cache[key] = _particles(o.traj[:, step_slice], m, p)
+        # each step's arrays and groups are the step's alone: those of the whole horizon,
+        # sliced, are the slice's (computed whole for one group a step, which costs little more)
+        whole = (None, None, None) + key[3:]
+        full = o.cache.get(whole)
+        if full is None and m < 8:
+            full = o.cache[whole] = _particles(o.traj, m, p)
+        out = o.cache[key] = (_particles(o.traj[:, step_slice], m, p) if full is None
+                              else _sliced(full, step_slice))
     return out
+
+
+def _sliced(parts: tuple, steps: slice) -> tuple:
+    """:func:`_particles`'s arrays at the horizon steps ``steps`` (the first axis of each)."""
+    cut = (lambda a: np.ascontiguousarray(a[steps]))
+    pts, heading, speed, groups, h_cos, h_sin, motion = parts
+    return (cut(pts), cut(heading), cut(speed), (groups[0], *map(cut, groups[1:])), cut(h_cos),
+            cut(h_sin), tuple(map(cut, motion)))
 
 
 def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams) -> bool:
@@ -484,10 +499,8 @@ def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams
     distances (with a relative margin of 1e-4); then no pair has a deficit or a contact."""
     sx, sy, srad, sreach = groups[6:]
     reach = (0.5 * (ego_len + o_len + ego_wid + o_wid) + p.safety_lateral_margin + p.safety_min_gap
-             + _stop_distance(path.v_max, p.safety_brake, p.safety_response_time) + sreach)
-    c = np.stack([sx, sy], axis=1)
-    out = np.maximum(np.maximum(path.lo - c, c - path.hi), 0.0)  # (H, 2)
-    return bool((np.hypot(out[:, 0], out[:, 1]) - srad <= reach * (1.0 + 1e-4) + 1e-4).any())
+             + _stop_distance(path.v_max, p.safety_brake, p.safety_response_time))
+    return kernels.near_box(path.lo, path.hi, sx, sy, srad, sreach, reach)
 
 
 def _decel_min(p: DriverParams) -> float:
