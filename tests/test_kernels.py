@@ -557,11 +557,11 @@ def test_ego_path_matches_numpy(seed):
             np.testing.assert_array_equal(got[1], want[1])
             assert got[2] == want[2] or (np.isnan(got[2]) and np.isnan(want[2]))
         e32 = traj.astype(np.float32)[:, :, None, :]
-        for share in (0.0, 0.3, 1.0):
+        for share, wb in ((0.0, 2.6), (0.3, 2.6), (1.0, 2.6), (0.3, np.float64(2.6))):
             kappa = np.where(rng.random((m, h)) < share, np.nan, rng.normal(0, 0.05, (m, h)))
             k = kappa.astype(np.float32)[:, :, None]
-            got = _path_circle(e32, 2.6, k)[5]
-            want = ref.path_kappa(e32, 2.6, k)
+            got = _path_circle(e32, wb, k)[5]
+            want = ref.path_kappa(e32, wb, k)
             assert got.dtype == want.dtype
             np.testing.assert_array_equal(got, want)
 

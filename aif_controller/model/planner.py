@@ -347,7 +347,7 @@ def _path_circle(ego_traj, wheelbase: float, kappa=None):
     if kappa is not None and np.shape(kappa) == delta.shape:
         # the steering angle's curvature only where the state is off the route (elementwise,
         # so the same values as over every state)
-        kap = np.asarray(kappa).astype(np.result_type(delta, 0.5))
+        kap = np.asarray(kappa).astype(np.result_type(delta, 0.5 * wheelbase))
         off = ~np.isfinite(kap)
         if off.any():
             kap[off] = np.sin(np.arctan(0.5 * np.tan(delta[off]))) / (0.5 * wheelbase)
