@@ -82,8 +82,10 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead,
         np.testing.assert_allclose(t_new, t_ref, rtol=1e-12, atol=1e-12)
         scores |= set(np.unique(sc_ref))
     if cap == 1.0:
-        # the cases exercise every branch: compliant, marginal and gross candidates
-        assert scores == {1.0, P.norm_p_marginal, P.norm_p_gross}
+        # the cases exercise every branch: compliant, marginal and gross candidates (and with
+        # a stop line the products of the two norms)
+        levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
+        assert levels <= scores <= ({a * b for a in levels for b in levels} if row else levels)
 
 
 def test_log_likelihood_matches_the_reference():
@@ -115,7 +117,10 @@ def test_state_compliance_matches_numpy(net, row):
         got = [state_compliance(road, ctx, s, P) for s in p]
         np.testing.assert_array_equal(got, want)
         seen |= set(want)
-    assert seen == {1.0, P.norm_p_marginal, P.norm_p_gross}
+    levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
+    # with a stop line the two norms multiply (docs/model.md, Transition model)
+    products = {a * b for a in levels for b in levels} if row else levels
+    assert levels <= seen <= products
 
 
 @pytest.mark.parametrize("net", list(NETS))

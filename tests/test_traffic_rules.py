@@ -190,6 +190,27 @@ def test_predictions_of_a_vehicle_that_owes_its_stop_line_stop_before_it(net, eg
     assert max(front) < -7.5 + STOP_TOLERANCE
 
 
+def test_predictions_drifting_out_of_their_lane_still_stop_at_the_line():
+    """A particle whose held steering angle carries it across its lane boundary scores a
+    marginal lane violation whether it brakes for its line or runs it; the norms multiply, so
+    braking still wins. With the stricter of the two norms (``min``) 14 % of these particles
+    crossed the line within the horizon."""
+    road = Road.from_net_file(PRIORITY_NET)
+    other = np.array([1.75, -58.0, np.pi / 2, 10.0])  # on south_in, 50.5 m before the line
+    ego = np.array([-54.75, -1.75, 0.0, 10.0, 0.0])
+    ctx = norm_context(road, other, L, 1.72, ego, road.route_link(WEST_EAST), 80.0)
+    crossed, drifted = 0, 0
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        b = bf.init_belief(other, P, rng, L, 1.72)
+        b.particles[:, 4] += rng.normal(0.0, 0.03, len(b.particles))  # steering angles
+        traj = bf.predict(b, road, ctx, 1.0, P.horizon, P, rng)
+        crossed += int((traj[:, :, 1].max(axis=1) + L / 2 > -7.5 + STOP_TOLERANCE).sum())
+        drifted += int((np.abs(traj[:, -1, 0] - 1.75) > 1.0).sum())
+    assert drifted > 50, "the test needs particles that leave their lane"
+    assert crossed == 0, f"{crossed} particles ran the line"
+
+
 # -- runs through SUMO -----------------------------------------------------------------------------
 RED_FIRST = """<additional>
   <!-- west_in and east_in red for the first 16 s, then green -->

@@ -124,11 +124,10 @@ def _stop_gap(px, py, row, row_s0, stop_s, length):
 def state_compliance(px, py, theta, v, seg, row, row_s0, stop_s, length, width, cos_aligned,
                      comfort, max_decel, p_marg, p_gross):
     """``norms.compliance`` of one state: :func:`_lane_p`, and with a stop line to respect
-    (``row`` not empty) the lower of it and :func:`_row_p`."""
+    (``row`` not empty) its product with :func:`_row_p`."""
     p = _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross)
     if row.shape[0] > 0:
-        p = min(p, _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg,
-                          p_gross))
+        p *= _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross)
     return p
 
 
@@ -240,10 +239,11 @@ def _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, 
             yn = ys + la_dt * vs * math.sin(ths + b)
             ths = ths + la_dt * vs / l_r * sinb
             xs, ys = xn, yn
-        score = min(score, _lane_p(xs, ys, ths, seg, length, width, cos_aligned, p_marg, p_gross))
+        p = _lane_p(xs, ys, ths, seg, length, width, cos_aligned, p_marg, p_gross)
         if row.shape[0] > 0:
-            score = min(score, _row_p(xs, ys, vs, row, row_s0, stop_s, length, comfort,
-                                      max_decel, p_marg, p_gross))
+            p *= _row_p(xs, ys, vs, row, row_s0, stop_s, length, comfort, max_decel, p_marg,
+                        p_gross)
+        score = min(score, p)
     return score
 
 
@@ -460,6 +460,8 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
         score[:] = cap
         return score
     floor = min(p_gross, p_marg, 1.0)
+    if row.shape[0] > 0:
+        floor *= floor  # the lowest product of the two norms
     seg = _near_segments(p, seg, dt, la_dt, n_la, a_max)
     fast = row.shape[0] == 0
     # the bounds of _lane_bounds take |phi| <= 0.5 as aligned

@@ -1,8 +1,8 @@
 """Norm compliance of other vehicles' states, derived from the SUMO network.
 
-``p_n(s)`` takes one of three values: 1 (compliant), ``norm_p_marginal`` (a marginal violation) or
-``norm_p_gross`` (a gross violation). Two norms are scored and the stricter one counts
-(``p_n = min(p_lane, p_row)``):
+Each norm scores a state 1 (compliant), ``norm_p_marginal`` (a marginal violation) or
+``norm_p_gross`` (a gross violation). Two norms are scored and ``p_n`` is their product
+(``p_n = p_lane · p_row``; docs/model.md, Transition model):
 
 - lane keeping: the footprint inside a lane aligned with the vehicle → 1; the centre in such a lane
   but the footprint across its boundary → marginal; the centre in no aligned lane (in a lane of the
@@ -129,7 +129,7 @@ def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np
     foot_in = centre_in & (dist + across <= half)
     p = np.where(foot_in.any(axis=1), 1.0, np.where(centre_in.any(axis=1), p_marg, p_gross))
     if len(ctx.row_segs):
-        p = np.minimum(p, right_of_way(road, ctx, states, params))
+        p = p * right_of_way(road, ctx, states, params)
     return p
 
 
