@@ -49,7 +49,11 @@ def test_non_compliance_lowers_valence_and_raises_arousal(traces, scenario):
     ok, bad = traces[(scenario, "compliant")], traces[(scenario, "noncompliant")]
     assert bad.valence.min() < ok.valence.min()
     assert bad.arousal_norm.max() > ok.arousal_norm.max()
-    assert "angry" in set(bad.emotion)
+    # at some step the violation is both unpleasant and arousing: the circumplex's upper left
+    # (angry, or sad above the horizontal axis), which the compliant run never reaches
+    def upset(g):
+        return ((g.emotion_x <= -0.25) & (g.emotion_y > 0)).any()
+    assert upset(bad) and not upset(ok)
 
 
 def test_compliant_intersection_stays_calm(traces):
