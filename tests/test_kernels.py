@@ -510,7 +510,7 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
     # oncoming, leading and crossing particles in the ego's lane, from touching to far ahead
     traj[: n // 2, :, 1] = ego[0, :, 1][None] + rng.normal(0, 1.0, (n // 2, h))
     traj[: n // 2, :, 2] = rng.choice([0.0, np.pi, 1.2, -2.1, np.pi / 3], (n // 2, 1))
-    # ego states along a straight lane (whole groups decided) and one vehicle's particles
+    # ego states along a straight lane and one vehicle's particles
     # bunched ahead in it, oncoming, leading or crossing, their gaps from touching to far
     along = ego.copy()
     along[..., 1] = rng.normal(0, 0.3, (m, h))

@@ -1662,123 +1662,9 @@ def _deficit_decided(sf, cr, speed, ve, half_len, min_gap, lead, oncoming, cross
 
 
 @njit(cache=True)
-def group_motion(groups, o_heading, o_speed, h_cos, h_sin):
-    """Per step and group of :func:`particle_groups` (H, G): the least speed of a member
-    ``vmin``, the ranges of the cosines ``h_cos`` and sines ``h_sin`` (H, P) of its headings
-    ``c_lo``, ``c_hi``, ``s_lo``, ``s_hi`` and its largest ``|heading|`` ``h_abs``: what
-    :func:`_group_full` bounds a group's deficits with."""
-    gsize, members = groups[0], groups[1]
-    h, n = members.shape
-    ng = groups[2].shape[1]
-    vmin = np.empty((h, ng))
-    c_lo = np.empty((h, ng))
-    c_hi = np.empty((h, ng))
-    s_lo = np.empty((h, ng))
-    s_hi = np.empty((h, ng))
-    h_abs = np.empty((h, ng))
-    for k in range(h):
-        for g in range(ng):
-            v, cl, ch, sl, sh, ha = np.inf, np.inf, -np.inf, np.inf, -np.inf, 0.0
-            for q in range(g * gsize, min((g + 1) * gsize, n)):
-                j = members[k, q]
-                v = min(v, np.float64(o_speed[k, j]))
-                cl, ch = min(cl, h_cos[k, j]), max(ch, h_cos[k, j])
-                sl, sh = min(sl, h_sin[k, j]), max(sh, h_sin[k, j])
-                ha = max(ha, abs(np.float64(o_heading[k, j])))
-            vmin[k, g], c_lo[k, g], c_hi[k, g], s_lo[k, g], s_hi[k, g] = v, cl, ch, sl, sh
-            h_abs[k, g] = ha
-    return vmin, c_lo, c_hi, s_lo, s_hi, h_abs
-
-
-@njit(cache=True, inline="always")
-def _group_full(motion, k, g, x, y, r, cd, sd, th, ve, half_len, half_wid, lateral, min_gap,
-                lead, oncoming, crossing, b, tr, scale):
-    """True where every member of group ``g`` of step ``k`` (within ``r`` of the centre at
-    ``(x, y)`` in the frame of a straight path of heading ``(cd, sd)``, float64) makes a pair
-    of :func:`safety_path` out of contact whose ``u`` is 1, whatever its exact cosine: it is
-    within ``lateral`` of the path and not behind the ego, beside it or ahead of it by more
-    than the half sizes, its heading's cosine against the path is at most 0 (estimated as in
-    :func:`safety_rows`, with twice ``COS_TOL``: it comes towards the ego or stands), and its
-    least gap, at most the gap at the end of the manoeuvre ``gap0 - vo^2 / (2 a) - ego_stop``
-    (with its group's least ``|vo|`` and the largest ``a`` it may have), is below ``min_gap -
-    scale``, each with the margin of ``SAFETY_TOL`` times the magnitudes (``motion``: the
-    groups' :func:`group_motion`)."""
-    vmin, c_lo, c_hi, s_lo, s_hi, h_abs = motion
-    tol = SAFETY_TOL
-    hl = np.float64(half_len)
-    marg = tol * (1.0 + abs(x) + abs(y) + 2.0 * r)
-    ay = abs(y)
-    if not (ay + r + marg <= lateral and x - r - marg >= -hl):
-        return False  # some member may be beside the path or behind the ego
-    if not (ay - r - marg > half_wid or x - r - marg > hl):
-        return False  # some member may touch
-    if not (vmin[k, g] >= 0.0 and h_abs[k, g] + abs(th) <= 15.9):
-        return False
-    # the largest estimate of a member's cosine, and the error of the estimate
-    cmax = (max(c_lo[k, g] * cd, c_hi[k, g] * cd) + max(s_lo[k, g] * sd, s_hi[k, g] * sd)
-            + 2.0 * COS_TOL)
-    if not cmax <= 0.0:
-        return False
-    a = oncoming if cmax < -0.5 else max(lead, oncoming, crossing)
-    v = np.float64(ve)
-    vt = vmin[k, g] * cmax
-    ego_stop = np.float64(ve * np.float32(tr) + ve * ve / np.float32(2.0 * b))
-    end = x + r - hl - vt * vt * (1.0 - 1e-6) / (2.0 * a) - ego_stop
-    mag = 1.0 + abs(x) + r + hl + ego_stop + vt * vt / (2.0 * a) + v * (tr + v / b)
-    return end <= min_gap - scale * (1.0 + 1e-6) - tol * mag
-
-
-@njit(cache=True, inline="always")
-def _row_groups(groups, motion, k, ax, ay, cc, ss, kk, th, ve, ego_stop, half_len, half_wid,
-                lateral, min_gap, lead, oncoming, crossing, b, tr, scale, cand, flag):
-    """:func:`_row_candidates` (never ``contact_only``) that also decides whole groups on a
-    straight path (``kk == 0``): ``flag`` of a member of a group whose every pair is a full
-    violation out of contact (:func:`_group_full`) is 2, and it needs no test of its own; 0 for
-    the other candidates, and for the rest, as they are left."""
-    gsize, members, gx, gy, grad, greach, sx, sy, srad, sreach = groups
-    n = members.shape[1]
-    ng = gx.shape[1]
-    tol = SAFETY_TOL
-    hl = np.float64(half_len)
-    lat64 = np.float64(lateral)
-    axd, ayd = np.float64(ax), np.float64(ay)
-    cd, sd, kd = np.float64(cc), np.float64(ss), np.float64(kk)
-    far = min_gap + ego_stop + lat64 + 3.0 * hl
-    if not _group_near(sx[k], sy[k], srad[k], sreach[k], axd, ayd, cd, sd, kd, lat64, far,
-                       ego_stop, tol):
-        return 0
-    nc = 0
-    if ng > 1:
-        hw64 = np.float64(half_wid)
-        for g in range(ng):
-            if _group_near(gx[k, g], gy[k, g], grad[k, g], greach[k, g], axd, ayd, cd, sd, kd,
-                           lat64, far, ego_stop, tol):
-                mark = 1
-                if kk == np.float32(0.0):
-                    dx, dy = gx[k, g] - axd, gy[k, g] - ayd
-                    if _group_full(motion, k, g, cd * dx + sd * dy, -sd * dx + cd * dy,
-                                   grad[k, g], cd, sd, np.float64(th), ve, half_len, hw64, lat64,
-                                   min_gap, lead, oncoming, crossing, b, tr, scale):
-                        mark = 2
-                for q in range(g * gsize, min((g + 1) * gsize, n)):
-                    flag[members[k, q]] = mark
-        for j in range(n):  # in index order
-            if flag[j] != 0:
-                if flag[j] == 1:
-                    flag[j] = 0
-                cand[nc] = j
-                nc += 1
-    else:
-        for j in range(n):
-            cand[j] = j
-        nc = n
-    return nc
-
-
-@njit(cache=True)
 def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
                 half_len, half_wid, lateral, min_gap, a_min, brake, response, lead, oncoming,
-                crossing, weights, collided, scale, h_cos, h_sin, motion):
+                crossing, weights, collided, scale, h_cos, h_sin):
     """The sums of :func:`safety_sums` of one vehicle's particles straight from the pairs of
     :func:`safety_path` (the same pairs, found the same way), without the pairs: ``u_sum``
     (M, H) and ``seen_sum`` (M, H), each summed over the particles in index order as
@@ -1816,7 +1702,7 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     neg_half_len = -half_len
     hl = np.float64(half_len)
     cand = np.empty(n, dtype=np.int64)
-    flag = np.zeros(n, dtype=np.int8)
+    flag = np.zeros(n, dtype=np.bool_)
     seen = np.zeros(n, dtype=np.bool_)
     order = np.empty(n, dtype=np.int64)  # the particles seen so far, ascending
     rj = np.empty(n, dtype=np.int64)  # the row's particles that count, not seen, ascending
@@ -1838,22 +1724,14 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
             st = straight[i, k]
             v = np.float64(ve[i, k])
             ego_stop = v * response + v * v / (2.0 * brake)
-            nc = _row_groups(groups, motion, k, ax, ay, cc, ss, kk, th[i, k], ve[i, k],
-                             ego_stop, half_len, half_wid, lateral, min_gap, lead, oncoming,
-                             crossing, brake, response, scale, cand, flag)
+            nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
+                                 lateral, min_gap, False, cand, flag)
             nr = 0
             pending = False
             for q in range(nc):
                 j = cand[q]
                 if seen[j]:
-                    flag[j] = 0
                     continue  # counts in full, whatever its pair
-                if flag[j] == 2:  # its group's pairs are full violations
-                    flag[j] = 0
-                    rj[nr] = j
-                    rneed[nr] = False
-                    nr += 1
-                    continue
                 inside, sf, df, ang = _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral,
                                                  neg_half_len)
                 if not inside:
@@ -2390,7 +2268,7 @@ def warm_up() -> None:
     u_sum, _, ri, rk, start, ej, need, s, rel = safety_rows(
         f, f, f, f + 1, f, f, f == 0, pts, z32, z32, groups, f, f32, f32, f32, 2.0, 4.0, 8.0, 1.0,
         8.0, 4.0, 6.0, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, np.ones((3, 2)),
-        np.zeros((3, 2)), group_motion(groups, z32, z32, np.ones((3, 2)), np.zeros((3, 2))))
+        np.zeros((3, 2)))
     safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), z32, f, np.full(2, 0.5), f32,
                   2.0, 8.0, 4.0, 6.0, 8.0, 1.0, 5.0)
     cos_tol()

@@ -453,8 +453,8 @@ def _particles(traj, m: int, p: DriverParams) -> tuple:
     """The particles ``traj`` (P, H, >= 4) as :func:`.kernels.safety_path` reads them: their
     positions (H, P, 2), headings and speeds (H, P) in single precision and their
     :func:`.kernels.particle_groups` (groups of ``SAFETY_GROUP`` for M >= 8 ego policies, else
-    one); then the cosines and sines (H, P) of the headings in double precision and the groups'
-    :func:`.kernels.group_motion` (:func:`.kernels.safety_rows`)."""
+    one); then the cosines and sines (H, P) of the headings in double precision
+    (:func:`.kernels.safety_rows`)."""
     t32 = np.asarray(traj, dtype=np.float32)
     pts = np.ascontiguousarray(t32[:, :, :2].transpose(1, 0, 2))
     o_speed = np.ascontiguousarray(t32[:, :, 3].T)
@@ -463,8 +463,7 @@ def _particles(traj, m: int, p: DriverParams) -> tuple:
     h64 = heading.astype(float)
     groups = kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size)
     h_cos, h_sin = np.cos(h64), np.sin(h64)
-    return (pts, heading, o_speed, groups, h_cos, h_sin,
-            kernels.group_motion(groups, heading, o_speed, h_cos, h_sin))
+    return pts, heading, o_speed, groups, h_cos, h_sin
 
 
 def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> tuple:
@@ -487,9 +486,9 @@ def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> 
 def _sliced(parts: tuple, steps: slice) -> tuple:
     """:func:`_particles`'s arrays at the horizon steps ``steps`` (the first axis of each)."""
     cut = (lambda a: np.ascontiguousarray(a[steps]))
-    pts, heading, speed, groups, h_cos, h_sin, motion = parts
+    pts, heading, speed, groups, h_cos, h_sin = parts
     return (cut(pts), cut(heading), cut(speed), (groups[0], *map(cut, groups[1:])), cut(h_cos),
-            cut(h_sin), tuple(map(cut, motion)))
+            cut(h_sin))
 
 
 def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams) -> bool:
@@ -539,7 +538,7 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
     m, h = path.x0.shape
     parts = _vehicle_particles(o, step_slice, m, p)
     if kernels.cos_tol() and _near(path, ego_len, ego_wid, o.length, o.width, parts[3], p):
-        pts, o_heading, o_speed, groups, h_cos, h_sin, motion = parts
+        pts, o_heading, o_speed, groups, h_cos, h_sin = parts
         half_len = np.float32(0.5 * (ego_len + o.length))
         half_wid = 0.5 * (ego_wid + o.width)
         decel = (float(p.safety_decel_lead), float(p.safety_decel_oncoming),
@@ -549,7 +548,7 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
             o_heading, o_speed, groups, path.ve, half_len, np.float32(half_wid),
             np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
             float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time), *decel,
-            weights, before, scale, h_cos, h_sin, motion)
+            weights, before, scale, h_cos, h_sin)
         if len(ri):
             # numpy's single-precision cosine (a vectorised one, not the C library's)
             kernels.safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), o_speed,
