@@ -109,6 +109,27 @@ def test_a_front_rolled_over_the_line_at_red_stops_where_it_is():
     assert decide("r", STOP_X - 0.2, 0.0)[0].point[0] == pytest.approx(STOP_X - 0.2)
 
 
+def test_standing_with_the_front_at_the_line_placed_there_costs_nothing_at_any_heading():
+    # roads benchmark, random seed 0: the ego stopped at red with its front 0.5 m before the
+    # line, on a lane heading -1.16 rad at x = 1426 m; the line placed at its front came out
+    # 1.7e-14 m behind the front, every policy, standing too, paid the stop-line term at every
+    # step, and the ego, with a car closing in behind, drove through the red
+    rng = np.random.default_rng(3)
+    end = np.array([1426.37, 844.42])
+    for _ in range(200):
+        heading = rng.uniform(-np.pi, np.pi)
+        d = np.array([np.cos(heading), np.sin(heading)])
+        gap = rng.uniform(0.0, STOP_MARGIN)
+        centre = end - (gap + 0.5 * L) * d
+        state = np.array([*centre, heading, 0.0, 0.0])
+        front = state[:2] + 0.5 * L * np.array([np.cos(state[2]), np.sin(state[2])])
+        seen_gap = float((end - front) @ d)  # as Rules.update places the line
+        stop = StopLine(end - (STOP_MARGIN + min(seen_gap - STOP_MARGIN, 0.0)) * d, d, "red")
+        rolled = state.copy()
+        rolled[:2] += 0.01 * d
+        assert stop_line_term(stop, np.stack([state, rolled]), L, P).tolist() == [0.0, P.g_stop_line]
+
+
 def test_yellow_stops_the_ego_only_when_it_can_stop_comfortably():
     # 10 m/s, 30 m: 1.7 m/s^2 <= row_comfort_decel
     assert decide("y", STOP_X - 30.0, 10.0)[0].reason == "yellow"

@@ -33,6 +33,10 @@ ENTERED = 2.0
 #: the ego stops with its front this far before a line it must stop at (m), so that the metre
 #: by metre approach of a stop does not end with the nose over the line
 STOP_MARGIN = 0.5
+#: a front less than this (m) past a line is at it: the line placed at the ego's front (below)
+#: is computed back from the front with a rounding error of about 1e-14 m, and a standing ego
+#: whose front came out that far past it paid the stop-line term as if it rolled over the line
+LINE_TOLERANCE = 1e-6
 #: a stop at a stop link counts when the ego is this slow (m/s) within this distance of the line (m)
 STOPPED_SPEED = 0.3
 STOPPED_GAP = 3.0
@@ -61,7 +65,8 @@ class StopLine:
 def stop_line_term(stop: StopLine | None, states, length: float, params: DriverParams) -> np.ndarray:
     """``g_stop_line`` (≤ 0) for states (N, >=4) that violate ``stop``, else 0 (N,).
 
-    A state violates the line when its front bumper is past it, or when it is too fast to stop
+    A state violates the line when its front bumper is past it (by more than ``LINE_TOLERANCE``),
+    or when it is too fast to stop
     before it at ``row_comfort_decel`` (``v^2 / (2 gap)`` larger). The second clause makes the ego
     approach a stop line at its speed and brake as a driver does; with the first alone it would
     only keep the line beyond its horizon and creep towards it (``docs/model.md``).
@@ -73,7 +78,7 @@ def stop_line_term(stop: StopLine | None, states, length: float, params: DriverP
     gap = (stop.point - front) @ stop.direction
     v = np.maximum(states[:, 3], 0.0)
     too_fast = v * v > 2.0 * params.row_comfort_decel * np.maximum(gap, 0.0)
-    bad = (gap < 0.0) | (too_fast & (v > STOPPED_SPEED))
+    bad = (gap < -LINE_TOLERANCE) | (too_fast & (v > STOPPED_SPEED))
     return np.where(bad, params.g_stop_line, 0.0)
 
 
