@@ -1554,6 +1554,19 @@ def gap_deficits(oh, op, om, s, cos_rel, o_speed, ve, half_len, min_gap, lead, o
 
 
 @njit(cache=True)
+def _first_seen(collided_row, seen, order):
+    """Mark the particles in contact before the first step (``collided_row`` (P,)) as seen and
+    list them, ascending, in ``order``; returns their count."""
+    cnt = 0
+    for j in range(collided_row.shape[0]):
+        seen[j] = collided_row[j]
+        if seen[j]:
+            order[cnt] = j
+            cnt += 1
+    return cnt
+
+
+@njit(cache=True)
 def safety_sums(om, oh, op, deficit, contact, weights, collided, scale, m, h):
     """The safety term's sums over one vehicle's particles: ``u_sum`` (M, H) of ``w_i u_i``
     with ``u = min(deficit / scale, 1)`` (float32, as numpy computes it) and ``u = 1`` from a
@@ -1574,12 +1587,7 @@ def safety_sums(om, oh, op, deficit, contact, weights, collided, scale, m, h):
     total = om.shape[0]
     for i in range(m):
         bi = 0 if one else i
-        cnt = 0
-        for j in range(n):
-            seen[j] = collided[bi, j]
-            if seen[j]:
-                order[cnt] = j
-                cnt += 1
+        cnt = _first_seen(collided[bi], seen, order)
         for k in range(h):
             r0 = q
             while q < total and om[q] == i and oh[q] == k:
@@ -1712,12 +1720,7 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     one = collided.shape[0] == 1
     for i in range(m):
         bi = 0 if one else i
-        cnt = 0
-        for j in range(n):
-            seen[j] = collided[bi, j]
-            if seen[j]:
-                order[cnt] = j
-                cnt += 1
+        cnt = _first_seen(collided[bi], seen, order)
         for k in range(h):
             ax, ay = x0[i, k], y0[i, k]
             cc, ss, kk = c[i, k], sn[i, k], kappa[i, k]
