@@ -1470,11 +1470,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     flag = np.zeros(n, dtype=np.bool_)
     for i in range(m):
         for k in range(h):
-            ax, ay = x0[i, k], y0[i, k]
-            cc, ss, kk = c[i, k], sn[i, k], kappa[i, k]
-            st = straight[i, k]
-            v = np.float64(ve[i, k])
-            ego_stop = v * response + v * v / (2.0 * brake)
+            ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
+                                                         response, brake)
             nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
                                  lateral, min_gap, contact_only, cand, flag)
             for q in range(nc):
@@ -1551,6 +1548,16 @@ def gap_deficits(oh, op, om, s, cos_rel, o_speed, ve, half_len, min_gap, lead, o
         out[q] = np.float32(_gap_deficit(s[q], cos_rel[q], vo, ve[om[q], oh[q]], half_len,
                                          min_gap, lead, oncoming, crossing, b, tr))
     return out
+
+
+@njit(cache=True)
+def _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k, response, brake):
+    """The ego's path circle at step ``k`` of policy ``i`` (its point, heading cosine and sine,
+    curvature, whether it is straight) and its stopping distance ``v response + v^2 / (2
+    brake)`` there."""
+    v = np.float64(ve[i, k])
+    return (x0[i, k], y0[i, k], c[i, k], sn[i, k], kappa[i, k], straight[i, k],
+            v * response + v * v / (2.0 * brake))
 
 
 @njit(cache=True)
@@ -1722,11 +1729,8 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         bi = 0 if one else i
         cnt = _first_seen(collided[bi], seen, order)
         for k in range(h):
-            ax, ay = x0[i, k], y0[i, k]
-            cc, ss, kk = c[i, k], sn[i, k], kappa[i, k]
-            st = straight[i, k]
-            v = np.float64(ve[i, k])
-            ego_stop = v * response + v * v / (2.0 * brake)
+            ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
+                                                         response, brake)
             nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
                                  lateral, min_gap, False, cand, flag)
             nr = 0
