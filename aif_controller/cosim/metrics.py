@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from ..model.geometry import obb_corners, obb_overlap
+from ..model.geometry import obb_corners, obb_overlap, separated
 from .interface import VehicleView
 
 CONFLICT_HORIZON = 3.0  # s
@@ -97,17 +97,9 @@ def conflicts(ego: VehicleView, others: Sequence[VehicleView]) -> np.ndarray:
     near = dx * dx + dy * dy <= (ra + rb) ** 2
     if not near.any():
         return np.zeros(n, dtype=bool)
-    # geometry._sat on every pair (the headings and sizes hold over the horizon)
-    ca, sa = np.cos(e[:, 2]), np.sin(e[:, 2])
-    cb, sb = np.cos(s[:, 2]), np.sin(s[:, 2])
-    hla, hwa = 0.5 * la, 0.5 * wa
-    hlb, hwb = 0.5 * length, 0.5 * width
-    c = np.abs(ca * cb + sa * sb)
-    sn = np.abs(sa * cb - ca * sb)
-    sep = np.abs(dx * ca + dy * sa) > hla + hlb * c + hwb * sn
-    sep |= np.abs(-dx * sa + dy * ca) > hwa + hlb * sn + hwb * c
-    sep |= np.abs(dx * cb + dy * sb) > hlb + hla * c + hwa * sn
-    sep |= np.abs(-dx * sb + dy * cb) > hwb + hla * sn + hwa * c
+    # the separating axes on every pair (the headings and sizes hold over the horizon)
+    sep = separated(dx, dy, np.cos(e[:, 2]), np.sin(e[:, 2]), 0.5 * la, 0.5 * wa,
+                    np.cos(s[:, 2]), np.sin(s[:, 2]), 0.5 * length, 0.5 * width)
     return (near & ~sep).any(axis=0)
 
 

@@ -53,10 +53,14 @@ def obb_overlap(a, b):
 
 def _sat(a, b, dx, dy):
     """Exact SAT test on flat (n, 5) box arrays with centre offsets ``(dx, dy) = b - a``."""
-    ca, sa = np.cos(a[:, 2]), np.sin(a[:, 2])
-    cb, sb = np.cos(b[:, 2]), np.sin(b[:, 2])
-    hla, hwa = 0.5 * a[:, 3], 0.5 * a[:, 4]
-    hlb, hwb = 0.5 * b[:, 3], 0.5 * b[:, 4]
+    return ~separated(dx, dy, np.cos(a[:, 2]), np.sin(a[:, 2]), 0.5 * a[:, 3], 0.5 * a[:, 4],
+                      np.cos(b[:, 2]), np.sin(b[:, 2]), 0.5 * b[:, 3], 0.5 * b[:, 4])
+
+
+def separated(dx, dy, ca, sa, hla, hwa, cb, sb, hlb, hwb):
+    """True where one of the four edge normals separates box a (heading cosine and sine ``ca``,
+    ``sa``, half length and width ``hla``, ``hwa``) from box b, whose centre is ``(dx, dy)``
+    from a's; every argument broadcasts."""
     # cos and sin of the relative heading: projections of b's axes on a's and vice versa
     c = np.abs(ca * cb + sa * sb)
     s = np.abs(sa * cb - ca * sb)
@@ -64,4 +68,4 @@ def _sat(a, b, dx, dy):
     sep |= np.abs(-dx * sa + dy * ca) > hwa + hlb * s + hwb * c  # a's width axis
     sep |= np.abs(dx * cb + dy * sb) > hlb + hla * c + hwa * s  # b's length axis
     sep |= np.abs(-dx * sb + dy * cb) > hwb + hla * s + hwa * c  # b's width axis
-    return ~sep
+    return sep
