@@ -146,6 +146,30 @@ def test_state_after_is_the_filter_run_step_by_step():
         assert s.accel == whole[k]
 
 
+def test_stopping_distance_is_the_ego_braking_step_by_step(road):
+    # the obvious reference: the ego's own bicycle step under the filtered full braking, one
+    # executed step at a time, until it stands
+    from aif_controller.model.kinematics import bicycle_step
+    rng = np.random.default_rng(5)
+    for params in (P, resolve_params([]).driver):
+        for _ in range(40):
+            v = float(rng.uniform(0.0, 30.0))
+            accel = float(rng.uniform(-6.0, 4.0))
+            start = motor.MotorState(accel, int(np.sign(accel - A0)), 0)
+            decel = float(rng.uniform(2.0, 8.0))
+            s, pedals, dist = np.array([0.0, 0.0, 0.0, v, 0.0]), start, 0.0
+            while s[3] > 0.0:
+                pedals = motor.after(pedals, [-decel], params)
+                nxt = bicycle_step(s, pedals.accel, 0.0, params.dt, 2.6)
+                dist += nxt[0] - s[0]
+                s = nxt
+            assert motor.stopping_distance(start, v, decel, params) == pytest.approx(dist, abs=1e-9)
+    # still on the accelerator, the foot needs longer; standing, it needs nothing
+    assert motor.stopping_distance(motor.MotorState(2.4, 1, 0), 1.0, 8.0, P) > \
+        motor.stopping_distance(motor.MotorState(-2.4, -1, 0), 1.0, 8.0, P)
+    assert motor.stopping_distance(motor.MotorState(), 0.0, 8.0, P) == 0.0
+
+
 @pytest.mark.parametrize("name,value", [("pedal_hold_time", "-0.1"), ("pedal_hold_accel", "0.5"),
                                         ("jerk_max", "0")])
 def test_motor_parameters_out_of_range(name, value):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from aif_controller.model import belief as bf
+from aif_controller.model import motor
 from aif_controller.model.norms import STOP_TOLERANCE, norm_context
 from aif_controller.model.params import DriverParams
 from aif_controller.model.road import Road
@@ -101,9 +102,11 @@ def test_a_front_rolled_over_the_line_at_red_stops_where_it_is():
     for over, v in ((0.05, 0.2), (0.3, 0.7), (1.0, 2.0)):
         stop, _, _ = decide("r", STOP_X + over, v)
         assert stop is not None and stop.reason == "red", (over, v)
-        # the line is where the front is: standing costs nothing, rolling on costs
-        assert stop.point[0] == pytest.approx(STOP_X + over)
-        standing, rolling = ego_at(STOP_X + over, 0.0), ego_at(STOP_X + over + 0.2, 0.0)
+        # the line is where full braking stops the front: standing there costs nothing, rolling
+        # on costs
+        at = STOP_X + over + motor.stopping_distance(motor.MotorState(), v, P.row_max_decel, P)
+        assert stop.point[0] == pytest.approx(at)
+        standing, rolling = ego_at(at, 0.0), ego_at(at + 0.2, 0.0)
         assert stop_line_term(stop, np.stack([standing, rolling]), L, P).tolist() == [0.0, P.g_stop_line]
     # in the margin before the line, too, the line is the front
     assert decide("r", STOP_X - 0.2, 0.0)[0].point[0] == pytest.approx(STOP_X - 0.2)
@@ -165,6 +168,41 @@ def test_give_way_link_yields_to_a_coming_foe_only():
     major = Rules(road, WEST_EAST, L).update(ego_at(-30.0, 8.0), {},
                                              [Seen(np.array([1.75, -30.0, np.pi / 2, 10.0]), L)], P)
     assert major[0] is None
+
+
+def test_a_give_way_taken_is_not_broken_off_where_the_ego_can_no_longer_stop_before_the_line():
+    # roads benchmark, grid seed 6: the ego started up at a green without priority with no foe
+    # within yield_gap; 0.4 s later, at 1 m/s with its front 0.26 m before the line and its foot
+    # still on the accelerator, an oncoming foe came within yield_gap. The line the rule placed
+    # could not be kept by any policy, and the ego rolled onto the junction under a yield rule
+    road = Road.from_net_file(PRIORITY_NET)
+    route = ("south_in", "north_out")
+    line_y = -7.5
+
+    def minor_ego(front_y, v):
+        return np.array([1.75, front_y - L / 2, np.pi / 2, v, 0.0])
+
+    foe = [Seen(np.array([-30.0, -1.75, 0.0, 10.0]), L)]  # west_in, 2.5 s from its line
+    pulling = motor.MotorState(2.4, 1, 0)
+    assert motor.stopping_distance(pulling, 1.0, P.row_max_decel, P) > 0.2
+    rules = Rules(road, route, L)
+    assert rules.update(minor_ego(line_y - 0.2, 1.0), {}, foe, P, pulling)[0] is None
+    # taken: rolling on over the line, the foe coming does not stop it
+    assert rules.update(minor_ego(line_y + 0.3, 1.5), {}, foe, P, pulling)[0] is None
+    # a stop ends it: standing there, the ego waits with the line at its front
+    stop, _ = rules.update(minor_ego(line_y + 0.3, 0.0), {}, foe, P, motor.MotorState(-2.0, -1, 0))
+    assert stop is not None and stop.reason == "yield"
+    assert stop.point[1] == pytest.approx(line_y + 0.3)
+    # standing where it took the gap, it yields
+    stop, _ = Rules(road, route, L).update(minor_ego(line_y - 0.2, 0.0), {}, foe, P)
+    assert stop is not None and stop.reason == "yield" and stop.point[1] == pytest.approx(line_y - 0.2)
+    # braking already, it can stop before the line: it yields, the line where it can stop
+    braking = motor.MotorState(-4.8, -1, 0)
+    reach = motor.stopping_distance(braking, 2.0, P.row_max_decel, P)
+    assert 0.0 < reach < 0.4
+    stop, _ = Rules(road, route, L).update(minor_ego(line_y - 0.4, 2.0), {}, foe, P, braking)
+    assert stop is not None and stop.reason == "yield"
+    assert stop.point[1] == pytest.approx(line_y - 0.4 + reach)
 
 
 def test_green_light_ego_stops_when_its_exit_is_blocked():

@@ -156,7 +156,7 @@ class Driver:
         ego_state = np.asarray(ego_state, float)
         others, resets, caps = self._perceive(step, ego_state, percepts, signals or {})
         seen = [Seen(self.tracked[o.id].mean_state(), o.length) for o in others]
-        stop, v_limit = self.rules.update(ego_state, signals or {}, seen, p)
+        stop, v_limit = self.rules.update(ego_state, signals or {}, seen, p, self.pedals)
         v_des = v_limit if self.follow_limit and np.isfinite(v_limit) else self.v_des
         reach = ego_state[3] * p.horizon * p.dt + 30.0
         near = self.road.segments_near(ego_state[:2], reach)

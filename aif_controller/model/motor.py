@@ -60,6 +60,23 @@ def after(state: MotorState, accel, params: DriverParams) -> MotorState:
     return MotorState(float(out[0, -1]), int(side[0]), int(held[0]))
 
 
+def stopping_distance(state: MotorState, v: float, decel: float, params: DriverParams) -> float:
+    """The distance (m) covered from speed ``v`` (m/s) when the driver brakes at ``decel``
+    (m/s^2, > 0) from now on: the command filtered from ``state`` as every policy is, the speed
+    integrated as :func:`~aif_controller.model.kinematics.bicycle_step` integrates it
+    (semi-implicit Euler, ``v >= 0``)."""
+    if v <= 0.0:
+        return 0.0
+    dt = params.dt
+    jerk_steps = math.ceil((max(state.accel, 0.0) + decel) / max(params.jerk_max * dt, 1e-9))
+    n = hold_steps(params) + jerk_steps + math.ceil(v / (decel * dt)) + 2
+    speeds = v + dt * np.cumsum(apply(state, np.full(n, -float(decel)), params))
+    stopped = np.flatnonzero(speeds <= 0.0)
+    if len(stopped):
+        speeds[stopped[0]:] = 0.0
+    return float(dt * speeds.sum())
+
+
 def _filter(state: MotorState, flat, params: DriverParams):
     return kernels.motor_filter(flat, float(state.accel), int(state.side), int(state.held),
                                 float(params.pedal_hold_accel), hold_steps(params),

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from . import motor
 from .params import DriverParams
 from .road import SIGNAL_RED, Link, Road
 
@@ -117,6 +118,7 @@ class Rules:
         self.v_limit = float("nan")  # speed limit of the last normal lane the ego was on (m/s)
         self.committed: set[tuple[str, str]] = set()  # links it drives through on yellow
         self.stopped: set[tuple[str, str]] = set()  # stop links it has stopped at
+        self.crossing: set[tuple[str, str]] = set()  # give-way links it can no longer stop before
         self.reason = ""  # why the ego waits at this step ("" when it does not)
         self.link_state = ""  # live state of the ego's link into the next junction ("" if none)
 
@@ -135,8 +137,10 @@ class Rules:
                 return lane
         return -1
 
-    def update(self, ego_state, signals, others: list[Seen], params: DriverParams
-               ) -> tuple[StopLine | None, float]:
+    def update(self, ego_state, signals, others: list[Seen], params: DriverParams,
+               pedals: motor.MotorState = motor.MotorState()) -> tuple[StopLine | None, float]:
+        """``pedals``: the driver's pedal state (its stopping distance, ``docs/model.md``,
+        Traffic rules of the ego)."""
         road = self.road
         ego_state = np.asarray(ego_state, float)
         self.reason = ""
@@ -155,6 +159,8 @@ class Rules:
         if gap < -ENTERED:
             return None, self.v_limit
         v = max(float(ego_state[3]), 0.0)
+        # how far the front travels before it stands, braking at row_max_decel from now on
+        reach = motor.stopping_distance(pedals, v, params.row_max_decel, params)
         need = v * v / (2.0 * max(gap, 1e-3)) if v > 0.5 else 0.0  # deceleration to stop at the line
         # at red the ego drives on only if even row_max_decel would not stop it before it counts
         # as having entered: a car whose front rolled a little over the line stops there
@@ -180,17 +186,26 @@ class Rules:
                     self.stopped.add(key)
                 else:
                     reason = "stop"
-            if not reason and (state in GIVE_WAY_STATES or state in STOP_STATES) \
-                    and self._foe_coming(own, signals, others, params, ego_state):
-                reason = "yield"
+            if not reason and (state in GIVE_WAY_STATES or state in STOP_STATES):
+                # a driver who can no longer stop before the line has taken the gap: a foe
+                # that comes within yield_gap after that does not stop it (a stop ends that)
+                if v < STOPPED_SPEED:
+                    self.crossing.discard(key)
+                elif reach > max(gap, 0.0) + LINE_TOLERANCE:
+                    self.crossing.add(key)
+                if key not in self.crossing and self._foe_coming(own, signals, others, params, ego_state):
+                    reason = "yield"
         if not reason and self._exit_blocked(own, others):
             reason = "blocked"
         if not reason:
             return None, self.v_limit
         self.reason = reason
-        # STOP_MARGIN before the line; a front already past that cannot back up: the line is
-        # where the front is, so that standing costs nothing and rolling on costs as crossing does
-        shift = STOP_MARGIN + min(gap - STOP_MARGIN, 0.0)
+        # STOP_MARGIN before the line, or nearer it where the ego cannot stop that soon (at red
+        # up to ENTERED past it); a front already past that cannot back up: the line is where
+        # the front is, so that standing costs nothing and rolling on costs as crossing does
+        room = gap + ENTERED if reason == "red" else gap
+        ahead = max(gap - STOP_MARGIN, min(reach, room), 0.0)  # the line ahead of the front (m)
+        shift = gap - ahead
         return StopLine(point - shift * direction, direction.copy(), reason), self.v_limit
 
     def _links(self, lane: int) -> list[Link]:
