@@ -150,7 +150,7 @@ def random_trips(net: Path, out_routes: Path, seed: int, begin: float, end: floa
            "-r", str(out_routes), "-b", str(begin), "-e", str(end), "-p", str(period),
            "--seed", str(seed), "--validate", "--fringe-factor", "5", "--prefix", prefix,
            "--vehicle-class", "passenger", "--min-distance", str(min_distance),
-           "--trip-attributes", 'departLane="best" departSpeed="max"']
+           "--trip-attributes", 'departLane="best"', "--fringe-start-attributes", 'departSpeed="max"']
     subprocess.run(cmd, check=True, capture_output=True, env=tool_env())
 
 

@@ -34,3 +34,24 @@ def test_a_short_highway_run_goes_through_end_to_end(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["1", "0"], row  # one run, none failed
     assert (tmp_path / "runs.csv").exists() and (tmp_path / "roads.md").exists()
+
+
+def test_sumo_traffic_enters_at_speed_only_from_the_fringe(tmp_path):
+    # random seed 4 of the benchmark: a car departing in the middle of the net at departSpeed
+    # "max" appeared at 15.9 m/s 0.5 m behind the ego, which had just changed into its lane
+    import xml.etree.ElementTree as ET
+
+    import sumolib
+    sys.path.insert(0, str(BENCH.parent))
+    import roads
+    net = roads.build_net("grid", tmp_path)
+    routes = tmp_path / "traffic.rou.xml"
+    roads.random_trips(net, routes, 3, 0.0, 60.0, 1.0, "t", 50.0)
+    sumo_net = sumolib.net.readNet(str(net))
+    kinds = set()
+    for veh in ET.parse(routes).getroot().iter("vehicle"):
+        first = sumo_net.getEdge(veh.find("route").get("edges").split()[0])
+        fringe = first.is_fringe()
+        kinds.add(fringe)
+        assert (veh.get("departSpeed") == "max") == fringe, (veh.get("id"), first.getID())
+    assert kinds == {True, False}  # both kinds of start were drawn
