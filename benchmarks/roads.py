@@ -212,6 +212,7 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
   <processing>
     <time-to-teleport value="-1"/><collision.action value="warn"/>
     <collision.mingap-factor value="0"/><collision.check-junctions value="true"/>
+    <default.departspeed value="0"/>
   </processing>
   <report><no-step-log value="true"/></report>
 </configuration>

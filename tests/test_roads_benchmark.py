@@ -34,6 +34,10 @@ def test_a_short_highway_run_goes_through_end_to_end(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["1", "0"], row  # one run, none failed
     assert (tmp_path / "runs.csv").exists() and (tmp_path / "roads.md").exists()
+    # cars without a departSpeed of their own (those starting inside the net) depart standing:
+    # SUMO's own default is "avg"
+    assert '<default.departspeed value="0"/>' in (tmp_path / "runs" / "highway" / "seed0" /
+                                                   "run.sumocfg").read_text()
 
 
 def test_sumo_traffic_enters_at_speed_only_from_the_fringe(tmp_path):
