@@ -205,6 +205,26 @@ def test_a_give_way_taken_is_not_broken_off_where_the_ego_can_no_longer_stop_bef
     assert stop.point[1] == pytest.approx(line_y - 0.4 + reach)
 
 
+def test_the_room_before_the_line_ends_at_the_rear_of_a_vehicle_ahead_in_the_lane():
+    # docs/model.md, Standing inside a junction: standing within line_standing_distance of the
+    # line counts as in the junction only where no vehicle of the ego's lane is ahead of it
+    road = Road.from_net_file(PRIORITY_NET)
+    route = ("south_in", "north_out")
+
+    def northbound(front_y, v=0.0, x=1.75):
+        return np.array([x, front_y - L / 2, np.pi / 2, v, 0.0])
+
+    rules = Rules(road, route, L)
+    rules.update(northbound(-30.0), {}, [], P)
+    assert rules.room == float("inf")
+    ahead, behind = Seen(northbound(-10.0)[:4], L), Seen(northbound(-40.0)[:4], L)
+    oncoming = Seen(np.array([-1.75, -20.0, -np.pi / 2, 0.0]), L)  # the other lane
+    rules.update(northbound(-30.0), {}, [behind, oncoming, ahead], P)
+    assert rules.room == pytest.approx(-7.5 - (-10.0 - L))  # from the line to its rear
+    rules.update(northbound(-30.0), {}, [behind, oncoming], P)
+    assert rules.room == float("inf")
+
+
 def test_green_light_ego_stops_when_its_exit_is_blocked():
     queue = Seen(np.array([10.0, -1.75, 0.0, 0.0]), L)  # stopped just beyond the junction
     stop, _, _ = decide("G", -30.0, 10.0, others=[queue])

@@ -132,7 +132,7 @@ ARM_EDGES = """<edges>
 """
 
 
-@pytest.mark.parametrize("gap", [0.01, 0.5])
+@pytest.mark.parametrize("gap", [0.01, 0.5, 2.01, 8.0])
 def test_the_ego_moves_off_a_give_way_line_with_nothing_coming(tmp_path, gap):
     # docs/model.md, Standing inside a junction: at rest with its front GAP m before the
     # give-way line of the 120° turn, the road free and no rule telling it to wait, the ego

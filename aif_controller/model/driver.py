@@ -164,8 +164,10 @@ class Driver:
         end = self.route_end
         if end is not None and np.hypot(*(end.point - ego_state[:2])) > reach + end.DEPTH:
             end = None  # beyond anything the horizon can reach
+        # standing near the line counts as in the junction, not behind a vehicle ahead
+        line_standing = min(p.line_standing_distance, self.rules.room)
         ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals,
-                       self.wheelbase, end, self.off_route)
+                       self.wheelbase, end, self.off_route, line_standing)
 
         # (with looming observations each policy has its own, computed in evaluate)
         g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"

@@ -83,7 +83,7 @@ RANGES: dict[str, Range] = {
     "severity_speed": _r(0, 1e3, True), "severity_min": _r(0, 1e3),
     "g_stop_line": _r(-1e9, 0), "yield_gap": _r(0, 60, True),
     "g_junction_standing": _r(-1e9, 0), "junction_standing_speed": _r(0, 10),
-    "line_standing_distance": _r(0, 10),
+    "line_standing_distance": _r(0, 100),
     "g_lane_choice": _r(-1e9, 0), "lane_choice_distance": _r(1, 10000),
     "pref_speed_quadratic_max": _r(0, 100, True), "pref_accel_quadratic_max": _r(0, 16, True),
     "pref_steer_rate_quadratic_max": _r(0, 2.44, True), "comfort_lateral_accel": _r(0, 20, True),
@@ -192,7 +192,7 @@ class DriverParams:
     g_lane_change: float = -1000.0  # g_LC, at the lane boundary and in an opposite lane
     g_junction_standing: float = -1000.0  # per predicted step standing inside a junction (<= 0)
     junction_standing_speed: float = 1.0  # slower than this inside a junction is standing (m/s)
-    line_standing_distance: float = 2.0  # with no rule to wait, the front this close to a junction's stop line stands in the junction (m)
+    line_standing_distance: float = 30.0  # with no rule to wait and no vehicle ahead, the front this close to a junction's stop line stands in the junction (m)
     g_off_road: float = -15000.0  # g_LL
     g_lane_choice: float = -500.0  # per predicted step on a lane that does not lead to the route's next edge, within lane_choice_distance of its end (<= 0)
     lane_choice_distance: float = 100.0  # farther from the lane's end the lane-choice term falls as this over the distance (m)

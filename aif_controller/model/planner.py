@@ -60,6 +60,9 @@ class EgoModel:
     #: (n_lanes,) True for the route's lanes that do not lead to its next edge
     #: (:meth:`.Road.lanes_off_route`); None: every route lane leads on
     off_route: np.ndarray | None = None
+    #: with no rule to wait, the front this close to the stop line (m) stands in the junction
+    #: (the lane term); None: ``line_standing_distance``
+    line_standing: float | None = None
     #: the route's segments as the lane term's kernel reads them (:func:`_lane_rows`)
     lane_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -199,7 +202,8 @@ def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
                               float(params.junction_standing_speed), STARTING_ACCEL,
                               float(params.g_off_road),
                               float(params.g_lane_choice), float(params.lane_choice_distance),
-                              float(params.line_standing_distance))
+                              float(params.line_standing_distance if ego.line_standing is None
+                                    else ego.line_standing))
 
 
 def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:

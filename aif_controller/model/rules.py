@@ -121,6 +121,9 @@ class Rules:
         self.crossing: set[tuple[str, str]] = set()  # give-way links it can no longer stop before
         self.reason = ""  # why the ego waits at this step ("" when it does not)
         self.link_state = ""  # live state of the ego's link into the next junction ("" if none)
+        #: the room (m) before the ego's line that no perceived vehicle ahead of it on its lane
+        #: takes: from the line back to the rear of the nearest such vehicle (inf: none)
+        self.room = float("inf")
 
     def _route_lane(self, ego_state) -> int:
         lane = self.road.lane_at(ego_state[:2], float(ego_state[2]))
@@ -145,6 +148,7 @@ class Rules:
         ego_state = np.asarray(ego_state, float)
         self.reason = ""
         self.link_state = ""
+        self.room = float("inf")
         lane = self._route_lane(ego_state)
         if lane < 0 or road.lane_internal[lane]:
             return None, self.v_limit  # off the route, or on the junction: drive on
@@ -158,6 +162,7 @@ class Rules:
         gap = float((point - front) @ direction)
         if gap < -ENTERED:
             return None, self.v_limit
+        self.room = self._room(lane, point, direction, gap, others)
         v = max(float(ego_state[3]), 0.0)
         # how far the front travels before it stands, braking at row_max_decel from now on
         reach = motor.stopping_distance(pedals, v, params.row_max_decel, params)
@@ -207,6 +212,21 @@ class Rules:
         ahead = max(gap - STOP_MARGIN, min(reach, room), 0.0)  # the line ahead of the front (m)
         shift = gap - ahead
         return StopLine(point - shift * direction, direction.copy(), reason), self.v_limit
+
+    def _room(self, lane: int, point, direction, gap: float, others: list[Seen]) -> float:
+        """From the line (``point``, ``direction``) back to the rear of the nearest vehicle on
+        the ego's ``lane`` between the ego's front (``gap`` before the line) and the line (m,
+        at least 0; inf: none)."""
+        room = float("inf")
+        for o in others:
+            s = np.asarray(o.state, float)
+            if self.road.lane_at(s[:2], float(s[2])) != lane:
+                continue
+            rear = s[:2] - 0.5 * o.length * np.array([np.cos(s[2]), np.sin(s[2])])
+            r = float((point - rear) @ direction)
+            if r < gap:
+                room = min(room, max(r, 0.0))
+        return room
 
     def _links(self, lane: int) -> list[Link]:
         """The links from the ego's edge to the next edge of its route (every link without a route)."""
