@@ -208,8 +208,8 @@ class Rules:
         # STOP_MARGIN before the line, or nearer it where the ego cannot stop that soon (at red
         # up to ENTERED past it); a front already past that cannot back up: the line is where
         # the front is, so that standing costs nothing and rolling on costs as crossing does
-        room = gap + ENTERED if reason == "red" else gap
-        ahead = max(gap - STOP_MARGIN, min(reach, room), 0.0)  # the line ahead of the front (m)
+        farthest = gap + ENTERED if reason == "red" else gap  # the line at most this far ahead
+        ahead = max(gap - STOP_MARGIN, min(reach, farthest), 0.0)  # the line ahead of the front (m)
         shift = gap - ahead
         return StopLine(point - shift * direction, direction.copy(), reason), self.v_limit
 
