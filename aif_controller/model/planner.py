@@ -183,9 +183,10 @@ def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
     ``STARTING_ACCEL`` or more (``accel`` (N,), the acceleration that led to each state; None:
     none did), with its footprint inside a junction, which blocks
     it: the centre on an internal lane, or the front past the stop line of a lane that leads
-    into a junction or within ``line_standing_distance`` of it, but not while a rule tells the
-    ego to wait at that line (a nose over the line at red waits there rather than enter; with
-    no rule, nothing the ego could wait for is ahead of it at the line). ``g_off_road`` where the centre is on no lane
+    into a junction or within ``ego.line_standing`` of it (``line_standing_distance``, up to
+    the rear of a vehicle ahead on the ego's lane), but not while a rule tells the ego to wait
+    at that line (a nose over the line at red waits there rather than enter; with no rule,
+    nothing the ego could wait for is ahead of it there). ``g_off_road`` where the centre is on no lane
     and no junction. ``g_lane_choice`` times ``min(1, lane_choice_distance / d)`` where the
     nearest route lane does not lead to the route's next edge and ends ``d`` metres ahead
     (``docs/model.md``, Choosing the lane). Computed by :func:`.kernels.lane_terms`."""
