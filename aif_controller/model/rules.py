@@ -220,11 +220,10 @@ class Rules:
         room = float("inf")
         for o in others:
             s = np.asarray(o.state, float)
-            if self.road.lane_at(s[:2], float(s[2])) != lane:
-                continue
             rear = s[:2] - 0.5 * o.length * np.array([np.cos(s[2]), np.sin(s[2])])
             r = float((point - rear) @ direction)
-            if r < gap:
+            # the lane last: it costs what the rest of the test costs many times over
+            if r < gap and self.road.lane_at(s[:2], float(s[2])) == lane:
                 room = min(room, max(r, 0.0))
         return room
 
