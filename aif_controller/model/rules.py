@@ -158,7 +158,7 @@ class Rules:
             return None, self.v_limit
         segs = road.lane_segments(lane)
         point, direction = road.seg_b[segs[-1]], road.seg_dir[segs[-1]]
-        front = ego_state[:2] + 0.5 * self.length * np.array([np.cos(ego_state[2]), np.sin(ego_state[2])])
+        front = _bumper(ego_state, self.length, 1.0)
         gap = float((point - front) @ direction)
         if gap < -ENTERED:
             return None, self.v_limit
@@ -220,7 +220,7 @@ class Rules:
         room = float("inf")
         for o in others:
             s = np.asarray(o.state, float)
-            rear = s[:2] - 0.5 * o.length * np.array([np.cos(s[2]), np.sin(s[2])])
+            rear = _bumper(s, o.length, -1.0)
             r = float((point - rear) @ direction)
             # the lane last: it costs what the rest of the test costs many times over
             if r < gap and self.road.lane_at(s[:2], float(s[2])) == lane:
@@ -278,7 +278,7 @@ class Rules:
                 continue
             segs = road.lane_segments(lane)
             end, d = road.seg_b[segs[-1]], road.seg_dir[segs[-1]]
-            front = s[:2] + 0.5 * o.length * np.array([np.cos(s[2]), np.sin(s[2])])
+            front = _bumper(s, o.length, 1.0)
             gap = float((end - front) @ d)
             if gap < -ENTERED:
                 continue
@@ -303,6 +303,12 @@ class Rules:
                 if dist[0, k] <= road.seg_half_width[segs[k]] and along[0, k] - 0.5 * o.length < room:
                     return True
         return False
+
+
+def _bumper(state, length: float, side: float) -> np.ndarray:
+    """The middle of the front (``side`` 1) or rear (-1) bumper of a vehicle ``state`` (>= 3,)
+    x, y, theta of its centre, ``length`` (m) long."""
+    return state[:2] + side * 0.5 * length * np.array([np.cos(state[2]), np.sin(state[2])])
 
 
 def _wrap(a):
