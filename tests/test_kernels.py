@@ -685,3 +685,115 @@ def test_slip_bound_bounds_the_slip_angle():
         assert abs(b - w) <= eps
         b, eps = kernels._slip_bound(-x)
         assert abs(b + w) <= eps
+
+
+def stop_line_case(road: Road, rng: np.random.Generator, n: int = 40):
+    """Particles (n, 7) of a vehicle on a random lane with its end as the stop line to respect,
+    from 60 m before the line to 10 m past it (along the lane, or beyond its end), at speeds
+    from standing to 20 m/s: every branch of the right of way, and its thresholds near."""
+    lanes = [li for li in range(len(road.lane_ids)) if not road.lane_internal[li]]
+    lane = int(rng.choice(lanes))
+    segs = road.lane_segments(lane)
+    end = road.lane_end(lane)
+    s = end - rng.uniform(-10.0, 60.0)
+    s = float(np.clip(s, 0.0, end + 10.0))
+    k = segs[min(np.searchsorted(road.seg_s0[segs], s, side="right") - 1, len(segs) - 1)]
+    k = segs[0] if k < 0 else k
+    centre = road.seg_a[k] + (s - road.seg_s0[k]) * road.seg_dir[k]
+    p = np.zeros((n, 7))
+    p[:, :2] = centre + rng.normal(0, rng.choice([0.05, 0.5, 2.0]), (n, 2))
+    p[:, 2] = road.seg_heading[k] + rng.normal(0, rng.choice([0.02, 0.3]), n)
+    p[:, 3] = rng.choice([0.0, 0.3, 1.0]) * rng.uniform(0.0, 20.0, n)
+    p[:, 4] = rng.normal(0, 0.03, n)
+    p[:, 5] = rng.normal(0, 2.0, n)
+    p[:, 6] = rng.normal(0, 0.05, n)
+    ctx = NormContext(road.segments_near(centre, 80.0), segs, end, 4.2, 1.72)
+    return p, ctx
+
+
+@pytest.mark.parametrize("net", list(NETS))
+def test_scores_before_a_stop_line_match_the_reference(net, one_call):
+    """Near a stop line the compiled scores decide the right of way from approximate states
+    and leave whole candidates to the lane's bounds where the line cannot lower them
+    (``kernels._row_decide``, ``kernels._row_free``): the same scores and states as the numpy
+    code, bit for bit, with every product of the two norms."""
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(zlib.crc32(net.encode()) + 5)
+    scores = set()
+    for trial in range(40):
+        p, ctx = stop_line_case(road, rng)
+        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P, steer_walk=bool(trial % 2),
+                              accel_decay=0.9, steer_decay=1.0)
+        seed = int(rng.integers(2**32))
+        s_ref, sc_ref = ref.candidates(model, p, np.random.default_rng(seed))
+        s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
+        np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(sc_new, sc_ref)
+        np.testing.assert_array_equal(bf.transition(model, p, np.random.default_rng(seed)),
+                                      ref.transition(model, p, np.random.default_rng(seed)))
+        scores |= set(np.unique(sc_ref))
+    levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
+    assert {a * b for a in levels for b in levels} <= scores | {P.norm_p_gross ** 2}
+
+
+def test_row_decide_is_the_right_of_way_of_every_nearby_position():
+    """``kernels._row_decide`` of a position, where it decides, is ``_row_p`` of every position
+    within ``POS_TOL`` of it; and it decides most positions (not only the far ones)."""
+    from aif_controller.model import kernels as K
+
+    road = Road.from_net_file(NETS["crossing"])
+    rng = np.random.default_rng(11)
+    decided = total = 0
+    seen = set()
+    for _ in range(60):
+        p, ctx = stop_line_case(road, rng, n=20)
+        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P)
+        (dt, la, n_la, length, width, seg, row, row_s0, stop_s, cos_al, comfort, max_decel,
+         pm, pg, cap, a_max) = model.kernel_args
+        for x, y, _th, v, *_ in p:
+            got = K._row_decide(x, y, v, row, row_s0, stop_s, length, comfort, max_decel, pm, pg)
+            total += 1
+            if got < 0:
+                continue
+            decided += 1
+            seen.add(got)
+            for dx, dy in rng.uniform(-K.POS_TOL, K.POS_TOL, (8, 2)):
+                assert K._row_p(x + dx, y + dy, v, row, row_s0, stop_s, length, comfort,
+                                max_decel, pm, pg) == got
+    assert decided > 0.95 * total
+    assert seen == {1.0, P.norm_p_marginal, P.norm_p_gross}
+
+
+def test_row_free_candidates_stay_at_one():
+    """Every judged state of a candidate that ``kernels._row_free`` leaves to the lane alone has
+    the right of way's value 1 (its states stepped as ``kernels._score_exact`` steps them, in
+    any direction); and some candidates near the line are not free."""
+    from aif_controller.model import kernels as K
+
+    road = Road.from_net_file(NETS["crossing"])
+    rng = np.random.default_rng(12)
+    n_free = n_all = 0
+    for _ in range(60):
+        p, ctx = stop_line_case(road, rng, n=10)
+        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P)
+        (dt, la, n_la, length, width, seg, row, row_s0, stop_s, cos_al, comfort, max_decel,
+         pm, pg, cap, a_max) = model.kernel_args
+        for x, y, th, v, *_ in p:
+            a = rng.uniform(-a_max, a_max, 16)
+            free = np.empty(16, dtype=bool)
+            n_free += K._row_free(x, y, v, a, dt, la, n_la, row, row_s0, stop_s, length,
+                                  comfort, np.empty(len(row) + 1), free)
+            n_all += 16
+            for aj, ok in zip(a, free):
+                if not ok:
+                    continue
+                heading = th + rng.uniform(-np.pi, np.pi)  # any path of that length
+                vs = max(v + dt * aj, 0.0)
+                xs, ys = x + dt * vs * np.cos(heading), y + dt * vs * np.sin(heading)
+                for step in range(n_la + 1):
+                    if step:
+                        vs = max(vs + la * aj, 0.0)
+                        xs, ys = xs + la * vs * np.cos(heading), ys + la * vs * np.sin(heading)
+                    assert K._row_p(xs, ys, vs, row, row_s0, stop_s, length, comfort,
+                                    max_decel, pm, pg) == 1.0
+    assert 0.1 * n_all < n_free < 0.9 * n_all

@@ -120,6 +120,81 @@ def _stop_gap(px, py, row, row_s0, stop_s, length):
     return stop_s - (s + 0.5 * length)
 
 
+#: how far (m) :func:`_row_decide` takes a distance or an arc length of a state within
+#: ``POS_TOL`` of the exact one to be from the exact state's: ten times ``POS_TOL``
+GAP_TOL = 1e-5
+
+
+@njit(cache=True)
+def _row_decide(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross):
+    """:func:`_row_p` of a state known only to within ``POS_TOL`` (m) in position (its speed
+    ``v`` exact): its value where every position within that tolerance gives it, else -1
+    (undecided). The gap of :func:`_stop_gap` is bounded by an interval: the arc lengths of
+    every segment of ``row`` that may be the nearest (its distance, off by ``GAP_TOL`` and the
+    rounding of its square, below ``1e-13 r^2`` with ``r`` the distance from the segment's
+    start, not beyond the least upper bound of the distances), and the extension past the last
+    segment's end where the end may be reached; the value where the interval lies on one side
+    of every threshold."""
+    hi2 = np.inf  # the least upper bound of the squared distances
+    for k in range(row.shape[0]):
+        rx = px - row[k, 0]
+        ry = py - row[k, 1]
+        r2 = rx * rx + ry * ry
+        proj = rx * row[k, 2] + ry * row[k, 3]
+        t = min(max(proj, 0.0), row[k, 4])
+        hi2 = min(hi2, max(r2 - t * (2.0 * proj - t), 0.0) + 1e-13 * r2)
+    ub = math.sqrt(hi2) + 2.0 * GAP_TOL
+    ub2 = ub * ub
+    s_lo, s_hi = np.inf, -np.inf
+    for k in range(row.shape[0]):
+        rx = px - row[k, 0]
+        ry = py - row[k, 1]
+        r2 = rx * rx + ry * ry
+        proj = rx * row[k, 2] + ry * row[k, 3]
+        t = min(max(proj, 0.0), row[k, 4])
+        if r2 - t * (2.0 * proj - t) - 1e-13 * r2 <= ub2:
+            s_lo = min(s_lo, row_s0[k] + t)
+            s_hi = max(s_hi, row_s0[k] + t)
+    s_lo -= GAP_TOL
+    s_hi += GAP_TOL
+    last = row.shape[0] - 1
+    end = row_s0[last] + row[last, 4] - 1e-9
+    if s_hi >= end:
+        # past the end the extension (>= 0) adds on: where the end may or may not be reached,
+        # the interval spans both
+        ext = max((px - row[last, 5]) * row[last, 2] + (py - row[last, 6]) * row[last, 3], 0.0)
+        if s_lo >= end:
+            s_lo += max(ext - GAP_TOL, 0.0)
+        s_hi += ext + GAP_TOL
+    rnd = 1e-9 * (1.0 + abs(stop_s) + abs(s_hi))
+    g_lo = stop_s - (s_hi + 0.5 * length) - rnd
+    g_hi = stop_s - (s_lo + 0.5 * length) + rnd
+    v = max(v, 0.0)
+    if v < 0.5:
+        if g_lo > -0.5:
+            return 1.0
+        if g_hi > -0.5:
+            return -1.0
+    if g_hi <= 0.0:
+        req_lo = req_hi = np.inf
+    elif g_lo <= 0.0:
+        return -1.0
+    else:
+        # v^2 / (2 max(gap, 1e-9)) falls with the gap; its rounding is below 1e-15 of it
+        vv = v * v
+        req_lo = vv / (2.0 * max(g_hi, 1e-9)) * (1.0 - 1e-12)
+        req_hi = vv / (2.0 * max(g_lo, 1e-9)) * (1.0 + 1e-12)
+    if req_hi <= comfort:
+        return 1.0
+    if req_lo <= comfort:
+        return -1.0
+    if req_hi <= max_decel:
+        return p_marg
+    if req_lo <= max_decel:
+        return -1.0
+    return p_gross
+
+
 @njit(cache=True)
 def state_compliance(px, py, theta, v, seg, row, row_s0, stop_s, length, width, cos_aligned,
                      comfort, max_decel, p_marg, p_gross):
@@ -248,11 +323,14 @@ def _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, 
 
 
 @njit(cache=True)
-def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, cos_aligned,
-                p_marg, p_gross, floor):
-    """Lane-keeping ``p_n`` of a candidate from approximate states: the heading's cosine and
-    sine by rotation with :func:`_sincos` instead of the C library, within ``POS_TOL`` and
-    ``TRIG_TOL`` of the exact ones. Returns -1 where that does not decide the value."""
+def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, floor, with_row):
+    """``p_n`` of a candidate from approximate states: the heading's cosine and sine by
+    rotation with :func:`_sincos` instead of the C library, within ``POS_TOL`` and
+    ``TRIG_TOL`` of the exact ones (the speeds exact). ``with_row``: a state's lane-keeping
+    value times its :func:`_row_decide`, as :func:`_score_exact` multiplies them (without, the
+    stop line is known to leave every state at 1). Returns -1 where that does not decide the
+    value."""
     inv_lr = 2.0 / length
     sb, cb = _sincos(b)
     # (cm, sm): direction of motion, heading + beta; (c, s): heading
@@ -272,6 +350,10 @@ def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, cos_
         c, s = c * ct - s * st, s * ct + c * st
         cm, sm = cm * ct - sm * st, sm * ct + cm * st
         p = _lane_decide(xs, ys, c, s, seg, length, width, cos_aligned, p_marg, p_gross)
+        if p >= 0 and with_row:
+            r = _row_decide(xs, ys, vs, row, row_s0, stop_s, length, comfort, max_decel, p_marg,
+                            p_gross)
+            p = p * r if r >= 0 else -1.0
         if p < 0:
             undecided = True
         else:
@@ -445,6 +527,48 @@ def _nearest_first(x, y, seg, out):
     return kb
 
 
+@njit(cache=True, inline="always")
+def _row_free(x, y, v, a, dt, la_dt, n_la, row, row_s0, stop_s, length, comfort, proj, free):
+    """Which candidates of a particle at ``(x, y)`` with speed ``v`` and accelerations ``a``
+    (M,) the stop line ``row`` leaves at 1 (:func:`_row_p`) in every judged state, into
+    ``free`` (M,); returns how many. A state lies within the length of its path from the
+    particle (the sum of its steps, whose speeds are exact), so its arc length along ``row``
+    is at most the particle's projection on a segment plus that length, clipped to the segment
+    (past the last segment's end, plus the extension); the gap is at least the line's distance
+    from that, and the state at most at the candidate's highest speed. ``proj`` (K + 1,):
+    scratch."""
+    nk = row.shape[0]
+    last = nk - 1
+    for k in range(nk):
+        proj[k] = (x - row[k, 0]) * row[k, 2] + (y - row[k, 1]) * row[k, 3]
+    proj[nk] = (x - row[last, 5]) * row[last, 2] + (y - row[last, 6]) * row[last, 3]
+    end = row_s0[last] + row[last, 4] - 1e-9
+    rnd = 1e-9 * (1.0 + abs(stop_s)) + GAP_TOL
+    count = 0
+    for j in range(a.shape[0]):
+        aj = a[j]
+        vs = max(v + dt * aj, 0.0)
+        path = dt * vs
+        v_top = vs
+        for _ in range(n_la):
+            vs = max(vs + la_dt * aj, 0.0)
+            path += la_dt * vs
+            v_top = max(v_top, vs)
+        path = path * (1.0 + 1e-12) + GAP_TOL
+        s_max = -np.inf
+        for k in range(nk):
+            s_max = max(s_max, row_s0[k] + min(max(proj[k] + path, 0.0), row[k, 4]))
+        if s_max >= end:
+            s_max += max(proj[nk] + path, 0.0)
+        gap = stop_s - (s_max + 0.5 * length) - rnd - 1e-9 * abs(s_max)
+        ok = v_top < 0.5 and gap > -0.5
+        if not ok and gap > 0.0:
+            ok = v_top * v_top / (2.0 * max(gap, 1e-9)) * (1.0 + 1e-12) <= comfort
+        free[j] = ok
+        count += ok
+    return count
+
+
 @njit(cache=True)
 def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s, cos_aligned,
             comfort, max_decel, p_marg, p_gross, cap, a_max, d1=None):
@@ -463,9 +587,12 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
     if row.shape[0] > 0:
         floor *= floor  # the lowest product of the two norms
     seg = _near_segments(p, seg, dt, la_dt, n_la, a_max)
-    fast = row.shape[0] == 0
-    # the bounds of _lane_bounds take |phi| <= 0.5 as aligned
-    bounds = fast and seg.shape[0] > 0 and math.cos(0.5) >= cos_aligned + TRIG_TOL
+    # the bounds of _lane_bounds judge lane keeping alone (with a stop line, of the candidates
+    # it leaves at 1), and take |phi| <= 0.5 as aligned
+    lane_bounds = seg.shape[0] > 0 and math.cos(0.5) >= cos_aligned + TRIG_TOL
+    has_row = row.shape[0] > 0
+    free = np.ones(m, dtype=np.bool_)
+    proj = np.empty(row.shape[0] + 1)
     own = seg.copy()
     qb = np.empty(m)
     t_la = dt + n_la * la_dt
@@ -474,12 +601,17 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
         heading[k] = math.atan2(seg[k, 3], seg[k, 2])
     for i in range(n):
         x, y, th, v = p[i, 0], p[i, 1], p[i, 2], p[i, 3]
+        bounds = lane_bounds
+        if has_row:
+            n_free = _row_free(x, y, v, a[i], dt, la_dt, n_la, row, row_s0, stop_s, length,
+                               comfort, proj, free)
+            bounds = bounds and n_free > 0
         # the heading's cosine and sine where a candidate's states are computed
         trig = not bounds or not abs(th) <= 1e5
         c = math.cos(th) if trig else 0.0
         s = math.sin(th) if trig else 0.0
         kb = 0
-        if fast and seg.shape[0] > 1:
+        if seg.shape[0] > 1:
             # the segment nearest the particle first: the one that usually decides (the order
             # of the segments does not change a score)
             kb = _nearest_first(x, y, seg, own)
@@ -511,7 +643,7 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             todo = 0
             for j in range(m):
                 score[i, j] = min(qb[j], cap)
-                todo += qb[j] < 0.0
+                todo += qb[j] < 0.0 or not free[j]
         if todo == 0:
             continue
         if not trig:
@@ -519,16 +651,15 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             s = math.sin(th)
         for j in range(m):
             aj = a[i, j]
-            if bounds and qb[j] >= 0.0:
+            if bounds and qb[j] >= 0.0 and free[j]:
                 continue
             if d1 is not None:
                 beta[i, j] = _slip1(d1[i, j])
             b = beta[i, j]
             v1 = max(v + dt * aj, 0.0)
-            q = -1.0
-            if fast:
-                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own,
-                                cos_aligned, p_marg, p_gross, floor)
+            q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own, row,
+                            row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross,
+                            floor, has_row and not free[j])
             if q < 0:
                 q = _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row,
                                  row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg,
