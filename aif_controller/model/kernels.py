@@ -323,14 +323,31 @@ def _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, 
 
 
 @njit(cache=True)
-def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, row_s0,
-                stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, floor, with_row):
-    """``p_n`` of a candidate from approximate states: the heading's cosine and sine by
-    rotation with :func:`_sincos` instead of the C library, within ``POS_TOL`` and
-    ``TRIG_TOL`` of the exact ones (the speeds exact). ``with_row``: a state's lane-keeping
-    value times its :func:`_row_decide`, as :func:`_score_exact` multiplies them (without, the
-    stop line is known to leave every state at 1). Returns -1 where that does not decide the
-    value."""
+def _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, cos_aligned,
+                p_marg, p_gross, floor):
+    """Lane-keeping ``p_n`` of a candidate from approximate states: the heading's cosine and
+    sine by rotation with :func:`_sincos` instead of the C library, within ``POS_TOL`` and
+    ``TRIG_TOL`` of the exact ones (the speeds exact). Returns -1 where that does not decide
+    the value."""
+    return _score_approx(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, seg[:0],
+                         seg[:0, 0], 0.0, cos_aligned, 0.0, 0.0, p_marg, p_gross, floor, False)
+
+
+@njit(cache=True)
+def _score_fast_row(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                    stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, floor):
+    """:func:`_score_fast` with a stop line to respect: a state's lane-keeping value times its
+    :func:`_row_decide`, as :func:`_score_exact` multiplies them."""
+    return _score_approx(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, row,
+                         row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, floor,
+                         True)
+
+
+@njit(cache=True, inline="always")
+def _score_approx(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, seg, row, row_s0,
+                  stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, floor, with_row):
+    """The body of :func:`_score_fast` (``with_row`` False, compiled without the stop line)
+    and :func:`_score_fast_row` (True)."""
     inv_lr = 2.0 / length
     sb, cb = _sincos(b)
     # (cm, sm): direction of motion, heading + beta; (c, s): heading
@@ -641,9 +658,14 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
         if bounds:
             # the decided ones first, in a loop without branches
             todo = 0
-            for j in range(m):
-                score[i, j] = min(qb[j], cap)
-                todo += qb[j] < 0.0 or not free[j]
+            if has_row:
+                for j in range(m):
+                    score[i, j] = min(qb[j], cap)
+                    todo += (qb[j] < 0.0) | (not free[j])
+            else:
+                for j in range(m):
+                    score[i, j] = min(qb[j], cap)
+                    todo += qb[j] < 0.0
         if todo == 0:
             continue
         if not trig:
@@ -657,9 +679,13 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
                 beta[i, j] = _slip1(d1[i, j])
             b = beta[i, j]
             v1 = max(v + dt * aj, 0.0)
-            q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own, row,
-                            row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross,
-                            floor, has_row and not free[j])
+            if has_row and not free[j]:
+                q = _score_fast_row(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own,
+                                    row, row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg,
+                                    p_gross, floor)
+            else:
+                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own,
+                                cos_aligned, p_marg, p_gross, floor)
             if q < 0:
                 q = _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row,
                                  row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg,
