@@ -7,6 +7,7 @@ from __future__ import annotations
 import zlib
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -711,6 +712,22 @@ def stop_line_case(road: Road, rng: np.random.Generator, n: int = 40):
     return p, ctx
 
 
+#: the names of ``Transition.kernel_args``
+KERNEL_ARGS = ("dt", "la", "n_la", "length", "width", "seg", "row", "row_s0", "stop_s",
+               "cos_al", "comfort", "max_decel", "pm", "pg", "cap", "a_max")
+
+
+def stop_line_models(seed: int, n: int):
+    """60 :func:`stop_line_case` cases on the crossing net: the generator (its draws go on in
+    the test), the particles and the kernels' arguments by name."""
+    road = Road.from_net_file(NETS["crossing"])
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        p, ctx = stop_line_case(road, rng, n=n)
+        args = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P).kernel_args
+        yield rng, p, SimpleNamespace(**dict(zip(KERNEL_ARGS, args)))
+
+
 @pytest.mark.parametrize("net", list(NETS))
 def test_scores_before_a_stop_line_match_the_reference(net, one_call):
     """Near a stop line the compiled scores decide the right of way from approximate states
@@ -741,25 +758,19 @@ def test_row_decide_is_the_right_of_way_of_every_nearby_position():
     within ``POS_TOL`` of it; and it decides most positions (not only the far ones)."""
     from aif_controller.model import kernels as K
 
-    road = Road.from_net_file(NETS["crossing"])
-    rng = np.random.default_rng(11)
     decided = total = 0
     seen = set()
-    for _ in range(60):
-        p, ctx = stop_line_case(road, rng, n=20)
-        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P)
-        (dt, la, n_la, length, width, seg, row, row_s0, stop_s, cos_al, comfort, max_decel,
-         pm, pg, cap, a_max) = model.kernel_args
+    for rng, p, k in stop_line_models(11, 20):
+        args = (k.row, k.row_s0, k.stop_s, k.length, k.comfort, k.max_decel, k.pm, k.pg)
         for x, y, _th, v, *_ in p:
-            got = K._row_decide(x, y, v, row, row_s0, stop_s, length, comfort, max_decel, pm, pg)
+            got = K._row_decide(x, y, v, *args)
             total += 1
             if got < 0:
                 continue
             decided += 1
             seen.add(got)
             for dx, dy in rng.uniform(-K.POS_TOL, K.POS_TOL, (8, 2)):
-                assert K._row_p(x + dx, y + dy, v, row, row_s0, stop_s, length, comfort,
-                                max_decel, pm, pg) == got
+                assert K._row_p(x + dx, y + dy, v, *args) == got
     assert decided > 0.95 * total
     assert seen == {1.0, P.norm_p_marginal, P.norm_p_gross}
 
@@ -770,19 +781,15 @@ def test_row_free_candidates_stay_at_one():
     any direction); and some candidates near the line are not free."""
     from aif_controller.model import kernels as K
 
-    road = Road.from_net_file(NETS["crossing"])
-    rng = np.random.default_rng(12)
     n_free = n_all = 0
-    for _ in range(60):
-        p, ctx = stop_line_case(road, rng, n=10)
-        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P)
-        (dt, la, n_la, length, width, seg, row, row_s0, stop_s, cos_al, comfort, max_decel,
-         pm, pg, cap, a_max) = model.kernel_args
+    for rng, p, k in stop_line_models(12, 10):
+        dt, la, n_la, a_max = k.dt, k.la, k.n_la, k.a_max
+        args = (k.row, k.row_s0, k.stop_s, k.length, k.comfort, k.max_decel, k.pm, k.pg)
         for x, y, th, v, *_ in p:
             a = rng.uniform(-a_max, a_max, 16)
             free = np.empty(16, dtype=bool)
-            n_free += K._row_free(x, y, v, a, dt, la, n_la, row, row_s0, stop_s, length,
-                                  comfort, np.empty(len(row) + 1), free)
+            n_free += K._row_free(x, y, v, a, dt, la, n_la, k.row, k.row_s0, k.stop_s,
+                                  k.length, k.comfort, np.empty(len(k.row) + 1), free)
             n_all += 16
             for aj, ok in zip(a, free):
                 if not ok:
@@ -794,6 +801,5 @@ def test_row_free_candidates_stay_at_one():
                     if step:
                         vs = max(vs + la * aj, 0.0)
                         xs, ys = xs + la * vs * np.cos(heading), ys + la * vs * np.sin(heading)
-                    assert K._row_p(xs, ys, vs, row, row_s0, stop_s, length, comfort,
-                                    max_decel, pm, pg) == 1.0
+                    assert K._row_p(xs, ys, vs, *args) == 1.0
     assert 0.1 * n_all < n_free < 0.9 * n_all

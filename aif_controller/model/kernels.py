@@ -103,12 +103,8 @@ def _stop_gap(px, py, row, row_s0, stop_s, length):
     best = np.inf
     s_best = 0.0
     for k in range(row.shape[0]):
-        ax, ay, dx, dy, ln = row[k, 0], row[k, 1], row[k, 2], row[k, 3], row[k, 4]
-        rx = px - ax
-        ry = py - ay
-        proj = rx * dx + ry * dy
-        t = min(max(proj, 0.0), ln)
-        dist = math.sqrt(max(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0))
+        _, t, d2 = _row_foot(px, py, row, k)
+        dist = math.sqrt(d2)
         if dist < best:
             best = dist
             s_best = row_s0[k] + t
@@ -125,6 +121,19 @@ def _stop_gap(px, py, row, row_s0, stop_s, length):
 GAP_TOL = 1e-5
 
 
+@njit(cache=True, inline="always")
+def _row_foot(px, py, row, k):
+    """The squared distance ``r2`` of ``(px, py)`` from the start of segment ``k`` of ``row``,
+    the arc length ``t`` of its foot on the segment (clamped to it) and its squared distance
+    ``d2`` from the segment, as :func:`_stop_gap` computes them."""
+    rx = px - row[k, 0]
+    ry = py - row[k, 1]
+    r2 = rx * rx + ry * ry
+    proj = rx * row[k, 2] + ry * row[k, 3]
+    t = min(max(proj, 0.0), row[k, 4])
+    return r2, t, max(r2 - t * (2.0 * proj - t), 0.0)
+
+
 @njit(cache=True)
 def _row_decide(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross):
     """:func:`_row_p` of a state known only to within ``POS_TOL`` (m) in position (its speed
@@ -137,22 +146,14 @@ def _row_decide(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_ma
     of every threshold."""
     hi2 = np.inf  # the least upper bound of the squared distances
     for k in range(row.shape[0]):
-        rx = px - row[k, 0]
-        ry = py - row[k, 1]
-        r2 = rx * rx + ry * ry
-        proj = rx * row[k, 2] + ry * row[k, 3]
-        t = min(max(proj, 0.0), row[k, 4])
-        hi2 = min(hi2, max(r2 - t * (2.0 * proj - t), 0.0) + 1e-13 * r2)
+        r2, t, d2 = _row_foot(px, py, row, k)
+        hi2 = min(hi2, d2 + 1e-13 * r2)
     ub = math.sqrt(hi2) + 2.0 * GAP_TOL
     ub2 = ub * ub
     s_lo, s_hi = np.inf, -np.inf
     for k in range(row.shape[0]):
-        rx = px - row[k, 0]
-        ry = py - row[k, 1]
-        r2 = rx * rx + ry * ry
-        proj = rx * row[k, 2] + ry * row[k, 3]
-        t = min(max(proj, 0.0), row[k, 4])
-        if r2 - t * (2.0 * proj - t) - 1e-13 * r2 <= ub2:
+        r2, t, d2 = _row_foot(px, py, row, k)
+        if d2 - 1e-13 * r2 <= ub2:
             s_lo = min(s_lo, row_s0[k] + t)
             s_hi = max(s_hi, row_s0[k] + t)
     s_lo -= GAP_TOL
