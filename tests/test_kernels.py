@@ -357,6 +357,69 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
     assert in_path > 20 and (want_d == 0).mean() > 0.5  # both branches exercised
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_boxes_cull_no_pair_on_a_straight_path(seed):
+    """On a straight path (curvature 0) the safety term culls a vehicle's particles by the
+    boxes of their groups in the frame of the step's axis (``kernels._box_near``): no particle
+    of a pair with a deficit or a contact among every pair computed in numpy is culled, for
+    clouds elongated along random directions with their edges at the lateral reach, behind the
+    ego and at the far end of the gap's bound, far from the origin too; most particles are
+    culled, and both deficits and contacts are exercised."""
+    from aif_controller.model import kernels
+    from aif_controller.model.planner import _ego_path, _particles, _safety_deficit
+
+    rng = np.random.default_rng(10 + seed)
+    m, h, n = 40, 8, 40
+    half_len, half_wid = 0.5 * (4.2 + 4.5), 0.5 * (1.72 + 1.8)
+    lateral = half_wid + P.safety_lateral_margin
+    origin = rng.choice([0.0, 3000.0])
+    th = rng.uniform(-np.pi, np.pi)
+    ego = np.zeros((m, h, 5))
+    along = np.linspace(0, 40, h)[None] + rng.normal(0, 2.0, (m, 1))
+    ego[..., 2] = th + rng.normal(0, 0.05, (m, h))
+    ego[..., 0] = origin + along * np.cos(th)
+    ego[..., 1] = origin + along * np.sin(th)
+    ego[..., 3] = rng.uniform(0, 20, (m, h))  # a steering angle of 0: straight paths
+    traj = np.zeros((n, h, 7))
+    phi = th + rng.choice([0.0, 0.1, np.pi / 2, rng.uniform(-np.pi, np.pi)])
+    ahead = rng.uniform(-10, 120, h)  # from behind the ego to beyond the gap's bound
+    side = rng.choice([-1.0, 1.0]) * (lateral + rng.uniform(-1.0, 1.5, h))
+    ahead[:2], side[:2] = rng.uniform(-2, 2, 2), half_wid + rng.uniform(-1.0, 0.5, 2)  # touching
+    spread = rng.normal(0, 1, (n, h, 2)) * [rng.uniform(1, 10), rng.uniform(0.1, 1)]
+    cx = ego[0, :, 0] + ahead * np.cos(th) - side * np.sin(th)
+    cy = ego[0, :, 1] + ahead * np.sin(th) + side * np.cos(th)
+    traj[..., 0] = cx + spread[..., 0] * np.cos(phi) - spread[..., 1] * np.sin(phi)
+    traj[..., 1] = cy + spread[..., 0] * np.sin(phi) + spread[..., 1] * np.cos(phi)
+    traj[..., 2] = phi + rng.choice([0.0, np.pi, 1.2], (n, 1))
+    traj[..., 3] = rng.uniform(0, 20, (n, h))
+    want_d, want_c = ref.safety_deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
+    got_d, got_c = _safety_deficit(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
+    np.testing.assert_array_equal(got_d, np.asarray(want_d, dtype=np.float32))
+    np.testing.assert_array_equal(got_c, want_c)
+    assert (want_d > 0).sum() > 20 and want_c.sum() > 0
+    path = _ego_path(ego, 4.2, P)
+    size, members, grp, step = _particles(traj, m, P)[3]
+    assert (path.kappa == 0).all()
+    cand, flag = np.empty(n, dtype=np.int64), np.zeros(n, dtype=bool)
+    culled = 0
+    for only in (False, True):
+        needed = (want_c if only else (want_d > 0) | want_c)
+        for i in range(m):
+            for k in range(h):
+                v = np.float64(path.ve[i, k])
+                stop = v * P.safety_response_time + v * v / (2.0 * P.safety_brake)
+                nc = kernels._row_candidates(
+                    size, members, grp, step, k, path.x0[i, k], path.y0[i, k], path.c[i, k],
+                    path.sn[i, k], path.kappa[i, k], stop, np.float32(half_len),
+                    np.float32(half_wid), np.float32(lateral), P.safety_min_gap, only, cand,
+                    flag)
+                kept = np.zeros(n, dtype=bool)
+                kept[cand[:nc]] = True
+                assert not (needed[i, k] & ~kept).any()
+                culled += n - nc
+    assert culled > 0.5 * 2 * m * h * n
+
+
 @pytest.mark.parametrize("net", list(NETS))
 def test_on_lanes_matches_numpy(net):
     """The points on a lane (:func:`kernels.on_lanes`, which tries the segment of the point

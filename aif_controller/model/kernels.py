@@ -1353,57 +1353,140 @@ SAFETY_GROUP = 8
 
 
 @njit(cache=True)
-def _groups(pts, o_speed, a_min, size):
+def _axes(pts):
+    """Per step of ``pts`` (H, P, 2) the unit vector ``(ux, uy)`` (H,) of the principal axis of
+    its particles' positions (their covariance's, ``(1, 0)`` for a round or empty cloud): the
+    frame of :func:`_groups`' boxes, along which a vehicle's particles spread."""
+    h, n = pts.shape[0], pts.shape[1]
+    ux = np.ones(h)
+    uy = np.zeros(h)
+    for k in range(h):
+        mx = my = 0.0
+        for j in range(n):
+            mx += np.float64(pts[k, j, 0])
+            my += np.float64(pts[k, j, 1])
+        if n > 0:
+            mx /= n
+            my /= n
+        sxx = syy = sxy = 0.0
+        for j in range(n):
+            dx = np.float64(pts[k, j, 0]) - mx
+            dy = np.float64(pts[k, j, 1]) - my
+            sxx += dx * dx
+            syy += dy * dy
+            sxy += dx * dy
+        phi = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+        if phi == phi:  # NaN positions: any axis bounds nothing
+            ux[k], uy[k] = math.cos(phi), math.sin(phi)
+    return ux, uy
+
+
+#: columns of a group's row of :func:`particle_groups` (the whole step's too): the centre and
+#: radius of its circle, the longest stopping distance of a member, its box's centre and half
+#: extents along and across the step's axis; the step's rows end with that axis
+GRP_X, GRP_Y, GRP_RAD, GRP_REACH, GRP_BX, GRP_BY, GRP_E1, GRP_E2, STEP_UX, STEP_UY = range(10)
+
+
+@njit(cache=True)
+def _groups(pts, o_speed, a_min, size, ux, uy):
     """The particles of each step (``pts`` (H, P, 2)) in groups of ``size`` neighbours along
-    the longer side of their box (one group in index order where ``size >= P``): ``members``
-    (H, P), the particle indices group by group,
-    and per step and group its centre ``gx``, ``gy``, radius ``grad`` (every member within it,
-    in double precision from the single-precision positions) and the longest stopping distance
-    ``greach`` of a member, ``v^2 / (2 a_min)`` (H, G); then the same of the whole step as
-    one group, ``sx``, ``sy``, ``srad``, ``sreach`` (H,). What :func:`safety_path` culls with;
-    they depend on the particles alone, so a policy search computes them once per vehicle."""
+    the step's axis ``(ux, uy)`` (H,) (:func:`_axes`; one group in index order where
+    ``size >= P``): ``members`` (H, P), the particle indices group by group, and per step and
+    group its row ``grp`` (H, G, 8) (columns ``GRP_*``): the centre and radius of a circle
+    holding every member (in double precision from the single-precision positions), the
+    longest stopping distance of a member, ``v^2 / (2 a_min)``, and the centre and half
+    extents of a box in the step's frame holding every member (infinite where a member's
+    position is not finite). What :func:`safety_path` culls with; they depend on the particles
+    alone, so a policy search computes them once per vehicle."""
     h, n = pts.shape[0], pts.shape[1]
     ng = (n + size - 1) // size
     members = np.empty((h, n), dtype=np.int64)
-    gx = np.zeros((h, ng))
-    gy = np.zeros((h, ng))
-    grad = np.zeros((h, ng))
-    greach = np.zeros((h, ng))
+    grp = np.zeros((h, ng, 8))
     key = np.empty(n)
     for k in range(h):
-        lx, hx, ly, hy = np.inf, -np.inf, np.inf, -np.inf
-        for j in range(n):
-            px, py = np.float64(pts[k, j, 0]), np.float64(pts[k, j, 1])
-            lx, hx, ly, hy = min(lx, px), max(hx, px), min(ly, py), max(hy, py)
+        cx, cy = ux[k], uy[k]
         if ng > 1:
-            axis = 0 if hx - lx >= hy - ly else 1
             for j in range(n):
-                key[j] = pts[k, j, axis]
+                key[j] = cx * np.float64(pts[k, j, 0]) + cy * np.float64(pts[k, j, 1])
             members[k] = np.argsort(key, kind="mergesort")
         else:
             members[k] = np.arange(n)
         for g in range(ng):
             lx, hx, ly, hy = np.inf, -np.inf, np.inf, -np.inf
+            l1, h1, l2, h2 = np.inf, -np.inf, np.inf, -np.inf
             top = 0.0
+            bad = False
             for q in range(g * size, min((g + 1) * size, n)):
                 j = members[k, q]
                 px, py = np.float64(pts[k, j, 0]), np.float64(pts[k, j, 1])
                 lx, hx, ly, hy = min(lx, px), max(hx, px), min(ly, py), max(hy, py)
+                t1 = cx * px + cy * py
+                t2 = -cy * px + cx * py
+                l1, h1, l2, h2 = min(l1, t1), max(h1, t1), min(l2, t2), max(h2, t2)
+                bad = bad or not (abs(px) < np.inf and abs(py) < np.inf)
                 v = np.float64(o_speed[k, j])
                 top = max(top, v * v / (2.0 * a_min))
-            gx[k, g], gy[k, g] = 0.5 * (lx + hx), 0.5 * (ly + hy)
-            grad[k, g] = 0.5 * math.hypot(hx - lx, hy - ly) * (1.0 + 1e-12) + 1e-9
-            greach[k, g] = top
-    return members, gx, gy, grad, greach
+            row = grp[k, g]
+            row[GRP_X], row[GRP_Y] = 0.5 * (lx + hx), 0.5 * (ly + hy)
+            row[GRP_RAD] = 0.5 * math.hypot(hx - lx, hy - ly) * (1.0 + 1e-12) + 1e-9
+            row[GRP_REACH] = top
+            c1, c2 = 0.5 * (l1 + h1), 0.5 * (l2 + h2)
+            row[GRP_BX], row[GRP_BY] = cx * c1 - cy * c2, cy * c1 + cx * c2
+            # the projections and the centre's rotation back are rounded (1e-16 of the
+            # coordinates): covered many times over by the relative and absolute growth
+            row[GRP_E1] = np.inf if bad else 0.5 * (h1 - l1) * (1.0 + 1e-12) + 1e-9 * (
+                1.0 + abs(c1))
+            row[GRP_E2] = np.inf if bad else 0.5 * (h2 - l2) * (1.0 + 1e-12) + 1e-9 * (
+                1.0 + abs(c2))
+    return members, grp
 
 
 @njit(cache=True)
 def particle_groups(pts, o_speed, a_min, size):
-    """``size`` and :func:`_groups` of ``size`` and of the whole step: ``members``, ``gx``,
-    ``gy``, ``grad``, ``greach`` (H, G) and ``sx``, ``sy``, ``srad``, ``sreach`` (H,)."""
-    members, gx, gy, grad, greach = _groups(pts, o_speed, a_min, size)
-    _, sx, sy, srad, sreach = _groups(pts, o_speed, a_min, max(pts.shape[1], 1))
-    return size, members, gx, gy, grad, greach, sx[:, 0], sy[:, 0], srad[:, 0], sreach[:, 0]
+    """``size``, the ``members`` (H, P) and rows ``grp`` (H, G, 8) of :func:`_groups` of
+    ``size``, and the row of the whole step as one group with the step's axis (:func:`_axes`),
+    ``step`` (H, 10) (columns ``GRP_*``, ``STEP_UX``, ``STEP_UY``)."""
+    ux, uy = _axes(pts)
+    members, grp = _groups(pts, o_speed, a_min, size, ux, uy)
+    whole = _groups(pts, o_speed, a_min, max(pts.shape[1], 1), ux, uy)[1]
+    step = np.empty((pts.shape[0], 10))
+    step[:, :8] = whole[:, 0]
+    step[:, STEP_UX] = ux
+    step[:, STEP_UY] = uy
+    return size, members, grp, step
+
+
+@njit(cache=True, inline="always")
+def _box_near(bx, by, e1, e2, greach, ux, uy, ax, ay, c, sn, lateral, hl, ego_stop, min_gap,
+              contact_only, tol):
+    """False where no particle in the box of centre ``(bx, by)`` and half extents ``e1``
+    along ``(ux, uy)``, ``e2`` across it can make a pair of :func:`safety_path` with the ego
+    state at ``(ax, ay)`` on a straight path (curvature 0) of heading ``(c, sn)``: there a
+    pair's ``d`` and ``s`` are its single-precision lateral and longitudinal offsets, linear in
+    the particle's position, so their ranges over the box are exact. Every member is beside
+    the path (``|d| > lateral``), behind the ego (``s < -half_len``), or far enough ahead that
+    :func:`_beyond_gap` skips it (with ``greach`` the longest stopping distance of a member;
+    with ``contact_only``, ``s > half_len``), each with the margin of ``SAFETY_TOL`` (``tol``)
+    times the distances, far above single precision's rounding."""
+    dx = bx - ax
+    dy = by - ay
+    xc = c * dx + sn * dy
+    yc = -sn * dx + c * dy
+    ex = e1 * abs(c * ux + sn * uy) + e2 * abs(sn * ux - c * uy)
+    ey = e1 * abs(c * uy - sn * ux) + e2 * abs(c * ux + sn * uy)
+    marg = 2.0 * tol * (1.0 + abs(dx) + abs(dy) + 2.0 * (e1 + e2))
+    if abs(yc) - ey > lateral + marg:
+        return False
+    if xc + ex < -hl - marg:
+        return False
+    lo = xc - ex
+    if contact_only:
+        return not lo > hl + marg
+    # s >= lo > 0 and v_o^2 / (2 a_min) <= greach for every member: _beyond_gap's bound at
+    # least lo (1 - tol) - half_len - ego_stop - greach, its threshold at most
+    # min_gap + tol (1 + ego_stop + greach + half_len) plus tol s
+    return not (lo * (1.0 - tol) - hl - ego_stop - greach - min_gap
+                - tol * (1.0 + ego_stop + greach + hl) > marg)
 
 
 @njit(cache=True, inline="always")
@@ -1441,16 +1524,16 @@ def _grow(a, size):
 
 
 @njit(cache=True, inline="always")
-def _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid, lateral,
-                    min_gap, contact_only, cand, flag):
-    """The particles of step ``k`` that :func:`_group_near` does not cull for the ego state at
-    ``(ax, ay)`` on the path of heading ``(cc, ss)`` and curvature ``kk`` (float32) with the
-    stopping distance ``ego_stop`` (the whole step first, then each group of
-    :func:`particle_groups`), written to ``cand`` in index order (``flag``: False for every
-    particle, as it is left); their number. :func:`safety_path`'s culling."""
-    gsize, members, gx, gy, grad, greach, sx, sy, srad, sreach = groups
+def _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop, half_len,
+                    half_wid, lateral, min_gap, contact_only, cand, flag):
+    """The particles of step ``k`` that :func:`_group_near` (:func:`_box_near` on a straight
+    path) does not cull for the ego state at ``(ax, ay)`` on the path of heading ``(cc, ss)``
+    and curvature ``kk`` (float32) with the stopping distance ``ego_stop`` (the whole step
+    first, then each group of :func:`particle_groups`), written to ``cand`` in index order
+    (``flag``: False for every particle, as it is left); their number. :func:`safety_path`'s
+    culling."""
     n = members.shape[1]
-    ng = gx.shape[1]
+    ng = grp.shape[1]
     tol = SAFETY_TOL
     hl = np.float64(half_len)
     lat64 = np.float64(lateral)
@@ -1460,14 +1543,22 @@ def _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
         far, stop, grow = hl + np.float64(half_wid), 0.0, 0.0
     else:
         far, stop, grow = min_gap + ego_stop + lat64 + 3.0 * hl, ego_stop, 1.0
-    if not _group_near(sx[k], sy[k], srad[k], grow * sreach[k], axd, ayd, cd, sd, kd, lat64,
-                       far, stop, tol):
+    line = kk == np.float32(0.0)  # a straight path: the boxes bound d and s exactly
+    ux, uy = step[k, STEP_UX], step[k, STEP_UY]
+    # (the rows' values indexed one by one: a row's view of the array would cost its
+    # reference count on every ego state)
+    if not _near_row(step[k, GRP_X], step[k, GRP_Y], step[k, GRP_RAD], step[k, GRP_REACH],
+                     step[k, GRP_BX], step[k, GRP_BY], step[k, GRP_E1], step[k, GRP_E2], line,
+                     ux, uy, axd, ayd, cd, sd, kd, lat64, hl, far, stop, grow, ego_stop, min_gap,
+                     contact_only, tol):
         return 0
     nc = 0
     if ng > 1:
         for g in range(ng):
-            if _group_near(gx[k, g], gy[k, g], grad[k, g], grow * greach[k, g], axd, ayd, cd, sd,
-                           kd, lat64, far, stop, tol):
+            if _near_row(grp[k, g, GRP_X], grp[k, g, GRP_Y], grp[k, g, GRP_RAD],
+                         grp[k, g, GRP_REACH], grp[k, g, GRP_BX], grp[k, g, GRP_BY],
+                         grp[k, g, GRP_E1], grp[k, g, GRP_E2], line, ux, uy, axd, ayd, cd, sd,
+                         kd, lat64, hl, far, stop, grow, ego_stop, min_gap, contact_only, tol):
                 for q in range(g * gsize, min((g + 1) * gsize, n)):
                     flag[members[k, q]] = True
         for j in range(n):  # in index order
@@ -1480,6 +1571,17 @@ def _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
             cand[j] = j
         nc = n
     return nc
+
+
+@njit(cache=True, inline="always")
+def _near_row(gx, gy, grad, greach, bx, by, e1, e2, line, ux, uy, ax, ay, c, sn, kappa,
+              lateral, hl, far, stop, grow, ego_stop, min_gap, contact_only, tol):
+    """:func:`_box_near` of a group's box (a row's ``GRP_*``) on a straight path (``line``),
+    else :func:`_group_near` of its circle."""
+    if line:
+        return _box_near(bx, by, e1, e2, greach, ux, uy, ax, ay, c, sn, lateral, hl, ego_stop,
+                         min_gap, contact_only, tol)
+    return _group_near(gx, gy, grad, grow * greach, ax, ay, c, sn, kappa, lateral, far, stop, tol)
 
 
 @njit(cache=True, inline="always")
@@ -1603,7 +1705,9 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     ``lateral + r`` (``d`` is the signed distance to the circle, so it moves by at most the
     distance moved), or so far from the ego that ``s`` (at least the distance less
     ``lateral`` and ``2 half_len``) leaves that bound above ``min_gap``, with the margin, no
-    member is kept, and none is looked at.
+    member is kept, and none is looked at. On a straight path (curvature 0) the group's box in
+    the frame of the step's axis bounds ``d`` and ``s`` instead (:func:`_box_near`), tighter
+    for a vehicle's particles spread along its lane.
 
     Returns index arrays ``m``, ``h``, ``p`` (N,) in row-major order, ``s`` (N,), ``rel`` (N,),
     the particle's heading less the path's there (float32; its cosine is numpy's, computed by
@@ -1611,6 +1715,7 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     ``contact_only`` the pairs in contact alone, and a group is skipped where its centre is
     farther from the ego than ``half_len + half_wid`` plus its radius (``s`` is at least the
     distance less ``|d|``)."""
+    gsize, members, grp, step = groups
     m, h = x0.shape
     n = pts.shape[1]
     # the outputs grow as needed: a buffer for every pair would be fresh memory each call
@@ -1630,7 +1735,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         for k in range(h):
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
-            nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
+            nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop,
+                                 half_len, half_wid,
                                  lateral, min_gap, contact_only, cand, flag)
             for q in range(nc):
                 j = cand[q]
@@ -1855,6 +1961,7 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     turn its ``s`` and ``rel`` (float32), whose cosine numpy computes. Arguments as in
     :func:`safety_path` and :func:`safety_sums`; ``lead``, ``oncoming``, ``crossing`` as in
     :func:`gap_deficits`."""
+    gsize, members, grp, step = groups
     m, h = x0.shape
     n = pts.shape[1]
     u_sum = np.zeros((m, h))
@@ -1889,7 +1996,8 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         for k in range(h):
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
-            nc = _row_candidates(groups, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
+            nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop,
+                                 half_len, half_wid,
                                  lateral, min_gap, False, cand, flag)
             nr = 0
             pending = False

@@ -501,7 +501,9 @@ def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams
     (the circle of each step's particles against that box, ``kernels.particle_groups``): the
     distance less the half sizes, the lateral margin, ``safety_min_gap`` and both stopping
     distances (with a relative margin of 1e-4); then no pair has a deficit or a contact."""
-    sx, sy, srad, sreach = groups[6:]
+    step = groups[3]
+    sx, sy, srad, sreach = (step[:, c] for c in (kernels.GRP_X, kernels.GRP_Y,
+                                                kernels.GRP_RAD, kernels.GRP_REACH))
     reach = (0.5 * (ego_len + o_len + ego_wid + o_wid) + p.safety_lateral_margin + p.safety_min_gap
              + _stop_distance(path.v_max, p.safety_brake, p.safety_response_time))
     return kernels.near_box(path.lo, path.hi, sx, sy, srad, sreach, reach)
