@@ -4,6 +4,7 @@ to respect, with trust lost, and without look-ahead. Same generator seed, same d
 results must agree to floating-point noise (in practice they agree to the last bit)."""
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import replace
 from pathlib import Path
@@ -199,6 +200,22 @@ def test_collision_terms_match_the_reference(seed):
             np.testing.assert_array_equal(a, b)
         if step_slice == slice(None):
             assert (g_ref < 0).any() and (g_ref == 0).any()  # hits and misses both tested
+        # again, with the headings' cosines and sines kept from the first call: the same bits
+        g_again, hits_again = collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
+        np.testing.assert_array_equal(g_again, g_new)
+        for a, b in zip(hits_again, hits_new):
+            np.testing.assert_array_equal(a, b)
+    kept_all = []
+    for o in others:
+        for key, trig in o.cache.items():
+            if key[0] == "trig":
+                heading = o.traj[:, slice(*key[1:]), 2]
+                kept = np.isfinite(trig[..., 0])
+                np.testing.assert_array_equal(
+                    trig[kept], [(math.cos(a), math.sin(a)) for a in heading[kept]])
+                kept_all.append(kept.ravel())
+    kept_all = np.concatenate(kept_all)
+    assert kept_all.any() and not kept_all.all()  # only the pairs that needed them
 
 
 @pytest.mark.parametrize("shape", [(), (7,), (3, 4)])

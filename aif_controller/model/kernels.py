@@ -1153,7 +1153,7 @@ _LIBM_ROUTE = None
 
 @njit(cache=True)
 def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c, sev_speed,
-                   sev_min, g):
+                   sev_min, g, trig):
     """The collision part of ``g_prag`` of one other vehicle, added to ``g`` (M, h); returns
     the hit mask (M, P). As :func:`~aif_controller.model.planner.collision_terms` computes it,
     with the separating-axis test of :func:`~aif_controller.model.geometry.obb_overlap`.
@@ -1162,7 +1162,9 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
     same steps; ``before`` (M or 1, P): particles that collided at earlier steps. Pairs whose
     centres are farther apart than the sum of the boxes' circumradii cannot overlap, and an ego
     state outside the box of every particle's centre grown by that sum is no particle's pair: it
-    is skipped without looking at the particles.
+    is skipped without looking at the particles. ``trig`` (P, h, 2): the cosine and sine of
+    each particle's heading, NaN until a pair needs them (then computed here and kept: a
+    policy search tests the same particles in every iteration).
     """
     m, h = ego.shape[0], ego.shape[1]
     n = traj.shape[0]
@@ -1205,8 +1207,11 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
                     ca = math.cos(ego[mi, k, 2])
                     sa = math.sin(ego[mi, k, 2])
                     have_trig = True
-                cb = math.cos(traj[i, k, 2])
-                sb = math.sin(traj[i, k, 2])
+                cb = trig[i, k, 0]
+                if cb != cb:
+                    trig[i, k, 0] = cb = math.cos(traj[i, k, 2])
+                    trig[i, k, 1] = math.sin(traj[i, k, 2])
+                sb = trig[i, k, 1]
                 c = abs(ca * cb + sa * sb)
                 s = abs(sa * cb - ca * sb)
                 if (abs(dx * ca + dy * sa) > hla + hlb * c + hwb * s
@@ -2511,7 +2516,8 @@ def warm_up() -> None:
     u = np.full(2, 0.5)
     g = np.zeros((2, 3))
     collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
-                   np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g)
+                   np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g,
+                   np.full((2, 3, 2), np.nan))
     motor_filter(z, 0.0, 0, 0, -0.1, 1, 2.4)
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
                  np.ones(4))

@@ -327,8 +327,19 @@ def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other
                                            float(o.length), float(o.width),
                                            np.ascontiguousarray(o.weights, dtype=float), before,
                                            params.g_collision, params.severity_speed,
-                                           params.severity_min, g))
+                                           params.severity_min, g, _heading_trig(o, step_slice)))
     return g, hits
+
+
+def _heading_trig(o: Other, step_slice: slice) -> np.ndarray:
+    """The cosines and sines (P, h, 2) of ``o``'s predicted headings at the steps
+    ``step_slice`` that :func:`.kernels.collision_step` has needed so far (NaN for the
+    others), kept with ``o``: a policy search tests the same particles in every iteration."""
+    key = ("trig", step_slice.start, step_slice.stop, step_slice.step)
+    trig = o.cache.get(key)
+    if trig is None:
+        trig = o.cache[key] = np.full(o.traj[:, step_slice].shape[:2] + (2,), np.nan)
+    return trig
 
 
 def path_frame(ego_traj, wheelbase: float, points, kappa=None):
