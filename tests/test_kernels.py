@@ -236,6 +236,47 @@ def test_rollout_matches_stepping(shape, one_call):
         np.testing.assert_array_equal(got[..., k, :], s)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatch):
+    """A policy evaluation's executed policies and rollout in one call
+    (``planner._executed_rollout``) are the plain-Python motor filter (``slow_reference``)
+    and H steps of ``bicycle_step``, to the last bit, from pedal states on either pedal and
+    mid-hold, with commands that cross the hold's acceleration and exceed the jerk and the
+    actuation limits; and the same as the two calls it replaced (``executed``, ``rollout``)."""
+    from aif_controller.model import kernels
+    from aif_controller.model.kinematics import bicycle_step
+    from aif_controller.model.motor import MotorState
+    from aif_controller.model.planner import EgoModel, _executed_rollout, executed
+    from aif_controller.model.kinematics import rollout
+
+    if not kernels.libm_slip():
+        pytest.skip("numpy's tan and arctan are not the C library's here")
+    rng = np.random.default_rng(seed)
+    road = Road.from_net_file(NETS["road"])
+    m, h = 12, 20
+    state = np.array([3.0, -1.0, 0.4, rng.uniform(0, 15), 0.05])
+    policies = np.stack([rng.normal(0, 4.0, (m, h)), rng.normal(0, 1.0, (m, h))], axis=-1)
+    policies[: m // 2, :, 0] = rng.choice([-0.3, -0.1, 0.2, 3.0, -9.0], (m // 2, h))
+    for pedals in (MotorState(), MotorState(1.5, 1, 0), MotorState(-2.0, -1, 0),
+                   MotorState(-0.1, 1, 1)):
+        ego = EgoModel(road, 4.2, 1.72, 15.0, np.zeros(0, dtype=int), np.zeros(0, dtype=int),
+                       pedals=pedals)
+        done, traj = _executed_rollout(state, policies, ego, P)
+        a, _, _ = ref.motor_filter(policies[..., 0], pedals.accel, pedals.side, pedals.held,
+                                   P.pedal_hold_accel, P.pedal_hold_time, P.jerk_max, P.dt)
+        np.testing.assert_array_equal(done[..., 0], a)
+        np.testing.assert_array_equal(done[..., 1], policies[..., 1])
+        s = np.broadcast_to(state, (m, 5))
+        for k in range(h):
+            s = bicycle_step(s, done[:, k, 0], done[:, k, 1], P.dt, ego.wheelbase)
+            np.testing.assert_array_equal(traj[:, k], s)
+        old = executed(policies, ego, P)
+        np.testing.assert_array_equal(done, old)
+        np.testing.assert_array_equal(
+            traj, rollout(state, old[..., 0], old[..., 1], P.dt, ego.wheelbase))
+        assert (done[..., 0] != policies[..., 0]).any()  # the motor limits acted
+
+
 @pytest.mark.parametrize("net", list(NETS))
 def test_lane_term_matches_the_reference(net):
     from aif_controller.model.planner import EgoModel, lane_term

@@ -1281,23 +1281,48 @@ def rollout(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r):
     n, h = accel.shape
     out = np.empty((n, h, 5))
     for i in range(n):
-        x, y, th, v, d = s0[i, 0], s0[i, 1], s0[i, 2], s0[i, 3], s0[i, 4]
-        for k in range(h):
-            a = min(max(accel[i, k], -a_lim), a_lim)
-            w = min(max(steer_rate[i, k], -w_lim), w_lim)
-            v = max(v + dt * a, 0.0)
-            d = min(max(d + dt * w, -steer), steer)
-            b = math.atan(0.5 * math.tan(d))
-            x1 = x + dt * v * math.cos(th + b)
-            y1 = y + dt * v * math.sin(th + b)
-            th = th + dt * v / l_r * math.sin(b)
-            x, y = x1, y1
-            out[i, k, 0] = x
-            out[i, k, 1] = y
-            out[i, k, 2] = th
-            out[i, k, 3] = v
-            out[i, k, 4] = d
+        _rollout_row(s0[i], accel[i], steer_rate[i], dt, a_lim, w_lim, steer, l_r, out[i])
     return out
+
+
+@njit(cache=True, inline="always")
+def _rollout_row(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, out):
+    """One row of :func:`rollout`: the states (H, 5) into ``out`` from ``s0`` (5,) under
+    ``accel``, ``steer_rate`` (H,)."""
+    x, y, th, v, d = s0[0], s0[1], s0[2], s0[3], s0[4]
+    for k in range(accel.shape[0]):
+        a = min(max(accel[k], -a_lim), a_lim)
+        w = min(max(steer_rate[k], -w_lim), w_lim)
+        v = max(v + dt * a, 0.0)
+        d = min(max(d + dt * w, -steer), steer)
+        b = math.atan(0.5 * math.tan(d))
+        x1 = x + dt * v * math.cos(th + b)
+        y1 = y + dt * v * math.sin(th + b)
+        th = th + dt * v / l_r * math.sin(b)
+        x, y = x1, y1
+        out[k, 0] = x
+        out[k, 1] = y
+        out[k, 2] = th
+        out[k, 3] = v
+        out[k, 4] = d
+
+
+@njit(cache=True)
+def executed_rollout(s0, policies, a_prev, side, held, a0, n_hold, da, dt, a_lim, w_lim, steer,
+                     l_r):
+    """``planner.executed`` and :func:`rollout` of ``policies`` (M, H, 2) from the one state
+    ``s0`` (5,) in one call: the policies with their accelerations executed through the motor
+    limits from ``(a_prev, side, held)`` (:func:`motor_filter`), (M, H, 2), and the states
+    (M, H, 5) they reach, each row as the two kernels compute it."""
+    m, h = policies.shape[0], policies.shape[1]
+    done = np.empty((m, h, 2))
+    out = np.empty((m, h, 5))
+    for i in range(m):
+        _motor_row(policies[i, :, 0], a_prev, side, held, a0, n_hold, da, done[i, :, 0])
+        for k in range(h):
+            done[i, k, 1] = policies[i, k, 1]
+        _rollout_row(s0, done[i, :, 0], done[i, :, 1], dt, a_lim, w_lim, steer, l_r, out[i])
+    return done, out
 
 
 @njit(cache=True)
@@ -2411,24 +2436,31 @@ def motor_filter(a_cmd, a_prev, side, held, a0, n_hold, da):
     side_end = np.empty(n, dtype=np.int64)
     held_end = np.empty(n, dtype=np.int64)
     for i in range(n):
-        a, sd, hd = a_prev, side, held
-        for k in range(h):
-            aj = min(max(a_cmd[i, k], a - da), a + da)
-            want = 1 if aj > a0 else (-1 if aj < a0 else 0)
-            if want != 0 and sd != 0 and want != sd and hd < n_hold:
-                aj = a0  # the foot moves between the pedals: hold a0 first
-                want = 0
-            a = aj
-            if want == 0:
-                if hd < n_hold:
-                    hd += 1
-            else:
-                sd = want
-                hd = 0
-            out[i, k] = a
-        side_end[i] = sd
-        held_end[i] = hd
+        side_end[i], held_end[i] = _motor_row(a_cmd[i], a_prev, side, held, a0, n_hold, da,
+                                              out[i])
     return out, side_end, held_end
+
+
+@njit(cache=True, inline="always")
+def _motor_row(a_cmd, a_prev, side, held, a0, n_hold, da, out):
+    """One row of :func:`motor_filter`: the executed accelerations of ``a_cmd`` (H,) into
+    ``out`` (H,); returns ``side`` and ``held`` after the last step."""
+    a, sd, hd = a_prev, side, held
+    for k in range(a_cmd.shape[0]):
+        aj = min(max(a_cmd[k], a - da), a + da)
+        want = 1 if aj > a0 else (-1 if aj < a0 else 0)
+        if want != 0 and sd != 0 and want != sd and hd < n_hold:
+            aj = a0  # the foot moves between the pedals: hold a0 first
+            want = 0
+        a = aj
+        if want == 0:
+            if hd < n_hold:
+                hd += 1
+        else:
+            sd = want
+            hd = 0
+        out[k] = a
+    return sd, hd
 
 
 @njit(cache=True)
@@ -2523,6 +2555,8 @@ def warm_up() -> None:
                  np.ones(4))
     v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
     rollout(np.zeros((2, 5)), z, z, 0.2, 8.0, 1.22, 0.6, 1.3)
+    executed_rollout(np.zeros(5), np.zeros((2, 3, 2)), 0.0, 0, 0, -0.1, 1, 2.4, 0.2, 8.0, 1.22,
+                     0.6, 1.3)
     rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
     nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
     route_lookup(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros((2, 5)), np.ones(2),

@@ -705,8 +705,7 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
              ) -> Evaluation:
     """Roll the ego out under ``policies`` (M, H, 2), their accelerations executed through the
     motor limits from ``ego.pedals``, and score them."""
-    policies = executed(policies, ego, params)
-    traj = rollout(ego_state, policies[..., 0], policies[..., 1], params.dt, ego.wheelbase)  # (M, H, 5)
+    policies, traj = _executed_rollout(ego_state, policies, ego, params)  # (M, H, 2), (M, H, 5)
     g_ego, kappa = _ego_terms(ego, traj, policies, params)
     g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
     kappa = kappa if others else None
@@ -740,6 +739,24 @@ def policy_epistemic_value(ego_traj, others: list[Other], g_epist, params: Drive
     if params.observation_model == "looming" and others and params.epistemic_weight > 0:
         return looming.epistemic_value(ego_traj, others, params)
     return np.broadcast_to(np.asarray(g_epist, float)[:h], (m, h))
+
+
+def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
+    """:func:`executed` ``policies`` (M, H, 2) and the states (M, H, 5) they reach from
+    ``ego_state`` (5,) (:func:`.kinematics.rollout`); in one compiled call
+    (:func:`.kernels.executed_rollout`) where the C library's slip angles are numpy's."""
+    state = np.asarray(ego_state, dtype=float)
+    pol = np.asarray(policies, dtype=float)
+    if state.shape == (5,) and pol.ndim == 3 and np.ndim(ego.wheelbase) == 0 and kernels.libm_slip():
+        m = ego.pedals
+        return kernels.executed_rollout(
+            state, np.ascontiguousarray(pol), float(m.accel), int(m.side), int(m.held),
+            float(params.pedal_hold_accel), motor.hold_steps(params),
+            float(params.jerk_max * params.dt), float(params.dt), float(LIMITS.accel),
+            float(LIMITS.steer_rate), float(LIMITS.steer),
+            float(0.5 * np.asarray(ego.wheelbase, dtype=float)))
+    done = executed(pol, ego, params)
+    return done, rollout(state, done[..., 0], done[..., 1], params.dt, ego.wheelbase)
 
 
 def executed(policies, ego: EgoModel, params: DriverParams) -> np.ndarray:
