@@ -330,6 +330,37 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     return g
 
 
+def safety_accumulate(ego_traj, v_des: float, sums, befores, weights, params: DriverParams,
+                      actions=None):
+    """The numpy code of ``planner.safety_terms`` around the vehicles' sums, as it was: each
+    vehicle's ``u_sum``, ``seen_sum`` (M, H) (``sums``) and its particles in contact before the
+    first step (``befores``, (M or 1, P)) added, then the standstill and, with ``actions``
+    (M, H, 2), their comfort residuals once the trip has ended."""
+    from aif_controller.model.planner import action_terms
+
+    m, h = ego_traj.shape[:2]
+    g = np.zeros((m, h))
+    free = np.ones((m, h))
+    free0 = np.ones((m, 1))
+    for (u_sum, seen_sum), before, w in zip(sums, befores, weights):
+        g += params.g_safety * u_sum
+        free *= 1.0 - np.minimum(seen_sum, 1.0)
+        free0 = free0 * (1.0 - np.minimum(before @ w, 1.0))[:, None]
+    kernels_standstill(g, free, ego_traj[..., 3], v_des, params)
+    if actions is not None and (np.any(free < 1.0) or np.any(free0 < 1.0)):
+        ended = 1.0 - np.concatenate([np.broadcast_to(free0, (m, 1)), free[:, :-1]], axis=1)
+        g_accel, g_steer = action_terms(actions, params)
+        g -= ended * (g_accel + g_steer)
+    return g
+
+
+def kernels_standstill(g, free, v, v_des: float, params: DriverParams) -> None:
+    """The collision's end of the trip added to ``g`` in numpy (``kernels.standstill``)."""
+    from aif_controller.model.planner import speed_term
+
+    g += (1.0 - free) * (speed_term(0.0, v_des, params) - speed_term(v, v_des, params))
+
+
 def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float = SPEED_GAIN,
                     offset=0.0, brake: float | None = None) -> np.ndarray:
     """``planner.route_following`` as it was: one policy, a Python loop of H steps."""

@@ -541,6 +541,44 @@ def test_standstill_matches_numpy():
         np.testing.assert_array_equal(g, want)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_safety_accumulation_matches_numpy(seed):
+    """The safety term's sums over the vehicles, the standstill and the comfort of the actions
+    after a contact (:func:`kernels.safety_add`, :func:`kernels.safety_end`) are the numpy
+    code they replaced (``slow_reference.safety_accumulate``), to the last bit: sums above 1,
+    particles in contact before the first step for all policies or each, actions beyond the
+    comfort terms' knees, a NaN, without actions, and with no contact at all."""
+    from aif_controller.model import kernels
+
+    rng = np.random.default_rng(seed)
+    m, h, n = 30, 12, 20
+    traj = rng.normal(0, 10, (m, h, 5))
+    traj[..., 3] = rng.uniform(0, 30, (m, h))
+    actions = rng.normal(0, 3, (m, h, 2))
+    weights = [rng.dirichlet(np.ones(n)) for _ in range(3)]
+    for contact in (True, False):
+        sums = [(np.where(rng.random((m, h)) < 0.5, 0.0, rng.uniform(0, 1.5, (m, h))),
+                 np.where((rng.random((m, h)) < 0.5) | (not contact), 0.0,
+                          rng.uniform(0, 1.3, (m, h)))) for _ in weights]
+        if contact:
+            sums[0][1][0, 3] = np.nan  # numpy.minimum keeps a NaN
+        befores = [np.zeros((1, n), dtype=bool), rng.random((1, n)) < 0.2 * contact,
+                   rng.random((m, n)) < 0.1 * contact]
+        for act in (actions, None):
+            want = ref.safety_accumulate(traj, 15.0, sums, befores, weights, P, act)
+            g, free, free0 = np.zeros((m, h)), np.ones((m, h)), np.ones((m, 1))
+            for (u_sum, seen_sum), before, w in zip(sums, befores, weights):
+                kernels.safety_add(g, free, u_sum, seen_sum, P.g_safety)
+                free0 = free0 * (1.0 - np.minimum(before @ w, 1.0))[:, None]
+            kernels.safety_end(g, free, free0, traj,
+                               np.zeros((0, h, 2)) if act is None else act, 15.0,
+                               2 * P.pref_sigma_speed ** 2, P.pref_speed_quadratic_max,
+                               2 * P.pref_sigma_accel ** 2, P.pref_accel_quadratic_max,
+                               2 * P.pref_sigma_steer_rate ** 2, P.pref_steer_rate_quadratic_max)
+            np.testing.assert_array_equal(g, want)
+            assert (free < 1).any() == contact
+
+
 @pytest.mark.parametrize("knots", [1, 2, 6, 11])
 def test_knot_policies_match_numpy(knots):
     """A replan's candidates from their knot offsets (:func:`kernels.knot_policies`) are

@@ -2201,6 +2201,46 @@ def standstill(g, free, v, v_des, sigma2, q):
             g[i, k] += (1.0 - free[i, k]) * (st0 - _speed(v[i, k], v_des, np.inf, sigma2, q))
 
 
+@njit(cache=True)
+def safety_add(g, free, u_sum, seen_sum, g_safety):
+    """One vehicle's part of ``planner.safety_terms``, as its numpy code computed it: ``g +=
+    g_safety * u_sum`` and ``free *= 1 - minimum(seen_sum, 1)``, all (M, H)."""
+    m, h = g.shape
+    for i in range(m):
+        for k in range(h):
+            g[i, k] += g_safety * u_sum[i, k]
+            s = seen_sum[i, k]
+            free[i, k] *= 1.0 - (1.0 if s >= 1.0 else s)  # numpy.minimum: a NaN stays
+
+
+@njit(cache=True)
+def safety_end(g, free, free0, traj, actions, v_des, sigma2_v, q_v, sigma2_a, q_a, sigma2_w,
+               q_w):
+    """The end of ``planner.safety_terms``, as its numpy code computed it: the collision's end
+    of the trip (:func:`standstill`, the speeds of ``traj`` (M, H, >= 4)), and where some
+    contact is possible (``free`` (M, H) or ``free0`` (M, 1), the probabilities of none so far
+    and before the first step, below 1) and ``actions`` (M, H, 2) are given (M > 0), their
+    comfort residuals counted as a standstill's once the trip has ended before them: ``g -=
+    (1 - free_prev) (g_accel + g_steer)``; ``sigma2_*`` = ``2 sigma^2``, ``q_*`` the Huber
+    knees."""
+    standstill(g, free, traj[:, :, 3], v_des, sigma2_v, q_v)
+    m, h = g.shape
+    if actions.shape[0] == 0:
+        return
+    ended = False
+    for i in range(m):
+        ended = ended or free0[i, 0] < 1.0
+        for k in range(h):
+            ended = ended or free[i, k] < 1.0
+    if not ended:
+        return
+    for i in range(m):
+        for k in range(h):
+            prev = free0[i, 0] if k == 0 else free[i, k - 1]
+            g[i, k] -= (1.0 - prev) * (_comfort(actions[i, k, 0], sigma2_a, q_a)
+                                       + _comfort(actions[i, k, 1], sigma2_w, q_w))
+
+
 @njit(cache=True, inline="always")
 def _wrap(a):
     """``kinematics.wrap_angle`` of one angle (numpy's and Python's float remainder agree)."""
@@ -2564,6 +2604,10 @@ def warm_up() -> None:
     on_lanes(np.zeros((2, 2)), seg)
     knot_policies(np.zeros((3, 2)), np.ones((3, 2)), np.zeros((2, 2, 2)), 8.0, 1.22)
     standstill(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), 10.0, 0.5, 1.0)
+    safety_add(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), -1.0)
+    for m in (2, 0):
+        safety_end(np.zeros((2, 3)), np.ones((2, 3)), np.ones((2, 1)), np.zeros((2, 3, 5)),
+                   np.zeros((m, 3, 2)), 10.0, 0.5, 1.0, 0.02, 4.0, 0.02, 1.0)
     lo, hi, _ = ego_box(np.zeros((2, 3, 5)))
     near_box(lo, hi, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
     f = np.zeros((2, 3), dtype=np.float32)

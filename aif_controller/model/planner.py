@@ -666,15 +666,17 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
         if sums is None:
             continue  # no deficit, no contact: nothing to add
         u_sum, seen_sum = sums
-        g += params.g_safety * u_sum
-        free *= 1.0 - np.minimum(seen_sum, 1.0)
+        kernels.safety_add(g, free, u_sum, seen_sum, float(params.g_safety))
         free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
-    kernels.standstill(g, free, np.ascontiguousarray(ego_traj[..., 3], dtype=float), float(v_des),
-                       2 * params.pref_sigma_speed ** 2, float(params.pref_speed_quadratic_max))
-    if actions is not None and (np.any(free < 1.0) or np.any(free0 < 1.0)):
-        ended = 1.0 - np.concatenate([np.broadcast_to(free0, (m, 1)), free[:, :-1]], axis=1)
-        g_accel, g_steer = action_terms(actions, params)
-        g -= ended * (g_accel + g_steer)
+    # the standstill, and the actions' comfort residuals (action_terms) once the trip has ended
+    p = params
+    kernels.safety_end(g, free, np.ascontiguousarray(free0, dtype=float),
+                       np.ascontiguousarray(ego_traj, dtype=float),
+                       np.zeros((0, h, 2)) if actions is None
+                       else np.ascontiguousarray(actions, dtype=float),
+                       float(v_des), 2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
+                       2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
+                       2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max))
     return g
 
 
