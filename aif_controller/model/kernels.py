@@ -1604,6 +1604,22 @@ def _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop, 
 
 
 @njit(cache=True, inline="always")
+def _line_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, lateral, min_gap,
+                 contact_only):
+    """True where the path of the ego state at ``(ax, ay)`` is straight (``kk`` 0) and the box
+    of step ``k``'s particles (``step`` of :func:`particle_groups`) is out of its reach
+    (:func:`_box_near`): :func:`_row_candidates` would find none. Tested apart, before the
+    row's culling, as most ego states end here: inside it, among the tests of either shape,
+    it cost three times as much."""
+    if kk != np.float32(0.0):
+        return False
+    return not _box_near(step[k, GRP_BX], step[k, GRP_BY], step[k, GRP_E1], step[k, GRP_E2],
+                         step[k, GRP_REACH], step[k, STEP_UX], step[k, STEP_UY], np.float64(ax),
+                         np.float64(ay), np.float64(cc), np.float64(ss), np.float64(lateral),
+                         np.float64(half_len), ego_stop, min_gap, contact_only, SAFETY_TOL)
+
+
+@njit(cache=True, inline="always")
 def _near_row(gx, gy, grad, greach, bx, by, e1, e2, line, ux, uy, ax, ay, c, sn, kappa,
               lateral, hl, far, stop, grow, ego_stop, min_gap, contact_only, tol):
     """:func:`_box_near` of a group's box (a row's ``GRP_*``) on a straight path (``line``),
@@ -1765,6 +1781,9 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         for k in range(h):
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
+            if _line_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, lateral, min_gap,
+                            contact_only):
+                continue
             nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop,
                                  half_len, half_wid,
                                  lateral, min_gap, contact_only, cand, flag)
@@ -2026,9 +2045,12 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         for k in range(h):
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
-            nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop,
-                                 half_len, half_wid,
-                                 lateral, min_gap, False, cand, flag)
+            nc = 0  # (the particles in contact so far still count)
+            if not _line_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, lateral,
+                                min_gap, False):
+                nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk,
+                                     ego_stop, half_len, half_wid, lateral, min_gap, False, cand,
+                                     flag)
             nr = 0
             pending = False
             for q in range(nc):
