@@ -808,7 +808,7 @@ def cem_replan(ego_state, reference, ego: EgoModel, others: list[Other], g_epist
     # when every candidate collides, hard braking gives the lowest impact speed
     specs = ([(SPEED_GAIN, 0.0, None), (preferred_speed_gain(params), 0.0, None)]
              + ([(SPEED_GAIN, 0.0, b) for b in BRAKE_ANCHORS] if others else [])
-             + [(SPEED_GAIN, o, None) for o in swerves(ego, params)])
+             + [(SPEED_GAIN, o, None) for o in swerves(ego, params) + holds(ego_state, ego, params)])
     anchors = [reference[None], route_following_many(ego_state, ego, params, specs)]
     leading = _leading_on(ego)
     if leading is not None:  # a lane change onto the lanes that lead on along the route
@@ -989,6 +989,44 @@ def swerves(ego: EgoModel, params: DriverParams) -> list[np.ndarray]:
     width = float(np.median(ego.road.lane_width)) if len(ego.road.lane_width) else 3.5
     profile = np.where(np.arange(h) < h // 2, 1.0, 0.0)
     return [width * profile, -width * profile]
+
+
+#: the durations (s) for which the :func:`holds` anchors keep the ego's lateral offset
+HOLD_TIMES = (1.0, 2.0, 3.0)
+#: ... from this offset (m) from the route's lane centre on
+HOLD_MIN_OFFSET = 0.5
+
+
+def route_offset(ego_state, ego: EgoModel) -> float:
+    """The ego's lateral offset (m, + to the left) from the route's lane centreline, as
+    :func:`route_following` measures it (the nearest route sample aligned with the ego); 0
+    without route lanes nearby or none aligned."""
+    if len(ego.route_segs) == 0:
+        return 0.0
+    pts, heading, kappa = _route_samples(ego.road, ego.route_segs)
+    dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    s = np.asarray(ego_state, float)[None]
+    c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
+    j = kernels.route_lookup(pts, dirs, kappa, s, c, sn, s[:, 0], s[:, 1], COS_ALIGNED,
+                             CURVE_DECEL)[0][0]
+    if j < 0:
+        return 0.0
+    rel = s[0, :2] - pts[j]
+    return float(-dirs[j, 1] * rel[0] + dirs[j, 0] * rel[1])
+
+
+def holds(ego_state, ego: EgoModel, params: DriverParams) -> list[np.ndarray]:
+    """Offset profiles (H,) that keep the ego's present lateral offset from its route lane
+    (:func:`route_offset`) for each of ``HOLD_TIMES``, then return to the lane; none where the
+    ego is within ``HOLD_MIN_OFFSET`` of the lane centre. Seeds for the policy search: half-way
+    through a swerve, the route-following anchors pull back into the lane at once and the
+    :func:`swerves` go a full lane width out, while what clears an obstacle alongside is often
+    to stay where the ego is until it has passed (``docs/model.md``, Policy search and surprise)."""
+    e0 = route_offset(ego_state, ego)
+    if abs(e0) < HOLD_MIN_OFFSET:
+        return []
+    k = np.arange(params.horizon)
+    return [np.where(k < round(t / params.dt), e0, 0.0) for t in HOLD_TIMES]
 
 
 def _route_samples(road: Road, segs: np.ndarray):
