@@ -153,6 +153,17 @@ def test_new_scenarios_run_and_the_constant_baseline_collides(tmp_path, name, va
         assert np.all(v_other[t < moved] == pytest.approx(3.0)) and 4.2 <= moved <= 4.6
 
 
+def test_a_swerve_past_the_stopping_lead_stays_out_until_it_has_passed(tmp_path):
+    """v25_thw2.0, seed 29: the ego swerves half into the opposite lane to pass the lead, which
+    stops in its lane. When no anchor of a replan kept the present lateral offset
+    (planner.holds), the ego steered back before it had passed and hit the lead at 19.7 m/s."""
+    trace, summary = run_ok(LVB / "v25_thw2.0.sumocfg", tmp_path, controller="active_inference",
+                            seed=29)
+    assert summary["outcome"] != "collision", summary
+    assert max(_num(r["ego_y"]) for r in trace) > -0.5  # it did pass beside the lead
+    assert float(summary["min_distance"]) > 0.2
+
+
 def test_check_describes_the_new_kinds():
     proc = run_cli("check", SCENARIOS / "right_turn_conflict" / "stopped.sumocfg")
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -11,8 +11,8 @@ import pytest
 
 from aif_controller.model.params import resolve_params
 from aif_controller.model.planner import (STARTING_ACCEL, EgoModel, Other, cem_replan, collision_terms,
-                                          curve_speed, ego_terms, evaluate, lane_term,
-                                          route_following, safety_deficit,
+                                          curve_speed, ego_terms, evaluate, holds, lane_term,
+                                          route_following, route_offset, safety_deficit,
                                           safety_terms, speed_term)
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
@@ -191,6 +191,30 @@ def _oncoming_lorry(road, distance: float):
     traj[..., 2] = np.pi
     traj[..., 3] = 17.88
     return ego_state, ego, [Other("o", traj, np.full(n, 1 / n), 10.0, 9.0)]
+
+
+@pytest.mark.parametrize("y0", [-1.825 + 2.1, -1.825 - 1.2])
+def test_holds_keep_the_present_lateral_offset_then_return(road, y0):
+    """An ego 2.1 m left (half in the opposite lane) or 1.2 m right of its lane centre: each
+    hold keeps that offset for its duration (docs/model.md, Policy search and surprise), then
+    heads back to the lane; within 0.5 m of the centre there is none."""
+    ego_state = np.array([0.0, y0, 0.0, 15.0, 0.0])
+    near = road.segments_near(ego_state[:2], 200.0)
+    ego = EgoModel(road, L, W, 15.0, near[[road.lane_ids[road.seg_lane[s]] == "east_0"
+                                           for s in near]], near)
+    assert route_offset(ego_state, ego) == pytest.approx(y0 + 1.825, abs=1e-6)
+    profiles = holds(ego_state, ego, P)
+    assert len(profiles) == 3
+    for profile, steps in zip(profiles, (5, 10, 15)):
+        np.testing.assert_allclose(profile[:steps], y0 + 1.825)
+        assert np.all(profile[steps:] == 0.0)
+        traj = evaluate(ego_state, route_following(ego_state, ego, P, offset=profile)[None], ego,
+                        [], np.zeros(P.horizon), P).ego_traj[0]
+        assert np.all(np.abs(traj[:steps, 1] - y0) < 0.05)  # held
+        assert abs(traj[-1, 1] + 1.825) < 0.5 * abs(y0 + 1.825)  # and on the way back
+    near_centre = ego_state.copy()
+    near_centre[1] = -1.825 + 0.4
+    assert holds(near_centre, ego, P) == []
 
 
 def test_when_every_candidate_collides_the_chosen_policy_brakes(road):
