@@ -78,6 +78,10 @@ def test_real_batch_report(sumo_dir):
     assert rate["measured"] == f"{100 * n_coll:.0f} % ({n_coll} of 1)"
     text = (sumo_dir / "report.md").read_text()
     assert "## Emotions" in text and "(the controller does not compute it)" in text
+    # every table names the shipped non-compliant incursion as the report's findings do
+    outcomes = first_table(text, "## Outcomes")
+    assert {r["variant"] for r in outcomes if r["scenario"] == "lateral_incursion"} == {
+        "shallow", "medium", "steep"}
     assert (sumo_dir / "figures" / "lead_vehicle_braking_by_time_gap.png").stat().st_size > 5000
     assert (sumo_dir / "figures" / "right_turn_conflict_trajectories.png").is_file()
 

@@ -51,6 +51,13 @@ EXPERIMENT = ((LVB, "v*_thw*", 32), (LI, ("shallow", "medium", "noncompliant"), 
               (RT, ("stopped", "rolling"), 96))
 #: what the report calls a variant (the steep incursion is the shipped non-compliant one)
 VARIANT_LABELS = {(LI, "noncompliant"): "steep"}
+
+
+def labelled(runs):
+    """``runs`` (a frame with ``scenario`` and ``variant``) with each variant as the report
+    calls it (``VARIANT_LABELS``)."""
+    return runs.assign(variant=[VARIANT_LABELS.get((s, v), v)
+                                for s, v in zip(runs.scenario, runs.variant)])
 INCURSION_ORDER = ("shallow", "medium", "steep")
 
 BRAKE_RESPONSE = -1.0  # m/s^2: a brake response is an acceleration below this
@@ -206,7 +213,7 @@ def ca_measures(traces, summary):
     m = summary.merge(pd.DataFrame(rows), on="run_id", how="inner")
     cond = m.variant.astype(str).str.extract(_CONDITION)
     m["speed"], m["thw"] = cond["v"].astype(float), cond["g"].astype(float)
-    m["label"] = [VARIANT_LABELS.get((s, v), v) for s, v in zip(m.scenario, m.variant)]
+    m["label"] = labelled(m).variant
     m["collided"] = m.outcome == "collision"
     return m
 
@@ -450,10 +457,9 @@ def plot_ca(out) -> list:
         fig.suptitle(f"{LVB}: medians over runs per condition (collision rate: mean)", fontsize=10)
         written.append(_save(fig, fig_dir / f"{LVB}_by_time_gap.png"))
     for scenario in (LI, RT):
-        runs = finished[finished.scenario == scenario].copy()
+        runs = labelled(finished[finished.scenario == scenario])
         if not len(runs):
             continue
-        runs["variant"] = [VARIANT_LABELS.get((scenario, v), v) for v in runs.variant]
         tr = traces[traces.run_id.isin(runs.run_id)]
         written += plot_scenario(out, scenario, tr, runs, fig_dir)
     return written
@@ -525,7 +531,7 @@ def write_ca_report(out, wall_seconds: float | None = None, command: str | None 
 
     lines += ["## Outcomes", "",
               _table(["scenario", "variant", "runs", "collision", "avoided", "no_conflict", "error"],
-                     outcome_table(summary)), ""]
+                     outcome_table(labelled(summary))), ""]
 
     lvb = m[m.scenario == LVB] if len(m) else m
     if len(lvb):
