@@ -466,11 +466,11 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
             for k in range(h):
                 v = np.float64(path.ve[i, k])
                 stop = v * P.safety_response_time + v * v / (2.0 * P.safety_brake)
-                nc = kernels._row_candidates(
-                    size, members, grp, step, k, path.x0[i, k], path.y0[i, k], path.c[i, k],
-                    path.sn[i, k], path.kappa[i, k], stop, np.float32(half_len),
-                    np.float32(half_wid), np.float32(lateral), P.safety_min_gap, only, cand,
-                    flag)
+                row = (path.x0[i, k], path.y0[i, k], path.c[i, k], path.sn[i, k],
+                       path.kappa[i, k], stop, np.float32(half_len), np.float32(half_wid),
+                       np.float32(lateral), P.safety_min_gap, only)
+                nc = (0 if kernels._step_culled(step, k, *row)
+                      else kernels._row_candidates(size, members, grp, step, k, *row, cand, flag))
                 kept = np.zeros(n, dtype=bool)
                 kept[cand[:nc]] = True
                 assert not (needed[i, k] & ~kept).any()

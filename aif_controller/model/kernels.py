@@ -1558,10 +1558,10 @@ def _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop, 
                     half_wid, lateral, min_gap, contact_only, cand, flag):
     """The particles of step ``k`` that :func:`_group_near` (:func:`_box_near` on a straight
     path) does not cull for the ego state at ``(ax, ay)`` on the path of heading ``(cc, ss)``
-    and curvature ``kk`` (float32) with the stopping distance ``ego_stop`` (the whole step
-    first, then each group of :func:`particle_groups`), written to ``cand`` in index order
-    (``flag``: False for every particle, as it is left); their number. :func:`safety_path`'s
-    culling."""
+    and curvature ``kk`` (float32) with the stopping distance ``ego_stop`` (each group of
+    :func:`particle_groups`; the whole step is the caller's, :func:`_step_culled`), written to
+    ``cand`` in index order (``flag``: False for every particle, as it is left); their number.
+    :func:`safety_path`'s culling."""
     n = members.shape[1]
     ng = grp.shape[1]
     tol = SAFETY_TOL
@@ -1577,11 +1577,6 @@ def _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop, 
     ux, uy = step[k, STEP_UX], step[k, STEP_UY]
     # (the rows' values indexed one by one: a row's view of the array would cost its
     # reference count on every ego state)
-    if not _near_row(step[k, GRP_X], step[k, GRP_Y], step[k, GRP_RAD], step[k, GRP_REACH],
-                     step[k, GRP_BX], step[k, GRP_BY], step[k, GRP_E1], step[k, GRP_E2], line,
-                     ux, uy, axd, ayd, cd, sd, kd, lat64, hl, far, stop, grow, ego_stop, min_gap,
-                     contact_only, tol):
-        return 0
     nc = 0
     if ng > 1:
         for g in range(ng):
@@ -1604,19 +1599,29 @@ def _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop, 
 
 
 @njit(cache=True, inline="always")
-def _line_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, lateral, min_gap,
+def _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid, lateral, min_gap,
                  contact_only):
-    """True where the path of the ego state at ``(ax, ay)`` is straight (``kk`` 0) and the box
-    of step ``k``'s particles (``step`` of :func:`particle_groups`) is out of its reach
-    (:func:`_box_near`): :func:`_row_candidates` would find none. Tested apart, before the
-    row's culling, as most ego states end here: inside it, among the tests of either shape,
-    it cost three times as much."""
-    if kk != np.float32(0.0):
-        return False
-    return not _box_near(step[k, GRP_BX], step[k, GRP_BY], step[k, GRP_E1], step[k, GRP_E2],
-                         step[k, GRP_REACH], step[k, STEP_UX], step[k, STEP_UY], np.float64(ax),
-                         np.float64(ay), np.float64(cc), np.float64(ss), np.float64(lateral),
-                         np.float64(half_len), ego_stop, min_gap, contact_only, SAFETY_TOL)
+    """True where step ``k``'s particles as one group (``step`` of :func:`particle_groups`)
+    are out of reach of the ego state at ``(ax, ay)`` on the path of heading ``(cc, ss)`` and
+    curvature ``kk`` (float32) with the stopping distance ``ego_stop``: their box on a
+    straight path (:func:`_box_near`), their circle otherwise (:func:`_group_near`); then
+    :func:`_row_candidates` would find none. Tested before a row's culling, apart, as most
+    ego states end here: inside it, among the groups' tests, it cost three times as much."""
+    hl = np.float64(half_len)
+    lat64 = np.float64(lateral)
+    if contact_only:
+        far, stop, grow = hl + np.float64(half_wid), 0.0, 0.0
+    else:
+        far, stop, grow = min_gap + ego_stop + lat64 + 3.0 * hl, ego_stop, 1.0
+    if kk == np.float32(0.0):
+        return not _box_near(step[k, GRP_BX], step[k, GRP_BY], step[k, GRP_E1], step[k, GRP_E2],
+                             step[k, GRP_REACH], step[k, STEP_UX], step[k, STEP_UY],
+                             np.float64(ax), np.float64(ay), np.float64(cc), np.float64(ss),
+                             lat64, hl, ego_stop, min_gap, contact_only, SAFETY_TOL)
+    return not _group_near(step[k, GRP_X], step[k, GRP_Y], step[k, GRP_RAD],
+                           grow * step[k, GRP_REACH], np.float64(ax), np.float64(ay),
+                           np.float64(cc), np.float64(ss), np.float64(kk), lat64, far, stop,
+                           SAFETY_TOL)
 
 
 @njit(cache=True, inline="always")
@@ -1781,8 +1786,8 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         for k in range(h):
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
-            if _line_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, lateral, min_gap,
-                            contact_only):
+            if _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid, lateral,
+                            min_gap, contact_only):
                 continue
             nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop,
                                  half_len, half_wid,
@@ -2046,8 +2051,8 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
             nc = 0  # (the particles in contact so far still count)
-            if not _line_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, lateral,
-                                min_gap, False):
+            if not _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
+                                lateral, min_gap, False):
                 nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk,
                                      ego_stop, half_len, half_wid, lateral, min_gap, False, cand,
                                      flag)
