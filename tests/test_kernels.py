@@ -502,26 +502,40 @@ def test_on_lanes_matches_numpy(net):
 def test_on_road_tests_every_junction_near(net):
     """``Road.on_road``, which skips the junctions where the box of the points is too far from
     them, against every junction's area tested as before (the junctions near the points'
-    mean within the points' spread)."""
+    mean within the points' spread); from points and from states (x, y first) with the
+    segments' rows given, a NaN point among them at times."""
     import shapely
 
     from aif_controller.model.road import _spread
 
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(9)
-    hits = 0
+    hits = skipped = 0
     for k in range(40):
         centre = (road.junctions[k % len(road.junctions)].centre if k % 2 and road.junctions
                   else road.seg_a[rng.integers(len(road.seg_a))])
+        spread = rng.choice([0.5, 5.0, 30.0])
+        if k % 4 == 1 and road.junctions:  # a small cloud near a junction's edge
+            j = road.junctions[k % len(road.junctions)]
+            a = rng.uniform(-np.pi, np.pi)
+            centre = j.centre + rng.uniform(0.5, 1.1) * j.radius * np.array([np.cos(a), np.sin(a)])
+            spread = 0.3
         segs = road.segments_near(centre, 60.0)
-        pts = centre + rng.normal(0, rng.choice([0.5, 5.0, 30.0]), (rng.integers(1, 200), 2))
+        pts = centre + rng.normal(0, spread, (rng.integers(1, 200), 2))
+        if k % 7 == 3:
+            pts[rng.integers(len(pts))] = np.nan
         want = (road.frame(pts, segs)[0] <= road.seg_half_width[segs][None]).any(axis=1)
         for j in road.junctions_near(pts.mean(axis=0), 0.0, spread=_spread(pts)):
             want |= shapely.contains_xy(road.junctions[j].area, pts[:, 0], pts[:, 1])
         got = road.on_road(pts, segs)
         np.testing.assert_array_equal(got, want)
+        states = np.column_stack([pts, rng.normal(0, 1, (len(pts), 3))])
+        np.testing.assert_array_equal(road.on_road(states, segs, rows=road.seg_rows(segs)),
+                                      want)
         hits += int(want.sum())
+        skipped += bool(road.junctions) and not road._junction_in_box(pts)
     assert hits > 0
+    assert not road.junctions or 0 < skipped < 40  # the box's shortcut taken, and not
 
 
 def test_standstill_matches_numpy():

@@ -1357,6 +1357,22 @@ def on_lanes(points, seg):
 
 
 @njit(cache=True)
+def points_box(points):
+    """The box ``lo``, ``hi`` (2,) of ``points`` (N >= 1, >= 2): their least and largest
+    coordinates (a NaN point leaves its NaN in the box or not)."""
+    lo = np.empty(2)
+    hi = np.empty(2)
+    for c in range(2):
+        a = b = points[0, c]
+        for i in range(1, points.shape[0]):
+            x = points[i, c]
+            a = min(a, x)
+            b = max(b, x)
+        lo[c], hi[c] = a, b
+    return lo, hi
+
+
+@njit(cache=True)
 def nearest_aligned(pts, dirs, x, y, c, s, cos_aligned):
     """Index of the point of ``pts`` (N, 2) nearest (x, y) among those whose direction
     ``dirs`` (N, 2) is within the alignment of the heading (c, s) = (cos, sin), or -1: the
@@ -2629,6 +2645,7 @@ def warm_up() -> None:
     route_lookup(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros((2, 5)), np.ones(2),
                  np.zeros(2), np.zeros(2), np.zeros(2), 0.5, 2.0)
     on_lanes(np.zeros((2, 2)), seg)
+    points_box(np.zeros((2, 2)))
     knot_policies(np.zeros((3, 2)), np.ones((3, 2)), np.zeros((2, 2, 2)), 8.0, 1.22)
     standstill(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), 10.0, 0.5, 1.0)
     safety_add(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), -1.0)

@@ -65,6 +65,9 @@ class EgoModel:
     line_standing: float | None = None
     #: the route's segments as the lane term's kernel reads them (:func:`_lane_rows`)
     lane_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
+    #: ``road_segs`` as the off-road test's kernel reads them (:meth:`.Road.seg_rows`), under
+    #: the key ``"road"`` once computed
+    road_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         if self.wheelbase is None:
@@ -193,7 +196,10 @@ def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
     road = ego.road
     s = np.ascontiguousarray(s, dtype=float)
     if len(ego.road_segs):
-        on = road.on_road(s[:, :2], ego.road_segs)
+        rows = ego.road_rows.get("road")
+        if rows is None:
+            rows = ego.road_rows["road"] = road.seg_rows(ego.road_segs)
+        on = road.on_road(s, ego.road_segs, rows=rows)
     else:
         on = np.zeros(len(s), dtype=bool)
     accel = np.zeros(len(s)) if accel is None else np.ascontiguousarray(accel, dtype=float)

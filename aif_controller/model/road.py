@@ -262,15 +262,23 @@ class Road:
             dist2 = (proj - t) ** 2 + lat * lat
         return np.sqrt(dist2), self.seg_s0[segs][None] + t
 
-    def on_road(self, points, segs: np.ndarray, dist=None) -> np.ndarray:
-        """(N,) True where a point lies on a lane or a junction area."""
+    def on_road(self, points, segs: np.ndarray, dist=None, rows=None) -> np.ndarray:
+        """(N,) True where a point of ``points`` (N, >= 2: x and y first, e.g. states)
+        lies on a lane or a junction area. ``rows``: the :meth:`seg_rows` of ``segs``, where
+        the caller keeps them."""
         points = np.asarray(points, float)
         if dist is None:
-            inside = kernels.on_lanes(np.ascontiguousarray(points), self.seg_rows(segs))
+            # (the kernel reads x and y of contiguous rows: numpy's copy of the first two
+            # columns of states took longer than the test)
+            inside = kernels.on_lanes(np.ascontiguousarray(points),
+                                      self.seg_rows(segs) if rows is None else rows)
         else:
             inside = (dist <= self.seg_half_width[segs][None]).any(axis=1)
         if not self.junctions:
             return inside
+        if len(points) and not self._junction_in_box(points):
+            return inside  # (the test below would find none either)
+        points = points[:, :2]
         centre = points.mean(axis=0) if len(points) else np.zeros(2)
         # the box's diagonal bounds the spread: where no junction is near even with it, none is
         if len(points) and not self.junctions_near(centre, 0.0, spread=_spread_bound(points)):
@@ -278,6 +286,21 @@ class Road:
         for j in self.junctions_near(centre, 0.0, spread=_spread(points)):
             inside |= shapely.contains_xy(self.junctions[j].area, points[:, 0], points[:, 1])
         return inside
+
+    def _junction_in_box(self, points) -> bool:
+        """Whether a junction's circle comes within the diagonal of the box of ``points``
+        (N, >= 2), N > 0, of that box (with a margin of 1e-6 m and 1e-12 of the coordinates); it
+        does wherever one is within that diagonal of their mean (:meth:`on_road`'s first
+        test, which the mean and the exact spread cost more than this), as the mean lies in
+        the box. (With a NaN point the answer cannot matter: that test finds none.)"""
+        lo, hi = kernels.points_box(points)
+        diag = float(np.hypot(hi[0] - lo[0], hi[1] - lo[1]))
+        for j in self.junctions:
+            gap = np.maximum(np.maximum(lo - j.centre, j.centre - hi), 0.0)
+            tol = 1e-6 + 1e-12 * float(np.abs(j.centre).sum() + np.abs(lo).sum() + np.abs(hi).sum())
+            if float(np.hypot(gap[0], gap[1])) <= j.radius + diag * (1.0 + 1e-9) + 1e-9 + tol:
+                return True
+        return False
 
     def junctions_near(self, centre, radius: float, spread: float = 0.0) -> list[int]:
         centre = np.asarray(centre, float)
