@@ -277,6 +277,28 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
         assert (done[..., 0] != policies[..., 0]).any()  # the motor limits acted
 
 
+def test_within_is_the_wrapped_test():
+    """The lane term's alignment test without the remainder (``kernels._within``) is
+    ``abs(wrap_angle(d)) <= limit`` for every ``d``: at the limit to within 1e-16 of it, near
+    3 and pi, beyond a turn, NaN and infinite."""
+    from aif_controller.model import kernels
+    from aif_controller.model.kinematics import wrap_angle
+    from aif_controller.model.road import ALIGNED
+
+    rng = np.random.default_rng(4)
+    near = [lim + sign * off for lim in (ALIGNED, 3.0, np.pi) for sign in (-1, 1)
+            for off in (0.0, 1e-16, 1e-15, 1e-13, 1e-12, 2e-12, 1e-11)]
+    ds = np.concatenate([near, -np.array(near), rng.uniform(-20, 20, 2000),
+                         [np.nan, np.inf, -np.inf, 2 * np.pi - ALIGNED, -2 * np.pi + ALIGNED]])
+    ds = np.concatenate([ds, ds + 2 * np.pi, ds - 4 * np.pi])
+    for limit in (ALIGNED, 0.0, 0.5):
+        got = [kernels._within(float(d), limit) for d in ds]
+        with np.errstate(invalid="ignore"):  # the remainder of an infinite angle
+            want = [bool(abs(wrap_angle(d)) <= limit) for d in ds]
+        assert got == want
+        assert limit == 0.0 or (any(got) and not all(got))
+
+
 @pytest.mark.parametrize("net", list(NETS))
 def test_lane_term_matches_the_reference(net):
     from aif_controller.model.planner import EgoModel, lane_term

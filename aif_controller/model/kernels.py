@@ -1595,13 +1595,20 @@ def _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk, ego_stop, 
     # reference count on every ego state)
     nc = 0
     if ng > 1:
-        for g in range(ng):
-            if _near_row(grp[k, g, GRP_X], grp[k, g, GRP_Y], grp[k, g, GRP_RAD],
-                         grp[k, g, GRP_REACH], grp[k, g, GRP_BX], grp[k, g, GRP_BY],
-                         grp[k, g, GRP_E1], grp[k, g, GRP_E2], line, ux, uy, axd, ayd, cd, sd,
-                         kd, lat64, hl, far, stop, grow, ego_stop, min_gap, contact_only, tol):
-                for q in range(g * gsize, min((g + 1) * gsize, n)):
-                    flag[members[k, q]] = True
+        if line:
+            for g in range(ng):
+                if _box_near(grp[k, g, GRP_BX], grp[k, g, GRP_BY], grp[k, g, GRP_E1],
+                             grp[k, g, GRP_E2], grp[k, g, GRP_REACH], ux, uy, axd, ayd, cd, sd,
+                             lat64, hl, ego_stop, min_gap, contact_only, tol):
+                    for q in range(g * gsize, min((g + 1) * gsize, n)):
+                        flag[members[k, q]] = True
+        else:
+            for g in range(ng):
+                if _group_near(grp[k, g, GRP_X], grp[k, g, GRP_Y], grp[k, g, GRP_RAD],
+                               grow * grp[k, g, GRP_REACH], axd, ayd, cd, sd, kd, lat64, far,
+                               stop, tol):
+                    for q in range(g * gsize, min((g + 1) * gsize, n)):
+                        flag[members[k, q]] = True
         for j in range(n):  # in index order
             if flag[j]:
                 flag[j] = False
@@ -1638,17 +1645,6 @@ def _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid, late
                            grow * step[k, GRP_REACH], np.float64(ax), np.float64(ay),
                            np.float64(cc), np.float64(ss), np.float64(kk), lat64, far, stop,
                            SAFETY_TOL)
-
-
-@njit(cache=True, inline="always")
-def _near_row(gx, gy, grad, greach, bx, by, e1, e2, line, ux, uy, ax, ay, c, sn, kappa,
-              lateral, hl, far, stop, grow, ego_stop, min_gap, contact_only, tol):
-    """:func:`_box_near` of a group's box (a row's ``GRP_*``) on a straight path (``line``),
-    else :func:`_group_near` of its circle."""
-    if line:
-        return _box_near(bx, by, e1, e2, greach, ux, uy, ax, ay, c, sn, lateral, hl, ego_stop,
-                         min_gap, contact_only, tol)
-    return _group_near(gx, gy, grad, grow * greach, ax, ay, c, sn, kappa, lateral, far, stop, tol)
 
 
 @njit(cache=True, inline="always")
@@ -2290,6 +2286,20 @@ def _wrap(a):
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+@njit(cache=True, inline="always")
+def _within(d, limit):
+    """``abs(_wrap(d)) <= limit`` for ``0 <= limit <= 3``, without the remainder where
+    ``|d| <= 3`` and more than 1e-12 from ``limit``: there ``d + pi`` lies in ``[0, 2 pi)``, so
+    :func:`_wrap` only adds and subtracts pi, which moves ``d`` by less than 1e-15."""
+    a = abs(d)
+    if a <= 3.0:
+        if a <= limit - 1e-12:
+            return True
+        if a >= limit + 1e-12:
+            return False
+    return abs(_wrap(d)) <= limit
+
+
 @njit(cache=True)
 def log_likelihood(obs, s, sigma):
     """``belief.log_likelihood``: (N,) ``-1/2 sum ((o - s) / sigma)^2`` of states ``s``
@@ -2344,7 +2354,7 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
                 ry = py - rows[k, LANE_AY]
                 proj = rx * dx + ry * dy
                 t = min(max(proj, 0.0), ln)
-                if abs(_wrap(th - rows[k, LANE_HEADING])) <= aligned:
+                if _within(th - rows[k, LANE_HEADING], aligned):
                     any_aligned = True
                     left = ry * dx - rx * dy
                     lat = left + 0.5 * rows[k, LANE_ARC] * t * (ln - t)
