@@ -261,7 +261,9 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
                    MotorState(-0.1, 1, 1)):
         ego = EgoModel(road, 4.2, 1.72, 15.0, np.zeros(0, dtype=int), np.zeros(0, dtype=int),
                        pedals=pedals)
-        done, traj = _executed_rollout(state, policies, ego, P)
+        done, traj, box = _executed_rollout(state, policies, ego, P)
+        for a, b in zip(box, ref.ego_box(traj)):
+            np.testing.assert_array_equal(a, b)
         a, _, _ = ref.motor_filter(policies[..., 0], pedals.accel, pedals.side, pedals.held,
                                    P.pedal_hold_accel, P.pedal_hold_time, P.jerk_max, P.dt)
         np.testing.assert_array_equal(done[..., 0], a)
@@ -562,7 +564,7 @@ def test_on_road_tests_every_junction_near(net):
 
 def test_standstill_matches_numpy():
     """The collision's end of the trip in the safety term (:func:`kernels.standstill`) is the
-    numpy expression it replaced, to the last bit."""
+    numpy expression it replaced, to the last bit: signed zeros and NaN speeds too."""
     from aif_controller.model import kernels
     from aif_controller.model.planner import speed_term
 
@@ -570,11 +572,14 @@ def test_standstill_matches_numpy():
     for v_des in (0.0, 8.0, 17.88, 30.0):
         v = rng.uniform(0, 35, (50, 30)) * rng.choice([0.0, 1.0], (50, 30), p=[0.1, 0.9])
         free = np.where(rng.random((50, 30)) < 0.5, 1.0, rng.random((50, 30)))
-        g = rng.normal(0, 100, (50, 30))
-        want = g + (1.0 - free) * (speed_term(0.0, v_des, P) - speed_term(v, v_des, P))
+        g = rng.normal(0, 100, (50, 30)) * rng.choice([0.0, -0.0, 1.0], (50, 30))
+        v[0, :3] = np.nan, np.inf, v_des
+        with np.errstate(invalid="ignore"):  # no contact times an infinite speed's term
+            want = g + (1.0 - free) * (speed_term(0.0, v_des, P) - speed_term(v, v_des, P))
         kernels.standstill(g, free, v, v_des, 2 * P.pref_sigma_speed ** 2,
                            P.pref_speed_quadratic_max)
         np.testing.assert_array_equal(g, want)
+        np.testing.assert_array_equal(np.signbit(g), np.signbit(want))
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -618,7 +623,8 @@ def test_safety_accumulation_matches_numpy(seed):
 @pytest.mark.parametrize("knots", [1, 2, 6, 11])
 def test_knot_policies_match_numpy(knots):
     """A replan's candidates from their knot offsets (:func:`kernels.knot_policies`) are
-    ``clip_policy(reference + einsum(W, z))``, to the last bit, signed zeros too."""
+    ``clip_policy(reference + einsum(W, z))``, to the last bit, signed zeros too, and with
+    offsets of zero, of -0, infinite and NaN (the knots of zero weight added there)."""
     from aif_controller.model import kernels
     from aif_controller.model.kinematics import LIMITS
     from aif_controller.model.planner import clip_policy, interpolation_matrix
@@ -628,7 +634,9 @@ def test_knot_policies_match_numpy(knots):
     reference = rng.normal(0, 2.0, (30, 2)) * rng.choice([0.0, 1.0], (30, 2))
     for scale in (0.01, 1.0, 30.0):
         z = rng.normal(0, scale, (100, knots, 2))
-        want = clip_policy(reference[None] + np.einsum("hk,mkc->mhc", w, z))
+        z[0], z[1], z[2, -1, 0], z[3, 0, 1] = 0.0, -0.0, np.inf, np.nan
+        with np.errstate(invalid="ignore"):  # an infinite offset times a zero weight
+            want = clip_policy(reference[None] + np.einsum("hk,mkc->mhc", w, z))
         got = kernels.knot_policies(reference, w, z, LIMITS.accel, LIMITS.steer_rate)
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(np.signbit(got), np.signbit(want))

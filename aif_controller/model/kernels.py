@@ -1312,17 +1312,22 @@ def executed_rollout(s0, policies, a_prev, side, held, a0, n_hold, da, dt, a_lim
                      l_r):
     """``planner.executed`` and :func:`rollout` of ``policies`` (M, H, 2) from the one state
     ``s0`` (5,) in one call: the policies with their accelerations executed through the motor
-    limits from ``(a_prev, side, held)`` (:func:`motor_filter`), (M, H, 2), and the states
-    (M, H, 5) they reach, each row as the two kernels compute it."""
+    limits from ``(a_prev, side, held)`` (:func:`motor_filter`), (M, H, 2), the states
+    (M, H, 5) they reach, each row as the two kernels compute it, and their
+    :func:`ego_box` ``lo``, ``hi``, ``v_max``."""
     m, h = policies.shape[0], policies.shape[1]
     done = np.empty((m, h, 2))
     out = np.empty((m, h, 5))
+    lo = np.empty((h, 2))
+    hi = np.empty((h, 2))
+    v_max = 0.0
     for i in range(m):
         _motor_row(policies[i, :, 0], a_prev, side, held, a0, n_hold, da, done[i, :, 0])
         for k in range(h):
             done[i, k, 1] = policies[i, k, 1]
         _rollout_row(s0, done[i, :, 0], done[i, :, 1], dt, a_lim, w_lim, steer, l_r, out[i])
-    return done, out
+        v_max = _box_add(out[i], i == 0, lo, hi, v_max)
+    return done, out, lo, hi, v_max
 
 
 @njit(cache=True)
@@ -1699,23 +1704,32 @@ def ego_box(traj):
     m, h = traj.shape[0], traj.shape[1]
     lo = np.empty((h, 2))
     hi = np.empty((h, 2))
-    for k in range(h):
-        for c in range(2):
-            a = b = traj[0, k, c]
-            for i in range(1, m):
-                x = traj[i, k, c]
-                if x < a or x != x:
-                    a = x if a == a else a
-                if x > b or x != x:
-                    b = x if b == b else b
-            lo[k, c], hi[k, c] = a, b
     v_max = 0.0
     for i in range(m):
-        for k in range(h):
-            x = traj[i, k, 3]
-            if x > v_max or x != x:
-                v_max = x if v_max == v_max else v_max
+        v_max = _box_add(traj[i], i == 0, lo, hi, v_max)
     return lo, hi, v_max
+
+
+@njit(cache=True, inline="always")
+def _box_add(row, first, lo, hi, v_max):
+    """One policy's states ``row`` (H, >= 4) added to :func:`ego_box`'s ``lo``, ``hi`` (H, 2)
+    (set by the ``first``) and its top speed ``v_max``, returned: the policies in turn, as
+    ``minimum``, ``maximum`` and ``max`` reduce them (a NaN wins)."""
+    for k in range(row.shape[0]):
+        for c in range(2):
+            x = row[k, c]
+            if first:
+                lo[k, c] = hi[k, c] = x
+                continue
+            a, b = lo[k, c], hi[k, c]
+            if x < a or x != x:
+                lo[k, c] = x if a == a else a
+            if x > b or x != x:
+                hi[k, c] = x if b == b else b
+        x = row[k, 3]
+        if x > v_max or x != x:
+            v_max = x if v_max == v_max else v_max
+    return v_max
 
 
 @njit(cache=True)
@@ -2237,6 +2251,11 @@ def standstill(g, free, v, v_des, sigma2, q):
     m, h = g.shape
     for i in range(m):
         for k in range(h):
+            # with no contact so far and a finite speed the term is a zero, which leaves g as
+            # it is (unless g is -0, which a +0 would turn into +0)
+            if (free[i, k] == 1.0 and abs(v[i, k]) < np.inf
+                    and (g[i, k] != 0.0 or math.copysign(1.0, g[i, k]) > 0.0)):
+                continue
             g[i, k] += (1.0 - free[i, k]) * (st0 - _speed(v[i, k], v_des, np.inf, sigma2, q))
 
 

@@ -455,9 +455,11 @@ class EgoPath:
     v_max: float
 
 
-def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=None) -> EgoPath:
+def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=None,
+              box=None) -> EgoPath:
     """The :class:`EgoPath` of ego states (M, H, 5); ``kappa`` (M, H) and ``wheelbase`` (m,
-    None: ``wheelbase_ratio`` times ``ego_len``) as in :func:`safety_deficit`."""
+    None: ``wheelbase_ratio`` times ``ego_len``) as in :func:`safety_deficit`; ``box``: their
+    :func:`.kernels.ego_box` where the caller has it."""
     if wheelbase is None:
         wheelbase = p.wheelbase_ratio * ego_len
     # single precision: half the memory traffic; positions of a net a few km across keep mm
@@ -466,7 +468,8 @@ def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=N
     # the path of every ego state, as path_frame computes it over (M, H, P)
     x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
                               _path_circle(e32[:, :, None, :], wheelbase, k))
-    lo, hi, v_max = kernels.ego_box(np.ascontiguousarray(ego_traj, dtype=float))
+    lo, hi, v_max = (kernels.ego_box(np.ascontiguousarray(ego_traj, dtype=float)) if box is None
+                     else box)
     return EgoPath(x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, np.ascontiguousarray(e32[:, :, 3]),
                    lo, hi, v_max)
 
@@ -639,7 +642,7 @@ def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: Drive
 
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
                  params: DriverParams, step_slice=slice(None), collided=None, kappa=None,
-                 wheelbase=None, actions=None) -> np.ndarray:
+                 wheelbase=None, actions=None, box=None) -> np.ndarray:
     """Safety part of ``g_prag`` (M, H).
 
     ``g_safety * sum_i w_i u_i`` over every vehicle's particles, with
@@ -658,13 +661,14 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     ``ego_traj`` (M, h, 5) holds the horizon steps ``step_slice`` of the predictions;
     ``collided``: per vehicle (M, P) or (1, P) masks of particles already in contact before its
     first step; ``kappa`` (M, h): the route lane's curvature at each state, NaN off the route
-    (:func:`path_frame`); ``wheelbase`` (m) as in :func:`safety_deficit`.
+    (:func:`path_frame`); ``wheelbase`` (m) as in :func:`safety_deficit`; ``box``: the
+    :func:`.kernels.ego_box` of ``ego_traj``, where the caller has it.
     """
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     free = np.ones((m, h))  # probability of no contact so far
     free0 = np.ones((m, 1))  # probability of no contact before the first step
-    path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase) if others else None
+    path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase, box) if others else None
     for j, o in enumerate(others):
         before = (np.zeros((1, len(o.weights)), dtype=bool) if collided is None
                   else np.ascontiguousarray(collided[j], dtype=bool))
@@ -713,12 +717,13 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
              ) -> Evaluation:
     """Roll the ego out under ``policies`` (M, H, 2), their accelerations executed through the
     motor limits from ``ego.pedals``, and score them."""
-    policies, traj = _executed_rollout(ego_state, policies, ego, params)  # (M, H, 2), (M, H, 5)
+    # (M, H, 2), (M, H, 5) and the box of the states
+    policies, traj, box = _executed_rollout(ego_state, policies, ego, params)
     g_ego, kappa = _ego_terms(ego, traj, policies, params)
     g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
     kappa = kappa if others else None
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
-                          wheelbase=ego.wheelbase, actions=policies)
+                          wheelbase=ego.wheelbase, actions=policies, box=box)
     g_prag = g_ego + g_coll + g_safe
     done = arrived(ego, traj)
     if done is not None:
@@ -750,21 +755,24 @@ def policy_epistemic_value(ego_traj, others: list[Other], g_epist, params: Drive
 
 
 def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
-    """:func:`executed` ``policies`` (M, H, 2) and the states (M, H, 5) they reach from
-    ``ego_state`` (5,) (:func:`.kinematics.rollout`); in one compiled call
-    (:func:`.kernels.executed_rollout`) where the C library's slip angles are numpy's."""
+    """:func:`executed` ``policies`` (M, H, 2), the states (M, H, 5) they reach from
+    ``ego_state`` (5,) (:func:`.kinematics.rollout`) and their :func:`.kernels.ego_box`; in
+    one compiled call (:func:`.kernels.executed_rollout`) where the C library's slip angles
+    are numpy's."""
     state = np.asarray(ego_state, dtype=float)
     pol = np.asarray(policies, dtype=float)
     if state.shape == (5,) and pol.ndim == 3 and np.ndim(ego.wheelbase) == 0 and kernels.libm_slip():
         m = ego.pedals
-        return kernels.executed_rollout(
+        done, traj, lo, hi, v_max = kernels.executed_rollout(
             state, np.ascontiguousarray(pol), float(m.accel), int(m.side), int(m.held),
             float(params.pedal_hold_accel), motor.hold_steps(params),
             float(params.jerk_max * params.dt), float(params.dt), float(LIMITS.accel),
             float(LIMITS.steer_rate), float(LIMITS.steer),
             float(0.5 * np.asarray(ego.wheelbase, dtype=float)))
+        return done, traj, (lo, hi, v_max)
     done = executed(pol, ego, params)
-    return done, rollout(state, done[..., 0], done[..., 1], params.dt, ego.wheelbase)
+    traj = rollout(state, done[..., 0], done[..., 1], params.dt, ego.wheelbase)
+    return done, traj, kernels.ego_box(np.ascontiguousarray(traj, dtype=float))
 
 
 def executed(policies, ego: EgoModel, params: DriverParams) -> np.ndarray:
