@@ -68,6 +68,9 @@ class EgoModel:
     #: ``road_segs`` as the off-road test's kernel reads them (:meth:`.Road.seg_rows`), under
     #: the key ``"road"`` once computed
     road_rows: dict = field(default_factory=dict, init=False, compare=False, repr=False)
+    #: the route's samples as the route-following policy tracks them (:func:`_route_track`),
+    #: under the key ``"track"`` once computed
+    route_track: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         if self.wheelbase is None:
@@ -929,7 +932,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
     """:func:`route_following` policies (A, H, 2) for ``specs``, A tuples ``(gain, offset,
     brake)``, stepped together: every numpy call of a horizon step serves them all, elementwise,
     so each policy is the one :func:`route_following` computes alone."""
-    road, h, dt = ego.road, params.horizon, params.dt
+    h, dt = params.horizon, params.dt
     n = len(specs)
     gain = np.array([float(g) for g, _, _ in specs])
     offset = np.stack([np.broadcast_to(np.asarray(o, float), (h,)) for _, o, _ in specs])
@@ -942,8 +945,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
             v = float(ego_state[3]) - brake[i] * dt * np.arange(h)
             out[i, :, 0] = np.where(v > 0, -np.minimum(brake[i], np.maximum(v, 0) / dt), 0.0)
         return out
-    pts, heading, kappa = _route_samples(road, segs)
-    dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    pts, heading, kappa, dirs = _route_track(ego)
     l_r = 0.5 * ego.wheelbase
     if kernels.libm_route():
         # every step of every policy in one compiled call, where the C library's arctan, tan
@@ -1017,8 +1019,7 @@ def route_offset(ego_state, ego: EgoModel) -> float:
     without route lanes nearby or none aligned."""
     if len(ego.route_segs) == 0:
         return 0.0
-    pts, heading, kappa = _route_samples(ego.road, ego.route_segs)
-    dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    pts, heading, kappa, dirs = _route_track(ego)
     s = np.asarray(ego_state, float)[None]
     c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
     j = kernels.route_lookup(pts, dirs, kappa, s, c, sn, s[:, 0], s[:, 1], COS_ALIGNED,
@@ -1041,6 +1042,18 @@ def holds(ego_state, ego: EgoModel, params: DriverParams) -> list[np.ndarray]:
         return []
     k = np.arange(params.horizon)
     return [np.where(k < round(t / params.dt), e0, 0.0) for t in HOLD_TIMES]
+
+
+def _route_track(ego: EgoModel):
+    """:func:`_route_samples` of ``ego.route_segs`` (points, headings, curvatures) and the
+    headings' unit vectors (N, 2), kept with ``ego``: a replan's :func:`route_offset` and its
+    anchors track the same samples."""
+    out = ego.route_track.get("track")
+    if out is None:
+        pts, heading, kappa = _route_samples(ego.road, ego.route_segs)
+        out = ego.route_track["track"] = (pts, heading, kappa,
+                                          np.stack([np.cos(heading), np.sin(heading)], axis=1))
+    return out
 
 
 def _route_samples(road: Road, segs: np.ndarray):
