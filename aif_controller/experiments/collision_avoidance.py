@@ -51,13 +51,6 @@ EXPERIMENT = ((LVB, "v*_thw*", 32), (LI, ("shallow", "medium", "noncompliant"), 
               (RT, ("stopped", "rolling"), 96))
 #: what the report calls a variant (the steep incursion is the shipped non-compliant one)
 VARIANT_LABELS = {(LI, "noncompliant"): "steep"}
-
-
-def labelled(runs):
-    """``runs`` (a frame with ``scenario`` and ``variant``) with each variant as the report
-    calls it (``VARIANT_LABELS``)."""
-    return runs.assign(variant=[VARIANT_LABELS.get((s, v), v)
-                                for s, v in zip(runs.scenario, runs.variant)])
 INCURSION_ORDER = ("shallow", "medium", "steep")
 
 BRAKE_RESPONSE = -1.0  # m/s^2: a brake response is an acceleration below this
@@ -198,6 +191,13 @@ def response_measures(tr) -> dict:
         m["peak_arousal"] = float(plan.arousal_norm.max())
     m["labels"] = _label_sequence(plan)
     return m
+
+
+def labelled(runs):
+    """``runs`` (a frame with ``scenario`` and ``variant``) with each variant as the report
+    calls it (``VARIANT_LABELS``)."""
+    return runs.assign(variant=[VARIANT_LABELS.get((s, v), v)
+                                for s, v in zip(runs.scenario, runs.variant)])
 
 
 def ca_measures(traces, summary):

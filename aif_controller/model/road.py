@@ -125,6 +125,9 @@ class Road:
             radius = float(np.max(np.hypot(*(xy - c).T))) if len(xy) else 1.0
             junction_index[node.getID()] = len(self.junctions)
             self.junctions.append(Junction(node.getID(), c, radius, area))
+        # the junctions' circles as arrays, for the tests of every junction at once
+        self._junction_centre = np.array([j.centre for j in self.junctions]).reshape(-1, 2)
+        self._junction_radius = np.array([j.radius for j in self.junctions], dtype=float)
         self._lane_index: dict[str, int] = {}
         successors: list[list[str]] = []
         edge_of: list[str] = []
@@ -295,17 +298,16 @@ class Road:
         the box. (With a NaN point the answer cannot matter: that test finds none.)"""
         lo, hi = kernels.points_box(points)
         diag = float(np.hypot(hi[0] - lo[0], hi[1] - lo[1]))
-        for j in self.junctions:
-            gap = np.maximum(np.maximum(lo - j.centre, j.centre - hi), 0.0)
-            tol = 1e-6 + 1e-12 * float(np.abs(j.centre).sum() + np.abs(lo).sum() + np.abs(hi).sum())
-            if float(np.hypot(gap[0], gap[1])) <= j.radius + diag * (1.0 + 1e-9) + 1e-9 + tol:
-                return True
-        return False
+        c = self._junction_centre
+        gap = np.maximum(np.maximum(lo - c, c - hi), 0.0)
+        tol = 1e-6 + 1e-12 * (np.abs(c).sum(axis=1) + np.abs(lo).sum() + np.abs(hi).sum())
+        return bool(np.any(np.hypot(gap[:, 0], gap[:, 1])
+                           <= self._junction_radius + diag * (1.0 + 1e-9) + 1e-9 + tol))
 
     def junctions_near(self, centre, radius: float, spread: float = 0.0) -> list[int]:
-        centre = np.asarray(centre, float)
-        return [i for i, j in enumerate(self.junctions)
-                if np.hypot(*(j.centre - centre)) <= j.radius + radius + spread]
+        d = self._junction_centre - np.asarray(centre, float)
+        return np.flatnonzero(np.hypot(d[:, 0], d[:, 1])
+                              <= self._junction_radius + radius + spread).tolist()
 
     def lane_at(self, point, heading: float) -> int:
         """Index of the lane aligned with ``heading`` whose centreline is nearest ``point``, or -1."""
