@@ -396,6 +396,58 @@ def test_route_following_matches_the_reference(net, one_call, monkeypatch):
         assert trial == 4 or np.abs(many[:, :, 1]).max() > 0  # the steering is exercised
 
 
+@pytest.mark.parametrize("net", list(NETS))
+def test_route_lookup_by_blocks_is_the_plain_search(net):
+    """The route look-ups through the samples' blocks give the indices and curvatures of the
+    plain search over every sample: the nearest aligned sample of points near and far from
+    the route (the lowest index among samples as near, which the samples repeated twice
+    make common), and the sharpest curve ahead within the reach."""
+    from aif_controller.model import kernels
+    from aif_controller.model.planner import COS_ALIGNED, CURVE_DECEL, _route_samples
+
+    road = Road.from_net_file(NETS[net])
+    rng = np.random.default_rng(5)
+    curved = 0
+    for trial in range(6):
+        k = rng.integers(len(road.seg_a))
+        near = road.segments_near(road.seg_a[k], 150.0)
+        pts, heading, kappa = _route_samples(road, near if trial < 3 else
+                                             near[road.seg_lane[near] == road.seg_lane[k]])
+        if trial % 2:  # every sample twice: ties in every block
+            pts, heading, kappa = (np.concatenate([a, a]) for a in (pts, heading, kappa))
+        pts, kappa = np.ascontiguousarray(pts), np.ascontiguousarray(kappa)
+        dirs = np.ascontiguousarray(np.stack([np.cos(heading), np.sin(heading)], axis=1))
+        size = int(rng.choice([1, 3, kernels.ROUTE_BLOCK]))
+        blocks = kernels.route_blocks(pts, kappa, size)
+        assert len(blocks) == -(-len(pts) // size)
+        a = 200
+        s = np.column_stack([pts[rng.integers(len(pts), size=a)] + rng.normal(0, 8.0, (a, 2)),
+                             rng.uniform(-np.pi, np.pi, a), rng.uniform(0, 25, a), np.zeros(a)])
+        s[:20, :2] = pts[rng.integers(len(pts), size=20)]  # on a sample: a tie at distance 0
+        c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
+        fx, fy = s[:, 0] + 30.0 * c, s[:, 1] + 30.0 * sn
+        j, j2, k_ahead = kernels.route_lookup(pts, dirs, kappa, blocks, size, s, c, sn, fx, fy,
+                                              COS_ALIGNED, CURVE_DECEL)
+        for i in range(a):
+            assert j[i] == ref.nearest_aligned(pts, dirs, s[i, 0], s[i, 1], c[i], sn[i],
+                                               COS_ALIGNED)
+            assert j2[i] == ref.nearest_aligned(pts, dirs, fx[i], fy[i], c[i], sn[i],
+                                                COS_ALIGNED)
+            v = s[i, 3]
+            reach = v * v / (2.0 * CURVE_DECEL) + v + 5.0
+            rel = pts - s[i, :2]
+            ahead = (rel @ np.array([c[i], sn[i]]) > 0) & (rel[:, 0] ** 2 + rel[:, 1] ** 2
+                                                             <= reach * reach)
+            assert k_ahead[i] == (np.abs(kappa[ahead]).max() if ahead.any() else 0.0)
+        curved += int((k_ahead > 0).sum())
+        assert (j >= 0).any()
+        # a sample that is not finite: every sample is searched in turn
+        bad = pts.copy()
+        bad[0] = np.nan
+        assert kernels.route_blocks(bad, kappa, size).shape == (0, 5)
+    assert curved > 0 or net == "road"  # the curves ahead are exercised (the road is straight)
+
+
 def safety_case(rng, m: int, h: int = 10, n: int = 30, far: float = 80.0):
     """Ego states (M, H, 5), steered and straight, one vehicle's particles spread over
     ``-20..far`` m ahead (P, H, 7), the same bunched around one of them (whole groups culled),

@@ -945,7 +945,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
             v = float(ego_state[3]) - brake[i] * dt * np.arange(h)
             out[i, :, 0] = np.where(v > 0, -np.minimum(brake[i], np.maximum(v, 0) / dt), 0.0)
         return out
-    pts, heading, kappa, dirs = _route_track(ego)
+    pts, heading, kappa, dirs, blocks = _route_track(ego)
     l_r = 0.5 * ego.wheelbase
     if kernels.libm_route():
         # every step of every policy in one compiled call, where the C library's arctan, tan
@@ -953,7 +953,8 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         return kernels.route_following(
             np.ascontiguousarray(ego_state, dtype=float), np.ascontiguousarray(pts),
             np.ascontiguousarray(dirs), np.ascontiguousarray(heading, dtype=float),
-            np.ascontiguousarray(kappa, dtype=float), gain, np.ascontiguousarray(offset),
+            np.ascontiguousarray(kappa, dtype=float), blocks, kernels.ROUTE_BLOCK, gain,
+            np.ascontiguousarray(offset),
             brake, h, float(dt), float(l_r), float(ego.v_des),
             float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
             CURVE_DECEL, LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
@@ -965,8 +966,8 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         # be once the steering angle has followed (the nearest aligned sample there)
         fx = s[:, 0] + s[:, 3] * STEER_TIME * c
         fy = s[:, 1] + s[:, 3] * STEER_TIME * sn
-        j, j2, k_ahead = kernels.route_lookup(pts, dirs, kappa, s, c, sn, fx, fy, COS_ALIGNED,
-                                              CURVE_DECEL)
+        j, j2, k_ahead = kernels.route_lookup(pts, dirs, kappa, blocks, kernels.ROUTE_BLOCK, s,
+                                              c, sn, fx, fy, COS_ALIGNED, CURVE_DECEL)
         found = j >= 0
         jj = np.maximum(j, 0)
         rel = s[:, :2] - pts[jj]
@@ -1019,11 +1020,11 @@ def route_offset(ego_state, ego: EgoModel) -> float:
     without route lanes nearby or none aligned."""
     if len(ego.route_segs) == 0:
         return 0.0
-    pts, heading, kappa, dirs = _route_track(ego)
+    pts, heading, kappa, dirs, blocks = _route_track(ego)
     s = np.asarray(ego_state, float)[None]
     c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
-    j = kernels.route_lookup(pts, dirs, kappa, s, c, sn, s[:, 0], s[:, 1], COS_ALIGNED,
-                             CURVE_DECEL)[0][0]
+    j = kernels.route_lookup(pts, dirs, kappa, blocks, kernels.ROUTE_BLOCK, s, c, sn, s[:, 0],
+                             s[:, 1], COS_ALIGNED, CURVE_DECEL)[0][0]
     if j < 0:
         return 0.0
     rel = s[0, :2] - pts[j]
@@ -1045,14 +1046,17 @@ def holds(ego_state, ego: EgoModel, params: DriverParams) -> list[np.ndarray]:
 
 
 def _route_track(ego: EgoModel):
-    """:func:`_route_samples` of ``ego.route_segs`` (points, headings, curvatures) and the
-    headings' unit vectors (N, 2), kept with ``ego``: a replan's :func:`route_offset` and its
-    anchors track the same samples."""
+    """:func:`_route_samples` of ``ego.route_segs`` (points, headings, curvatures), the
+    headings' unit vectors (N, 2) and the samples' :func:`.kernels.route_blocks`, kept with
+    ``ego``: a replan's :func:`route_offset` and its anchors track the same samples."""
     out = ego.route_track.get("track")
     if out is None:
         pts, heading, kappa = _route_samples(ego.road, ego.route_segs)
-        out = ego.route_track["track"] = (pts, heading, kappa,
-                                          np.stack([np.cos(heading), np.sin(heading)], axis=1))
+        pts = np.ascontiguousarray(pts, dtype=float)
+        kappa = np.ascontiguousarray(kappa, dtype=float)
+        dirs = np.ascontiguousarray(np.stack([np.cos(heading), np.sin(heading)], axis=1))
+        out = ego.route_track["track"] = (pts, heading, kappa, dirs,
+                                          kernels.route_blocks(pts, kappa, kernels.ROUTE_BLOCK))
     return out
 
 
