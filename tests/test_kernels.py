@@ -752,7 +752,8 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
     0 and the full violation (``u = 1``), headings across every class of deceleration; the
     rows' undecided pairs and their decided ones both exercised."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import Other, _ego_path, _safety_sums
+    from aif_controller.model.planner import (Other, _ego_path, _near, _safety_sums,
+                                              _vehicle_particles)
 
     if from_rows and not kernels.cos_tol_holds():
         pytest.skip("numpy's single-precision cosine is not as accurate as safety_rows assumes")
@@ -776,10 +777,13 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
     lane[..., 1] = rng.normal(0, 0.3, (n, h))
     lane[..., 2] = rng.choice([np.pi, 0.0, 1.5], h)[None] + rng.normal(0, 0.05, (n, h))
     lane[..., 3] = rng.uniform(0, 20, (n, h))
+    # ... and out of reach at every other step: those rows hold the particles in contact
+    apart = lane.copy()
+    apart[:, 1::2, 0] += 1000.0
     wb = P.wheelbase_ratio * 4.2
     decided = undecided = 0
     for e, o_traj, k in ((ego, traj, None), (ego, traj, kappa), (ego, bunch, kappa),
-                         (along, lane, np.zeros((m, h)))):
+                         (along, lane, np.zeros((m, h))), (along, apart, np.zeros((m, h)))):
         weights = rng.dirichlet(np.ones(n))
         other = Other("a", o_traj, weights, 4.5, 1.8)
         for collided in (np.zeros((1, n), dtype=bool), rng.random((1, n)) < 0.2,
@@ -790,6 +794,11 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
             assert (want[0] > 0).any() and ((want[0] > 0) & (want[1] < want[0])).any()
+            if o_traj is apart:  # the steps out of reach are skipped, their contacts kept
+                near = _near(path, 4.2, 1.72, 4.5, 1.8,
+                             _vehicle_particles(other, slice(None), m, P)[3], P, steps=True)
+                assert near[::2].all() and not near[1::2].any()
+                assert collided.any() <= (want[1][:, 1::2] > 0).any()
             if calls:
                 u_sum, _, ri, _, _, _, need = calls.pop()[:7]
                 undecided += int(need.sum())
@@ -829,7 +838,8 @@ def test_ego_path_matches_numpy(seed):
 
 def test_near_box_matches_numpy():
     """Whether a vehicle's particles come within reach of the ego's states
-    (:func:`kernels.near_box`) as numpy decided it, near the edge of the reach and with NaN."""
+    (:func:`kernels.near_box`), and at which steps (:func:`kernels.near_steps`), as numpy
+    decided it, near the edge of the reach and with NaN."""
     from aif_controller.model import kernels
 
     rng = np.random.default_rng(5)
@@ -846,6 +856,10 @@ def test_near_box_matches_numpy():
         want = ref.near(lo, hi, sx, sy, srad, sreach, reach)
         assert kernels.near_box(lo, hi, sx, sy, srad, sreach, reach) == want
         decided.add(want)
+        steps = kernels.near_steps(lo, hi, sx, sy, srad, sreach, reach)
+        assert [bool(x) for x in steps] == [
+            ref.near(lo[k:k + 1], hi[k:k + 1], sx[k:k + 1], sy[k:k + 1], srad[k:k + 1],
+                     sreach[k:k + 1], reach) for k in range(h)]
     assert decided == {True, False}
 
 

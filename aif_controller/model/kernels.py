@@ -1746,6 +1746,20 @@ def near_box(lo, hi, sx, sy, srad, sreach, reach):
     return False
 
 
+@njit(cache=True)
+def near_steps(lo, hi, sx, sy, srad, sreach, reach):
+    """:func:`near_box`'s test at each step (H,) bool: where the particles' circle comes within
+    reach of the box of the ego's states at that step. At a step where it does not, no pair
+    has a deficit or a contact, as for a vehicle :func:`near_box` skips whole."""
+    h = lo.shape[0]
+    out = np.zeros(h, dtype=np.bool_)
+    for k in range(h):
+        ox = _nanmax(_nanmax(lo[k, 0] - sx[k], sx[k] - hi[k, 0]), 0.0)
+        oy = _nanmax(_nanmax(lo[k, 1] - sy[k], sy[k] - hi[k, 1]), 0.0)
+        out[k] = math.hypot(ox, oy) - srad[k] <= (reach + sreach[k]) * (1.0 + 1e-4) + 1e-4
+    return out
+
+
 @njit(cache=True, inline="always")
 def _nanmax(a, b):
     """``numpy.maximum`` of two floats: a NaN wins."""
@@ -2023,7 +2037,7 @@ def _deficit_decided(sf, cr, speed, ve, half_len, min_gap, lead, oncoming, cross
 @njit(cache=True)
 def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
                 half_len, half_wid, lateral, min_gap, a_min, brake, response, lead, oncoming,
-                crossing, weights, collided, scale, h_cos, h_sin):
+                crossing, weights, collided, scale, h_cos, h_sin, near):
     """The sums of :func:`safety_sums` of one vehicle's particles straight from the pairs of
     :func:`safety_path` (the same pairs, found the same way), without the pairs: ``u_sum``
     (M, H) and ``seen_sum`` (M, H), each summed over the particles in index order as
@@ -2040,7 +2054,8 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     each, in index order, ``need`` (E,) where the exact cosine decides, and per such pair in
     turn its ``s`` and ``rel`` (float32), whose cosine numpy computes. Arguments as in
     :func:`safety_path` and :func:`safety_sums`; ``lead``, ``oncoming``, ``crossing`` as in
-    :func:`gap_deficits`."""
+    :func:`gap_deficits`; ``near`` (H,): :func:`near_steps`, False at the steps where no pair
+    can count (their rows hold the particles in contact alone)."""
     gsize, members, grp, step = groups
     m, h = x0.shape
     n = pts.shape[1]
@@ -2074,11 +2089,13 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
         bi = 0 if one else i
         cnt = _first_seen(collided[bi], seen, order)
         for k in range(h):
+            if cnt == 0 and not near[k]:
+                continue  # nothing to add
             ax, ay, cc, ss, kk, st, ego_stop = _ego_row(x0, y0, c, sn, kappa, straight, ve, i, k,
                                                          response, brake)
             nc = 0  # (the particles in contact so far still count)
-            if not _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid,
-                                lateral, min_gap, False):
+            if near[k] and not _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len,
+                                            half_wid, lateral, min_gap, False):
                 nc = _row_candidates(gsize, members, grp, step, k, ax, ay, cc, ss, kk,
                                      ego_stop, half_len, half_wid, lateral, min_gap, False, cand,
                                      flag)
@@ -2786,7 +2803,7 @@ def warm_up() -> None:
     u_sum, _, ri, rk, start, ej, need, s, rel = safety_rows(
         f, f, f, f + 1, f, f, f == 0, pts, z32, z32, groups, f, f32, f32, f32, 2.0, 4.0, 8.0, 1.0,
         8.0, 4.0, 6.0, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, np.ones((3, 2)),
-        np.zeros((3, 2)))
+        np.zeros((3, 2)), near_steps(np.zeros((3, 2)), np.ones((3, 2)), *np.zeros((4, 3)), 1.0))
     safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), z32, f, np.full(2, 0.5), f32,
                   2.0, 8.0, 4.0, 6.0, 8.0, 1.0, 5.0)
     cos_tol()

@@ -519,17 +519,20 @@ def _sliced(parts: tuple, steps: slice) -> tuple:
             cut(h_sin))
 
 
-def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams) -> bool:
+def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams,
+          steps: bool = False):
     """False where no particle comes within reach of the box of the ego's states at any step
     (the circle of each step's particles against that box, ``kernels.particle_groups``): the
     distance less the half sizes, the lateral margin, ``safety_min_gap`` and both stopping
-    distances (with a relative margin of 1e-4); then no pair has a deficit or a contact."""
+    distances (with a relative margin of 1e-4); then no pair has a deficit or a contact.
+    ``steps``: the test at each step instead, (H,) bool (:func:`.kernels.near_steps`)."""
     step = groups[3]
     sx, sy, srad, sreach = (step[:, c] for c in (kernels.GRP_X, kernels.GRP_Y,
                                                 kernels.GRP_RAD, kernels.GRP_REACH))
     reach = (0.5 * (ego_len + o_len + ego_wid + o_wid) + p.safety_lateral_margin + p.safety_min_gap
              + _stop_distance(path.v_max, p.safety_brake, p.safety_response_time))
-    return kernels.near_box(path.lo, path.hi, sx, sy, srad, sreach, reach)
+    test = kernels.near_steps if steps else kernels.near_box
+    return test(path.lo, path.hi, sx, sy, srad, sreach, reach)
 
 
 def _decel_min(p: DriverParams) -> float:
@@ -567,7 +570,9 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
     scale = float(p.safety_deficit_scale)
     m, h = path.x0.shape
     parts = _vehicle_particles(o, step_slice, m, p)
-    if kernels.cos_tol() and _near(path, ego_len, ego_wid, o.length, o.width, parts[3], p):
+    near = (_near(path, ego_len, ego_wid, o.length, o.width, parts[3], p, steps=True)
+            if kernels.cos_tol() else None)
+    if near is not None and near.any():
         pts, o_heading, o_speed, groups, h_cos, h_sin = parts
         half_len = np.float32(0.5 * (ego_len + o.length))
         half_wid = 0.5 * (ego_wid + o.width)
@@ -578,7 +583,7 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
             o_heading, o_speed, groups, path.ve, half_len, np.float32(half_wid),
             np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
             float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time), *decel,
-            weights, before, scale, h_cos, h_sin)
+            weights, before, scale, h_cos, h_sin, near)
         if len(ri):
             # numpy's single-precision cosine (a vectorised one, not the C library's)
             kernels.safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), o_speed,
