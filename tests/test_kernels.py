@@ -836,6 +836,46 @@ def test_ego_path_matches_numpy(seed):
             np.testing.assert_array_equal(got, want)
 
 
+
+@pytest.mark.parametrize("seed", range(3))
+def test_ego_path_casts_match_numpy(seed):
+    """The path arrays of ``planner._ego_path`` from one compiled pass (:func:`kernels.ego_path`,
+    the steering angle's curvature off the route in numpy) are those of the numpy casts and
+    ``planner._path_circle`` over (M, H, 1), to the last bit and in dtype: NaN states, a
+    curvature of -0, one beyond single precision's range and ones at the straight test's
+    bound of 1e-9 (in single precision), states all on the route, all off it and some."""
+    from aif_controller.model.planner import _ego_path, _path_circle
+
+    rng = np.random.default_rng(seed)
+    tol = np.float32(1e-9)
+    edge = [-0.0, float(tol), float(np.nextafter(tol, np.float32(1))), 9.999999999e-10,
+            float(np.nextafter(tol, np.float32(0))), 1e39]
+    for m, h in ((1, 30), (40, 10), (100, 30)):
+        traj = rng.normal(0, 50, (m, h, 5))
+        traj[..., 3] = rng.uniform(-1, 20, (m, h))
+        traj[..., 4] = rng.normal(0, 0.3, (m, h)) * rng.choice([0.0, 1.0], (m, h), p=[0.1, 0.9])
+        traj[rng.random((m, h, 5)) < 0.02] = np.nan
+        for share in (0.0, 0.3, 1.0):
+            kappa = np.where(rng.random((m, h)) < share, np.nan, rng.normal(0, 0.05, (m, h)))
+            flat = kappa.reshape(-1)
+            flat[:len(edge)] = edge[:len(flat)]
+            if share:
+                flat[-1] = np.inf
+            got = _ego_path(traj, 4.2, P, kappa, 2.6, box=(None, None, 0.0))
+            e32 = traj.astype(np.float32)
+            with np.errstate(over="ignore"):  # 1e39 in single precision
+                k32 = kappa.astype(np.float32)[:, :, None]
+            want = [np.ascontiguousarray(a[..., 0]) for a in
+                    _path_circle(e32[:, :, None, :], 2.6, k32)]
+            want += [np.abs(want[5]) < 1e-9, np.ascontiguousarray(e32[:, :, 3])]
+            for name, w in zip(("x0", "y0", "th", "c", "sn", "kappa", "straight", "ve"), want):
+                g = getattr(got, name)
+                assert g.dtype == w.dtype and g.flags.c_contiguous, name
+                np.testing.assert_array_equal(g, w, err_msg=name)
+                np.testing.assert_array_equal(np.signbit(g), np.signbit(w), err_msg=name)
+            assert got.straight.any() and not got.straight.all()
+
+
 def test_near_box_matches_numpy():
     """Whether a vehicle's particles come within reach of the ego's states
     (:func:`kernels.near_box`), and at which steps (:func:`kernels.near_steps`), as numpy

@@ -2753,6 +2753,48 @@ def looming_gain(ego, mu, cov, width, threshold, r):
     return out
 
 
+# A policy evaluation's glue between the kernels above (``planner.evaluate`` and the policy
+# search around it): each kernel below does what a few numpy calls did, operation for operation.
+
+
+@njit(cache=True)
+def ego_path(traj, kappa):
+    """The single-precision path arrays of ``planner._ego_path`` from the ego's states ``traj``
+    (M, H, >= 5) and the route's curvature ``kappa`` (M, H) in one pass: the positions ``x0``,
+    ``y0``, headings ``th`` and speeds ``ve`` (M, H), ``traj`` cast to float32; ``kap`` (M, H),
+    ``kappa`` cast to float32, and ``straight`` (M, H) where ``|kap| < 1e-9`` (the bound in
+    float32, as numpy compares a float32 array with a Python float); then the flat indices
+    ``off`` (N,) of the states whose ``kap`` is not finite, in row-major order (numpy's boolean
+    indexing), and their steering angles (N,) in float32: the caller sets their curvature from
+    the steering angle with numpy's single-precision ``tan``, ``arctan`` and ``sin`` (vectorised,
+    not the C library's) and their ``straight`` from it."""
+    m, h = traj.shape[0], traj.shape[1]
+    x0 = np.empty((m, h), dtype=np.float32)
+    y0 = np.empty((m, h), dtype=np.float32)
+    th = np.empty((m, h), dtype=np.float32)
+    ve = np.empty((m, h), dtype=np.float32)
+    kap = np.empty((m, h), dtype=np.float32)
+    straight = np.empty((m, h), dtype=np.bool_)
+    off = np.empty(m * h, dtype=np.int64)
+    delta = np.empty(m * h, dtype=np.float32)
+    tol = np.float32(1e-9)
+    n = 0
+    for i in range(m):
+        for k in range(h):
+            x0[i, k] = np.float32(traj[i, k, 0])
+            y0[i, k] = np.float32(traj[i, k, 1])
+            th[i, k] = np.float32(traj[i, k, 2])
+            ve[i, k] = np.float32(traj[i, k, 3])
+            kf = np.float32(kappa[i, k])
+            kap[i, k] = kf
+            straight[i, k] = abs(kf) < tol
+            if not math.isfinite(kf):
+                off[n] = i * h + k
+                delta[n] = np.float32(traj[i, k, 4])
+                n += 1
+    return x0, y0, th, ve, kap, straight, off[:n], delta[:n]
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny input."""
     p = np.zeros((2, 7))
@@ -2787,6 +2829,7 @@ def warm_up() -> None:
         safety_end(np.zeros((2, 3)), np.ones((2, 3)), np.ones((2, 1)), np.zeros((2, 3, 5)),
                    np.zeros((m, 3, 2)), 10.0, 0.5, 1.0, 0.02, 4.0, 0.02, 1.0)
     lo, hi, _ = ego_box(np.zeros((2, 3, 5)))
+    ego_path(np.zeros((2, 3, 5)), np.zeros((2, 3)))
     near_box(lo, hi, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
     f = np.zeros((2, 3), dtype=np.float32)
     f32 = np.float32(1.0)

@@ -465,14 +465,27 @@ def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=N
     :func:`.kernels.ego_box` where the caller has it."""
     if wheelbase is None:
         wheelbase = p.wheelbase_ratio * ego_len
+    lo, hi, v_max = (kernels.ego_box(np.ascontiguousarray(ego_traj, dtype=float)) if box is None
+                     else box)
+    if (kappa is not None and type(wheelbase) is float and np.ndim(ego_traj) == 3
+            and np.shape(kappa) == np.shape(ego_traj)[:2]):
+        # the casts in one compiled pass (:func:`.kernels.ego_path`); a Python float wheelbase
+        # keeps the steering angle's curvature in single precision, as below
+        x0, y0, th, ve, kap, straight, off, delta = kernels.ego_path(
+            np.ascontiguousarray(ego_traj, dtype=float), np.ascontiguousarray(kappa, dtype=float))
+        if len(off):
+            # the steering angle's curvature where the state is off the route, as below
+            k_off = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
+            kap.reshape(-1)[off] = k_off
+            straight.reshape(-1)[off] = np.abs(k_off) < 1e-9
+        # numpy's single-precision cosine and sine (vectorised, not the C library's)
+        return EgoPath(x0, y0, th, np.cos(th), np.sin(th), kap, straight, ve, lo, hi, v_max)
     # single precision: half the memory traffic; positions of a net a few km across keep mm
     e32 = np.asarray(ego_traj, dtype=np.float32)
     k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
     # the path of every ego state, as path_frame computes it over (M, H, P)
     x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
                               _path_circle(e32[:, :, None, :], wheelbase, k))
-    lo, hi, v_max = (kernels.ego_box(np.ascontiguousarray(ego_traj, dtype=float)) if box is None
-                     else box)
     return EgoPath(x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, np.ascontiguousarray(e32[:, :, 3]),
                    lo, hi, v_max)
 
