@@ -876,6 +876,72 @@ def test_ego_path_casts_match_numpy(seed):
             assert got.straight.any() and not got.straight.all()
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_evaluation_sums_match_numpy(seed):
+    """The end of a policy evaluation (:func:`kernels.evaluation_sums`) is the numpy code it
+    replaced, to the last bit: ``g_prag`` and the terms zeroed from the route's end on
+    (``planner.arrived``), and the efe with ``numpy.sum``'s pairwise order (horizons across
+    its blocks of 8 and its split beyond 128), signed zeros, NaN and infinities, the gaussian
+    ``g_epist`` as a broadcast view and the looming one per policy."""
+    from aif_controller.model import kernels
+
+    rng = np.random.default_rng(seed)
+    for m, h in ((1, 30), (100, 30), (7, 1), (5, 7), (5, 8), (5, 17), (3, 129), (3, 300)):
+        terms = [rng.normal(0, 10.0 ** rng.integers(-3, 6), (m, h))
+                 * rng.choice([0.0, -0.0, 1.0], (m, h), p=[0.1, 0.1, 0.8]) for _ in range(3)]
+        terms[1][0, 0], terms[2][-1, -1] = np.nan, -np.inf
+        reached = rng.random((m, h)) < 0.05
+        for ge in (np.broadcast_to(rng.uniform(0, 3, h), (m, h)), rng.uniform(0, 3, (m, h))):
+            for weight in (0.0, 0.7):
+                for done in (None, reached):
+                    g_ego, g_coll, g_safe = (t.copy() for t in terms)
+                    with np.errstate(invalid="ignore"):  # NaN and inf terms
+                        want_prag = g_ego + g_coll + g_safe
+                        want = [want_prag, g_coll, g_safe]
+                        if done is not None:
+                            ended = np.logical_or.accumulate(done, axis=1)
+                            want = [np.where(ended, 0.0, g) for g in want]
+                        want_efe = -(want[0] + weight * ge).sum(axis=1)
+                    g_prag, efe = kernels.evaluation_sums(
+                        g_ego, g_coll, g_safe, np.zeros((0, 0), dtype=bool) if done is None
+                        else done, ge, weight)
+                    for got, w in zip((g_prag, g_coll, g_safe, efe), want + [want_efe]):
+                        np.testing.assert_array_equal(got, w)
+                        np.testing.assert_array_equal(np.signbit(got), np.signbit(w))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_cem_refit_matches_numpy(seed):
+    """A cross-entropy iteration's refit (:func:`kernels.cem_refit`) is the numpy code it
+    replaced, to the last bit: the first of the stable argsort and the elites' mean and
+    standard deviation above the floor, with ties (0 and -0 too), NaN values, fewer samples
+    than elites, one elite, a NaN sample and a floor above some deviations."""
+    from aif_controller.model import kernels
+
+    rng = np.random.default_rng(seed)
+    for s, shape in ((100, (5, 2)), (100, (2,)), (7, (3, 2)), (1, (2,)), (40, (11, 2))):
+        for trial in range(20):
+            z = rng.normal(0, 10.0 ** rng.integers(-4, 4), (s,) + shape)
+            g = rng.normal(0, 100, s)
+            if trial % 2:
+                g = np.round(g / 50) * 50  # ties
+                g[rng.random(s) < 0.1] = -0.0
+            if trial % 3 == 0:
+                g[rng.random(s) < 0.2] = np.nan
+            floor = rng.uniform(0, 2 * np.abs(z).mean(), shape)
+            if trial % 5 == 4:
+                z[rng.integers(s)] = np.nan
+            for n_el in (1, 10, 200):
+                order = np.argsort(g, kind="stable")
+                el = z[order[:n_el]]
+                want_mu = el.mean(axis=0)
+                want_sd = np.maximum(el.std(axis=0), floor)
+                top, mu, sd = kernels.cem_refit(z.reshape(s, -1), g, n_el, floor.reshape(-1))
+                assert top == order[0]
+                for got, w in ((mu, want_mu), (sd, want_sd)):
+                    np.testing.assert_array_equal(got.reshape(shape), w)
+                    np.testing.assert_array_equal(np.signbit(got.reshape(shape)), np.signbit(w))
+
 def test_near_box_matches_numpy():
     """Whether a vehicle's particles come within reach of the ego's states
     (:func:`kernels.near_box`), and at which steps (:func:`kernels.near_steps`), as numpy

@@ -745,13 +745,17 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     kappa = kappa if others else None
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
                           wheelbase=ego.wheelbase, actions=policies, box=box)
-    g_prag = g_ego + g_coll + g_safe
-    done = arrived(ego, traj)
-    if done is not None:
-        g_prag, g_coll, g_safe = (np.where(done, 0.0, g) for g in (g_prag, g_coll, g_safe))
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
-    efe = -(g_prag + params.epistemic_weight * g_epist).sum(axis=1)
+    # g_prag = g_ego + g_coll + g_safe, each 0 once arrived(), and the efe, compiled
+    reached = (_NO_STEPS if ego.route_end is None
+               else np.ascontiguousarray(ego.route_end.reached(traj, ego.length)))
+    g_prag, efe = kernels.evaluation_sums(g_ego, g_coll, g_safe, reached, g_epist,
+                                          float(params.epistemic_weight))
     return Evaluation(g_prag, g_coll, efe, traj, hits, g_safe, policies, g_epist)
+
+
+#: no step reaches the route's end (:func:`.kernels.evaluation_sums`)
+_NO_STEPS = np.zeros((0, 0), dtype=bool)
 
 
 def arrived(ego: EgoModel, traj) -> np.ndarray | None:
@@ -877,19 +881,31 @@ def cem_search(score, mu, sd, floor, iterations: int, params: DriverParams,
     ``floor``. Returns the best candidate seen and its G, starting from ``best``, ``best_g`` (a
     tie keeps the earlier one).
     """
+    shape = np.shape(mu)
+    if shape:  # the refit's floor as :func:`.kernels.cem_refit` reads it
+        floor_flat = np.ascontiguousarray(np.broadcast_to(floor, shape), dtype=float).reshape(-1)
     for it in range(iterations):
-        z = mu + sd * rng.standard_normal((params.cem_samples,) + np.shape(mu))
+        z = mu + sd * rng.standard_normal((params.cem_samples,) + shape)
         if clip is not None:
             z = clip(z)
         if it == 0 and first is not None:
             z[0] = first
         cand, g = score(z)
-        order = np.argsort(g, kind="stable")
-        if g[order[0]] < best_g:
-            best_g, best = float(g[order[0]]), cand[order[0]]
-        el = z[order[: params.cem_elites]]
-        mu = el.mean(axis=0)
-        sd = np.maximum(el.std(axis=0), floor)
+        if not shape:
+            order = np.argsort(g, kind="stable")
+            if g[order[0]] < best_g:
+                best_g, best = float(g[order[0]]), cand[order[0]]
+            el = z[order[: params.cem_elites]]
+            mu = el.mean(axis=0)
+            sd = np.maximum(el.std(axis=0), floor)
+            continue
+        # the same in one compiled call (numpy's sums along a slow axis, in sample order)
+        top, mu, sd = kernels.cem_refit(
+            np.ascontiguousarray(z, dtype=float).reshape(len(z), -1),
+            np.ascontiguousarray(g, dtype=float), int(params.cem_elites), floor_flat)
+        if g[top] < best_g:
+            best_g, best = float(g[top]), cand[top]
+        mu, sd = mu.reshape(shape), sd.reshape(shape)
     return best, best_g
 
 
