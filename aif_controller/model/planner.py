@@ -71,6 +71,9 @@ class EgoModel:
     #: the route's samples as the route-following policy tracks them (:func:`_route_track`),
     #: under the key ``"track"`` once computed
     route_track: dict = field(default_factory=dict, init=False, compare=False, repr=False)
+    #: the scalar arguments of a policy evaluation's kernels (:func:`_kernel_args`), under the
+    #: key ``id(params)`` with the ``params`` they were computed from
+    kernel_args: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):
         if self.wheelbase is None:
@@ -97,6 +100,50 @@ class Evaluation:
     g_epist: np.ndarray | None = None  # (M, H)
 
 
+@dataclass(frozen=True)
+class _KernelArgs:
+    """The scalar arguments of a policy evaluation's kernels for one ego and its parameters,
+    each as the code that passed it computed it (a policy search evaluates many policies with
+    the same): ``rollout``, those of :func:`.kernels.executed_rollout` after the policies
+    (None where the wheelbase is not one number, :func:`_executed_rollout`); ``v_des``;
+    ``a_lat``, the curve speed's lateral acceleration; ``comfort``, ``2 sigma^2`` and the Huber
+    knee of the speed, acceleration and steering-rate terms (:func:`.kernels.ego_terms`,
+    :func:`.kernels.safety_end`); ``lane_terms``, those of :func:`.kernels.lane_terms` after
+    ``on``."""
+
+    rollout: tuple | None
+    v_des: float
+    a_lat: float
+    comfort: tuple
+    lane_terms: tuple
+
+
+def _kernel_args(ego: EgoModel, params: DriverParams) -> _KernelArgs:
+    """The :class:`_KernelArgs` of ``ego`` and ``params``, kept with ``ego`` (per ``params``,
+    by identity)."""
+    kept = ego.kernel_args.get(id(params))
+    if kept is not None and kept[0] is params:
+        return kept[1]
+    p, m = params, ego.pedals
+    rollout = None
+    if np.ndim(ego.wheelbase) == 0:
+        rollout = (float(m.accel), int(m.side), int(m.held), float(p.pedal_hold_accel),
+                   motor.hold_steps(p), float(p.jerk_max * p.dt), float(p.dt),
+                   float(LIMITS.accel), float(LIMITS.steer_rate), float(LIMITS.steer),
+                   float(0.5 * np.asarray(ego.wheelbase, dtype=float)))
+    out = _KernelArgs(
+        rollout, float(ego.v_des), float(p.comfort_lateral_accel),
+        (2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
+         2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
+         2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max)),
+        (0.5 * ego.length, ego.stop is None, ALIGNED, float(p.g_lane_change),
+         float(p.g_junction_standing), float(p.junction_standing_speed), STARTING_ACCEL,
+         float(p.g_off_road), float(p.g_lane_choice), float(p.lane_choice_distance),
+         float(p.line_standing_distance if ego.line_standing is None else ego.line_standing)))
+    ego.kernel_args[id(params)] = (params, out)
+    return out
+
+
 def ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight: float = 1.0
               ) -> np.ndarray:
     """Ego-only log preferences (...,) of states (..., 5) reached under actions (..., 2).
@@ -118,13 +165,12 @@ def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weigh
     s = np.ascontiguousarray(states.reshape(-1, 5), dtype=float)
     u = np.ascontiguousarray(actions.reshape(-1, 2), dtype=float)
     g_lane, kappa = lane_term(ego, s, params, accel=u[:, 0])
-    p = params
-    g = kernels.ego_terms(s, u, g_lane, kappa, float(ego.v_des), float(speed_weight),
-                          float(p.comfort_lateral_accel), 2 * p.pref_sigma_speed ** 2,
-                          float(p.pref_speed_quadratic_max), 2 * p.pref_sigma_accel ** 2,
-                          float(p.pref_accel_quadratic_max), 2 * p.pref_sigma_steer_rate ** 2,
-                          float(p.pref_steer_rate_quadratic_max))
-    g += stop_line_term(ego.stop, s, ego.length, params)
+    a = _kernel_args(ego, params)
+    g = kernels.ego_terms(s, u, g_lane, kappa, a.v_des, float(speed_weight), a.a_lat, *a.comfort)
+    if ego.stop is None:
+        g += 0.0  # stop_line_term's zeros (which turn a -0 into +0)
+    else:
+        g += stop_line_term(ego.stop, s, ego.length, params)
     return g.reshape(shape), kappa.reshape(shape)
 
 
@@ -206,14 +252,8 @@ def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
     else:
         on = np.zeros(len(s), dtype=bool)
     accel = np.zeros(len(s)) if accel is None else np.ascontiguousarray(accel, dtype=float)
-    return kernels.lane_terms(s, accel, _lane_rows(ego, params), on, 0.5 * ego.length,
-                              ego.stop is None, ALIGNED, float(params.g_lane_change),
-                              float(params.g_junction_standing),
-                              float(params.junction_standing_speed), STARTING_ACCEL,
-                              float(params.g_off_road),
-                              float(params.g_lane_choice), float(params.lane_choice_distance),
-                              float(params.line_standing_distance if ego.line_standing is None
-                                    else ego.line_standing))
+    return kernels.lane_terms(s, accel, _lane_rows(ego, params), on,
+                              *_kernel_args(ego, params).lane_terms)
 
 
 def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
@@ -328,16 +368,29 @@ def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other
     g = np.zeros((m, h))
     hits = []
     ego = np.ascontiguousarray(ego_traj, dtype=float)
+    consts = (params.g_collision, params.severity_speed, params.severity_min)
     for j, o in enumerate(others):
-        traj = np.ascontiguousarray(o.traj[:, step_slice], dtype=float)  # (P, h, 7)
-        before = (np.zeros((1, traj.shape[0]), dtype=bool) if already is None
-                  else np.ascontiguousarray(already[j], dtype=bool))
-        hits.append(kernels.collision_step(ego, float(ego_len), float(ego_wid), traj,
-                                           float(o.length), float(o.width),
-                                           np.ascontiguousarray(o.weights, dtype=float), before,
-                                           params.g_collision, params.severity_speed,
-                                           params.severity_min, g, _heading_trig(o, step_slice)))
+        traj, size, weights, none, trig = _collision_inputs(o, step_slice)
+        before = none if already is None else np.ascontiguousarray(already[j], dtype=bool)
+        hits.append(kernels.collision_step(ego, float(ego_len), float(ego_wid), traj, *size,
+                                           weights, before, *consts, g, trig))
     return g, hits
+
+
+def _collision_inputs(o: Other, step_slice: slice) -> tuple:
+    """What :func:`.kernels.collision_step` reads of ``o`` at the steps ``step_slice``, kept
+    with ``o`` (a policy search tests the same particles in every iteration): the particles
+    (P, h, 7) contiguous, the size, the weights, the (1, P) mask of no particle collided
+    before (read only) and the :func:`_heading_trig`."""
+    key = ("collision", step_slice.start, step_slice.stop, step_slice.step)
+    out = o.cache.get(key)
+    if out is None:
+        traj = np.ascontiguousarray(o.traj[:, step_slice], dtype=float)  # (P, h, 7)
+        out = o.cache[key] = (traj, (float(o.length), float(o.width)),
+                              np.ascontiguousarray(o.weights, dtype=float),
+                              np.zeros((1, traj.shape[0]), dtype=bool),
+                              _heading_trig(o, step_slice))
+    return out
 
 
 def _heading_trig(o: Other, step_slice: slice) -> np.ndarray:
@@ -579,34 +632,51 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
     Where numpy's single-precision cosine is as accurate as :func:`.kernels.safety_rows`
     assumes (:func:`.kernels.cos_tol`), the sums come straight from the pairs, with numpy's
     cosine only for the pairs it does not decide without it (:func:`.kernels.safety_finish`)."""
-    weights = np.ascontiguousarray(o.weights, dtype=float)
-    scale = float(p.safety_deficit_scale)
+    weights, scale, half_len, rows_args, finish_args = _safety_args(o, ego_len, ego_wid, p)
     m, h = path.x0.shape
     parts = _vehicle_particles(o, step_slice, m, p)
     near = (_near(path, ego_len, ego_wid, o.length, o.width, parts[3], p, steps=True)
             if kernels.cos_tol() else None)
     if near is not None and near.any():
         pts, o_heading, o_speed, groups, h_cos, h_sin = parts
-        half_len = np.float32(0.5 * (ego_len + o.length))
-        half_wid = 0.5 * (ego_wid + o.width)
-        decel = (float(p.safety_decel_lead), float(p.safety_decel_oncoming),
-                 float(p.safety_decel_crossing))
         u_sum, seen_sum, ri, rk, start, ej, need, s, rel = kernels.safety_rows(
             path.x0, path.y0, path.th, path.c, path.sn, path.kappa, path.straight, pts,
-            o_heading, o_speed, groups, path.ve, half_len, np.float32(half_wid),
-            np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
-            float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time), *decel,
-            weights, before, scale, h_cos, h_sin, near)
+            o_heading, o_speed, groups, path.ve, *rows_args, weights, before, scale, h_cos,
+            h_sin, near)
         if len(ri):
             # numpy's single-precision cosine (a vectorised one, not the C library's)
             kernels.safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), o_speed,
-                                  path.ve, weights, half_len, float(p.safety_min_gap), *decel,
-                                  float(p.safety_brake), float(p.safety_response_time), scale)
+                                  path.ve, weights, half_len, *finish_args, scale)
         return u_sum, seen_sum
     mi, hi, pj, dv, cv = _safety_values(path, ego_len, ego_wid, o, step_slice, p)
     if len(mi) == 0 and not before.any():
         return None
     return kernels.safety_sums(mi, hi, pj, dv, cv, weights, before, scale, m, h)
+
+
+def _safety_args(o: Other, ego_len, ego_wid, p: DriverParams) -> tuple:
+    """The arguments of :func:`.kernels.safety_rows` and :func:`.kernels.safety_finish` that do
+    not change in a policy search, as :func:`_safety_sums` computed them, kept with ``o`` (per
+    ego size and ``p``, by identity): the weights, ``safety_deficit_scale``, the half length
+    (float32), those of ``safety_rows`` from the half length to the decelerations and those of
+    ``safety_finish`` from ``safety_min_gap`` to the response time."""
+    key = ("safety", ego_len, ego_wid, id(p))
+    kept = o.cache.get(key)
+    if kept is not None and kept[0] is p:
+        return kept[1]
+    half_len = np.float32(0.5 * (ego_len + o.length))
+    half_wid = 0.5 * (ego_wid + o.width)
+    decel = (float(p.safety_decel_lead), float(p.safety_decel_oncoming),
+             float(p.safety_decel_crossing))
+    out = (np.ascontiguousarray(o.weights, dtype=float), float(p.safety_deficit_scale),
+           half_len,
+           (half_len, np.float32(half_wid), np.float32(half_wid + p.safety_lateral_margin),
+            float(p.safety_min_gap), float(_decel_min(p)), float(p.safety_brake),
+            float(p.safety_response_time), *decel),
+           (float(p.safety_min_gap), *decel, float(p.safety_brake),
+            float(p.safety_response_time)))
+    o.cache[key] = (p, out)
+    return out
 
 
 def _touched(ego_traj, ego: EgoModel, others: list[Other], params: DriverParams) -> list:
@@ -663,7 +733,7 @@ def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: Drive
 
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
                  params: DriverParams, step_slice=slice(None), collided=None, kappa=None,
-                 wheelbase=None, actions=None, box=None) -> np.ndarray:
+                 wheelbase=None, actions=None, box=None, args=None) -> np.ndarray:
     """Safety part of ``g_prag`` (M, H).
 
     ``g_safety * sum_i w_i u_i`` over every vehicle's particles, with
@@ -683,7 +753,8 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     ``collided``: per vehicle (M, P) or (1, P) masks of particles already in contact before its
     first step; ``kappa`` (M, h): the route lane's curvature at each state, NaN off the route
     (:func:`path_frame`); ``wheelbase`` (m) as in :func:`safety_deficit`; ``box``: the
-    :func:`.kernels.ego_box` of ``ego_traj``, where the caller has it.
+    :func:`.kernels.ego_box` of ``ego_traj``, ``args`` the ego's :class:`_KernelArgs` with
+    ``params``, where the caller has them.
     """
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
@@ -691,24 +762,45 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     free0 = np.ones((m, 1))  # probability of no contact before the first step
     path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase, box) if others else None
     for j, o in enumerate(others):
-        before = (np.zeros((1, len(o.weights)), dtype=bool) if collided is None
+        before = (_none_collided(o) if collided is None
                   else np.ascontiguousarray(collided[j], dtype=bool))
         sums = _safety_sums(path, ego_len, ego_wid, o, step_slice, params, before)
         if sums is None:
             continue  # no deficit, no contact: nothing to add
         u_sum, seen_sum = sums
         kernels.safety_add(g, free, u_sum, seen_sum, float(params.g_safety))
-        free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
+        if collided is not None or not _finite_weights(o):
+            # (with none collided and finite weights, a product of ones)
+            free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
     # the standstill, and the actions' comfort residuals (action_terms) once the trip has ended
     p = params
+    comfort = (args.comfort if args is not None else
+               (2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
+                2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
+                2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max)))
     kernels.safety_end(g, free, np.ascontiguousarray(free0, dtype=float),
                        np.ascontiguousarray(ego_traj, dtype=float),
                        np.zeros((0, h, 2)) if actions is None
                        else np.ascontiguousarray(actions, dtype=float),
-                       float(v_des), 2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
-                       2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
-                       2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max))
+                       float(v_des), *comfort)
     return g
+
+
+def _none_collided(o: Other) -> np.ndarray:
+    """The (1, P) mask of no particle of ``o`` in contact (read only), kept with ``o``."""
+    out = o.cache.get("none collided")
+    if out is None:
+        out = o.cache["none collided"] = np.zeros((1, len(o.weights)), dtype=bool)
+    return out
+
+
+def _finite_weights(o: Other) -> bool:
+    """Whether every weight of ``o`` is finite, kept with ``o``: then a mask of no particle
+    times the weights is 0 (a NaN or infinite weight would make it NaN)."""
+    out = o.cache.get("finite weights")
+    if out is None:
+        out = o.cache["finite weights"] = bool(np.isfinite(o.weights).all())
+    return out
 
 
 def epistemic_value(others: list[Other], params: DriverParams, obs_var: np.ndarray) -> np.ndarray:
@@ -744,7 +836,8 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
     kappa = kappa if others else None
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
-                          wheelbase=ego.wheelbase, actions=policies, box=box)
+                          wheelbase=ego.wheelbase, actions=policies, box=box,
+                          args=_kernel_args(ego, params))
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
     # g_prag = g_ego + g_coll + g_safe, each 0 once arrived(), and the efe, compiled
     reached = (_NO_STEPS if ego.route_end is None
@@ -776,7 +869,17 @@ def policy_epistemic_value(ego_traj, others: list[Other], g_epist, params: Drive
     m, h = ego_traj.shape[:2]
     if params.observation_model == "looming" and others and params.epistemic_weight > 0:
         return looming.epistemic_value(ego_traj, others, params)
-    return np.broadcast_to(np.asarray(g_epist, float)[:h], (m, h))
+    if type(g_epist) is not np.ndarray or g_epist.dtype != float:
+        return np.broadcast_to(np.asarray(g_epist, float)[:h], (m, h))
+    # a policy search asks for the same view (of g_epist's memory) in every iteration
+    kept = _EPIST_VIEW[0]
+    if kept is None or kept[0] is not g_epist or kept[1] != (m, h):
+        kept = _EPIST_VIEW[0] = (g_epist, (m, h), np.broadcast_to(g_epist[:h], (m, h)))
+    return kept[2]
+
+
+#: the last view of :func:`policy_epistemic_value`: the ``g_epist`` it views, (M, h), the view
+_EPIST_VIEW: list = [None]
 
 
 def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
@@ -786,14 +889,10 @@ def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
     are numpy's."""
     state = np.asarray(ego_state, dtype=float)
     pol = np.asarray(policies, dtype=float)
-    if state.shape == (5,) and pol.ndim == 3 and np.ndim(ego.wheelbase) == 0 and kernels.libm_slip():
-        m = ego.pedals
-        done, traj, lo, hi, v_max = kernels.executed_rollout(
-            state, np.ascontiguousarray(pol), float(m.accel), int(m.side), int(m.held),
-            float(params.pedal_hold_accel), motor.hold_steps(params),
-            float(params.jerk_max * params.dt), float(params.dt), float(LIMITS.accel),
-            float(LIMITS.steer_rate), float(LIMITS.steer),
-            float(0.5 * np.asarray(ego.wheelbase, dtype=float)))
+    args = _kernel_args(ego, params).rollout  # None: a wheelbase per state
+    if state.shape == (5,) and pol.ndim == 3 and args is not None and kernels.libm_slip():
+        done, traj, lo, hi, v_max = kernels.executed_rollout(state, np.ascontiguousarray(pol),
+                                                             *args)
         return done, traj, (lo, hi, v_max)
     done = executed(pol, ego, params)
     traj = rollout(state, done[..., 0], done[..., 1], params.dt, ego.wheelbase)
