@@ -2760,39 +2760,36 @@ def looming_gain(ego, mu, cov, width, threshold, r):
 @njit(cache=True)
 def ego_path(traj, kappa):
     """The single-precision path arrays of ``planner._ego_path`` from the ego's states ``traj``
-    (M, H, >= 5) and the route's curvature ``kappa`` (M, H) in one pass: the positions ``x0``,
-    ``y0``, headings ``th`` and speeds ``ve`` (M, H), ``traj`` cast to float32; ``kap`` (M, H),
-    ``kappa`` cast to float32, and ``straight`` (M, H) where ``|kap| < 1e-9`` (the bound in
-    float32, as numpy compares a float32 array with a Python float); then the flat indices
-    ``off`` (N,) of the states whose ``kap`` is not finite, in row-major order (numpy's boolean
-    indexing), and their steering angles (N,) in float32: the caller sets their curvature from
-    the steering angle with numpy's single-precision ``tan``, ``arctan`` and ``sin`` (vectorised,
-    not the C library's) and their ``straight`` from it."""
+    (M, H, >= 5) and the route's curvature ``kappa`` (M, H) in one pass: ``out`` (6, M, H)
+    holds the positions ``x0``, ``y0``, headings ``th`` and speeds ``ve``, ``traj`` cast to
+    float32, then ``kap``, ``kappa`` cast to float32, and in its last row's first N values the
+    steering angles (float32) of the states whose ``kap`` is not finite; ``straight`` (M, H)
+    where ``|kap| < 1e-9`` (the bound in float32, as numpy compares a float32 array with a
+    Python float); ``off`` (N,) those states' flat indices, in row-major order (numpy's boolean
+    indexing). The caller sets their curvature from the steering angle with numpy's
+    single-precision ``tan``, ``arctan`` and ``sin`` (vectorised, not the C library's) and their
+    ``straight`` from it. (Three arrays: each returned array costs its boxing.)"""
     m, h = traj.shape[0], traj.shape[1]
-    x0 = np.empty((m, h), dtype=np.float32)
-    y0 = np.empty((m, h), dtype=np.float32)
-    th = np.empty((m, h), dtype=np.float32)
-    ve = np.empty((m, h), dtype=np.float32)
-    kap = np.empty((m, h), dtype=np.float32)
+    out = np.empty((6, m, h), dtype=np.float32)
     straight = np.empty((m, h), dtype=np.bool_)
     off = np.empty(m * h, dtype=np.int64)
-    delta = np.empty(m * h, dtype=np.float32)
+    delta = out[5].reshape(m * h)
     tol = np.float32(1e-9)
     n = 0
     for i in range(m):
         for k in range(h):
-            x0[i, k] = np.float32(traj[i, k, 0])
-            y0[i, k] = np.float32(traj[i, k, 1])
-            th[i, k] = np.float32(traj[i, k, 2])
-            ve[i, k] = np.float32(traj[i, k, 3])
+            out[0, i, k] = np.float32(traj[i, k, 0])
+            out[1, i, k] = np.float32(traj[i, k, 1])
+            out[2, i, k] = np.float32(traj[i, k, 2])
+            out[3, i, k] = np.float32(traj[i, k, 3])
             kf = np.float32(kappa[i, k])
-            kap[i, k] = kf
+            out[4, i, k] = kf
             straight[i, k] = abs(kf) < tol
             if not math.isfinite(kf):
                 off[n] = i * h + k
                 delta[n] = np.float32(traj[i, k, 4])
                 n += 1
-    return x0, y0, th, ve, kap, straight, off[:n], delta[:n]
+    return out, straight, off[:n]
 
 
 @njit(cache=True, inline="always")

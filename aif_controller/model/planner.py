@@ -524,9 +524,11 @@ def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=N
             and np.shape(kappa) == np.shape(ego_traj)[:2]):
         # the casts in one compiled pass (:func:`.kernels.ego_path`); a Python float wheelbase
         # keeps the steering angle's curvature in single precision, as below
-        x0, y0, th, ve, kap, straight, off, delta = kernels.ego_path(
-            np.ascontiguousarray(ego_traj, dtype=float), np.ascontiguousarray(kappa, dtype=float))
+        out, straight, off = kernels.ego_path(np.ascontiguousarray(ego_traj, dtype=float),
+                                              np.ascontiguousarray(kappa, dtype=float))
+        x0, y0, th, ve, kap = out[0], out[1], out[2], out[3], out[4]
         if len(off):
+            delta = out[5].reshape(-1)[:len(off)].copy()  # (a fresh array, as delta[off] was)
             # the steering angle's curvature where the state is off the route, as below
             k_off = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
             kap.reshape(-1)[off] = k_off
@@ -758,8 +760,10 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     """
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
-    free = np.ones((m, h))  # probability of no contact so far
-    free0 = np.ones((m, 1))  # probability of no contact before the first step
+    free = np.empty((m, h))  # probability of no contact so far
+    free.fill(1.0)
+    free0 = np.empty((m, 1))  # probability of no contact before the first step
+    free0.fill(1.0)
     path = _ego_path(ego_traj, ego_len, params, kappa, wheelbase, box) if others else None
     for j, o in enumerate(others):
         before = (_none_collided(o) if collided is None
