@@ -2449,14 +2449,21 @@ def knot_policies(reference, w, z, a_lim, w_lim):
     h, k = w.shape
     n = z.shape[0]
     out = np.empty((n, h, 2))
-    lim = (a_lim, w_lim)
+    acc = np.empty((h, 2))
     for i in range(n):
+        # each step's sum in knot order, as before, with the steps in the inner loop
         for t in range(h):
-            for c in range(2):
-                acc = 0.0
-                for q in range(k):
-                    acc += w[t, q] * z[i, q, c]
-                out[i, t, c] = min(max(reference[t, c] + acc, -lim[c]), lim[c])
+            acc[t, 0] = 0.0
+            acc[t, 1] = 0.0
+        for q in range(k):
+            z0 = z[i, q, 0]
+            z1 = z[i, q, 1]
+            for t in range(h):
+                acc[t, 0] += w[t, q] * z0
+                acc[t, 1] += w[t, q] * z1
+        for t in range(h):
+            out[i, t, 0] = min(max(reference[t, 0] + acc[t, 0], -a_lim), a_lim)
+            out[i, t, 1] = min(max(reference[t, 1] + acc[t, 1], -w_lim), w_lim)
     return out
 
 
