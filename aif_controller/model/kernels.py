@@ -1160,9 +1160,12 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
 
     ``ego`` (M, h, 5): the ego's states; ``traj`` (P, h, >= 4): the particles' predictions at the
     same steps; ``before`` (M or 1, P): particles that collided at earlier steps. Pairs whose
-    centres are farther apart than the sum of the boxes' circumradii cannot overlap, and an ego
-    state outside the box of every particle's centre grown by that sum is no particle's pair: it
-    is skipped without looking at the particles. ``trig`` (P, h, 2): the cosine and sine of
+    centres are farther apart than the sum of the boxes' circumradii cannot overlap, nor can
+    pairs whose centres are farther apart across the ego's heading than its half width and the
+    other's circumradius (the separating-axis test's second axis, decided before the other
+    vehicle's heading is looked at), and an ego state outside the box of every particle's
+    centre grown by the first sum is no particle's pair: it is skipped without looking at the
+    particles. ``trig`` (P, h, 2): the cosine and sine of
     each particle's heading, NaN until a pair needs them (then computed here and kept: a
     policy search tests the same particles in every iteration).
     """
@@ -1188,6 +1191,9 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
     hits = np.zeros((m, n), dtype=np.bool_)
     seen = np.zeros(n, dtype=np.bool_)
     one = before.shape[0] == 1
+    # beyond this across the ego's heading, the second axis separates the boxes: across its
+    # axis the other's half extent is at most its circumradius (with the rounding's margin)
+    side = hwa + rb * (1.0 + 1e-9) + 1e-9
     for mi in range(m):
         bi = 0 if one else mi
         for i in range(n):
@@ -1207,6 +1213,8 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
                     ca = math.cos(ego[mi, k, 2])
                     sa = math.sin(ego[mi, k, 2])
                     have_trig = True
+                if abs(-dx * sa + dy * ca) > side:
+                    continue  # beside the ego: no overlap
                 cb = trig[i, k, 0]
                 if cb != cb:
                     trig[i, k, 0] = cb = math.cos(traj[i, k, 2])
