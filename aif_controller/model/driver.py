@@ -22,7 +22,8 @@ from .emotion import ValenceTracker, arousal, circumplex, kinematic_arousal
 from .norms import norm_context, state_compliance
 from .params import Params
 from .planner import (EgoModel, Other, cem_replan, collision_terms, ego_terms, epistemic_value,
-                      evaluate, extend_reference, relax_reference, safety_terms)
+                      evaluate, extend_reference, relax_reference, safety_terms,
+                      share_segment_arrays)
 from .road import Road
 from .rules import Rules, Seen
 
@@ -138,6 +139,7 @@ class Driver:
         self.follow_limit = bool(np.isnan(self.p.v_des))
         self._planned_v_des = v_des
         self.reference = np.zeros((self.p.horizon, 2))
+        self._ego: EgoModel | None = None  # the last step's (share_segment_arrays)
         self.surprise = 0.0
         self.tracked: dict[str, bf.Belief] = {}
         self.valence = ValenceTracker(params.emotion, self.p.horizon, self.p.dt)
@@ -168,6 +170,7 @@ class Driver:
         line_standing = min(p.line_standing_distance, self.rules.room)
         ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals,
                        self.wheelbase, end, self.off_route, line_standing)
+        self._ego = ego = share_segment_arrays(ego, self._ego)
 
         # (with looming observations each policy has its own, computed in evaluate)
         g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"

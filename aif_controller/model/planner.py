@@ -80,6 +80,23 @@ class EgoModel:
             object.__setattr__(self, "wheelbase", DriverParams().wheelbase_ratio * self.length)
 
 
+def share_segment_arrays(ego: EgoModel, previous: EgoModel | None) -> EgoModel:
+    """``ego`` with the arrays derived from its segments (:attr:`EgoModel.lane_rows`,
+    :attr:`EgoModel.route_track`, :attr:`EgoModel.road_rows`) taken from ``previous`` (an
+    earlier step's) where they were derived from the same segments of the same road (and the
+    same lanes off the route): a step's segments are mostly the last step's, and the arrays
+    depend on nothing else. Returns ``ego``."""
+    if previous is None or previous.road is not ego.road:
+        return ego
+    if (previous.off_route is ego.off_route
+            and np.array_equal(previous.route_segs, ego.route_segs)):
+        object.__setattr__(ego, "lane_rows", previous.lane_rows)
+        object.__setattr__(ego, "route_track", previous.route_track)
+    if np.array_equal(previous.road_segs, ego.road_segs):
+        object.__setattr__(ego, "road_rows", previous.road_rows)
+    return ego
+
+
 @dataclass
 class Evaluation:
     """Per-step values of M policies: ``g_prag``, ``g_collision``, ``g_safety`` (M, H); ``efe`` (M,).
