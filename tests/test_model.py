@@ -12,8 +12,9 @@ from aif_controller.model.driver import Driver, Percept
 from aif_controller.model.geometry import obb_corners, obb_overlap
 from aif_controller.model.norms import NormContext, compliance, norm_context
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (EgoModel, Other, collision_terms, evaluate,
-                                          extend_reference)
+from aif_controller.model.planner import (EgoModel, Other, _lane_rows, _route_track,
+                                          collision_terms, evaluate, extend_reference,
+                                          share_segment_arrays)
 from aif_controller.model.road import Road
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,6 +159,52 @@ def _ego_model(road, x):
     near = road.segments_near([x, -1.825], 200.0)
     route = near[[road.lane_ids[road.seg_lane[s]] == "east_0" for s in near]]
     return EgoModel(road, 4.2, 1.72, 17.88, route, near)
+
+
+def test_a_step_shares_the_last_steps_segment_arrays_only_for_the_same_segments(road):
+    """A step's ego model takes the lane term's rows, the route's samples and the off-road
+    rows of the last step's where its segments are the same, and computes its own where they
+    differ; a driver's steps are the same with or without the sharing."""
+    a, b = _ego_model(road, 0.0), _ego_model(road, 0.0)
+    rows, track = _lane_rows(a, P), _route_track(a)
+    a.road_rows["road"] = road.seg_rows(a.road_segs)
+    assert share_segment_arrays(b, a) is b
+    assert _lane_rows(b, P) is rows and _route_track(b) is track
+    assert b.road_rows is a.road_rows
+    far = _ego_model(road, 400.0)  # other segments near
+    assert not np.array_equal(far.route_segs, a.route_segs)
+    share_segment_arrays(far, a)
+    assert far.lane_rows is not a.lane_rows and far.route_track is not a.route_track
+    assert far.road_rows is not a.road_rows
+    assert _lane_rows(far, P).shape[0] == len(far.route_segs)
+
+    def drive(share):
+        import aif_controller.model.driver as drv
+        d = Driver(road, resolve_params(), 4.2, 1.72, 17.88, np.random.default_rng(0),
+                   np.random.default_rng(1), route=("east",))
+        old = drv.share_segment_arrays
+        drv.share_segment_arrays = share
+        try:
+            ego, out = np.array([0.0, -1.825, 0.0, 17.88, 0.0]), []
+            for k in range(12):
+                o = Percept("o", np.array([90.0 - 17.88 * P.dt * k, 1.0, np.pi, 17.88]), 4.2,
+                            1.72)
+                r = d.step(k, ego, [o])
+                out.append((r.accel, r.steer_rate, r.values.efe, r.values.g_prag))
+                ego = ego + np.array([17.88 * P.dt, 0, 0, 0, 0])
+        finally:
+            drv.share_segment_arrays = old
+        return out
+
+    shared = []
+
+    def counting(ego, previous):
+        out = share_segment_arrays(ego, previous)
+        shared.append(previous is not None and out.lane_rows is previous.lane_rows)
+        return out
+
+    assert drive(counting) == drive(lambda ego, previous: ego)
+    assert any(shared)  # the sharing is exercised
 
 
 def test_extend_reference_scores_like_whole_policies(road):
