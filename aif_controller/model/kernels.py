@@ -1385,20 +1385,28 @@ def points_box(points):
     return lo, hi
 
 
+@njit(cache=True, inline="always")
+def _nearest_in(pts, dirs, lo, hi, x, y, c, s, cos_aligned, best, jb):
+    """The search of :func:`nearest_aligned` (and of :func:`nearest_blocks`, block by block)
+    over the samples ``lo`` to ``hi``, from the best so far ``(best, jb)`` and its squared
+    distance (``jb`` -1: none yet): the least squared distance wins, and of equal ones the
+    lowest index (which, searching in index order from none, is the first)."""
+    for j in range(lo, hi):
+        if dirs[j, 0] * c + dirs[j, 1] * s >= cos_aligned:
+            rx = x - pts[j, 0]
+            ry = y - pts[j, 1]
+            d2 = rx * rx + ry * ry
+            if d2 < best or jb < 0 or (d2 == best and j < jb):
+                best, jb = d2, j
+    return best, jb
+
+
 @njit(cache=True)
 def nearest_aligned(pts, dirs, x, y, c, s, cos_aligned):
     """Index of the point of ``pts`` (N, 2) nearest (x, y) among those whose direction
     ``dirs`` (N, 2) is within the alignment of the heading (c, s) = (cos, sin), or -1: the
     reference point of ``planner.route_following`` (ties: the first)."""
-    best, jb = np.inf, -1
-    for j in range(pts.shape[0]):
-        if dirs[j, 0] * c + dirs[j, 1] * s >= cos_aligned:
-            rx = x - pts[j, 0]
-            ry = y - pts[j, 1]
-            d2 = rx * rx + ry * ry
-            if d2 < best or jb < 0:
-                best, jb = d2, j
-    return jb
+    return _nearest_in(pts, dirs, 0, pts.shape[0], x, y, c, s, cos_aligned, np.inf, -1)[1]
 
 
 #: the rounding of the safety term's single-precision arithmetic is bounded by this factor
@@ -1740,6 +1748,14 @@ def _box_add(row, first, lo, hi, v_max):
     return v_max
 
 
+@njit(cache=True, inline="always")
+def _near_at(lo, hi, sx, sy, srad, sreach, reach, k):
+    """:func:`near_box`'s test at step ``k``."""
+    ox = _nanmax(_nanmax(lo[k, 0] - sx[k], sx[k] - hi[k, 0]), 0.0)
+    oy = _nanmax(_nanmax(lo[k, 1] - sy[k], sy[k] - hi[k, 1]), 0.0)
+    return math.hypot(ox, oy) - srad[k] <= (reach + sreach[k]) * (1.0 + 1e-4) + 1e-4
+
+
 @njit(cache=True)
 def near_box(lo, hi, sx, sy, srad, sreach, reach):
     """``planner._near``'s test: whether at some step the circle of the particles (centre
@@ -1747,9 +1763,7 @@ def near_box(lo, hi, sx, sy, srad, sreach, reach):
     margin of 1e-4) of the box ``lo``, ``hi`` (H, 2) of the ego's states, as numpy computed it
     (``maximum`` and a NaN: never near)."""
     for k in range(lo.shape[0]):
-        ox = _nanmax(_nanmax(lo[k, 0] - sx[k], sx[k] - hi[k, 0]), 0.0)
-        oy = _nanmax(_nanmax(lo[k, 1] - sy[k], sy[k] - hi[k, 1]), 0.0)
-        if math.hypot(ox, oy) - srad[k] <= (reach + sreach[k]) * (1.0 + 1e-4) + 1e-4:
+        if _near_at(lo, hi, sx, sy, srad, sreach, reach, k):
             return True
     return False
 
@@ -1762,9 +1776,7 @@ def near_steps(lo, hi, sx, sy, srad, sreach, reach):
     h = lo.shape[0]
     out = np.zeros(h, dtype=np.bool_)
     for k in range(h):
-        ox = _nanmax(_nanmax(lo[k, 0] - sx[k], sx[k] - hi[k, 0]), 0.0)
-        oy = _nanmax(_nanmax(lo[k, 1] - sy[k], sy[k] - hi[k, 1]), 0.0)
-        out[k] = math.hypot(ox, oy) - srad[k] <= (reach + sreach[k]) * (1.0 + 1e-4) + 1e-4
+        out[k] = _near_at(lo, hi, sx, sy, srad, sreach, reach, k)
     return out
 
 
@@ -2510,20 +2522,6 @@ def _block_d2(blocks, b, x, y):
     dx = max(blocks[b, 0] - x, 0.0, x - blocks[b, 1])
     dy = max(blocks[b, 2] - y, 0.0, y - blocks[b, 3])
     return dx * dx + dy * dy
-
-
-@njit(cache=True, inline="always")
-def _nearest_in(pts, dirs, lo, hi, x, y, c, s, cos_aligned, best, jb):
-    """:func:`nearest_aligned`'s search over the samples ``lo`` to ``hi``, from the best so
-    far ``(best, jb)``: the least squared distance wins, and of equal ones the lowest index."""
-    for j in range(lo, hi):
-        if dirs[j, 0] * c + dirs[j, 1] * s >= cos_aligned:
-            rx = x - pts[j, 0]
-            ry = y - pts[j, 1]
-            d2 = rx * rx + ry * ry
-            if d2 < best or jb < 0 or (d2 == best and j < jb):
-                best, jb = d2, j
-    return best, jb
 
 
 @njit(cache=True)
