@@ -397,15 +397,14 @@ def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other
 def _collision_inputs(o: Other, step_slice: slice) -> tuple:
     """What :func:`.kernels.collision_step` reads of ``o`` at the steps ``step_slice``, kept
     with ``o`` (a policy search tests the same particles in every iteration): the particles
-    (P, h, 7) contiguous, the size, the weights, the (1, P) mask of no particle collided
-    before (read only) and the :func:`_heading_trig`."""
+    (P, h, 7) contiguous, the size, the weights, :func:`_none_collided` and the
+    :func:`_heading_trig`."""
     key = ("collision", step_slice.start, step_slice.stop, step_slice.step)
     out = o.cache.get(key)
     if out is None:
         traj = np.ascontiguousarray(o.traj[:, step_slice], dtype=float)  # (P, h, 7)
         out = o.cache[key] = (traj, (float(o.length), float(o.width)),
-                              np.ascontiguousarray(o.weights, dtype=float),
-                              np.zeros((1, traj.shape[0]), dtype=bool),
+                              np.ascontiguousarray(o.weights, dtype=float), _none_collided(o),
                               _heading_trig(o, step_slice))
     return out
 
