@@ -129,6 +129,27 @@ def test_ego_that_sumo_cannot_insert(scenario_copy, tmp_path):
     assert not (out / "summary.csv").exists() and not (out / "trace.csv").exists()
 
 
+@pytest.mark.parametrize("size, message", [(("0.001", "1.72"), "length 0.001 m"),
+                                           (("4.2", "50"), "width 50 m"),
+                                           (("40", "1.72"), "length 40 m")])
+def test_ego_of_an_absurd_size(scenario_copy, tmp_path, size, message):
+    """An ego the driver model is not built for (its vType's length or width out of range) is
+    bad input, whichever controller drives it; another vehicle of that size is SUMO's affair."""
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    routes = cfg.with_name("noncompliant.rou.xml")
+    edit(routes, r'(\s*<vehicle id="ego")',
+         rf'\n<vType id="odd" length="{size[0]}" width="{size[1]}"/>\1')
+    text = routes.read_text()
+    routes.write_text(text.replace('<vehicle id="ego" type="car"', '<vehicle id="ego" type="odd"'))
+    out = tmp_path / "o"
+    assert_user_error(run(cfg, out), "noncompliant.rou.xml", f"'ego' has {message}",
+                      "vType 'odd'", f"set the vType's {message.split()[0]}")
+    assert not (out / "summary.csv").exists()
+    routes.write_text(text.replace('<vehicle id="other" type="car"',
+                                   '<vehicle id="other" type="odd"'))
+    assert run(cfg, tmp_path / "o2").returncode == 0
+
+
 def test_unknown_set_name(tmp_path):
     assert_user_error(run(LI, tmp_path / "o", "--set", "horizn=10"), "--set", "'horizn'",
                       "did you mean 'horizon'")

@@ -69,6 +69,10 @@ LEAVE_MARGIN = 10.0  # m
 MAX_SEED = 2 ** 31 - 1  # SUMO's --seed is a 32-bit signed integer
 DEFAULT_END = 3600.0  # s of simulated time when the sumocfg sets no end
 _EPS = 1e-9
+#: the ego's footprint (m) the driver model is built for, from a motorcycle to a bus with a
+#: trailer: its wheelbase, motor limits and preferences are a road vehicle's (docs/authoring.md)
+EGO_LENGTH_RANGE = (1.0, 25.0)
+EGO_WIDTH_RANGE = (0.5, 3.0)
 _OUTPUT_FILES = ("trace.csv", "trace.incomplete.csv", "summary.csv")
 
 
@@ -235,6 +239,18 @@ class _Run:
                                 f"it: check departPos/departLane and whether another vehicle "
                                 f"blocks its start")
 
+    def check_ego_size(self, ego: VehicleView) -> None:
+        """:class:`UserError` where the ego's length or width, as SUMO has it (its vType's, or
+        the vClass's default), is outside ``EGO_LENGTH_RANGE`` or ``EGO_WIDTH_RANGE``."""
+        sc = self.scenario
+        for name, value, (lo, hi) in (("length", ego.length, EGO_LENGTH_RANGE),
+                                      ("width", ego.width, EGO_WIDTH_RANGE)):
+            if not lo <= value <= hi:
+                where = sc.route_files[0] if sc.route_files else sc.sumocfg
+                raise UserError(f"{where}: the ego '{self.ego_id}' has {name} {value:g} m (vType "
+                                f"'{ego.type_id or 'DEFAULT_VEHTYPE'}'); the driver model takes "
+                                f"a {name} in [{lo:g}, {hi:g}] m: set the vType's {name}")
+
     # -- manoeuvres ----------------------------------------------------------------------------
     def update_maneuvers(self, sumo: SumoAdapter, t: float, ego: VehicleView,
                          others: list[VehicleView]):
@@ -285,6 +301,7 @@ class _Run:
         mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.step_length,
                                                                  self.params.driver.wheelbase_ratio)
         first = self.wait_for_ego(sumo)
+        self.check_ego_size(first)
         t = sumo.state_time()
         ego = mode.start(first)
         route = sumo.route(self.ego_id)
