@@ -942,6 +942,38 @@ def test_cem_refit_matches_numpy(seed):
                     np.testing.assert_array_equal(got.reshape(shape), w)
                     np.testing.assert_array_equal(np.signbit(got.reshape(shape)), np.signbit(w))
 
+def test_pair_path_on_a_straight_line_is_the_general_formula():
+    """On a straight line (curvature 0) :func:`kernels._pair_path` skips the hypot and the
+    division: the same verdict, ``s`` and ``|d|`` as the general formula in single precision,
+    for points on and off the path, behind the ego, and at infinite, huge and NaN offsets,
+    where the general formula's ``0 * (x^2 + y^2)`` is NaN."""
+    from aif_controller.model import kernels
+
+    rng = np.random.default_rng(5)
+    pts = rng.normal(0, 6, (1, 400, 2)).astype(np.float32)
+    pts[0, :8] = [[np.inf, 0], [-np.inf, 0], [0, np.inf], [np.nan, 0], [2e19, 0.5],
+                  [0.5, 2e19], [-1e19, 0.1], [3.0, -0.0]]
+    f32 = np.float32
+    lateral, neg_half_len = f32(2.22), f32(-4.3)
+    seen = {True: 0, False: 0}
+    for ax, ay, th in ((0.0, 0.0, 0.0), (1.5, -2.0, 0.7), (-3.0, 1.0, -2.9)):
+        cc, ss = f32(np.cos(th)), f32(np.sin(th))
+        for j in range(pts.shape[1]):
+            got = kernels._pair_path(pts, 0, j, f32(ax), f32(ay), cc, ss, f32(0.0), True,
+                                     lateral, neg_half_len)
+            with np.errstate(all="ignore"):
+                dx, dy = pts[0, j, 0] - f32(ax), pts[0, j, 1] - f32(ay)
+                x, y = cc * dx + ss * dy, -ss * dx + cc * dy
+                u = f32(1.0) - f32(0.0) * y
+                d = (f32(2.0) * y - f32(0.0) * (x * x + y * y)) / (f32(1.0) + f32(1.0))
+            inside = bool(u > 0 and abs(d) <= lateral and x >= neg_half_len)
+            assert got[0] == inside, (j, pts[0, j], got)
+            if inside:
+                assert got[1] == x and abs(got[2]) == abs(d) and got[3] == 0
+            seen[inside] += 1
+    assert seen[True] > 100 and seen[False] > 100
+
+
 def test_near_box_matches_numpy():
     """Whether a vehicle's particles come within reach of the ego's states
     (:func:`kernels.near_box`), and at which steps (:func:`kernels.near_steps`), as numpy

@@ -1673,7 +1673,8 @@ def _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral, neg_half_len):
     """Whether particle ``j`` of step ``k`` is in the path of the ego state at ``(ax, ay)``
     (``valid``, ``|d| <= lateral``, ``s >= -half_len``), and its ``s``, ``d`` and the path's
     turn ``ang`` there: :func:`~aif_controller.model.planner.path_frame` in single precision,
-    operation for operation (float32 throughout)."""
+    operation for operation (float32 throughout), but on a straight line (``st`` and ``kk``
+    0), where its ``u`` is 1 and its ``d`` is ``yf``."""
     one = np.float32(1.0)
     two = np.float32(2.0)
     zero = np.float32(0.0)
@@ -1681,6 +1682,13 @@ def _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral, neg_half_len):
     dyf = pts[k, j, 1] - ay
     xf = cc * dxf + ss * dyf
     yf = -ss * dxf + cc * dyf
+    if st and kk == zero:
+        # a straight line: where xf^2 + yf^2 is finite, u is 1 and d is (2 yf - 0) / 2 = yf
+        # exactly (its sign of zero aside), so the hypot and the division are skipped; elsewhere
+        # kk (xf^2 + yf^2) is NaN, and so is d below
+        if not (abs(yf) <= lateral and xf >= neg_half_len and xf * xf + yf * yf < np.inf):
+            return False, zero, zero, zero
+        return True, xf, yf, zero
     uf = one - kk * yf
     if not uf > zero:
         return False, zero, zero, zero  # beyond the half circle: not valid
