@@ -18,8 +18,9 @@ Per run it reports: collisions, split into ego at fault (the other vehicle's cen
 ego's front bumper, or the ego entered the junction against its rule) and hit by others; red
 lights run and junctions entered against a stop, give-way or blocked-exit rule; ego stuck (below
 1 m/s for more than 10 s with the trace's other vehicle not within 20 m ahead and no red or
-yellow light); off-road
-time; mean speed against mean v_des; whether the ego reached its route's end; real-time factor.
+yellow light); off-road time; mean speed against mean v_des; the ego's largest lateral
+acceleration, from its heading's rate in the trace, and the runs beyond a tyre's grip
+(``TYRE_GRIP``); whether the ego reached its route's end; real-time factor.
 
 The ego's route is one a driver can finish within ``--duration``: the first of 20 random trips
 whose expected driving time, twice its free-flow time (every edge at its speed limit) plus 30 s
@@ -56,6 +57,9 @@ STEP_LENGTH = 0.1
 STUCK_SPEED, STUCK_TIME, AHEAD = 1.0, 10.0, 20.0
 #: the ego's route is at least this long in a straight line between its ends (m)
 EGO_MIN_DISTANCE = {"grid": 300.0, "spider": 300.0, "random": 300.0, "highway": 600.0}
+#: lateral acceleration (m/s^2) beyond a tyre's grip on dry asphalt (about 0.8 g): a run whose
+#: ego turns harder than this did what no car can
+TYRE_GRIP = 8.0
 #: the ego's route is drawn from this many random trips: the first that fits the duration
 EGO_CANDIDATES = 20
 #: a route fits the duration when ROUTE_SLOWDOWN times its free-flow time (each edge at its
@@ -241,6 +245,16 @@ class Result:
     route_m: float = math.nan  # the ego's route length (m)
     route_expected_s: float = math.nan  # its expected driving time (expected_time, s)
     route_fits: bool = False  # some candidate route fitted the duration (else the quickest)
+    max_lat_accel: float = 0.0  # the ego's largest lateral acceleration (lateral_accel, m/s^2)
+
+
+def lateral_accel(t: np.ndarray, heading: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The ego's lateral acceleration (m/s^2) between consecutive trace rows: its speed at the
+    later row times its heading's rate of change (wrapped to [-pi, pi)), measured from the
+    trace as a sensor would see it, whatever the model; (N - 1,)."""
+    dh = np.mod(np.diff(heading) + np.pi, 2.0 * np.pi) - np.pi
+    dt = np.diff(t)
+    return np.abs(v[1:] * dh) / np.where(dt > 0, dt, np.inf)
 
 
 def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) -> Result:
@@ -259,6 +273,7 @@ def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) 
     h = np.array([float(r["ego_heading"]) for r in rows])
     v = np.array([float(r["ego_speed"]) for r in rows])
     res.sim_s = float(t[-1] - t[0]) if len(t) else 0.0
+    res.max_lat_accel = float(lateral_accel(t, h, v).max(initial=0.0))
     planned = [r for r in rows if r.get("v_des", "") != ""]
     res.mean_speed = float(v.mean()) if len(v) else math.nan
     res.mean_v_des = float(np.mean([float(r["v_des"]) for r in planned])) if planned else math.nan
@@ -331,7 +346,8 @@ def one_run(net_name: str, net: Path, seed: int, args) -> Result:
 
 
 COLUMNS = ("net", "runs", "failed", "collisions", "ego at fault", "hit by others", "red lights run",
-           "against a rule", "stuck", "arrived", "off-road (s)", "mean v / v_des", "real-time factor")
+           "against a rule", "stuck", "arrived", "off-road (s)", "mean v / v_des",
+           f"over {TYRE_GRIP:g} m/s² lateral", "max lateral (m/s²)", "real-time factor")
 
 
 def table(results: list[Result]) -> list[dict]:
@@ -351,6 +367,8 @@ def table(results: list[Result]) -> list[dict]:
             "stuck": sum(r.stuck for r in ok), "arrived": sum(r.arrived for r in ok),
             "off-road (s)": f"{sum(r.off_road_s for r in ok):.1f}",
             "mean v / v_des": f"{np.mean(ratio):.2f}" if ratio else "",
+            f"over {TYRE_GRIP:g} m/s² lateral": sum(r.max_lat_accel > TYRE_GRIP for r in ok),
+            "max lateral (m/s²)": f"{max(r.max_lat_accel for r in ok):.1f}" if ok else "",
             "real-time factor": f"{rtf:.2f}" if ok else "",
         })
     return out

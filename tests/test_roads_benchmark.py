@@ -4,6 +4,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import REPO
@@ -59,3 +60,19 @@ def test_sumo_traffic_enters_at_speed_only_from_the_fringe(tmp_path):
         kinds.add(fringe)
         assert (veh.get("departSpeed") == "max") == fringe, (veh.get("id"), first.getID())
     assert kinds == {True, False}  # both kinds of start were drawn
+
+
+def test_lateral_acceleration_is_speed_times_yaw_rate():
+    """The benchmark's lateral acceleration of a trace: v^2 / R on a circle of radius R driven
+    at speed v, across the heading's wrap at pi, and 0 on a straight line."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("roads_bench", BENCH)
+    roads = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = roads  # (its dataclasses look their module up)
+    spec.loader.exec_module(roads)
+    t = np.arange(0.0, 10.0, 0.2)
+    v = np.full(len(t), 15.0)
+    heading = np.mod(3.0 + v * t / 60.0 + np.pi, 2.0 * np.pi) - np.pi  # R = 60 m, wraps at pi
+    np.testing.assert_allclose(roads.lateral_accel(t, heading, v), 15.0 ** 2 / 60.0, rtol=1e-9)
+    np.testing.assert_allclose(roads.lateral_accel(t, np.full(len(t), 0.3), v), 0.0)
