@@ -7,7 +7,7 @@ import numpy as np
 from aif_controller.model.belief import (Belief, Transition, norm_action, obs_sigma, step_sigmas,
                                          steer_decay)
 from aif_controller.model.geometry import obb_overlap
-from aif_controller.model.kinematics import LIMITS, bicycle_step, wrap_angle
+from aif_controller.model.kinematics import EGO_LIMITS, LIMITS, bicycle_step, wrap_angle
 from aif_controller.model.norms import NormContext, compliance
 from aif_controller.model.params import DriverParams
 from aif_controller.model.planner import (CURVE_DECEL, SPEED_GAIN, STARTING_ACCEL, STEER_TIME,
@@ -406,7 +406,7 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
             out[k, 0] = np.clip(gain * (target - s[3]), -CURVE_DECEL, 1.0)
         else:
             out[k, 0] = -min(brake, s[3] / dt)
-        s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.wheelbase)
+        s = bicycle_step(s, out[k, 0], out[k, 1], dt, ego.wheelbase, EGO_LIMITS)
     return out
 
 

@@ -218,22 +218,28 @@ def test_collision_terms_match_the_reference(seed):
     assert kept_all.any() and not kept_all.all()  # only the pairs that needed them
 
 
+@pytest.mark.parametrize("grip", [False, True], ids=["free", "grip"])
 @pytest.mark.parametrize("shape", [(), (7,), (3, 4)])
-def test_rollout_matches_stepping(shape, one_call):
+def test_rollout_matches_stepping(shape, grip, one_call):
     """The rollout (one compiled call, or two around numpy's slip angles) is H steps of
-    ``bicycle_step``, to the last bit."""
-    from aif_controller.model.kinematics import bicycle_step, rollout
+    ``bicycle_step``, to the last bit, with the ego's grip (binding at speed) and without."""
+    from aif_controller.model.kinematics import EGO_LIMITS, LIMITS, bicycle_step, rollout
 
+    limits = EGO_LIMITS if grip else LIMITS
     rng = np.random.default_rng(len(shape))
     h = 25
     state = np.array([3.0, -1.0, 0.4, 12.0, 0.05])
     accel = rng.normal(0, 4.0, shape + (h,))  # some beyond the limits
     steer_rate = rng.normal(0, 1.0, shape + (h,))
-    got = rollout(state, accel, steer_rate, 0.2, 4.2)
+    got = rollout(state, accel, steer_rate, 0.2, 4.2, limits)
     s = np.broadcast_to(state, shape + (5,))
+    bound = 0
     for k in range(h):  # the plain definition: H steps of bicycle_step
-        s = bicycle_step(s, accel[..., k], steer_rate[..., k], 0.2, 4.2)
+        free = bicycle_step(s, accel[..., k], steer_rate[..., k], 0.2, 4.2)
+        s = bicycle_step(s, accel[..., k], steer_rate[..., k], 0.2, 4.2, limits)
         np.testing.assert_array_equal(got[..., k, :], s)
+        bound += int((free[..., 4] != s[..., 4]).sum())
+    assert (bound > 0) == grip
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -244,7 +250,7 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
     mid-hold, with commands that cross the hold's acceleration and exceed the jerk and the
     actuation limits; and the same as the two calls it replaced (``executed``, ``rollout``)."""
     from aif_controller.model import kernels
-    from aif_controller.model.kinematics import bicycle_step
+    from aif_controller.model.kinematics import EGO_LIMITS, bicycle_step
     from aif_controller.model.motor import MotorState
     from aif_controller.model.planner import EgoModel, _executed_rollout, executed
     from aif_controller.model.kinematics import rollout
@@ -269,13 +275,13 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
         np.testing.assert_array_equal(done[..., 0], a)
         np.testing.assert_array_equal(done[..., 1], policies[..., 1])
         s = np.broadcast_to(state, (m, 5))
-        for k in range(h):
-            s = bicycle_step(s, done[:, k, 0], done[:, k, 1], P.dt, ego.wheelbase)
+        for k in range(h):  # the ego's steps, within the tyres' grip
+            s = bicycle_step(s, done[:, k, 0], done[:, k, 1], P.dt, ego.wheelbase, EGO_LIMITS)
             np.testing.assert_array_equal(traj[:, k], s)
         old = executed(policies, ego, P)
         np.testing.assert_array_equal(done, old)
         np.testing.assert_array_equal(
-            traj, rollout(state, old[..., 0], old[..., 1], P.dt, ego.wheelbase))
+            traj, rollout(state, old[..., 0], old[..., 1], P.dt, ego.wheelbase, EGO_LIMITS))
         assert (done[..., 0] != policies[..., 0]).any()  # the motor limits acted
 
 

@@ -77,3 +77,45 @@ def test_wrap_angle_range():
     a = wrap_angle(np.linspace(-20, 20, 1001))
     assert np.all(a >= -math.pi) and np.all(a < math.pi)
     assert np.allclose(np.cos(a), np.cos(np.linspace(-20, 20, 1001)))
+
+
+def test_the_egos_tyres_hold_its_lateral_acceleration():
+    """Steering at the rate limit from 20 m/s, the ego's curve never asks more than the grip of
+    its tyres (``EGO_LIMITS.lateral_accel``), and reaches it; slow, the same steering reaches
+    the steering limit; the driver's model of the others has no grip limit."""
+    from aif_controller.model.kinematics import EGO_LIMITS
+
+    l_r = 0.5 * 2.52
+    for v0, w in ((20.0, -LIMITS.steer_rate), (12.0, LIMITS.steer_rate)):
+        s = np.array([0.0, 0.0, 0.0, v0, 0.0])
+        lat = []
+        for _ in range(10):
+            s = bicycle_step(s, 0.0, w, 0.2, 2.52, EGO_LIMITS)
+            lat.append(s[3] ** 2 * abs(np.sin(np.arctan(0.5 * np.tan(s[4])))) / l_r)
+        assert max(lat) <= EGO_LIMITS.lateral_accel * (1 + 1e-12)
+        assert max(lat) == pytest.approx(EGO_LIMITS.lateral_accel, rel=1e-9)
+    s = np.array([0.0, 0.0, 0.0, 3.0, 0.0])
+    for _ in range(5):
+        s = bicycle_step(s, 0.0, LIMITS.steer_rate, 0.2, 2.52, EGO_LIMITS)
+    assert s[4] == LIMITS.steer
+    free = bicycle_step(np.array([0.0, 0.0, 0.0, 20.0, 0.2]), 0.0, 0.0, 0.2, 2.52)
+    assert free[4] == 0.2
+
+
+def test_grip_steer_compiled_is_numpys():
+    """The compiled grip limit (``kernels.grip_steer``) gives numpy's angles to the last bit,
+    bound and not, at every speed from standing to fast, with its tangent."""
+    from aif_controller.model import kernels
+    from aif_controller.model.kinematics import grip_steer
+
+    if not kernels.libm_slip():
+        pytest.skip("numpy's tan and arctan are not the C library's here")
+    rng = np.random.default_rng(2)
+    d = rng.uniform(-0.6, 0.6, 4000)
+    v = np.concatenate([[0.0, 1e-3, 2.0], rng.uniform(0.0, 40.0, 3997)])
+    want = grip_steer(d, v, 1.26, 8.0)
+    got = np.array([kernels.grip_steer(a, b, 1.26, 8.0) for a, b in zip(d, v)])
+    np.testing.assert_array_equal(got[:, 0], want)
+    np.testing.assert_array_equal(got[:, 1], np.tan(want))
+    assert 500 < (want != d).sum() < 3500
+    np.testing.assert_array_equal(grip_steer(d, v, 1.26, np.inf), d)

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from aif_controller.model.driver import Driver
-from aif_controller.model.kinematics import bicycle_step
+from aif_controller.model.kinematics import EGO_LIMITS, bicycle_step
 from aif_controller.model.params import Params
 from aif_controller.model.road import Road
 from conftest import NETS, build_net, run_cli
@@ -153,7 +153,8 @@ def test_the_ego_moves_off_a_give_way_line_with_nothing_coming(tmp_path, gap):
     for k in range(30):  # 6 s
         r = driver.step(k, s, [], {})
         assert r.values.rule == ""  # nothing to give way to
-        s = bicycle_step(s, r.accel, r.steer_rate, params.driver.dt, driver.wheelbase)
+        s = bicycle_step(s, r.accel, r.steer_rate, params.driver.dt, driver.wheelbase,
+                         EGO_LIMITS)
         speeds.append(s[3])
         lanes.append(road.lane_ids[road.lane_at(s[:2], float(s[2]))])
     assert max(speeds[:10]) > 0.5, speeds[:10]  # moving within 2 s

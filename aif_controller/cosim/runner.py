@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SimulationError, UserError
-from ..model.kinematics import bicycle_step, clip_controls
+from ..model.kinematics import EGO_LIMITS, bicycle_step, clip_controls
 from ..model.params import resolve_params
 from ..model.road import RouteEnd
 from .controllers import make_controller
@@ -119,7 +119,7 @@ class _IntegratedEgo:
 
     def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
         state = bicycle_step(ego.state, accel, steer_rate, self.step_length,
-                             self.wheelbase_ratio * ego.length)
+                             self.wheelbase_ratio * ego.length, EGO_LIMITS)
         self.sumo.place(self.ego_id, *state[:4], ego.length)
         return replace(ego, state=state)
 

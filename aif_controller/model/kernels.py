@@ -1239,12 +1239,29 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
     return hits
 
 
+@njit(cache=True, inline="always")
+def grip_steer(d, v, l_r, a_grip):
+    """``kinematics.grip_steer`` of one steering angle ``d`` at speed ``v``, and its tangent:
+    the C library's ``tan`` and ``atan`` (where they are numpy's, :func:`libm_slip`), the tangent
+    computed once where the grip does not bind."""
+    t = math.tan(d)
+    if v > 0.0 and a_grip < np.inf:
+        g = l_r * a_grip / (v * v)
+        if g < 1.0:
+            t_max = 2.0 * g / math.sqrt(1.0 - g * g)
+            if abs(t) > t_max:
+                d = math.copysign(math.atan(t_max), d)
+                t = math.tan(d)
+    return d, t
+
+
 @njit(cache=True)
-def rollout_speed_steer(s0, a, w, dt, steer):
+def rollout_speed_steer(s0, a, w, dt, steer, l_r, a_grip):
     """Speeds and steering angles (N, H) of :func:`~aif_controller.model.kinematics.rollout`
-    from start states ``s0`` (N, 5) under clipped controls ``a``, ``w`` (N, H): they do not
-    depend on the position, so the slip angles of every step can be computed in one numpy call
-    between this kernel and :func:`rollout_positions`."""
+    from start states ``s0`` (N, 5) under clipped controls ``a``, ``w`` (N, H), the angles
+    within the grip ``a_grip`` (:func:`grip_steer`): they do not depend on the position, so the
+    slip angles of every step can be computed in one numpy call between this kernel and
+    :func:`rollout_positions`."""
     n, h = a.shape
     v = np.empty((n, h))
     d = np.empty((n, h))
@@ -1252,7 +1269,7 @@ def rollout_speed_steer(s0, a, w, dt, steer):
         vi, di = s0[i, 3], s0[i, 4]
         for k in range(h):
             vi = max(vi + dt * a[i, k], 0.0)
-            di = min(max(di + dt * w[i, k], -steer), steer)
+            di = grip_steer(min(max(di + dt * w[i, k], -steer), steer), vi, l_r, a_grip)[0]
             v[i, k] = vi
             d[i, k] = di
     return v, d
@@ -1281,20 +1298,22 @@ def rollout_positions(s0, v, d, beta, dt, l_r):
 
 
 @njit(cache=True)
-def rollout(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r):
+def rollout(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, a_grip):
     """States (N, H, 5) of :func:`~aif_controller.model.kinematics.rollout` from ``s0``
     (N, 5) under the controls ``accel``, ``steer_rate`` (N, H) (clipped here to ``a_lim``,
-    ``w_lim``) in one call: :func:`rollout_speed_steer` and :func:`rollout_positions` with the
-    C library's slip angles in between (where they are numpy's: :func:`libm_slip`)."""
+    ``w_lim``, the steering angle to the grip ``a_grip``) in one call: :func:`rollout_speed_steer`
+    and :func:`rollout_positions` with the C library's slip angles in between (where they are
+    numpy's: :func:`libm_slip`)."""
     n, h = accel.shape
     out = np.empty((n, h, 5))
     for i in range(n):
-        _rollout_row(s0[i], accel[i], steer_rate[i], dt, a_lim, w_lim, steer, l_r, out[i])
+        _rollout_row(s0[i], accel[i], steer_rate[i], dt, a_lim, w_lim, steer, l_r, a_grip,
+                     out[i])
     return out
 
 
 @njit(cache=True, inline="always")
-def _rollout_row(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, out):
+def _rollout_row(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, a_grip, out):
     """One row of :func:`rollout`: the states (H, 5) into ``out`` from ``s0`` (5,) under
     ``accel``, ``steer_rate`` (H,)."""
     x, y, th, v, d = s0[0], s0[1], s0[2], s0[3], s0[4]
@@ -1302,8 +1321,8 @@ def _rollout_row(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, out):
         a = min(max(accel[k], -a_lim), a_lim)
         w = min(max(steer_rate[k], -w_lim), w_lim)
         v = max(v + dt * a, 0.0)
-        d = min(max(d + dt * w, -steer), steer)
-        b = math.atan(0.5 * math.tan(d))
+        d, t = grip_steer(min(max(d + dt * w, -steer), steer), v, l_r, a_grip)
+        b = math.atan(0.5 * t)
         x1 = x + dt * v * math.cos(th + b)
         y1 = y + dt * v * math.sin(th + b)
         th = th + dt * v / l_r * math.sin(b)
@@ -1317,7 +1336,7 @@ def _rollout_row(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, out):
 
 @njit(cache=True)
 def executed_rollout(s0, policies, a_prev, side, held, a0, n_hold, da, dt, a_lim, w_lim, steer,
-                     l_r):
+                     l_r, a_grip):
     """``planner.executed`` and :func:`rollout` of ``policies`` (M, H, 2) from the one state
     ``s0`` (5,) in one call: the policies with their accelerations executed through the motor
     limits from ``(a_prev, side, held)`` (:func:`motor_filter`), (M, H, 2), the states
@@ -1333,7 +1352,8 @@ def executed_rollout(s0, policies, a_prev, side, held, a0, n_hold, da, dt, a_lim
         _motor_row(policies[i, :, 0], a_prev, side, held, a0, n_hold, da, done[i, :, 0])
         for k in range(h):
             done[i, k, 1] = policies[i, k, 1]
-        _rollout_row(s0, done[i, :, 0], done[i, :, 1], dt, a_lim, w_lim, steer, l_r, out[i])
+        _rollout_row(s0, done[i, :, 0], done[i, :, 1], dt, a_lim, w_lim, steer, l_r, a_grip,
+                     out[i])
         v_max = _box_add(out[i], i == 0, lo, hi, v_max)
     return done, out, lo, hi, v_max
 
@@ -2599,12 +2619,13 @@ def route_lookup(pts, dirs, kappa, blocks, size, s, c, sn, fx, fy, cos_aligned, 
 @njit(cache=True)
 def route_following(s0, pts, dirs, heading, kappa, blocks, size, gain, offset, brake, h, dt,
                     l_r, v_des, a_lat, steer_time, track_freq, cos_aligned, curve_decel, a_lim,
-                    w_lim, steer_lim):
+                    w_lim, steer_lim, a_grip):
     """``planner.route_following_many`` with route lanes (``pts``, ``dirs``, ``heading``,
     ``kappa`` its ``_route_samples``, ``blocks`` of ``size`` their :func:`route_blocks`): the
     policies (A, H, 2) of the A specs ``gain``, ``offset`` (A, H) and ``brake`` (A,) (NaN:
     none) from the ego state ``s0`` (5,), each step as the numpy code computes it operation
-    for operation, :func:`route_lookup`'s look-ups and ``bicycle_step``'s step of every policy; ``arctan``, ``tan``, ``arcsin`` those of the C
+    for operation, :func:`route_lookup`'s look-ups and ``bicycle_step``'s step of every policy
+    (its steering angle within the grip ``a_grip``, :func:`grip_steer`); ``arctan``, ``tan``, ``arcsin`` those of the C
     library (where numpy's are: :func:`libm_route`)."""
     n = gain.shape[0]
     out = np.zeros((n, h, 2))
@@ -2651,8 +2672,9 @@ def route_following(s0, pts, dirs, heading, kappa, blocks, size, gain, offset, b
             acc = min(max(out[i, k, 0], -a_lim), a_lim)
             w = min(max(out[i, k, 1], -w_lim), w_lim)
             v1 = max(s[i, 3] + dt * acc, 0.0)
-            d1 = min(max(s[i, 4] + dt * w, -steer_lim), steer_lim)
-            b = math.atan(0.5 * math.tan(d1))
+            d1, t1 = grip_steer(min(max(s[i, 4] + dt * w, -steer_lim), steer_lim), v1, l_r,
+                                a_grip)
+            b = math.atan(0.5 * t1)
             x1 = s[i, 0] + dt * v1 * math.cos(s[i, 2] + b)
             y1 = s[i, 1] + dt * v1 * math.sin(s[i, 2] + b)
             th1 = s[i, 2] + dt * v1 / l_r * math.sin(b)
@@ -2983,10 +3005,10 @@ def warm_up() -> None:
     motor_filter(z, 0.0, 0, 0, -0.1, 1, 2.4)
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
                  np.ones(4))
-    v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6)
-    rollout(np.zeros((2, 5)), z, z, 0.2, 8.0, 1.22, 0.6, 1.3)
+    v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6, 1.3, 8.0)
+    rollout(np.zeros((2, 5)), z, z, 0.2, 8.0, 1.22, 0.6, 1.3, 8.0)
     executed_rollout(np.zeros(5), np.zeros((2, 3, 2)), 0.0, 0, 0, -0.1, 1, 2.4, 0.2, 8.0, 1.22,
-                     0.6, 1.3)
+                     0.6, 1.3, 8.0)
     rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
     nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
     blocks = route_blocks(np.zeros((2, 2)), np.zeros(2), 1)
@@ -3042,7 +3064,7 @@ def warm_up() -> None:
                          3.0, 8.0, 1e-3, 1e-5)
     route_following(np.zeros(5), np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.zeros(2),
                     blocks, 1, np.ones(2), np.zeros((2, 3)), np.full(2, np.nan), 3, 0.2, 1.3, 10.0, 2.0,
-                    0.4, 1.0, 0.5, 2.0, 8.0, 1.22, 0.6)
+                    0.4, 1.0, 0.5, 2.0, 8.0, 1.22, 0.6, 8.0)
     for r in (row, row[:0]):
         predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
                      1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)

@@ -19,20 +19,43 @@ X, Y, THETA, V, DELTA = range(5)
 
 @dataclass(frozen=True)
 class Limits:
-    """Actuation limits of a passenger car driven by a human."""
+    """Actuation limits of a passenger car driven by a human, and the grip of its tyres."""
 
     accel: float = 8.0  # |a| (m/s^2)
     steer_rate: float = 1.22  # |omega| (rad/s)
     steer: float = 0.6  # |delta| (rad)
+    #: |v^2 kappa| (m/s^2), the lateral acceleration the tyres hold (:func:`grip_steer`); inf:
+    #: no limit
+    lateral_accel: float = np.inf
 
 
+#: the limits of the driver's model of the other vehicles (their predictions)
 LIMITS = Limits()
+#: the ego's: the same, and the grip of a car's tyres on dry asphalt, about 0.8 g
+#: (docs/model.md, Kinematics)
+EGO_LIMITS = Limits(lateral_accel=8.0)
 
 
 def clip_controls(accel, steer_rate, limits: Limits = LIMITS):
     """Clip ``(accel, steer_rate)`` to the actuation limits (arrays broadcast)."""
     return (np.clip(accel, -limits.accel, limits.accel),
             np.clip(steer_rate, -limits.steer_rate, limits.steer_rate))
+
+
+def grip_steer(delta, v, l_r, lateral_accel: float):
+    """Steering angles ``delta`` limited to the curve the tyres hold at speeds ``v``: where
+    ``v^2 sin(beta) / l_r`` (``beta = atan(tan(delta) / 2)``) would exceed ``lateral_accel``,
+    the angle of that lateral acceleration, ``atan(2 g / sqrt(1 - g^2))`` with ``g = l_r
+    lateral_accel / v^2`` (its sign kept); unchanged where ``g >= 1`` (slow enough for any
+    angle) or ``lateral_accel`` is inf. :func:`.kernels.grip_steer` operation for operation."""
+    if not np.isfinite(lateral_accel):
+        return delta
+    v = np.asarray(v, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = l_r * lateral_accel / (v * v)
+        t_max = 2.0 * g / np.sqrt(1.0 - g * g)
+        bind = (v > 0.0) & (g < 1.0) & (np.abs(np.tan(delta)) > t_max)
+    return np.where(bind, np.copysign(np.arctan(t_max), delta), delta)
 
 
 def bicycle_step(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIMITS):
@@ -42,7 +65,8 @@ def bicycle_step(state, accel, steer_rate, dt: float, wheelbase, limits: Limits 
     ``wheelbase``: the axles' distance (m), ``l_f = l_r = wheelbase / 2`` (the ego's is
     ``wheelbase_ratio`` times its length; the driver's model of other vehicles takes their length,
     ``docs/model.md``, Kinematics). Controls are clipped to ``limits``,
-    the steering angle to ``±limits.steer`` and the speed to ``v >= 0`` (no reversing).
+    the steering angle to ``±limits.steer`` and to the tyres' grip at the new speed
+    (:func:`grip_steer`, ``limits.lateral_accel``) and the speed to ``v >= 0`` (no reversing).
 
         beta = atan(l_r / (l_f + l_r) tan delta)
         x' = v cos(theta + beta),  y' = v sin(theta + beta),  theta' = v / l_r sin beta
@@ -57,7 +81,8 @@ def bicycle_step(state, accel, steer_rate, dt: float, wheelbase, limits: Limits 
     x, y, theta, v, delta = np.moveaxis(state, -1, 0)
     l_r = 0.5 * np.asarray(wheelbase, dtype=float)
     v1 = np.maximum(v + dt * accel, 0.0)
-    delta1 = np.clip(delta + dt * steer_rate, -limits.steer, limits.steer)
+    delta1 = grip_steer(np.clip(delta + dt * steer_rate, -limits.steer, limits.steer), v1, l_r,
+                        limits.lateral_accel)
     beta = np.arctan(0.5 * np.tan(delta1))
     out = np.empty(np.broadcast_shapes(state.shape, np.shape(accel) + (5,), np.shape(steer_rate) + (5,)))
     out[..., X] = x + dt * v1 * np.cos(theta + beta)
@@ -87,12 +112,14 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
             out = kernels.rollout(
                 s0, np.ascontiguousarray(np.broadcast_to(accel, lead + (horizon,))).reshape(-1, horizon),
                 np.ascontiguousarray(np.broadcast_to(steer_rate, lead + (horizon,))).reshape(-1, horizon),
-                float(dt), float(limits.accel), float(limits.steer_rate), float(limits.steer), l_r)
+                float(dt), float(limits.accel), float(limits.steer_rate), float(limits.steer), l_r,
+                float(limits.lateral_accel))
             return out.reshape(lead + (horizon, 5))
         a, w = clip_controls(accel, steer_rate, limits)
         a = np.ascontiguousarray(np.broadcast_to(a, lead + (horizon,))).reshape(-1, horizon)
         w = np.ascontiguousarray(np.broadcast_to(w, lead + (horizon,))).reshape(-1, horizon)
-        v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer))
+        v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer), l_r,
+                                               float(limits.lateral_accel))
         beta = np.arctan(0.5 * np.tan(delta))
         out = kernels.rollout_positions(s0, v, delta, beta, float(dt), l_r)
         return out.reshape(lead + (horizon, 5))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import kernels, looming, motor
-from .kinematics import LIMITS, bicycle_step, rollout, wrap_angle
+from .kinematics import EGO_LIMITS, LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
 from .road import ALIGNED, COS_ALIGNED, Road, RouteEnd
 from .rules import StopLine, stop_line_term
@@ -146,8 +146,9 @@ def _kernel_args(ego: EgoModel, params: DriverParams) -> _KernelArgs:
     if np.ndim(ego.wheelbase) == 0:
         rollout = (float(m.accel), int(m.side), int(m.held), float(p.pedal_hold_accel),
                    motor.hold_steps(p), float(p.jerk_max * p.dt), float(p.dt),
-                   float(LIMITS.accel), float(LIMITS.steer_rate), float(LIMITS.steer),
-                   float(0.5 * np.asarray(ego.wheelbase, dtype=float)))
+                   float(EGO_LIMITS.accel), float(EGO_LIMITS.steer_rate),
+                   float(EGO_LIMITS.steer), float(0.5 * np.asarray(ego.wheelbase, dtype=float)),
+                   float(EGO_LIMITS.lateral_accel))
     out = _KernelArgs(
         rollout, float(ego.v_des), float(p.comfort_lateral_accel),
         (2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
@@ -915,7 +916,7 @@ def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
                                                              *args)
         return done, traj, (lo, hi, v_max)
     done = executed(pol, ego, params)
-    traj = rollout(state, done[..., 0], done[..., 1], params.dt, ego.wheelbase)
+    traj = rollout(state, done[..., 0], done[..., 1], params.dt, ego.wheelbase, EGO_LIMITS)
     return done, traj, kernels.ego_box(np.ascontiguousarray(traj, dtype=float))
 
 
@@ -1110,7 +1111,8 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
             np.ascontiguousarray(offset),
             brake, h, float(dt), float(l_r), float(ego.v_des),
             float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
-            CURVE_DECEL, LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
+            CURVE_DECEL, EGO_LIMITS.accel, EGO_LIMITS.steer_rate, EGO_LIMITS.steer,
+            EGO_LIMITS.lateral_accel)
     beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
     s = np.tile(np.asarray(ego_state, float), (n, 1))  # (A, 5)
     for k in range(h):
@@ -1143,7 +1145,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         target = np.minimum(ego.v_des, curve)
         out[:, k, 0] = np.where(braking, -np.minimum(brake, s[:, 3] / dt),
                                 np.clip(gain * (target - s[:, 3]), -CURVE_DECEL, 1.0))
-        s = bicycle_step(s, out[:, k, 0], out[:, k, 1], dt, ego.wheelbase)
+        s = bicycle_step(s, out[:, k, 0], out[:, k, 1], dt, ego.wheelbase, EGO_LIMITS)
     return out
 
 
@@ -1247,7 +1249,8 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
     prefix = previous[1:]
     done = executed(prefix, ego, params)
     pedals = motor.after(ego.pedals, prefix[:, 0], params)
-    pre_traj = rollout(ego_state, done[:, 0], done[:, 1], params.dt, ego.wheelbase)  # (H-1, 5)
+    pre_traj = rollout(ego_state, done[:, 0], done[:, 1], params.dt, ego.wheelbase,
+                       EGO_LIMITS)  # (H-1, 5)
     _, hits = collision_terms(pre_traj[None], ego.length, ego.width, others, params,
                               step_slice=slice(0, h - 1))
     touched = _touched(pre_traj[None], ego, others, params)
@@ -1258,7 +1261,8 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
     def score(cand):
         act = cand.copy()
         act[:, 0] = motor.apply(pedals, cand[:, :1], params)[:, 0]
-        s = bicycle_step(last[None], act[:, 0], act[:, 1], params.dt, ego.wheelbase)  # (M, 5)
+        s = bicycle_step(last[None], act[:, 0], act[:, 1], params.dt, ego.wheelbase,
+                         EGO_LIMITS)  # (M, 5)
         g = ego_terms(ego, s, act, params, speed_weight=speed_weight)
         gc, _ = collision_terms(s[:, None], ego.length, ego.width, others, params,
                                 step_slice=slice(h - 1, h), already=hits)
