@@ -147,12 +147,18 @@ def build_net(name: str, out: Path) -> Path:
     return net
 
 
+#: nets whose traffic enters and leaves at the fringe alone: a motorway has no kerb to pull out
+#: from, and a car SUMO inserts standing on its inner edge appears in the middle of the traffic
+FRINGE_ONLY = ("highway",)
+
+
 def random_trips(net: Path, out_routes: Path, seed: int, begin: float, end: float, period: float,
-                 prefix: str, min_distance: float) -> None:
+                 prefix: str, min_distance: float, fringe_only: bool = False) -> None:
     tool = sumo_home() / "tools" / "randomTrips.py"
     cmd = [sys.executable, str(tool), "-n", str(net), "-o", str(out_routes.with_suffix(".trips.xml")),
            "-r", str(out_routes), "-b", str(begin), "-e", str(end), "-p", str(period),
-           "--seed", str(seed), "--validate", "--fringe-factor", "5", "--prefix", prefix,
+           "--seed", str(seed), "--validate", "--fringe-factor", "max" if fringe_only else "5",
+           "--prefix", prefix,
            "--vehicle-class", "passenger", "--min-distance", str(min_distance),
            "--trip-attributes", 'departLane="best"', "--fringe-start-attributes", 'departSpeed="max"']
     subprocess.run(cmd, check=True, capture_output=True, env=tool_env())
@@ -183,7 +189,7 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
     run_dir.mkdir(parents=True, exist_ok=True)
     end = args.warmup + args.duration
     traffic = run_dir / "traffic.rou.xml"
-    random_trips(net, traffic, seed, 0.0, end, args.period, "t", 50.0)
+    random_trips(net, traffic, seed, 0.0, end, args.period, "t", 50.0, net_name in FRINGE_ONLY)
     ego_routes = run_dir / "ego_route.rou.xml"
     # EGO_CANDIDATES random trips between two ends at least EGO_MIN_DISTANCE apart, in one call;
     # the ego takes the first whose expected driving time fits the duration, else the quickest

@@ -60,6 +60,17 @@ def test_sumo_traffic_enters_at_speed_only_from_the_fringe(tmp_path):
         kinds.add(fringe)
         assert (veh.get("departSpeed") == "max") == fringe, (veh.get("id"), first.getID())
     assert kinds == {True, False}  # both kinds of start were drawn
+    # on the highway every trip starts and ends at the fringe: none is inserted standing
+    # inside the motorway's traffic
+    net = roads.build_net("highway", tmp_path)
+    roads.random_trips(net, routes, 3, 0.0, 120.0, 1.0, "t", 50.0, "highway" in roads.FRINGE_ONLY)
+    sumo_net = sumolib.net.readNet(str(net))
+    vehicles = list(ET.parse(routes).getroot().iter("vehicle"))
+    assert len(vehicles) > 50
+    for veh in vehicles:
+        edges = veh.find("route").get("edges").split()
+        assert sumo_net.getEdge(edges[0]).is_fringe() and sumo_net.getEdge(edges[-1]).is_fringe()
+        assert veh.get("departSpeed") == "max"
 
 
 def test_lateral_acceleration_is_speed_times_yaw_rate():
