@@ -48,6 +48,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from aif_controller.model.kinematics import EGO_LIMITS  # noqa: E402
 from aif_controller.model.road import Road  # noqa: E402
 
 NETS = ("grid", "spider", "random", "highway")
@@ -57,9 +58,9 @@ STEP_LENGTH = 0.1
 STUCK_SPEED, STUCK_TIME, AHEAD = 1.0, 10.0, 20.0
 #: the ego's route is at least this long in a straight line between its ends (m)
 EGO_MIN_DISTANCE = {"grid": 300.0, "spider": 300.0, "random": 300.0, "highway": 600.0}
-#: lateral acceleration (m/s^2) beyond a tyre's grip on dry asphalt (about 0.8 g): a run whose
-#: ego turns harder than this did what no car can
-TYRE_GRIP = 8.0
+#: lateral acceleration (m/s^2) beyond a tyre's grip on dry asphalt (about 0.8 g, the model's
+#: ``EGO_LIMITS.lateral_accel``): a run whose ego turns harder than this did what no car can
+TYRE_GRIP = EGO_LIMITS.lateral_accel
 #: the ego's route is drawn from this many random trips: the first that fits the duration
 EGO_CANDIDATES = 20
 #: a route fits the duration when ROUTE_SLOWDOWN times its free-flow time (each edge at its

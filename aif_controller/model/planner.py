@@ -1113,7 +1113,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
             float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
             CURVE_DECEL, EGO_LIMITS.accel, EGO_LIMITS.steer_rate, EGO_LIMITS.steer,
             EGO_LIMITS.lateral_accel)
-    beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
+    beta_max = np.arctan(0.5 * np.tan(EGO_LIMITS.steer))
     s = np.tile(np.asarray(ego_state, float), (n, 1))  # (A, 5)
     for k in range(h):
         c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
@@ -1138,8 +1138,8 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         rate = s[:, 3] * kappa[np.maximum(j2, 0)] - 2.0 * TRACK_FREQ * psi - TRACK_FREQ ** 2 * e / v
         beta = np.arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
         delta = np.arctan(2.0 * np.tan(beta))
-        out[:, k, 1] = np.where(found, np.clip((delta - s[:, 4]) / STEER_TIME, -LIMITS.steer_rate,
-                                               LIMITS.steer_rate), 0.0)
+        out[:, k, 1] = np.where(found, np.clip((delta - s[:, 4]) / STEER_TIME,
+                                               -EGO_LIMITS.steer_rate, EGO_LIMITS.steer_rate), 0.0)
         with np.errstate(divide="ignore"):
             curve = np.where(k_ahead > 0, np.sqrt(params.comfort_lateral_accel / k_ahead), np.inf)
         target = np.minimum(ego.v_des, curve)
