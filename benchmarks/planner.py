@@ -16,6 +16,11 @@ Times are the process's CPU time per step (one core, no threads: what a step cos
 the machine is shared and the wall clock is not), with the wall-clock median beside them. Run:
 ``python benchmarks/planner.py [--steps N] [--repeat R]``: each case is measured ``--repeat``
 times, interleaved, and the median over all steps is printed.
+
+``--parts``: instead, where a full replan's time goes: the wall time per step (mean over
+``--steps`` replanning steps) inside each compiled kernel, called from Python, and the rest
+outside them (Python, numpy and the calls' own overhead). Each call is timed, which adds a
+little to it; the total beside is the same steps untimed.
 """
 from __future__ import annotations
 
@@ -107,13 +112,60 @@ def compile_time() -> tuple[float, float] | None:
     return out[0], out[1]
 
 
+def parts(steps: int) -> None:
+    """Print the wall time per full replanning step (CEM 100 x 20) inside each compiled kernel
+    and outside them, means over ``steps`` steps."""
+    from numba.core.registry import CPUDispatcher
+
+    from aif_controller.model import kernels
+
+    plain = measure([], steps, 1, True)[:, 1].sum() / steps  # untimed, for the total
+    spent: dict[str, list] = {}
+
+    def timed(name, f):
+        def call(*a):
+            t = time.perf_counter()
+            try:
+                return f(*a)
+            finally:
+                rec = spent.setdefault(name, [0.0, 0])
+                rec[0] += time.perf_counter() - t
+                rec[1] += 1
+        return call
+
+    kept = {name: f for name, f in vars(kernels).items() if isinstance(f, CPUDispatcher)}
+    try:
+        for name, f in kept.items():
+            setattr(kernels, name, timed(name, f))
+        total = measure([], steps, 1, True)[:, 1].sum()
+    finally:
+        for name, f in kept.items():
+            setattr(kernels, name, f)
+    inside = sum(t for t, _ in spent.values())
+    print(f"full replan, CEM 100 x 20 (default): {total / steps * 1e3:.1f} ms per step with each "
+          f"call timed, {plain * 1e3:.1f} ms untimed (means over {steps} steps)")
+    print(f"{'part':26s} {'ms per step':>11s} {'share':>6s} {'calls per step':>15s}"
+          f" {'us per call':>12s}")
+    for name, (t, n) in sorted(spent.items(), key=lambda kv: -kv[1][0]):
+        if t / steps >= 5e-6:
+            print(f"{'kernels.' + name:26s} {t / steps * 1e3:11.2f} {t / total:6.0%}"
+                  f" {n / steps:15.1f} {t / n * 1e6:12.1f}")
+    print(f"{'outside the kernels':26s} {(total - inside) / steps * 1e3:11.2f} "
+          f"{(total - inside) / total:6.0%}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=30, help="planning steps per measurement")
     ap.add_argument("--repeat", type=int, default=2, help="interleaved repetitions of every case")
+    ap.add_argument("--parts", action="store_true",
+                    help="where a full replan's time goes, kernel by kernel")
     args = ap.parse_args()
     dt = resolve_params().driver.dt
     measure(ROUTINE, 5)  # warm-up: first-use costs of numpy, numba and the network must not count
+    if args.parts:
+        parts(args.steps)
+        return
     times: dict[str, list] = {name: [] for name, *_ in CASES}
     for _ in range(args.repeat):
         for name, overrides, n, replan in CASES:
