@@ -371,45 +371,174 @@ def plot_circumplex(scenario, traces, runs, path) -> Path | None:
 # ------------------------------------------------------------------------------------------ API
 
 def load_batch(out: Path):
-    """``(traces, summary)`` DataFrames of a batch directory; UserError if it has none."""
-    import pandas as pd
-
+    """``(traces, summary)`` DataFrames of a batch directory; UserError if it has none, or if either
+    file is damaged or the two disagree (:func:`_read_checked`, :func:`_check_agreement`)."""
     out = Path(out)
     missing = [n for n in ("traces.csv", "summary.csv") if not (out / n).is_file()]
     if missing:
         raise UserError(f"{out}: no {' or '.join(missing)}; run `aif-sumo batch ... --out {out}` first")
-    traces = _read_checked(out / "traces.csv", TRACE_NEEDS, TRACE_NUMBERS)
-    summary = _read_checked(out / "summary.csv", SUMMARY_NEEDS, ())
+    traces = _read_checked(out / "traces.csv", TRACE_NEEDS, TRACE_NUMBERS + TRACE_PLOTTED,
+                           TRACE_FINITE, TRACE_NOT_INF)
+    summary = _read_checked(out / "summary.csv", SUMMARY_NEEDS, SUMMARY_NUMBERS)
+    _check_summary(out / "summary.csv", summary)
+    _check_agreement(out, traces, summary)
     return traces, summary
 
 
 #: what the figures and the report read; a file without them is refused, not half-drawn
 SUMMARY_NEEDS = ("run_id", "scenario", "variant", "seed", "outcome")
+#: numeric summary columns, checked where the file has them
+SUMMARY_NUMBERS = ("seed", "n_steps")
+OUTCOMES = ("collision", "avoided", "no_conflict", "error")
 TRACE_NUMBERS = ("time", "ego_x", "ego_y", "ego_heading", "ego_speed", "ego_accel")
 TRACE_NEEDS = ("run_id",) + TRACE_NUMBERS
+#: further numeric trace columns the figures draw, checked where the file has them
+TRACE_PLOTTED = ("step", "other_x", "other_y", "other_heading", "other_speed", "collision",
+                 "replanned", "valence", "arousal_norm", "g_prag_collision", "emotion_x",
+                 "emotion_y")
+#: trace columns the runner fills on every row, the collision instant's too: never empty, never
+#: infinite (``step`` where the file has it)
+TRACE_FINITE = ("step", "time", "ego_x", "ego_y", "ego_heading", "ego_speed")
+#: trace columns that are empty or finite: the other vehicle's true state and the bounded emotion
+#: coordinates (checked where the file has them)
+TRACE_NOT_INF = ("ego_accel", "other_x", "other_y", "other_heading", "other_speed", "arousal_norm",
+                 "emotion_x", "emotion_y")
+# the fix of damaged aggregates: the batch command checks the runs and rewrites both files
+_REBUILD = ("re-run the `aif-sumo batch` (or `sweep`) command that wrote {} "
+            "(it rewrites traces.csv and summary.csv from the checked runs)")
+DAMAGED = "the file is damaged: " + _REBUILD.format("it")
+DISAGREE = "the files are damaged or out of date: " + _REBUILD.format("them")
 
 
-def _read_checked(path: Path, needs, numbers):
-    """A CSV as a DataFrame, or a UserError naming the file if it is empty, unreadable, lacks one
-    of ``needs`` or has text in one of the ``numbers`` columns (a damaged or truncated file)."""
+def _read_checked(path: Path, needs, numbers, finite=(), not_inf=()):
+    """A CSV as a DataFrame, or a UserError naming the file and the damage.
+
+    The file must be whole, as the project writes it (:func:`_check_lines`); it must have every
+    column of ``needs``, with no empty field in those that are text; the ``numbers`` columns it
+    has must hold numbers or be empty, the ``finite`` ones finite numbers on every row, the
+    ``not_inf`` ones finite numbers or nothing.
+    """
     import pandas as pd
 
     hint = "re-run `aif-sumo batch` (it rewrites the aggregates) or fix the file"
     try:
-        df = pd.read_csv(path, low_memory=False)
-    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
-        raise UserError(f"{path}: not a readable CSV file ({type(exc).__name__}); {hint}") from None
+        data = path.read_bytes()
     except OSError as exc:
         raise UserError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    if data.strip():
+        _check_lines(path, data)
+    try:
+        df = pd.read_csv(io.BytesIO(data), low_memory=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise UserError(f"{path}: not a readable CSV file ({type(exc).__name__}); {hint}") from None
     missing = [c for c in needs if c not in df.columns]
     if missing:
         raise UserError(f"{path}: missing columns {', '.join(missing)}; {hint}")
-    for c in numbers:
+    for c in dict.fromkeys(numbers + tuple(finite) + tuple(not_inf)):
+        if c not in df.columns:
+            continue
         values = pd.to_numeric(df[c], errors="coerce")
         if (values.isna() & df[c].notna()).any():
             raise UserError(f"{path}: column {c} holds values that are not numbers; {hint}")
         df[c] = values
+    for c in finite:
+        if c in df.columns:
+            bad = ~np.isfinite(df[c].to_numpy(dtype=float))
+            if bad.any():
+                _damaged(path, df, bad, f"{c} is {_what(df[c][bad].iloc[0])}")
+    for c in not_inf:
+        if c in df.columns:
+            bad = np.isinf(df[c].to_numpy(dtype=float))
+            if bad.any():
+                _damaged(path, df, bad, f"{c} is {_what(df[c][bad].iloc[0])}")
+    for c in needs:
+        if c not in numbers and df[c].isna().any():
+            _damaged(path, df, df[c].isna().to_numpy(), f"{c} is empty")
     return df
+
+
+def _what(value) -> str:
+    return "empty" if math.isnan(value) else f"{value}"
+
+
+def _damaged(path: Path, df, bad, problem: str):
+    """Raise the UserError of the first row of ``df`` where ``bad`` holds: ``problem`` there."""
+    row = int(np.flatnonzero(bad)[0])
+    raise UserError(f"{path}: line {row + 2}: {problem}; {DAMAGED}")
+
+
+def _check_lines(path: Path, data: bytes) -> None:
+    """UserError unless ``data`` is whole as the project writes a CSV file: no NUL byte, every
+    quote closed, a newline at the end, and on every line as many fields as in the header."""
+    nul = data.find(b"\0")
+    if nul >= 0:
+        raise UserError(f"{path}: holds a NUL byte (at byte {nul}); {DAMAGED}")
+    raw = np.frombuffer(data, dtype=np.uint8)
+    quotes = np.flatnonzero(raw == ord('"'))
+    if len(quotes) % 2:
+        raise UserError(f"{path}: a quoted field is not closed; {DAMAGED}")
+    if not data.endswith(b"\n"):
+        raise UserError(f"{path}: the last line is cut short (no newline at the end); {DAMAGED}")
+
+    def outside(positions):  # the positions outside quoted fields (an even number of quotes before)
+        if not len(quotes):
+            return positions
+        return positions[np.searchsorted(quotes, positions) % 2 == 0]
+
+    ends = outside(np.flatnonzero(raw == ord("\n")))
+    commas = outside(np.flatnonzero(raw == ord(",")))
+    fields = np.diff(np.searchsorted(commas, ends), prepend=0) + 1
+    bad = np.flatnonzero(fields != fields[0])
+    if len(bad):
+        k = int(bad[0])
+        first = 0 if k == 0 else int(ends[k - 1]) + 1
+        problem = ("is empty" if int(ends[k]) - first <= 1 and raw[first] in (10, 13)
+                   else f"has {fields[k]} fields, the header {fields[0]}")
+        raise UserError(f"{path}: line {k + 1} {problem}; {DAMAGED}")
+
+
+def _check_summary(path: Path, summary) -> None:
+    """UserError if ``summary`` lists a run twice or an outcome the runner does not write."""
+    bad = ~summary.outcome.isin(OUTCOMES).to_numpy()
+    if bad.any():
+        _damaged(path, summary, bad, f"outcome {summary.outcome[bad].iloc[0]!r} is none of "
+                                     f"{', '.join(OUTCOMES)}")
+    twice = summary.run_id.duplicated().to_numpy()
+    if twice.any():
+        _damaged(path, summary, twice, f"run {summary.run_id[twice].iloc[0]} is listed twice")
+
+
+def _check_agreement(out: Path, traces, summary) -> None:
+    """UserError unless ``traces.csv`` holds the rows of exactly the finished runs of
+    ``summary.csv``: each run's steps once, as many as its ``n_steps`` where the summary has it."""
+    tpath, spath = out / "traces.csv", out / "summary.csv"
+    if "step" in traces.columns:
+        twice = traces.duplicated(["run_id", "step"]).to_numpy()
+        if twice.any():
+            _damaged(tpath, traces, twice, f"step {traces.step[twice].iloc[0]:g} of run "
+                                           f"{traces.run_id[twice].iloc[0]} is there twice")
+    counts = traces.run_id.value_counts()
+    finished = summary[summary.outcome != "error"]
+    if len(finished) and not len(traces):
+        raise UserError(f"{tpath}: no rows, while {spath} lists {len(finished)} finished runs; "
+                        f"{DISAGREE}")
+    lacking = [r for r in finished.run_id if r not in counts.index]
+    if lacking:
+        more = f" (and {len(lacking) - 1} more)" if len(lacking) > 1 else ""
+        raise UserError(f"{tpath}: no rows of run {lacking[0]}{more}, listed as finished in "
+                        f"{spath}; {DISAGREE}")
+    extra = counts.index.difference(finished.run_id)
+    if len(extra):
+        raise UserError(f"{tpath}: rows of run {extra[0]}, which {spath} does not list as "
+                        f"finished; {DISAGREE}")
+    if "n_steps" in finished.columns:
+        expected = finished.set_index("run_id").n_steps.dropna()
+        have = counts.reindex(expected.index)
+        wrong = expected.index[(have != expected).to_numpy()]
+        if len(wrong):
+            rid = wrong[0]
+            raise UserError(f"{tpath}: {have[rid]} rows of run {rid}, whose n_steps in {spath} is "
+                            f"{expected[rid]:g}; {DISAGREE}")
 
 
 def plot_batch(out, jobs: int = 1) -> list[Path]:
