@@ -38,7 +38,8 @@ Outputs, besides the batch's ``DIR/summary.csv`` and ``DIR/traces.csv``:
   runs that replanned), and ``visited_<label>`` for each circumplex label: the share of runs whose
   trace shows that label at least once;
 - ``DIR/sweep.png``: collision rate, mean peak arousal and mean minimum valence per grid point,
-  as lines over the values for one varied name, as heat maps for two; no figure for more.
+  as lines over the values for one varied name, as heat maps for two; no figure for more. A grid
+  point whose runs all failed is marked "failed".
 """
 from __future__ import annotations
 
@@ -320,15 +321,19 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
                       progress=progress)
     finally:
         write_sweep_tables(out, points, specs, [v.name for v in varied])
-    summary = _read_frame(out / SWEEP_SUMMARY_CSV)
+    summary = _read_frame(out / SWEEP_SUMMARY_CSV, [v.name for v in varied])
     plot_sweep(summary, [v.name for v in varied], out / SWEEP_FIGURE)
     return summary
 
 
-def _read_frame(path: Path):
+def _read_frame(path: Path, names=()):
+    """``sweep_summary.csv`` as a DataFrame; the ``names`` columns hold the values as written on
+    the command line (``nan`` or ``NA`` is a value there, not a missing one), the others are
+    missing where empty."""
     import pandas as pd
 
-    return pd.read_csv(path, keep_default_na=True)
+    return pd.read_csv(path, keep_default_na=False, na_values=[""],
+                       dtype={name: str for name in names})
 
 
 # ------------------------------------------------------------------------------------- outputs
@@ -427,29 +432,48 @@ def _tick(value) -> str:
 
 
 def _axis_values(values):
-    """Numbers when every value parses as one, else the text; in the order given."""
+    """Finite numbers when every value parses as one, else the text; in the order given."""
     nums = [_float(v) for v in values]
-    return nums if all(n is not None for n in nums) else [str(v) for v in values]
+    if all(n is not None and math.isfinite(n) for n in nums):
+        return nums
+    return [str(v) for v in values]
+
+
+def _failed(summary) -> list[bool]:
+    """Per row of ``summary``: the grid point has no finished run (every run failed)."""
+    if "runs" not in summary:
+        return [False] * len(summary)
+    return [not (r > 0) for r in summary["runs"].fillna(0)]
 
 
 def plot_sweep(summary, names: list[str], path: Path) -> Path | None:
-    """Lines for one varied name, heat maps for two (see the module docstring); None for more."""
+    """Lines for one varied name, heat maps for two (see the module docstring); None for more.
+
+    A grid point whose runs all failed has no measures: it is marked "failed" (below the line,
+    in its cell of the heat map) instead."""
     import numpy as np
+    import pandas as pd
 
     from .plot import _figure, _save
 
     if len(names) not in (1, 2) or summary.empty:
         return None
+    failed = _failed(summary)
     fig = _figure(4.0 * len(PANELS), 3.4)
     axes = fig.subplots(1, len(PANELS))
     if len(names) == 1:
-        xs = list(dict.fromkeys(summary[names[0]]))
-        xv = _axis_values(xs)
+        xv = _axis_values(list(summary[names[0]]))  # one row per value (values are unique)
+        at = xv if isinstance(xv[0], float) else list(range(len(xv)))
         for ax, (column, title, _, lim) in zip(axes, PANELS):
-            ys = [summary.loc[summary[names[0]] == x, column].iloc[0] for x in xs]
-            ax.plot(xv if isinstance(xv[0], float) else range(len(xv)), ys, marker="o")
+            ys = pd.to_numeric(summary[column], errors="coerce").to_numpy(dtype=float)
+            ax.plot(at, ys, marker="o")
             if not isinstance(xv[0], float):
                 ax.set_xticks(range(len(xv)), xv)
+            for x, bad in zip(at, failed):
+                if bad:
+                    ax.annotate("failed", (x, 0.0), xycoords=("data", "axes fraction"),
+                                xytext=(0, 4), textcoords="offset points", ha="center",
+                                fontsize=8, color="0.4")
             ax.set_xlabel(names[0])
             ax.set_title(title)
             if lim:
@@ -457,11 +481,17 @@ def plot_sweep(summary, names: list[str], path: Path) -> Path | None:
             ax.grid(alpha=0.3)
     else:
         a, b = names
-        xs, ys = list(dict.fromkeys(summary[a])), list(dict.fromkeys(summary[b]))
+        # positions by value, NaN a value of its own (equality would lose it)
+        xi, xs = pd.factorize(summary[a], use_na_sentinel=False)
+        yi, ys = pd.factorize(summary[b], use_na_sentinel=False)
+        xs, ys = list(xs), list(ys)
         for ax, (column, title, cmap, lim) in zip(axes, PANELS):
             grid = np.full((len(ys), len(xs)), np.nan)
-            for _, r in summary.iterrows():
-                grid[ys.index(r[b]), xs.index(r[a])] = r[column]
+            values = pd.to_numeric(summary[column], errors="coerce").to_numpy(dtype=float)
+            grid[yi, xi] = values
+            for i, j, bad in zip(yi, xi, failed):
+                if bad:
+                    ax.text(j, i, "failed", ha="center", va="center", fontsize=8, color="0.4")
             finite = grid[np.isfinite(grid)]
             vmin, vmax = lim if lim else ((finite.min(), finite.max()) if finite.size else (0, 1))
             im = ax.imshow(grid, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, aspect="auto")
