@@ -38,8 +38,11 @@ no controller columns), ``summary.csv`` (one row) and ``sumo.log`` (SUMO's warni
 Everything but ``wall_seconds`` in the summary is a function of the inputs and the seed: the same
 seed gives byte-identical ``trace.csv`` and the same summary up to that column. If SUMO fails
 mid-run, the rows so far are written to ``trace.incomplete.csv``, no ``summary.csv`` is written
-and :class:`SimulationError` is raised. A run starts by deleting these files from an earlier run in
-the same directory, so the directory always describes the last run.
+and :class:`SimulationError` is raised. A run deletes these files of an earlier run in the same
+directory once SUMO has loaded the scenario and the ego has departed and been handed to its
+controller, just before the first trace row: a run refused before then (bad input, an
+interruption) leaves the earlier run's results as they were, and a run that gets further leaves
+only its own. ``sumo.log`` is always the last run's.
 """
 from __future__ import annotations
 
@@ -291,6 +294,12 @@ class _Run:
         xmin, ymin, xmax, ymax = self.bounds
         return not (xmin <= x <= xmax and ymin <= y <= ymax)
 
+    def clear_earlier_outputs(self) -> None:
+        """Delete the result files an earlier run left in ``out_dir``: this run is about to
+        produce its own, and until now they are kept (see the module docstring)."""
+        for name in _OUTPUT_FILES:
+            (self.out_dir / name).unlink(missing_ok=True)
+
     # -- the loop ------------------------------------------------------------------------------
     def run(self, sumo: SumoAdapter) -> None:
         """Run the loop and record why and when it ended in the tally."""
@@ -312,6 +321,7 @@ class _Run:
                               ego_route=route, ego_arrival_pos=self.scenario.ego_arrival_pos))
         if ctrl.drives_ego:
             mode.arrive_at(_route_end(self.scenario, route))
+        self.clear_earlier_outputs()
         step = 0
         others, truth, collided = self.observe(sumo, t, ego, sumo.vehicle_ids())
         if self.view is not None:
@@ -377,8 +387,6 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
 
 def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0: float,
                  gui: bool, screenshots: Path | None) -> RunResult:
-    for name in _OUTPUT_FILES:
-        (out_dir / name).unlink(missing_ok=True)
     run.out_dir = out_dir
     trace_columns = None
     if gui:
