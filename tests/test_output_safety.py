@@ -2,6 +2,8 @@
 already in its output directory as they were, and says why in one line."""
 import pytest
 
+from aif_controller import cli
+from conftest import SCENARIOS
 from test_cli_errors import LI, assert_user_error, edit, run
 
 
@@ -35,3 +37,42 @@ def test_a_run_refused_before_it_starts_keeps_the_earlier_results(scenario_copy,
     cfg = damage(scenario_copy("lateral_incursion", "noncompliant"))
     assert_user_error(run(cfg, out, "--ego", "ego"), fragment)
     assert result_bytes(out) == before
+
+
+@pytest.mark.parametrize("command", [["batch"], ["sweep", "--vary", "v_des=10,12"]])
+@pytest.mark.parametrize("setting, fragment", [("horizon=0", "horizon must be in"),
+                                               ("nosuch=1", "unknown parameter 'nosuch'"),
+                                               ("horizon=x", "expects an integer")])
+def test_batch_with_a_bad_set_fails_before_writing(tmp_path, capsys, command, setting, fragment):
+    out = tmp_path / "b"
+    code = cli.main([command[0], str(LI), *command[1:], "--runs", "1", "--jobs", "1", "--out",
+                     str(out), "--controller", "constant", "--no-progress", "--set", setting])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("aif-sumo: error: --set") and fragment in err[0]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("paper", ["emotion", "collision-avoidance"])
+def test_reproduce_with_a_bad_set_fails_before_writing(tmp_path, capsys, paper):
+    out = tmp_path / "r"
+    extra = ["--only", "lead_vehicle_braking/v10_*"] if paper == "collision-avoidance" else []
+    code = cli.main(["reproduce", "--paper", paper, "--out", str(out), "--runs", "2", "--jobs", "1",
+                     "--no-progress", "--set", "horizon=0", *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("aif-sumo: error: --set") and "horizon must be in" in err[0]
+    assert not out.exists()
+
+
+def test_a_set_valid_with_the_scenarios_own_params_is_accepted(scenario_copy, tmp_path):
+    """``--set`` is checked together with the ego's ``aif.*`` params, as ``run`` checks it."""
+    from aif_controller.experiments.batch import check_overrides
+
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    edit(cfg.with_name("noncompliant.rou.xml"), r'(<vehicle id="ego"[^>]*>)',
+         r'\1<param key="aif.horizon" value="40"/>')
+    check_overrides([cfg], None, [("cem_knots", "35", "--set")])
+    with pytest.raises(cli.UserError, match="--set"):
+        check_overrides([SCENARIOS / "lateral_incursion" / "compliant.sumocfg"], None,
+                        [("cem_knots", "35", "--set")])

@@ -129,6 +129,28 @@ def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: s
     return specs
 
 
+def check_overrides(scenarios: Sequence, ego: str | None,
+                    overrides: Sequence[tuple[str, str, str]]) -> None:
+    """UserError naming ``--set`` (exit 2) if the overrides would fail every run of a scenario
+    in ``aif-sumo run``'s check of them (``resolve_params`` over the ego's ``aif.*`` params and
+    the overrides): an unknown name, a value of the wrong type, outside its range or against
+    another parameter. Called before anything is written. A scenario that does not load, or
+    whose own params are bad without the overrides, is left to its runs, which record why."""
+    from ..cosim.scenario import load_scenario
+    from ..model.params import check_names_and_types, resolve_params
+
+    if not overrides:
+        return
+    check_names_and_types(overrides)
+    for cfg in scenarios:
+        try:
+            own = list(load_scenario(Path(cfg), ego).ego_overrides)
+            resolve_params(own)
+        except UserError:
+            continue
+        resolve_params(own + list(overrides))
+
+
 def is_finished(spec: RunSpec) -> bool:
     """The run's files pass :func:`verify_run`: it is finished and need not run again."""
     return verify_run(spec) is None
@@ -640,6 +662,7 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
     specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
+    check_overrides(scenarios, ego, overrides)
     make_directory(out)
     _check_state(out, specs, controller, ego, overrides)
     return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,

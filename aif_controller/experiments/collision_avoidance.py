@@ -122,7 +122,7 @@ def reproduce_ca(out, runs: int | None = None, only=(), jobs: int = 1,
     Returns ``(report_path, wall_seconds)``.
     """
     from ..cosim.controllers import check_controller
-    from .batch import EXECUTORS, _check_state, execute_specs, is_finished
+    from .batch import EXECUTORS, _check_state, check_overrides, execute_specs, is_finished
 
     t0 = time.perf_counter()
     if executor not in EXECUTORS:
@@ -133,6 +133,7 @@ def reproduce_ca(out, runs: int | None = None, only=(), jobs: int = 1,
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
     specs = plan_experiment(out, runs, only, controller, overrides)
+    check_overrides(list(dict.fromkeys(s.sumocfg for s in specs)), None, overrides)
     make_directory(out)
     _check_state(out, specs, controller, None, overrides, extra={"paper": PAPER})
     resumed = sum(is_finished(s) for s in specs)

@@ -52,7 +52,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cosim.outputs import write_atomic
+from ..cosim.outputs import make_directory, write_atomic
 from ..errors import UserError
 from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, check_scheduler,
                     execute_specs, is_finished, summary_row)
@@ -309,8 +309,8 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
     varied = [parse_vary(text, model_names) for text in vary]
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
-    out.mkdir(parents=True, exist_ok=True)
     files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides)
+    make_directory(out)
     grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
                       "vary": [[v.name, list(v.values)] for v in varied]}}
     _check_state(out, specs, controller, ego, overrides, extra=grid)

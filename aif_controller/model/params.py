@@ -301,14 +301,9 @@ def _convert(raw: Any, default: Any, name: str, source: str):
     return text
 
 
-def resolve_params(overrides: Iterable[tuple[str, Any, str]] = (), base: Params | None = None) -> Params:
-    """Apply ``(name, value, source)`` overrides in order to ``base`` (default: the defaults).
-
-    ``value`` may be a string (from a SUMO param or the command line) or already typed; ``source``
-    names where it came from (a file, ``--set``) for the error message. Later overrides win.
-    Raises :class:`UserError` for an unknown name, an unparsable value or a value out of range.
-    """
-    base = base or Params()
+def _typed_changes(overrides: Iterable[tuple[str, Any, str]], base: Params):
+    """``(changes, sources)``: each override's typed value by group and name, and where the
+    value of each name came from; UserError for an unknown name or an unparsable value."""
     known = _fields()
     changes: dict[str, dict[str, Any]] = {"driver": {}, "emotion": {}}
     sources: dict[str, str] = {}
@@ -321,6 +316,24 @@ def resolve_params(overrides: Iterable[tuple[str, Any, str]] = (), base: Params 
         default = getattr(getattr(base, group), name)
         changes[group][name] = _convert(raw, default, name, source)
         sources[name] = source
+    return changes, sources
+
+
+def check_names_and_types(overrides: Iterable[tuple[str, Any, str]]) -> None:
+    """UserError for an override of :func:`resolve_params` with an unknown name or a value it
+    cannot parse; the ranges are checked by :func:`resolve_params` itself."""
+    _typed_changes(overrides, Params())
+
+
+def resolve_params(overrides: Iterable[tuple[str, Any, str]] = (), base: Params | None = None) -> Params:
+    """Apply ``(name, value, source)`` overrides in order to ``base`` (default: the defaults).
+
+    ``value`` may be a string (from a SUMO param or the command line) or already typed; ``source``
+    names where it came from (a file, ``--set``) for the error message. Later overrides win.
+    Raises :class:`UserError` for an unknown name, an unparsable value or a value out of range.
+    """
+    base = base or Params()
+    changes, sources = _typed_changes(overrides, base)
     try:
         driver = dataclasses.replace(base.driver, **changes["driver"])
         emotion = dataclasses.replace(base.emotion, **changes["emotion"])
