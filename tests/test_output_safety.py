@@ -1,5 +1,7 @@
 """Finished results survive bad input: a run or batch refused with exit 2 leaves the results
 already in its output directory as they were, and says why in one line."""
+import shutil
+
 import pytest
 
 from aif_controller import cli
@@ -76,3 +78,60 @@ def test_a_set_valid_with_the_scenarios_own_params_is_accepted(scenario_copy, tm
     with pytest.raises(cli.UserError, match="--set"):
         check_overrides([SCENARIOS / "lateral_incursion" / "compliant.sumocfg"], None,
                         [("cem_knots", "35", "--set")])
+
+
+@pytest.fixture(scope="module")
+def finished_batch(tmp_path_factory):
+    """A finished batch directory (two runs) to copy and damage."""
+    from aif_controller.experiments.batch import run_batch
+
+    out = tmp_path_factory.mktemp("batch") / "b"
+    run_batch([LI], runs=2, jobs=1, out=out, controller="constant", progress=False)
+    return out
+
+
+def snapshot(out):
+    return {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+SEED0 = "runs/lateral_incursion/noncompliant/seed0"
+
+
+def as_directory(path):
+    path.unlink()
+    path.mkdir()
+
+
+def as_file(path):
+    shutil.rmtree(path)
+    path.write_text("")
+
+
+@pytest.mark.parametrize("name, damage, found", [
+    ("summary.csv", as_directory, "is a directory"), ("traces.csv", as_directory, "is a directory"),
+    ("batch.json", as_directory, "is a directory"),
+    (f"{SEED0}/summary.csv", as_directory, "is a directory"),
+    (f"{SEED0}/complete.json", as_directory, "is a directory"),
+    (f"{SEED0}/trace.csv", as_directory, "is a directory"),
+    (SEED0, as_file, "is a file"), ("runs", as_file, "is a file")])
+def test_resuming_a_damaged_batch_directory_is_refused_untouched(finished_batch, tmp_path, capsys,
+                                                                 name, damage, found):
+    out = tmp_path / "b"
+    shutil.copytree(finished_batch, out)
+    damage(out / name)
+    before = snapshot(out)
+    code = cli.main(["batch", str(LI), "--runs", "2", "--jobs", "1", "--out", str(out),
+                     "--controller", "constant", "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith(f"aif-sumo: error: {out / name}: {found}") and "remove it" in err[0]
+    assert snapshot(out) == before
+
+
+def test_a_run_refuses_a_directory_in_place_of_its_trace(tmp_path):
+    out = tmp_path / "o"
+    assert run(LI, out).returncode == 0
+    as_directory(out / "trace.csv")
+    before = result_bytes(out, ("summary.csv",))
+    assert_user_error(run(LI, out), f"{out / 'trace.csv'}: is a directory", "remove it")
+    assert result_bytes(out, ("summary.csv",)) == before

@@ -155,6 +155,18 @@ def write_atomic(path, data: bytes) -> Path:
 LOCK_FILE = ".aif-sumo.lock"
 
 
+def check_kind(path, file: bool, writer: str, fix: str) -> None:
+    """UserError if ``path`` exists but is not a file (``file``) or not a directory: ``writer``
+    (e.g. "the run") could neither replace nor remove it. ``fix`` says what to do."""
+    path = Path(path)
+    if not os.path.lexists(path) or (path.is_file() if file else path.is_dir()):
+        return
+    found = ("a directory" if path.is_dir() else "a file" if path.is_file()
+             else "a broken link or a special file")
+    raise UserError(f"{path}: is {found}, where {writer} writes a {'file' if file else 'directory'}"
+                    f"; {fix}")
+
+
 def make_directory(path, option: str = "--out") -> Path:
     """Create the output directory ``path`` (and its parents); a UserError naming ``option`` if
     the path is empty, exists as a file, lies under a file or cannot be created or written."""

@@ -63,7 +63,7 @@ from .interface import Controller, Decision, Observation, RunContext, VehicleVie
 from .maneuvers import ScriptedManeuver
 from .metrics import Tally, Truth, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
-                      claim_directory, column_order, run_id, summary_row, trace_row,
+                      check_kind, claim_directory, column_order, run_id, summary_row, trace_row,
                       write_csv_atomic)
 from .scenario import GUI_OPTIONS, Scenario, load_road, load_scenario
 from .sumo import COLLISION_OPTIONS, SumoAdapter
@@ -387,6 +387,8 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
 
 def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0: float,
                  gui: bool, screenshots: Path | None) -> RunResult:
+    for name in _OUTPUT_FILES + ("sumo.log",):
+        check_kind(out_dir / name, True, "the run", "remove it, or choose another --out")
     run.out_dir = out_dir
     trace_columns = None
     if gui:

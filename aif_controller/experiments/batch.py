@@ -17,7 +17,9 @@ Finished, failed, resumed
     dying) writes its error message to ``error.txt`` in its directory and the batch goes on; it has
     no ``summary.csv``, so re-running the command retries it (after the input has been fixed). The
     batch's settings (controller, ego, overrides) are kept in ``OUT/batch.json``; resuming with
-    other settings is refused, because the finished runs would no longer describe the command.
+    other settings is refused, because the finished runs would no longer describe the command;
+    so is a batch directory with a directory in place of one of its files or a file in place of
+    one of its directories (:func:`check_layout`), before anything in it is rewritten.
 
 Aggregates
     ``OUT/summary.csv``: one row per run of the batch, finished or failed, in the order scenario
@@ -423,12 +425,45 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
     return path
 
 
+def check_layout(out: Path, specs: Sequence[RunSpec]) -> None:
+    """UserError naming the first path of the batch directory that is of the wrong kind for
+    what the batch writes, replaces or removes there: anything but a file (a directory, say) in
+    place of ``batch.json``, ``summary.csv``, ``traces.csv`` or a file of a run directory, or
+    anything but a directory in place of ``runs/`` or a directory below it. Called before
+    anything is written, so that a damaged batch directory is refused whole and its results are
+    left as they are."""
+    from ..cosim.outputs import LOCK_FILE, check_kind
+
+    out = Path(out)
+    fix = "remove it, or use another --out directory"
+    for name in (STATE_FILE, "summary.csv", "traces.csv", LOCK_FILE):
+        check_kind(out / name, True, "the batch", fix)
+    root = out.resolve()
+    checked: set[Path] = set()
+    for spec in specs:
+        run_dir = Path(spec.run_dir)
+        try:
+            parts = run_dir.relative_to(root).parts
+        except ValueError:
+            parts = ()
+        dirs = [root.joinpath(*parts[:k]) for k in range(1, len(parts) + 1)] or [run_dir]
+        for d in dirs:
+            if d not in checked:
+                checked.add(d)
+                check_kind(d, False, "the batch", fix)
+        if run_dir.is_dir():
+            for name in _RUN_FILES + ("summary.csv", ERROR_FILE, COMPLETE_FILE, LOCK_FILE):
+                check_kind(run_dir / name, True, "the batch", fix)
+
+
 def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str | None,
                  overrides, extra: dict | None = None) -> None:
-    """Refuse to resume a batch directory made with other settings; record the settings.
+    """Refuse to resume a batch directory made with other settings or damaged
+    (:func:`check_layout`); record the settings.
 
     ``extra``: further settings that must match too (JSON-serialisable; a sweep's grid).
     """
+    check_layout(out, specs)
     state = {"controller": controller, "ego": ego,
              "overrides": [[name, value] for name, value, _ in overrides], **(extra or {})}
     path = Path(out) / STATE_FILE
@@ -685,6 +720,7 @@ def execute_specs(specs: Sequence[RunSpec], out, jobs: int, executor: str = "loc
 def _execute_claimed(specs, out: Path, jobs: int, executor, scheduler, client, progress):
     import pandas as pd
 
+    check_layout(out, specs)
     _remove_stale_temporaries(out, specs)
     for spec in specs:  # a damaged run is run again, never trusted
         discard_damaged(spec)
