@@ -255,10 +255,16 @@ def load_scenario(sumocfg, ego: str | None = None,
             tag = _local(elem.tag)
             if tag == "vType" and elem.get("id"):
                 vtypes[elem.get("id")] = (path, _params(elem))
-            elif tag in VEHICLE_TAGS and elem.get("id"):
-                vehicles[elem.get("id")] = (path, elem)
-            elif tag == "flow" and elem.get("id"):
-                flows[elem.get("id")] = (path, elem)
+            elif tag in VEHICLE_TAGS + ("flow",) and elem.get("id"):
+                vid = elem.get("id")
+                table = flows if tag == "flow" else vehicles
+                first = vehicles.get(vid) or flows.get(vid)
+                if first is not None:
+                    where = "" if first[0] == path else f" in {first[0]}"
+                    raise UserError(f"{path}: duplicate id '{vid}': a <{tag}> here and a "
+                                    f"<{_local(first[1].tag)}> before it{where}; give every "
+                                    f"vehicle, trip and flow its own id")
+                table[vid] = (path, elem)
 
     # the ego
     if ego is not None:
