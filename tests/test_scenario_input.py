@@ -48,3 +48,28 @@ def test_duplicate_id_across_files_and_element_kinds(li, tmp_path):
     edit(cfg, r'value="noncompliant.rou.xml"', 'value="noncompliant.rou.xml, extra.rou.xml"')
     assert_user_error(run(cfg, tmp_path / "o"), "extra.rou.xml: duplicate id 'other'",
                       "a <flow> here and a <vehicle> before it in ", "noncompliant.rou.xml")
+
+
+# -- vehicle sizes -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("attribute, value", [("length", "nan"), ("length", "inf"),
+                                              ("width", "nan"), ("width", "-inf"),
+                                              ("width", "0")])
+def test_vtype_size_that_is_not_a_finite_positive_number(li, tmp_path, attribute, value):
+    cfg, routes = li
+    size = {"length": "4.2", "width": "1.7", attribute: value}
+    edit(routes, r'(\s*<vehicle id="ego")',
+         rf'\n<vType id="bad" length="{size["length"]}" width="{size["width"]}"/>\1')
+    edit(routes, r'<vehicle id="other" type="car"', '<vehicle id="other" type="bad"')
+    fragments = ("noncompliant.rou.xml", "vType 'bad' (used by 'other')",
+                 f"has {attribute} '{value}'", f'set {attribute}="..."')
+    assert_user_error(run(cfg, tmp_path / "o"), *fragments)
+    assert_user_error(run_cli("check", cfg), *fragments)
+
+
+def test_other_vehicles_may_be_of_any_finite_positive_size(li, tmp_path):
+    cfg, routes = li
+    edit(routes, r'(\s*<vehicle id="ego")', r'\n<vType id="long" length="1000" width="0.01"/>\1')
+    edit(routes, r'<vehicle id="other" type="car"', '<vehicle id="other" type="long"')
+    proc = run(cfg, tmp_path / "o")
+    assert proc.returncode == 0, proc.stderr

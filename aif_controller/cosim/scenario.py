@@ -248,6 +248,7 @@ def load_scenario(sumocfg, ego: str | None = None,
     vtypes: dict[str, tuple[Path, dict[str, str]]] = {}
     vehicles: dict[str, tuple[Path, ET.Element]] = {}
     flows: dict[str, tuple[Path, ET.Element]] = {}
+    bad_sizes: list[tuple[Path, str, str, str]] = []  # (file, vType id, attribute, value)
     for path in route_files + additional:
         what = "route file" if path in route_files else "additional file"
         root_r = parse_xml(path, what)
@@ -255,6 +256,7 @@ def load_scenario(sumocfg, ego: str | None = None,
             tag = _local(elem.tag)
             if tag == "vType" and elem.get("id"):
                 vtypes[elem.get("id")] = (path, _params(elem))
+                bad_sizes += [(path, elem.get("id"), *bad) for bad in _bad_sizes(elem)]
             elif tag in VEHICLE_TAGS + ("flow",) and elem.get("id"):
                 vid = elem.get("id")
                 table = flows if tag == "flow" else vehicles
@@ -265,6 +267,12 @@ def load_scenario(sumocfg, ego: str | None = None,
                                     f"<{_local(first[1].tag)}> before it{where}; give every "
                                     f"vehicle, trip and flow its own id")
                 table[vid] = (path, elem)
+    if bad_sizes:
+        path, tid, attr, text = bad_sizes[0]
+        users = [vid for vid, (_, elem) in {**vehicles, **flows}.items() if elem.get("type") == tid]
+        used = f" (used by {', '.join(repr(u) for u in users[:3])})" if users else ""
+        raise UserError(f"{path}: vType '{tid}'{used} has {attr} '{text}'; a vehicle's {attr} must "
+                        f"be a finite positive number of metres: set {attr}=\"...\" on the vType")
 
     # the ego
     if ego is not None:
@@ -358,6 +366,23 @@ def load_scenario(sumocfg, ego: str | None = None,
         maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
         config_options=frozenset(options), net_boundary=boundary,
     )
+
+
+def _bad_sizes(vtype: ET.Element) -> list[tuple[str, str]]:
+    """The ``length`` and ``width`` attributes of a vType that are numbers but not finite and
+    positive, as (attribute, value); SUMO itself names a value that is no number."""
+    out = []
+    for attr in ("length", "width"):
+        text = vtype.get(attr)
+        if text is None:
+            continue
+        try:
+            value = float(text)
+        except ValueError:
+            continue
+        if not (math.isfinite(value) and value > 0):
+            out.append((attr, text))
+    return out
 
 
 def _arrival_pos(text: str | None, owner: str) -> float | None:
