@@ -73,3 +73,50 @@ def test_other_vehicles_may_be_of_any_finite_positive_size(li, tmp_path):
     edit(routes, r'<vehicle id="other" type="car"', '<vehicle id="other" type="long"')
     proc = run(cfg, tmp_path / "o")
     assert proc.returncode == 0, proc.stderr
+
+
+# -- the ego's departure -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("attribute, value, message", [
+    ("departSpeed", "nan", "a speed of nan m/s"),
+    ("departPos", "nan", "front bumper at nan m along its lane 'east_0' of 600 m"),
+    ("departPosLat", "nan", "its centre at (nan, nan) m"),
+    ("departPosLat", "100", "100.00 m beside the centre line of its lane 'east_0'"),
+])
+def test_ego_departure_that_is_not_finite_or_off_its_lane(li, tmp_path, attribute, value, message):
+    """SUMO accepts these and inserts the ego with a speed or position that is nan (or beside
+    the road): the driver cannot start from it, whichever controller drives."""
+    cfg, routes = li
+    replacement = (rf'\1departSpeed="{value}"' if attribute == "departSpeed" else
+                   rf'\1departSpeed="17.88" {attribute}="{value}"')
+    if attribute == "departPos":
+        edit(routes, r'(<vehicle id="ego"[^>]*?)departPos="102.1"', rf'\1departPos="{value}"')
+    else:
+        edit(routes, EGO, replacement)
+    out = tmp_path / "o"
+    for controller in ("constant", "sumo"):
+        assert_user_error(run_cli("run", cfg, "--out", out, "--controller", controller),
+                          "noncompliant.rou.xml", "SUMO inserted the ego 'ego' with", message,
+                          f"({attribute} '{value}')", f"set {attribute} to")
+    assert not (out / "summary.csv").exists()
+
+
+def test_check_reports_a_non_finite_departure(li):
+    cfg, routes = li
+    edit(routes, EGO, r'\1departSpeed="nan"')
+    check_error(cfg, "noncompliant.rou.xml", "the ego 'ego'", "(departSpeed 'nan')")
+
+
+def test_ego_at_the_end_of_its_lane_still_runs(li, tmp_path):
+    """departPos="-1" is 1 m before the end of the edge, a position SUMO documents."""
+    cfg, routes = li
+    edit(routes, r'(<vehicle id="ego"[^>]*?)departPos="102.1"', r'\1departPos="-1"')
+    proc = run(cfg, tmp_path / "o")
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_other_vehicle_departing_with_a_speed_that_is_not_finite(li, tmp_path):
+    cfg, routes = li
+    edit(routes, OTHER, r'\1departSpeed="nan"')
+    assert_user_error(run_cli("run", cfg, "--out", tmp_path / "o"), "noncompliant.rou.xml",
+                      "vehicle 'other' (vType 'car') has speed nan", "departSpeed")

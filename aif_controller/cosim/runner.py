@@ -195,6 +195,7 @@ class _Run:
         self.tally = Tally()
         self.maneuvers: dict[str, ScriptedManeuver | None] = {}
         self.held: set[str] = set()  # vehicles whose speed a failure_to_yield holds
+        self.checked: set[str] = set()  # vehicles whose size and departure state were checked
         self.ego_id = scenario.ego_id
         xmin, ymin, xmax, ymax = scenario.net_boundary
         self.bounds = (xmin - LEAVE_MARGIN, ymin - LEAVE_MARGIN, xmax + LEAVE_MARGIN, ymax + LEAVE_MARGIN)
@@ -213,7 +214,12 @@ class _Run:
 
     # -- reading -------------------------------------------------------------------------------
     def read_others(self, sumo: SumoAdapter, ids) -> list[VehicleView]:
-        return [sumo.read(vid) for vid in ids if vid != self.ego_id]
+        others = [sumo.read(vid) for vid in ids if vid != self.ego_id]
+        for o in others:
+            if o.id not in self.checked:  # once, as it appears
+                self.check_other(o)
+                self.checked.add(o.id)
+        return others
 
     def wait_for_ego(self, sumo: SumoAdapter) -> VehicleView:
         sc = self.scenario
@@ -249,10 +255,59 @@ class _Run:
         for name, value, (lo, hi) in (("length", ego.length, EGO_LENGTH_RANGE),
                                       ("width", ego.width, EGO_WIDTH_RANGE)):
             if not lo <= value <= hi:
-                where = sc.route_files[0] if sc.route_files else sc.sumocfg
-                raise UserError(f"{where}: the ego '{self.ego_id}' has {name} {value:g} m (vType "
-                                f"'{ego.type_id or 'DEFAULT_VEHTYPE'}'); the driver model takes "
-                                f"a {name} in [{lo:g}, {hi:g}] m: set the vType's {name}")
+                raise UserError(f"{sc.file_of(self.ego_id)}: the ego '{self.ego_id}' has {name} "
+                                f"{value:g} m (vType '{ego.type_id or 'DEFAULT_VEHTYPE'}'); "
+                                f"the driver model takes a {name} in [{lo:g}, {hi:g}] m: set "
+                                f"the vType's {name}")
+
+    def check_ego_departure(self, sumo: SumoAdapter, ego: VehicleView) -> None:
+        """:class:`UserError` where SUMO inserted the ego in a state the driver cannot start from:
+        a speed, position or heading that is not a finite number, its front bumper beyond either
+        end of its departure lane or its centre beside that lane. The message names the
+        ``depart*`` attribute responsible."""
+        x, y, theta, v = (float(c) for c in ego.state[:4])
+        pos, lat, lane_length, lane_width = sumo.lane_position(self.ego_id)
+        lane = ego.lane_id
+        if not math.isfinite(v):
+            self._bad_departure("departSpeed", f"a speed of {v:g} m/s",
+                                "a speed in m/s, or 'max', 'desired', 'speedLimit' or 'random'")
+        if not (math.isfinite(pos) and -_EPS <= pos <= lane_length + _EPS):
+            self._bad_departure("departPos", f"its front bumper at {pos:g} m along its lane "
+                                f"'{lane}' of {lane_length:g} m",
+                                "a position on its first edge in m (negative: from its end), or "
+                                "'base', 'free' or 'random'")
+        if not (all(math.isfinite(c) for c in (x, y, theta, lat)) and abs(lat) <= lane_width / 2 + _EPS):
+            lateral = "departPosLat" in self.scenario.ego_departure
+            self._bad_departure("departPosLat" if lateral else "departPos",
+                                f"its centre at ({x:.2f}, {y:.2f}) m, heading {theta:.2f} rad, "
+                                f"{lat:.2f} m beside the centre line of its lane '{lane}' of "
+                                f"width {lane_width:g} m",
+                                "a lateral offset within the lane in m, or 'center', 'left', "
+                                "'right' or 'random'" if lateral else "a position on its first edge in m")
+
+    def _bad_departure(self, attr: str, what: str, fix: str) -> None:
+        sc = self.scenario
+        text = sc.ego_departure.get(attr)
+        written = f"{attr} '{text}'" if text is not None else f"{attr} not set"
+        raise UserError(f"{sc.file_of(self.ego_id)}: SUMO inserted the ego '{self.ego_id}' with "
+                        f"{what} ({written}); the driver needs a finite state on its lane: set "
+                        f"{attr} to {fix}")
+
+    def check_other(self, other: VehicleView) -> None:
+        """:class:`UserError` where SUMO has another vehicle of a length or width that is not a
+        finite positive number, or in a state that is not finite (its departure's speed or
+        position): the footprints and the driver's predictions need both."""
+        size = [f"{name} {value:g} m" for name, value in (("length", other.length),
+                                                           ("width", other.width))
+                if not (math.isfinite(value) and value > 0)]
+        state = [f"{name} {float(value):g}" for name, value in
+                 zip(("x", "y", "heading", "speed"), other.state[:4]) if not math.isfinite(value)]
+        if size or state:
+            fix = ("give its vType a finite positive length and width" if size else
+                   "set finite departSpeed, departPos and departPosLat on it")
+            raise UserError(f"{self.scenario.file_of(other.id)}: vehicle '{other.id}' (vType "
+                            f"'{other.type_id or 'DEFAULT_VEHTYPE'}') has {', '.join(size + state)} "
+                            f"in SUMO; {fix}")
 
     # -- manoeuvres ----------------------------------------------------------------------------
     def update_maneuvers(self, sumo: SumoAdapter, t: float, ego: VehicleView,
@@ -311,6 +366,7 @@ class _Run:
                                                                  self.params.driver.wheelbase_ratio)
         first = self.wait_for_ego(sumo)
         self.check_ego_size(first)
+        self.check_ego_departure(sumo, first)
         t = sumo.state_time()
         ego = mode.start(first)
         route = sumo.route(self.ego_id)

@@ -50,6 +50,16 @@ class Scenario:
     vehicle_types: dict[str, str] = field(default_factory=dict)  # vehicle / flow id -> vType id
     config_options: frozenset[str] = frozenset()  # option names set in the sumocfg
     net_boundary: tuple[float, float, float, float] = (-math.inf, -math.inf, math.inf, math.inf)
+    vehicle_files: dict[str, Path] = field(default_factory=dict)  # vehicle / flow id -> its file
+    ego_departure: dict[str, str] = field(default_factory=dict)  # the ego's depart* attributes
+
+    def file_of(self, vehicle_id: str) -> Path:
+        """The file defining a vehicle in the simulation (or its flow); the first route file (or
+        the sumocfg) for one it does not know."""
+        for key in (vehicle_id, vehicle_id.rpartition(".")[0]):
+            if key in self.vehicle_files:
+                return self.vehicle_files[key]
+        return self.route_files[0] if self.route_files else self.sumocfg
 
     def maneuver_for(self, vehicle_id: str, type_id: str = "") -> ManeuverSpec | None:
         """The manoeuvre of a vehicle in the simulation (flow vehicles are ``<flow id>.<n>``)."""
@@ -365,6 +375,8 @@ def load_scenario(sumocfg, ego: str | None = None,
         ego_id=ego_id, ego_depart=ego_depart, ego_arrival_pos=ego_arrival_pos, ego_overrides=tuple(overrides),
         maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
         config_options=frozenset(options), net_boundary=boundary,
+        vehicle_files={vid: path for vid, (path, _) in {**flows, **vehicles}.items()},
+        ego_departure={k: v for k, v in ego_elem.attrib.items() if k.startswith("depart")},
     )
 
 

@@ -304,6 +304,18 @@ class SumoAdapter:
         except self._errors as exc:
             raise self.fail(exc, f"reading vehicle '{vid}'") from None
 
+    def lane_position(self, vid: str) -> tuple[float, float, float, float]:
+        """Where ``vid`` is on its lane: the distance of its front bumper from the lane's start
+        and its centre's lateral offset from the lane's centre line (m), and the lane's length
+        and width (m)."""
+        try:
+            lane = self._api.vehicle.getLaneID(vid)
+            return (float(self._api.vehicle.getLanePosition(vid)),
+                    float(self._api.vehicle.getLateralLanePosition(vid)),
+                    float(self._api.lane.getLength(lane)), float(self._api.lane.getWidth(lane)))
+        except self._errors as exc:
+            raise self.fail(exc, f"reading the lane position of vehicle '{vid}'") from None
+
     def route(self, vid: str) -> tuple[str, ...]:
         """The edge ids of ``vid``'s route."""
         try:
