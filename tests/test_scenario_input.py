@@ -120,3 +120,38 @@ def test_other_vehicle_departing_with_a_speed_that_is_not_finite(li, tmp_path):
     edit(routes, OTHER, r'\1departSpeed="nan"')
     assert_user_error(run_cli("run", cfg, "--out", tmp_path / "o"), "noncompliant.rou.xml",
                       "vehicle 'other' (vType 'car') has speed nan", "departSpeed")
+
+
+# -- SUMO's reason for not loading a scenario --------------------------------------------------
+
+def test_step_length_below_sumo_minimum_names_sumo_reason(li, tmp_path):
+    cfg, _ = li
+    edit(cfg, r'<step-length value="0.1"/>', '<step-length value="0.0001"/>')
+    msg = assert_user_error(run(cfg, tmp_path / "o"), "noncompliant.sumocfg",
+                            "SUMO could not load the scenario", "the minimum step-length is 0.001")
+    assert "Process Error" not in msg
+
+
+def test_additional_file_sumo_refuses_names_sumo_reason(li, tmp_path):
+    cfg, _ = li
+    cfg.with_name("stops.add.xml").write_text(
+        '<additional><busStop id="x" lane="nolane_0" startPos="1" endPos="10"/></additional>\n')
+    edit(cfg, r'(\s*<route-files )', r'\n<additional-files value="stops.add.xml"/>\1')
+    msg = assert_user_error(run(cfg, tmp_path / "o"), "SUMO could not load the scenario",
+                            "The lane nolane_0 to use within the busStop 'x' is not known")
+    assert "Process Error" not in msg
+    check_error(cfg, "busStop 'x'")
+
+
+def test_captured_sumo_errors_keep_their_location_lines():
+    from aif_controller.cosim.sumo import SumoAdapter, _summary
+
+    with tempfile.TemporaryFile() as captured:
+        captured.write(b"Error: unexpected end of input\n In file 'a.add.xml'\n At line/column 2/43.\n"
+                       b"\nError: invalid byte\nError:  (At line/column 2/1).\nWarning: ignored\n"
+                       b" indented, not an error\n")
+        captured.flush()
+        errors = SumoAdapter._captured_errors(captured, os.dup(2))
+    assert errors == ["unexpected end of input In file 'a.add.xml' At line/column 2/43.",
+                      "invalid byte (At line/column 2/1)."]
+    assert _summary(["a", "b.", "c", "d", "e"]) == "a. b. c. (and 2 more SUMO errors)"

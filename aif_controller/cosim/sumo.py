@@ -56,6 +56,16 @@ FAULT_ENV = "AIF_SUMO_FAULT_AT_STEP"
 SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
 BACKENDS = ("libsumo", "traci")
 VIEW = "View #0"  # sumo-gui's main view
+#: what libsumo raises with when SUMO fails to load: the reason is in SUMO's own error lines
+UNINFORMATIVE = ("", "Process Error", "unknown SUMO error")
+MAX_ERRORS = 3  # SUMO errors named in one message; the first is the cause, the rest follow from it
+
+
+def _summary(errors: list[str]) -> str:
+    """SUMO's errors as one line: the first (the cause) and up to ``MAX_ERRORS - 1`` after it."""
+    shown = " ".join(e if e.endswith((".", "!", ")")) else e + "." for e in errors[:MAX_ERRORS])
+    more = len(errors) - MAX_ERRORS
+    return shown + (f" (and {more} more SUMO error{'s' if more > 1 else ''})" if more > 0 else "")
 
 
 def sumo_binary(name: str) -> str | None:
@@ -168,23 +178,40 @@ class SumoAdapter:
             self._running = True  # a half-started simulation must still be closed
             self.close()
             reason = self._message(failure)
-            if early and (reason == "unknown SUMO error" or reason.startswith("Could not load")):
-                reason = f"{early[-1]} ({reason})" if reason != "unknown SUMO error" else early[-1]
+            if early and reason in UNINFORMATIVE:
+                reason = _summary(early)
+            elif early and reason.startswith("Could not load"):
+                reason = f"{_summary(early)} ({reason})"
             raise UserError(f"{self.sumocfg}: SUMO could not load the scenario: {reason}") from None
         self._running = True
         self.step_length = float(self._api.simulation.getDeltaT())
 
     @staticmethod
     def _captured_errors(captured, saved: int) -> list[str]:
-        """Restore stderr and return the ``Error:`` lines SUMO wrote to it meanwhile."""
+        """Restore stderr and return the errors SUMO wrote to it meanwhile, one string each: an
+        ``Error:`` line with the indented lines after it (``In file '...'``, ``At line/column
+        ...``) and an ``Error: (At line/column ...)`` line that only locates the one before."""
         sys.stderr.flush()
         os.dup2(saved, 2)
         os.close(saved)
         captured.seek(0)
         text = captured.read().decode(errors="replace")
         captured.close()
-        return [" ".join(ln.split(":", 1)[1].split()) for ln in text.splitlines()
-                if ln.startswith("Error:")]
+        errors: list[str] = []
+        follows = False  # the line before belongs to an error
+        for ln in text.splitlines():
+            if ln.startswith("Error:"):
+                message = " ".join(ln.split(":", 1)[1].split())
+                if errors and message.startswith("(At "):
+                    errors[-1] += " " + message
+                elif message:
+                    errors.append(message)
+                follows = True
+            elif follows and ln[:1].isspace() and ln.strip():
+                errors[-1] += " " + " ".join(ln.split())
+            else:
+                follows = False
+        return errors
 
     def close(self) -> None:
         if self._running:
