@@ -147,9 +147,10 @@ def test_captured_sumo_errors_keep_their_location_lines():
     from aif_controller.cosim.sumo import SumoAdapter, _summary
 
     with tempfile.TemporaryFile() as captured:
-        captured.write(b"Error: unexpected end of input\n In file 'a.add.xml'\n At line/column 2/43.\n"
-                       b"\nError: invalid byte\nError:  (At line/column 2/1).\nWarning: ignored\n"
-                       b" indented, not an error\n")
+        captured.write(b"Error:\n continued\n"
+                       b"Error: unexpected end of input\n In file 'a.add.xml'\n"
+                       b" At line/column 2/43.\n\nError: invalid byte\nError:  (At line/column 2/1).\n"
+                       b"Warning: ignored\n indented, not an error\n")
         captured.flush()
         errors = SumoAdapter._captured_errors(captured, os.dup(2))
     assert errors == ["unexpected end of input In file 'a.add.xml' At line/column 2/43.",

@@ -207,7 +207,7 @@ class SumoAdapter:
                 elif message:
                     errors.append(message)
                 follows = True
-            elif follows and ln[:1].isspace() and ln.strip():
+            elif follows and errors and ln[:1].isspace() and ln.strip():
                 errors[-1] += " " + " ".join(ln.split())
             else:
                 follows = False
