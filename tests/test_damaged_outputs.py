@@ -179,7 +179,9 @@ def test_sweep_figure_marks_a_grid_point_whose_runs_all_failed(tmp_path):
 
 def test_sweep_whose_only_point_fails_writes_its_figure(tmp_path, capsys):
     out = tmp_path / "s"
-    code = cli.main(["sweep", str(LI), "--vary", "vType:car:length=nan", "--runs", "1",
+    # a length the scenario's checks pass and the run refuses once the ego has departed
+    # (outside the driver model's [1, 25] m)
+    code = cli.main(["sweep", str(LI), "--vary", "vType:car:length=30", "--runs", "1",
                      "--jobs", "1", "--out", str(out), "--no-progress"])
     captured = capsys.readouterr()
     assert code == 1, captured.err  # the failed run, recorded in its run directory
