@@ -129,9 +129,21 @@ def _add_experiment_commands(sub) -> None:
             raise
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with its usage errors on one line, as every other error (exit 2):
+    ``aif-sumo: error: COMMAND: ...; see `aif-sumo COMMAND --help```, instead of the usage text
+    and then the error. The subcommands' parsers are of this class too (argparse makes them of
+    their parent's class)."""
+
+    def error(self, message):
+        command = self.prog[len(PROG):].strip()
+        where = f"{command}: " if command else ""
+        self.exit(2, f"{PROG}: error: {where}{' '.join(message.split())}; see `{self.prog} --help`\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description="Active inference driver with emotion, "
-                                     "co-simulated in SUMO.")
+    parser = _Parser(prog=PROG, description="Active inference driver with emotion, "
+                     "co-simulated in SUMO.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     add_run_parser(sub)

@@ -287,6 +287,8 @@ def _convert(raw: Any, default: Any, name: str, source: str):
             if lowered in ("0", "false", "no", "off"):
                 return False
             raise ValueError
+        if isinstance(default, (int, float)) and "_" in text:
+            raise ValueError  # Python reads 1_0 as 10; SUMO and a user do not
         if isinstance(default, int):
             return int(text)
         if isinstance(default, float):
