@@ -138,7 +138,8 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message):
         command = self.prog[len(PROG):].strip()
         where = f"{command}: " if command else ""
-        self.exit(2, f"{PROG}: error: {where}{' '.join(message.split())}; see `{self.prog} --help`\n")
+        message = " ".join(message.split())
+        self.exit(2, f"{PROG}: error: {where}{message}; see `{self.prog} --help`\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

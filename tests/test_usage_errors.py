@@ -34,3 +34,13 @@ def test_plain_numbers_still_parse():
     p = resolve_params([("horizon", "10", "--set"), ("dt", "0.1", "--set"),
                         ("v_des", " 17.5 ", "--set")])
     assert (p.driver.horizon, p.driver.dt, p.driver.v_des) == (10, 0.1, 17.5)
+
+
+def test_a_bad_grid_point_is_named_by_its_values_not_by_a_scratch_copy(tmp_path):
+    out = tmp_path / "sweep"
+    proc = run_cli("sweep", str(LI), "--vary", "vehicle:ego:param:aif.horizon=10,9999",
+                   "--runs", "1", "--jobs", "1", "--out", str(out))
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "--vary grid point vehicle:ego:param:aif.horizon=9999: noncompliant.rou.xml" in lines[0]
+    assert "aif-sweep-" not in lines[0] and not out.exists()

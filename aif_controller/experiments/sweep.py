@@ -46,6 +46,7 @@ from __future__ import annotations
 import csv
 import itertools
 import math
+import os
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -278,10 +279,18 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
             assignment = tuple(zip(varied, combo))
             name = "+".join(f"{s}={value}" for s, value in zip(short, combo)).replace("/", "_")
             header = "aif-sumo sweep grid point " + ", ".join(f"{v.name}={x}" for v, x in assignment)
-            check = load_scenario(files.write_copy(Path(scratch) / str(k), assignment, header), ego)
+            copy = Path(scratch) / str(k)
             model = tuple((v.key, value, f"--vary {v.name}") for v, value in assignment
                           if v.kind == "model")
-            resolve_params(list(check.ego_overrides) + list(overrides) + list(model))
+            try:
+                check = load_scenario(files.write_copy(copy, assignment, header), ego)
+                resolve_params(list(check.ego_overrides) + list(overrides) + list(model))
+            except UserError as exc:  # named by the grid point, not by its scratch copy
+                if str(copy) not in str(exc):
+                    raise
+                text = str(exc).replace(f"{copy}{os.sep}", "")
+                point = ", ".join(f"{v.name}={x}" for v, x in assignment)
+                raise UserError(f"--vary grid point {point}: {text}") from None
             point_dir = out / RUNS_DIR / name
             cfg = point_dir / files.sumocfg.name
             points.append(GridPoint(name, tuple((v.name, x) for v, x in assignment), cfg,
