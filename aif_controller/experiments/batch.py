@@ -720,7 +720,6 @@ def execute_specs(specs: Sequence[RunSpec], out, jobs: int, executor: str = "loc
 def _execute_claimed(specs, out: Path, jobs: int, executor, scheduler, client, progress):
     import pandas as pd
 
-    check_layout(out, specs)
     _remove_stale_temporaries(out, specs)
     for spec in specs:  # a damaged run is run again, never trusted
         discard_damaged(spec)
