@@ -278,7 +278,8 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
         for k, combo in enumerate(itertools.product(*(v.values for v in varied))):
             assignment = tuple(zip(varied, combo))
             name = "+".join(f"{s}={value}" for s, value in zip(short, combo)).replace("/", "_")
-            header = "aif-sumo sweep grid point " + ", ".join(f"{v.name}={x}" for v, x in assignment)
+            point = ", ".join(f"{v.name}={x}" for v, x in assignment)
+            header = "aif-sumo sweep grid point " + point
             copy = Path(scratch) / str(k)
             model = tuple((v.key, value, f"--vary {v.name}") for v, value in assignment
                           if v.kind == "model")
@@ -289,7 +290,6 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
                 if str(copy) not in str(exc):
                     raise
                 text = str(exc).replace(f"{copy}{os.sep}", "")
-                point = ", ".join(f"{v.name}={x}" for v, x in assignment)
                 raise UserError(f"--vary grid point {point}: {text}") from None
             point_dir = out / RUNS_DIR / name
             cfg = point_dir / files.sumocfg.name
