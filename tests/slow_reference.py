@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from aif_controller.model import kernels
 from aif_controller.model.belief import (Belief, Transition, norm_action, obs_sigma, step_sigmas,
                                          steer_decay)
 from aif_controller.model.geometry import obb_overlap
@@ -235,7 +236,7 @@ def path_frame(ego_traj, wheelbase: float, points, kappa=None):
     q = np.hypot(u, kappa * x)
     d = (2.0 * y - kappa * (x * x + y * y)) / (1.0 + q)
     straight = np.abs(kappa) < 1e-9
-    ang = np.arctan2(kappa * x, u)
+    ang = kernels.libm_arctan2(kappa * x, u)
     s = np.where(straight, x, ang / np.where(straight, 1.0, kappa))
     return s, d, th + np.where(straight, 0.0, ang), u > 0
 
@@ -376,7 +377,7 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
     pts, heading, kappa = _route_samples(road, segs)
     dirs = np.stack([np.cos(heading), np.sin(heading)], axis=1)
     l_r = 0.5 * ego.wheelbase
-    beta_max = np.arctan(0.5 * np.tan(LIMITS.steer))
+    beta_max = kernels.libm_slip(LIMITS.steer)
     s = np.asarray(ego_state, float).copy()
     for k in range(h):
         c, sn = np.cos(s[2]), np.sin(s[2])
@@ -389,7 +390,7 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
             # (l_r kappa in a steady turn), less the half step's turn that the Euler step
             # (positions move along the old heading) lags behind; the heading alone left the
             # car 0.3 m off the lane centre on a 60 m bend
-            slip = np.arctan(0.5 * np.tan(s[4]))
+            slip = kernels.libm_slip(s[4])
             psi = wrap_angle(s[2] + slip - heading[j] - 0.5 * dt * s[3] * np.sin(slip) / l_r)
             v = max(s[3], 1.0)
             # the path's curvature where the ego will be once the steering angle has followed
@@ -398,8 +399,8 @@ def route_following(ego_state, ego: EgoModel, params: DriverParams, gain: float 
             j2 = np.argmin(np.where(ok, fwd[:, 0] ** 2 + fwd[:, 1] ** 2, np.inf))
             # yaw rate of the path plus a critically damped correction of heading and offset
             rate = s[3] * kappa[j2] - 2.0 * TRACK_FREQ * psi - TRACK_FREQ ** 2 * e / v
-            beta = np.arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
-            delta = np.arctan(2.0 * np.tan(beta))
+            beta = kernels.libm_arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
+            delta = kernels.libm_arctan(2.0 * kernels.libm_tan(beta))
             out[k, 1] = np.clip((delta - s[4]) / STEER_TIME, -LIMITS.steer_rate, LIMITS.steer_rate)
         if brake is None:
             target = min(ego.v_des, _curve_speed(s, pts, dirs, kappa, params))

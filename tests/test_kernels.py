@@ -52,15 +52,12 @@ CASES = [(net, row, cap, lookahead) for net in NETS for row in (False, True)
          for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for lookahead in (2.0, 0.0)]
 
 
-@pytest.fixture(params=[True, False], ids=["one-call", "slip-in-numpy"])
+@pytest.fixture(params=[True, False], ids=["one-call", "stepwise"])
 def one_call(request, monkeypatch):
-    """Both ways of ``belief``: the whole prediction (or update) in one compiled call with the C
-    library's slip angles, where they are numpy's (``kernels.libm_slip``), and compiled steps
-    around numpy's slip angles."""
+    """Both ways of ``belief``: the whole prediction (or update) in one compiled call, and
+    compiled steps around the slip angles of ``kernels.libm_slip`` (``kernels.ONE_CALL``)."""
     from aif_controller.model import kernels
-    if request.param and not kernels.libm_slip():
-        pytest.skip("numpy's tan and arctan are not the C library's here")
-    monkeypatch.setattr(kernels, "_LIBM_SLIP", request.param)
+    monkeypatch.setattr(kernels, "ONE_CALL", request.param)
     return request.param
 
 
@@ -255,8 +252,6 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
     from aif_controller.model.planner import EgoModel, _executed_rollout, executed
     from aif_controller.model.kinematics import rollout
 
-    if not kernels.libm_slip():
-        pytest.skip("numpy's tan and arctan are not the C library's here")
     rng = np.random.default_rng(seed)
     road = Road.from_net_file(NETS["road"])
     m, h = 12, 20
@@ -373,11 +368,9 @@ def test_ego_terms_match_numpy(net):
 def test_route_following_matches_the_reference(net, one_call, monkeypatch):
     """The anchors of a replan, stepped together, are the policies of the plain loop (a kernel
     for its nearest-sample and curve look-ups), one by one, to the last bit: in one compiled
-    call where numpy's arctan, tan and arcsin are the C library's, and in the numpy loop."""
+    call and in the numpy loop (``kernels.ONE_CALL``)."""
     from aif_controller.model import kernels
-    if one_call and not kernels.libm_route():
-        pytest.skip("numpy's arctan, tan or arcsin are not the C library's here")
-    monkeypatch.setattr(kernels, "_LIBM_ROUTE", one_call)
+    monkeypatch.setattr(kernels, "ONE_CALL", one_call)
     from aif_controller.model.planner import (BRAKE_ANCHORS, SPEED_GAIN, EgoModel,
                                               route_following, route_following_many)
 
@@ -1090,10 +1083,10 @@ def test_lane_bounds_decide_as_the_states(single):
 
 
 def test_slip_bound_bounds_the_slip_angle():
-    """``kernels._slip_bound`` against numpy's slip angle, over every steering angle."""
+    """``kernels._slip_bound`` against the slip angle, over every steering angle."""
     from aif_controller.model import kernels
     d = np.concatenate([np.linspace(-0.6, 0.6, 200001), np.geomspace(1e-12, 0.6, 5000)])
-    want = np.arctan(0.5 * np.tan(d))
+    want = kernels.libm_slip(d)
     for x, w in zip(d, want):
         b, eps = kernels._slip_bound(x)
         assert abs(b - w) <= eps

@@ -103,19 +103,17 @@ def test_the_egos_tyres_hold_its_lateral_acceleration():
 
 
 def test_grip_steer_compiled_is_numpys():
-    """The compiled grip limit (``kernels.grip_steer``) gives numpy's angles to the last bit,
+    """The compiled grip limit (``kernels.grip_steer``) gives the numpy code's angles to the last bit,
     bound and not, at every speed from standing to fast, with its tangent."""
     from aif_controller.model import kernels
     from aif_controller.model.kinematics import grip_steer
 
-    if not kernels.libm_slip():
-        pytest.skip("numpy's tan and arctan are not the C library's here")
     rng = np.random.default_rng(2)
     d = rng.uniform(-0.6, 0.6, 4000)
     v = np.concatenate([[0.0, 1e-3, 2.0], rng.uniform(0.0, 40.0, 3997)])
     want = grip_steer(d, v, 1.26, 8.0)
     got = np.array([kernels.grip_steer(a, b, 1.26, 8.0) for a, b in zip(d, v)])
     np.testing.assert_array_equal(got[:, 0], want)
-    np.testing.assert_array_equal(got[:, 1], np.tan(want))
+    np.testing.assert_array_equal(got[:, 1], kernels.libm_tan(want))
     assert 500 < (want != d).sum() < 3500
     np.testing.assert_array_equal(grip_steer(d, v, 1.26, np.inf), d)

@@ -124,10 +124,9 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
 
     Returns ``(states (P, M, 7), score (P, M))``. The work is done by
     :func:`.kernels.candidate_step`; in one call of :func:`.kernels.candidates` (the draws
-    too) where numpy's slip angles are the C library's (:func:`.kernels.libm_slip`) and
-    ``rng`` is a PCG64 generator.
+    too) where ``rng`` is a PCG64 generator (:func:`.kernels.one_call`).
     """
-    st = kernels.pcg64_state(rng) if kernels.libm_slip() else None
+    st = kernels.pcg64_state(rng) if kernels.one_call() else None
     if st is not None:
         out = kernels.candidates(np.ascontiguousarray(particles, dtype=float), st,
                                  model.params.norm_candidates, *_control_args(model),
@@ -143,8 +142,8 @@ def _controls(model: Transition, particles, z):
     """The candidates' clipped controls ``a``, ``w`` (P, M), their new steering angle ``d1`` and
     slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them, from the
     standard normals ``z`` (2, P, M) of :func:`.kernels.draw_normals`: by
-    :func:`.kernels.controls`, ``beta`` in numpy (its ``tan`` and ``arctan`` differ from the C
-    library's in the last bit), the first acceleration by :func:`norm_action`."""
+    :func:`.kernels.controls`, ``beta`` by :func:`_slip`, the first acceleration by
+    :func:`norm_action`."""
     a, w, d1 = kernels.controls(particles, z, *_control_args(model), model.params.dt,
                                 LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
     norm_action(model, particles, a)
@@ -158,11 +157,10 @@ def _control_args(model: Transition) -> tuple:
 
 
 def _slip(d1, out=None) -> np.ndarray:
-    """The slip angles ``beta = arctan(tan(d1) / 2)`` of steering angles ``d1``, in numpy (into
-    ``out`` if given, which may be ``d1``'s shape and not ``d1``)."""
-    out = np.tan(d1, out=out)
-    np.multiply(out, 0.5, out=out)
-    return np.arctan(out, out=out)
+    """The slip angles ``beta = arctan(tan(d1) / 2)`` of steering angles ``d1``, with the C
+    library's ``tan`` and ``arctan`` (:func:`.kernels.libm_slip`; into ``out`` if given, which
+    may be ``d1``'s shape and not ``d1``)."""
+    return kernels.libm_slip(d1, out=out)
 
 
 def norm_action(model: Transition, particles, a) -> None:
@@ -298,9 +296,9 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     predictions) the held steering angle decays towards zero with the time constant
     ``prediction_steer_decay_time`` (:func:`steer_decay`).
     Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
-    planning step. The whole horizon is one call of :func:`.kernels.predict` where numpy's slip
-    angles are the C library's (:func:`.kernels.libm_slip`) and ``rng`` is a PCG64 generator;
-    else one call of :func:`.kernels.predict_step` per step around numpy's slip angles.
+    planning step. The whole horizon is one call of :func:`.kernels.predict` where ``rng`` is
+    a PCG64 generator (:func:`.kernels.one_call`); else one call of
+    :func:`.kernels.predict_step` per step around the slip angles of :func:`_slip`.
     """
     sa, sw = step_sigmas(params, params.prediction_noise_scale)
     out = np.empty((len(belief.particles), horizon, 7))
@@ -310,7 +308,7 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
     model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay,
                        steer_decay=steer_decay(cap, params))
-    st = kernels.pcg64_state(rng) if kernels.libm_slip() else None
+    st = kernels.pcg64_state(rng) if kernels.one_call() else None
     if st is not None:
         # the whole horizon in one compiled call, which draws from the generator's state
         out = kernels.predict(np.ascontiguousarray(p, dtype=float), st, horizon,

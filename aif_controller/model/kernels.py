@@ -11,14 +11,14 @@ update needs them all).
 The arithmetic is that of :func:`~aif_controller.model.kinematics.bicycle_step`,
 :meth:`~aif_controller.model.road.Road.frame` and :func:`~aif_controller.model.norms.compliance`
 operation for operation, so the results are the same to the last bit (``sin`` and ``cos`` are the
-C library's in both). ``tan`` and ``arctan`` are numpy's own vectorised versions on some CPUs
-(those with AVX-512): there the slip angle ``beta`` of every candidate is computed by the caller
-in numpy and passed in. Where numpy dispatches them to no SIMD version of its own it calls the C
-library's (:func:`libm_slip` checks both), and then one call of :func:`predict` computes a whole
-prediction, :func:`candidates` a belief update's candidates, :func:`rollout` the ego's rollout
-and :func:`route_following` a replan's anchors (with ``arcsin`` too, :func:`libm_route`),
-each with the C library's functions; :func:`predict` and :func:`candidates` draw numpy's
-numbers themselves, from the state of its PCG64 generator (:func:`pcg64_state`, the ziggurat of
+C library's in both). ``tan``, ``arctan`` and ``arcsin`` are numpy's own vectorised versions on
+some CPUs (those with AVX-512), which differ from the C library's in the last bit: the model's
+numpy code takes the C library's from the ufuncs :func:`libm_tan`, :func:`libm_arctan`,
+:func:`libm_arcsin` and :func:`libm_slip` instead, so that it computes the same numbers on
+every CPU. One call of :func:`predict` computes a whole prediction, :func:`candidates` a belief
+update's candidates, :func:`rollout` the ego's rollout and :func:`route_following` a replan's
+anchors (:func:`one_call`); :func:`predict` and :func:`candidates` draw numpy's numbers
+themselves, from the state of its PCG64 generator (:func:`pcg64_state`, the ziggurat of
 :func:`_normal`), the same numbers in the same order as numpy.
 
 Work that cannot change a result is skipped:
@@ -49,7 +49,7 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba import njit
+from numba import njit, vectorize
 from numba.core import types
 from numba.extending import intrinsic
 try:  # numpy's ziggurat tables, as numba's own Generator support copies them (not public API)
@@ -980,16 +980,14 @@ def set_pcg64_state(rng: np.random.Generator, st) -> None:
 @njit(cache=True, inline="always")
 def _slip1(d):
     """The slip angle ``atan(tan(d) / 2)`` of a steering angle ``d`` with the C library's
-    ``tan`` and ``atan``, as ``belief._slip`` computes it in numpy where numpy's are the C
-    library's (:func:`libm_slip`)."""
+    ``tan`` and ``atan`` (:func:`libm_slip` for numpy code)."""
     return math.atan(math.tan(d) * 0.5)
 
 
 @njit(cache=True, inline="always")
 def _slip(d1, beta):
     """The slip angles ``beta = atan(tan(d1) / 2)`` (P, M) of steering angles ``d1`` into
-    ``beta``, with the C library's ``tan`` and ``atan``: ``belief._slip`` where numpy's are the
-    C library's (:func:`libm_slip`)."""
+    ``beta``, with the C library's ``tan`` and ``atan``: ``belief._slip``."""
     n, m = d1.shape
     for i in range(n):
         for j in range(m):
@@ -1032,8 +1030,7 @@ def predict(p, st, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_
     with ``m`` candidates each, in one call: what ``belief.predict`` computes with
     :func:`draw_normals`, :func:`controls`, ``belief.norm_action``, ``belief._slip`` and
     :func:`predict_step` (arguments as theirs), drawing each step's numbers from the PCG64 state ``st`` (:func:`pcg64_state`) when
-    the step needs them (the same numbers in the same order). The slip angles are those of
-    the C library's ``tan`` and ``atan`` (:func:`libm_slip` tells where they are numpy's)."""
+    the step needs them (the same numbers in the same order)."""
     n = p.shape[0]
     out = np.empty((n, horizon, 7))
     if horizon == 0:
@@ -1083,72 +1080,50 @@ def candidates(p, st, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
                           stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
 
 
-@njit(cache=True)
-def _libm_slip_values(d):
-    out = np.empty_like(d)
-    for i in range(d.shape[0]):
-        out[i] = math.atan(math.tan(d[i]) * 0.5)
-    return out
+#: whether a whole prediction, belief update, ego rollout and a replan's anchors are each one
+#: compiled call (:func:`predict`, :func:`candidates`, :func:`rollout`, :func:`route_following`)
+#: rather than compiled steps around numpy code (the tests set it False to compare the two)
+ONE_CALL = True
 
 
-def libm_slip() -> bool:
-    """True where numpy's float64 ``tan`` and ``arctan`` are the C library's, as the compiled
-    :func:`predict` and :func:`candidates` call them: numpy dispatches neither to a SIMD
-    version of its own (``numpy.lib.introspect``, numpy >= 2; on CPUs with AVX-512 it does),
-    and the two agree on a grid of steering angles. Elsewhere ``belief`` computes the slip
-    angles in numpy between compiled steps."""
-    global _LIBM_SLIP
-    if _LIBM_SLIP is None:
-        _LIBM_SLIP = _check_libm_slip()
-    return _LIBM_SLIP
+def one_call() -> bool:
+    """:data:`ONE_CALL`: the two ways compute the same numbers to the last bit, as the numpy
+    code between the steps takes ``tan``, ``arctan`` and ``arcsin`` from :func:`libm_tan`,
+    :func:`libm_arctan`, :func:`libm_arcsin` and :func:`libm_slip`."""
+    return ONE_CALL
 
 
-_LIBM_SLIP = None
+@vectorize(["float64(float64)"], cache=True)
+def libm_tan(x):
+    """``tan`` of the C library, as the kernels call it, for numpy code: numpy's own ``tan``
+    is a vectorised one of its own on CPUs with AVX-512, which differs in the last bit."""
+    return math.tan(x)
 
 
-def _numpy_is_libm(names) -> bool:
-    """True where numpy dispatches none of its float64 ufuncs ``names`` to a SIMD version of
-    its own (``numpy.lib.introspect``, numpy >= 2): it calls the C library's."""
-    try:
-        from numpy.lib.introspect import opt_func_info
-    except ImportError:
-        return False
-    info = opt_func_info(func_name="^(" + "|".join(names) + ")$", signature="^float64$")
-    if set(info) != set(names):
-        return False
-    return all(info[name].get("dd", {}).get("current", "").startswith("baseline")
-               for name in names)
+@vectorize(["float64(float64)"], cache=True)
+def libm_arctan(x):
+    """``atan`` of the C library (:func:`libm_tan`)."""
+    return math.atan(x)
 
 
-def _check_libm_slip() -> bool:
-    if not _numpy_is_libm(("tan", "arctan")):
-        return False
-    d = np.concatenate([np.linspace(-0.7, 0.7, 20001), np.random.default_rng(0).uniform(
-        -0.7, 0.7, 20000)])
-    return bool(np.array_equal(_libm_slip_values(d), np.arctan(np.tan(d) * 0.5)))
+@vectorize(["float64(float64)"], cache=True)
+def libm_arcsin(x):
+    """``asin`` of the C library (:func:`libm_tan`)."""
+    return math.asin(x)
 
 
-@njit(cache=True)
-def _libm_asin_values(x):
-    out = np.empty_like(x)
-    for i in range(x.shape[0]):
-        out[i] = math.asin(x[i])
-    return out
+@vectorize(["float32(float32, float32)", "float64(float64, float64)"], cache=True)
+def libm_arctan2(y, x):
+    """``atan2`` of the C library in single and double precision (:func:`libm_tan`); numpy's
+    own differs from it in the last bit on some CPUs."""
+    return math.atan2(y, x)
 
 
-def libm_route() -> bool:
-    """:func:`libm_slip`, and numpy's float64 ``arcsin`` the C library's too: where
-    :func:`route_following` computes what ``planner.route_following_many`` does in numpy."""
-    global _LIBM_ROUTE
-    if _LIBM_ROUTE is None:
-        x = np.concatenate([np.linspace(-1.0, 1.0, 20001), np.random.default_rng(1).uniform(
-            -1.0, 1.0, 20000)])
-        _LIBM_ROUTE = (libm_slip() and _numpy_is_libm(("arcsin",))
-                       and bool(np.array_equal(_libm_asin_values(x), np.arcsin(x))))
-    return _LIBM_ROUTE
-
-
-_LIBM_ROUTE = None
+@vectorize(["float64(float64)"], cache=True)
+def libm_slip(d):
+    """The slip angle ``atan(tan(d) / 2)`` of a steering angle ``d``, as :func:`_slip1`
+    computes it (:func:`libm_tan`)."""
+    return _slip1(d)
 
 
 @njit(cache=True)
@@ -1242,8 +1217,8 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
 @njit(cache=True, inline="always")
 def grip_steer(d, v, l_r, a_grip):
     """``kinematics.grip_steer`` of one steering angle ``d`` at speed ``v``, and its tangent:
-    the C library's ``tan`` and ``atan`` (where they are numpy's, :func:`libm_slip`), the tangent
-    computed once where the grip does not bind."""
+    the C library's ``tan`` and ``atan`` (:func:`libm_tan`, :func:`libm_arctan` for numpy
+    code), the tangent computed once where the grip does not bind."""
     t = math.tan(d)
     if v > 0.0 and a_grip < np.inf:
         g = l_r * a_grip / (v * v)
@@ -1302,8 +1277,8 @@ def rollout(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, a_grip):
     """States (N, H, 5) of :func:`~aif_controller.model.kinematics.rollout` from ``s0``
     (N, 5) under the controls ``accel``, ``steer_rate`` (N, H) (clipped here to ``a_lim``,
     ``w_lim``, the steering angle to the grip ``a_grip``) in one call: :func:`rollout_speed_steer`
-    and :func:`rollout_positions` with the C library's slip angles in between (where they are
-    numpy's: :func:`libm_slip`)."""
+    and :func:`rollout_positions` with the C library's slip angles in between
+    (:func:`libm_slip`)."""
     n, h = accel.shape
     out = np.empty((n, h, 5))
     for i in range(n):
@@ -2625,8 +2600,8 @@ def route_following(s0, pts, dirs, heading, kappa, blocks, size, gain, offset, b
     policies (A, H, 2) of the A specs ``gain``, ``offset`` (A, H) and ``brake`` (A,) (NaN:
     none) from the ego state ``s0`` (5,), each step as the numpy code computes it operation
     for operation, :func:`route_lookup`'s look-ups and ``bicycle_step``'s step of every policy
-    (its steering angle within the grip ``a_grip``, :func:`grip_steer`); ``arctan``, ``tan``, ``arcsin`` those of the C
-    library (where numpy's are: :func:`libm_route`)."""
+    (its steering angle within the grip ``a_grip``, :func:`grip_steer`); ``arctan``, ``tan``,
+    ``arcsin`` those of the C library, as the numpy code takes them (:func:`libm_tan`)."""
     n = gain.shape[0]
     out = np.zeros((n, h, 2))
     s = np.empty((n, 5))
@@ -3056,8 +3031,11 @@ def warm_up() -> None:
     if st0 is not None:
         draw_pcg64(st0, 2, 3, 1, True)
     controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
-    libm_slip()
-    libm_route()
+    libm_slip(np.zeros(2))
+    libm_tan(np.zeros(2))
+    libm_arctan(np.zeros(2))
+    libm_arcsin(np.zeros(2))
+    libm_arctan2(np.zeros(2), np.ones(2))
     log_likelihood(np.zeros(4), p, np.ones(4))
     for r in (row, row[:0]):
         state_compliance(0.0, 0.0, 0.0, 10.0, seg, r, np.zeros(len(r)), 100.0, 4.2, 1.7, 0.5,

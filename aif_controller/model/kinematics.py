@@ -54,8 +54,8 @@ def grip_steer(delta, v, l_r, lateral_accel: float):
     with np.errstate(divide="ignore", invalid="ignore"):
         g = l_r * lateral_accel / (v * v)
         t_max = 2.0 * g / np.sqrt(1.0 - g * g)
-        bind = (v > 0.0) & (g < 1.0) & (np.abs(np.tan(delta)) > t_max)
-    return np.where(bind, np.copysign(np.arctan(t_max), delta), delta)
+        bind = (v > 0.0) & (g < 1.0) & (np.abs(kernels.libm_tan(delta)) > t_max)
+    return np.where(bind, np.copysign(kernels.libm_arctan(t_max), delta), delta)
 
 
 def bicycle_step(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIMITS):
@@ -83,7 +83,7 @@ def bicycle_step(state, accel, steer_rate, dt: float, wheelbase, limits: Limits 
     v1 = np.maximum(v + dt * accel, 0.0)
     delta1 = grip_steer(np.clip(delta + dt * steer_rate, -limits.steer, limits.steer), v1, l_r,
                         limits.lateral_accel)
-    beta = np.arctan(0.5 * np.tan(delta1))
+    beta = kernels.libm_slip(delta1)
     out = np.empty(np.broadcast_shapes(state.shape, np.shape(accel) + (5,), np.shape(steer_rate) + (5,)))
     out[..., X] = x + dt * v1 * np.cos(theta + beta)
     out[..., Y] = y + dt * v1 * np.sin(theta + beta)
@@ -98,7 +98,8 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
 
     Returns the (..., H, 5) states after each of the H steps (the start state excluded). The
     same arithmetic as H calls of :func:`bicycle_step`, in two compiled loops of
-    :mod:`.kernels` around one numpy call for the slip angles (``wheelbase`` a scalar).
+    :mod:`.kernels` around one call for the slip angles (``wheelbase`` a scalar), or one
+    compiled call (:func:`.kernels.one_call`).
     """
     accel = np.asarray(accel, dtype=float)
     steer_rate = np.asarray(steer_rate, dtype=float)
@@ -107,8 +108,7 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
     if np.ndim(wheelbase) == 0:
         s0 = np.ascontiguousarray(np.broadcast_to(state, lead + (5,)), dtype=float).reshape(-1, 5)
         l_r = float(0.5 * np.asarray(wheelbase, dtype=float))
-        if kernels.libm_slip():
-            # in one call, where the C library's tan and arctan are numpy's
+        if kernels.one_call():
             out = kernels.rollout(
                 s0, np.ascontiguousarray(np.broadcast_to(accel, lead + (horizon,))).reshape(-1, horizon),
                 np.ascontiguousarray(np.broadcast_to(steer_rate, lead + (horizon,))).reshape(-1, horizon),
@@ -120,7 +120,7 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
         w = np.ascontiguousarray(np.broadcast_to(w, lead + (horizon,))).reshape(-1, horizon)
         v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer), l_r,
                                                float(limits.lateral_accel))
-        beta = np.arctan(0.5 * np.tan(delta))
+        beta = kernels.libm_slip(delta)
         out = kernels.rollout_positions(s0, v, delta, beta, float(dt), l_r)
         return out.reshape(lead + (horizon, 5))
     out = np.empty(lead + (horizon, 5))

@@ -462,7 +462,7 @@ def _path_coords(x0, y0, th, c, sn, kappa, points):
     q = np.hypot(u, kappa * x)
     d = (2.0 * y - kappa * (x * x + y * y)) / (1.0 + q)
     straight = np.abs(kappa) < 1e-9
-    ang = np.arctan2(kappa * x, u)
+    ang = kernels.libm_arctan2(kappa * x, u)  # the C library's, as kernels.safety_path's
     s = np.where(straight, x, ang / np.where(straight, 1.0, kappa))
     return s, d, th + np.where(straight, 0.0, ang), u > 0
 
@@ -906,12 +906,11 @@ _EPIST_VIEW: list = [None]
 def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
     """:func:`executed` ``policies`` (M, H, 2), the states (M, H, 5) they reach from
     ``ego_state`` (5,) (:func:`.kinematics.rollout`) and their :func:`.kernels.ego_box`; in
-    one compiled call (:func:`.kernels.executed_rollout`) where the C library's slip angles
-    are numpy's."""
+    one compiled call (:func:`.kernels.executed_rollout`, :func:`.kernels.one_call`)."""
     state = np.asarray(ego_state, dtype=float)
     pol = np.asarray(policies, dtype=float)
     args = _kernel_args(ego, params).rollout  # None: a wheelbase per state
-    if state.shape == (5,) and pol.ndim == 3 and args is not None and kernels.libm_slip():
+    if state.shape == (5,) and pol.ndim == 3 and args is not None and kernels.one_call():
         done, traj, lo, hi, v_max = kernels.executed_rollout(state, np.ascontiguousarray(pol),
                                                              *args)
         return done, traj, (lo, hi, v_max)
@@ -1101,9 +1100,8 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         return out
     pts, heading, kappa, dirs, blocks = _route_track(ego)
     l_r = 0.5 * ego.wheelbase
-    if kernels.libm_route():
-        # every step of every policy in one compiled call, where the C library's arctan, tan
-        # and arcsin are numpy's
+    if kernels.one_call():
+        # every step of every policy in one compiled call
         return kernels.route_following(
             np.ascontiguousarray(ego_state, dtype=float), np.ascontiguousarray(pts),
             np.ascontiguousarray(dirs), np.ascontiguousarray(heading, dtype=float),
@@ -1113,7 +1111,7 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
             float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
             CURVE_DECEL, EGO_LIMITS.accel, EGO_LIMITS.steer_rate, EGO_LIMITS.steer,
             EGO_LIMITS.lateral_accel)
-    beta_max = np.arctan(0.5 * np.tan(EGO_LIMITS.steer))
+    beta_max = kernels.libm_slip(EGO_LIMITS.steer)
     s = np.tile(np.asarray(ego_state, float), (n, 1))  # (A, 5)
     for k in range(h):
         c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
@@ -1131,13 +1129,13 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         # (l_r kappa in a steady turn), less the half step's turn that the Euler step
         # (positions move along the old heading) lags behind; the heading alone left the
         # car 0.3 m off the lane centre on a 60 m bend
-        slip = np.arctan(0.5 * np.tan(s[:, 4]))
+        slip = kernels.libm_slip(s[:, 4])
         psi = wrap_angle(s[:, 2] + slip - heading[jj] - 0.5 * dt * s[:, 3] * np.sin(slip) / l_r)
         v = np.maximum(s[:, 3], 1.0)
         # yaw rate of the path plus a critically damped correction of heading and offset
         rate = s[:, 3] * kappa[np.maximum(j2, 0)] - 2.0 * TRACK_FREQ * psi - TRACK_FREQ ** 2 * e / v
-        beta = np.arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
-        delta = np.arctan(2.0 * np.tan(beta))
+        beta = kernels.libm_arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
+        delta = kernels.libm_arctan(2.0 * kernels.libm_tan(beta))
         out[:, k, 1] = np.where(found, np.clip((delta - s[:, 4]) / STEER_TIME,
                                                -EGO_LIMITS.steer_rate, EGO_LIMITS.steer_rate), 0.0)
         with np.errstate(divide="ignore"):
