@@ -233,13 +233,14 @@ def test_policy_search_avoids_a_stopped_vehicle(road):
     ego = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
     stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
 
-    def first_step(threshold):
-        params = resolve_params([("surprise_threshold", threshold, "test")])
+    def first_step(threshold, collision_p="0.5"):
+        params = resolve_params([("surprise_threshold", threshold, "test"),
+                                 ("replan_collision_p", collision_p, "test")])
         d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
                    np.random.default_rng(1), route=("east",))
         return d.step(0, ego, [stopped])
 
-    keep = first_step("1e9")  # never replans: keeps speed and lane
+    keep = first_step("1e9", "2")  # never replans: keeps speed and lane
     r = first_step("1e-9")  # replans at once
     assert keep.values.replanned == 0 and keep.values.p_collision > 0.9
     assert r.values.replanned == 1
@@ -248,11 +249,61 @@ def test_policy_search_avoids_a_stopped_vehicle(road):
     assert r.values.efe < keep.values.efe
 
 
+def test_a_plan_predicted_to_collide_is_replanned_however_little_the_surprise(road):
+    """docs/model.md, Policy search and surprise: with a surprise that never reaches its
+    threshold the driver still replans once its plan is predicted to collide, and stops short of
+    a stopped car 60 m ahead; with the trigger off (the paper's model) it drives into it."""
+    stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
+
+    def drive(collision_p):
+        params = resolve_params([("surprise_threshold", "1e12", "test"),
+                                 ("replan_collision_p", collision_p, "test")])
+        d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
+                   np.random.default_rng(1), route=("east",))
+        state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+        replans, gap = 0, np.inf
+        for k in range(60):
+            r = d.step(k, state, [stopped])
+            replans += r.values.replanned
+            state = r.ego_plan[0].copy()
+            gap = min(gap, 60.0 - 4.2 - state[0] if abs(state[1] + 1.825) < 1.72 else np.inf)
+        return replans, gap
+
+    replans, gap = drive("0.5")
+    assert replans >= 1 and gap > 0.0
+    replans, gap = drive("2")
+    assert replans == 0 and gap < 0.0
+
+
+def test_the_collision_trigger_waits_its_reaction_time(road):
+    """``replan_collision_time``: the plan must have been predicted to collide on every step of
+    that long before the trigger replans; the stopped car is predicted hit from the first step."""
+    stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
+
+    def first_replan(wait):
+        params = resolve_params([("surprise_threshold", "1e12", "test"),
+                                 ("replan_collision_time", wait, "test")])
+        d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
+                   np.random.default_rng(1), route=("east",))
+        state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+        for k in range(10):
+            r = d.step(k, state, [stopped])
+            if r.values.replanned:
+                return k
+            assert r.values.p_collision >= 0.5
+            state = r.ego_plan[0].copy()
+        return None
+
+    assert first_replan("0") == 0
+    assert first_replan("0.4") == 2
+
+
 def test_surprise_triggers_a_replan_on_a_collision_course_but_not_on_an_empty_road(road):
     ego0 = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
 
     def drive(percepts_at, steps):
-        d = Driver(road, resolve_params(), 4.2, 1.72, 17.88, np.random.default_rng(0),
+        params = resolve_params([("replan_collision_p", "2", "test")])  # the surprise alone
+        d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
                    np.random.default_rng(1), route=("east",))
         ego = ego0.copy()
         for k in range(steps):

@@ -5,7 +5,8 @@ One call of :meth:`Driver.step` is one planning step (``docs/model.md``, ``docs/
 1. observe every other vehicle in perception range and update its particle belief;
 2. predict every particle over the horizon (norm-conditioned, independent of the ego's policy);
 3. extend the reference policy by one action and accumulate the surprise against it;
-4. past the surprise threshold, replan fully by the cross-entropy method;
+4. past the surprise threshold, or where the reference is predicted to collide
+   (``replan_collision_p``), replan fully by the cross-entropy method;
 5. compute valence, arousal and the circumplex label;
 6. return the first action of the chosen policy and the model quantities (:class:`StepValues`).
 """
@@ -141,6 +142,7 @@ class Driver:
         self.reference = np.zeros((self.p.horizon, 2))
         self._ego: EgoModel | None = None  # the last step's (share_segment_arrays)
         self.surprise = 0.0
+        self._colliding = 0  # steps in a row whose reference was predicted to collide
         self.tracked: dict[str, bf.Belief] = {}
         self.valence = ValenceTracker(params.emotion, self.p.horizon, self.p.dt)
         self.last_action = np.zeros(2)
@@ -189,8 +191,14 @@ class Driver:
         eps = -float(ref.g_prag[0].sum())  # H * max g_prag - sum g_prag, max g_prag = 0
         self.surprise += p.surprise_rate * eps
         surprise = self.surprise
-        # a new speed limit changes the preferences the plan was made for: plan again
-        replanned = self.surprise >= p.surprise_threshold or v_des != self._planned_v_des
+        # a new speed limit changes the preferences the plan was made for, and a plan
+        # predicted to collide is not kept, however little the surprise, once it has been for
+        # replan_collision_time: plan again
+        colliding = collision_probability(others, ref.hit)[0] >= p.replan_collision_p
+        self._colliding = self._colliding + 1 if colliding else 0
+        replanned = (self.surprise >= p.surprise_threshold or v_des != self._planned_v_des
+                     or (colliding
+                         and (self._colliding - 1) * p.dt >= p.replan_collision_time - 1e-9))
         self._planned_v_des = v_des
         if replanned:
             chosen, _ = cem_replan(ego_state, reference, ego, others, g_epist, p, self.rng,
@@ -208,9 +216,7 @@ class Driver:
         g_now += self._collision_now(ego_state, others)
 
         values = self.valence.update(step, g_now, ref.g_prag[0], ev.g_prag[0])
-        p_each = [float(o.weights @ h[0]) for o, h in zip(others, ev.hit)]
-        p_coll = 1.0 - float(np.prod([1.0 - q for q in p_each])) if p_each else 0.0
-        p_coll = min(max(p_coll, 0.0), 1.0)
+        p_coll, p_each = collision_probability(others, ev.hit)
         a_raw, a_norm = arousal(p_coll)
         ex, ey, angle, label = circumplex(values["valence"], a_norm, self.params.emotion.valence_scale)
 
@@ -318,3 +324,13 @@ class Driver:
             return int(np.argmax(p_each))
         d = [np.hypot(*(self.tracked[o.id].mean_state()[:2] - ego_state[:2])) for o in others]
         return int(np.argmin(d))
+
+
+def collision_probability(others: list[Other], hits: list) -> tuple[float, list[float]]:
+    """The probability ``p_collision = 1 - prod_j (1 - p_j)`` that the first policy of an
+    evaluation's ``hits`` (per vehicle, (M, P) bool) collides with some vehicle within the
+    horizon, and each vehicle's ``p_j``, its particles' weight in contact (``docs/model.md``,
+    Several vehicles)."""
+    p_each = [float(o.weights @ h[0]) for o, h in zip(others, hits)]
+    p = 1.0 - float(np.prod([1.0 - q for q in p_each])) if p_each else 0.0
+    return min(max(p, 0.0), 1.0), p_each

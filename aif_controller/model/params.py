@@ -65,7 +65,9 @@ RANGES: dict[str, Range] = {
     "cem_elites": _r(1, 1000), "cem_iterations": _r(1, 100), "cem_iterations_replan": _r(1, 200),
     "cem_std_accel": _r(0, 16, True), "cem_std_steer_rate": _r(0, 2.44, True),
     "cem_knots": _r(1, 150), "surprise_rate": _r(0, 1e6, True),
-    "surprise_threshold": _r(0, 1e12, True), "epistemic_weight": _r(0, 1e3),
+    "surprise_threshold": _r(0, 1e12, True), "replan_collision_p": _r(0, 1e12, True),
+    "replan_collision_time": _r(0, 10),
+    "epistemic_weight": _r(0, 1e3),
     "particles": _r(1, 1000), "perception_range": _r(0, 1e4, True),
     "obs_sigma_pos": _r(0, 100, True), "obs_sigma_heading": _r(0, 3.15, True),
     "obs_sigma_speed": _r(0, 50, True), "belief_sigma_accel": _r(0, 50),
@@ -142,6 +144,8 @@ class DriverParams:
     reference_extension: str = "relax"  # the reference's new last action: "relax" the speed error, zero ("hold") or CEM "search"
     surprise_rate: float = 10 ** -4.65  # lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: docs/model.md)
     surprise_threshold: float = 1.0  # replan fully when E_t reaches it
+    replan_collision_p: float = 0.5  # ... or when the plan's predicted collision probability does (above 1: never)
+    replan_collision_time: float = 0.0  # ... on this many seconds of steps in a row after the first (0: at once)
     epistemic_weight: float = 1.0  # alpha in G = -sum(g_prag + alpha * g_epist)
     # belief
     particles: int = 75  # N_p per other vehicle
