@@ -249,24 +249,32 @@ def test_policy_search_avoids_a_stopped_vehicle(road):
     assert r.values.efe < keep.values.efe
 
 
+def _toward_a_stopped_car(road, overrides, steps):
+    """The driver's step results towards a car stopped 60 m ahead in its lane, from 17.88 m/s,
+    with a surprise that never reaches its threshold (``overrides``: more parameters), each step
+    from the state its plan predicted."""
+    stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
+    params = resolve_params([("surprise_threshold", "1e12", "test")]
+                            + [(k, v, "test") for k, v in overrides])
+    d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
+               np.random.default_rng(1), route=("east",))
+    state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
+    for k in range(steps):
+        r = d.step(k, state, [stopped])
+        yield r
+        state = r.ego_plan[0].copy()
+
+
 def test_a_plan_predicted_to_collide_is_replanned_however_little_the_surprise(road):
     """docs/model.md, Policy search and surprise: with a surprise that never reaches its
     threshold the driver still replans once its plan is predicted to collide, and stops short of
-    a stopped car 60 m ahead; with the trigger off (the paper's model) it drives into it."""
-    stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
-
+    the stopped car; with the trigger off (the paper's model) it drives into it."""
     def drive(collision_p):
-        params = resolve_params([("surprise_threshold", "1e12", "test"),
-                                 ("replan_collision_p", collision_p, "test")])
-        d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
-                   np.random.default_rng(1), route=("east",))
-        state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
         replans, gap = 0, np.inf
-        for k in range(60):
-            r = d.step(k, state, [stopped])
+        for r in _toward_a_stopped_car(road, [("replan_collision_p", collision_p)], 60):
             replans += r.values.replanned
-            state = r.ego_plan[0].copy()
-            gap = min(gap, 60.0 - 4.2 - state[0] if abs(state[1] + 1.825) < 1.72 else np.inf)
+            s = r.ego_plan[0]
+            gap = min(gap, 60.0 - 4.2 - s[0] if abs(s[1] + 1.825) < 1.72 else np.inf)
         return replans, gap
 
     replans, gap = drive("0.5")
@@ -278,20 +286,12 @@ def test_a_plan_predicted_to_collide_is_replanned_however_little_the_surprise(ro
 def test_the_collision_trigger_waits_its_reaction_time(road):
     """``replan_collision_time``: the plan must have been predicted to collide on every step of
     that long before the trigger replans; the stopped car is predicted hit from the first step."""
-    stopped = Percept("stopped", np.array([60.0, -1.825, 0.0, 0.0]), 4.2, 1.72)
-
     def first_replan(wait):
-        params = resolve_params([("surprise_threshold", "1e12", "test"),
-                                 ("replan_collision_time", wait, "test")])
-        d = Driver(road, params, 4.2, 1.72, 17.88, np.random.default_rng(0),
-                   np.random.default_rng(1), route=("east",))
-        state = np.array([0.0, -1.825, 0.0, 17.88, 0.0])
-        for k in range(10):
-            r = d.step(k, state, [stopped])
+        for k, r in enumerate(_toward_a_stopped_car(
+                road, [("replan_collision_time", wait)], 10)):
             if r.values.replanned:
                 return k
             assert r.values.p_collision >= 0.5
-            state = r.ego_plan[0].copy()
         return None
 
     assert first_replan("0") == 0
