@@ -11,11 +11,11 @@ update needs them all).
 The arithmetic is that of :func:`~aif_controller.model.kinematics.bicycle_step`,
 :meth:`~aif_controller.model.road.Road.frame` and :func:`~aif_controller.model.norms.compliance`
 operation for operation, so the results are the same to the last bit (``sin`` and ``cos`` are the
-C library's in both). ``tan``, ``arctan`` and ``arcsin`` are numpy's own vectorised versions on
-some CPUs (those with AVX-512), which differ from the C library's in the last bit: the model's
-numpy code takes the C library's from the ufuncs :func:`libm_tan`, :func:`libm_arctan`,
-:func:`libm_arcsin` and :func:`libm_slip` instead, so that it computes the same numbers on
-every CPU. One call of :func:`predict` computes a whole prediction, :func:`candidates` a belief
+C library's in both). ``tan``, ``arctan``, ``arcsin`` and ``arctan2`` are numpy's own versions
+on some CPUs (those with AVX-512), which differ from the C library's in the last bit: the
+model's numpy code takes the C library's from the ufuncs :func:`libm_tan`, :func:`libm_arctan`,
+:func:`libm_arcsin`, :func:`libm_arctan2` and :func:`libm_slip` instead, so that it computes
+the same numbers on every CPU. One call of :func:`predict` computes a whole prediction, :func:`candidates` a belief
 update's candidates, :func:`rollout` the ego's rollout and :func:`route_following` a replan's
 anchors (:func:`one_call`); :func:`predict` and :func:`candidates` draw numpy's numbers
 themselves, from the state of its PCG64 generator (:func:`pcg64_state`, the ziggurat of
@@ -1088,8 +1088,9 @@ ONE_CALL = True
 
 def one_call() -> bool:
     """:data:`ONE_CALL`: the two ways compute the same numbers to the last bit, as the numpy
-    code between the steps takes ``tan``, ``arctan`` and ``arcsin`` from :func:`libm_tan`,
-    :func:`libm_arctan`, :func:`libm_arcsin` and :func:`libm_slip`."""
+    code between the steps takes ``tan``, ``arctan``, ``arcsin`` and ``arctan2`` from
+    :func:`libm_tan`, :func:`libm_arctan`, :func:`libm_arcsin`, :func:`libm_arctan2` and
+    :func:`libm_slip`."""
     return ONE_CALL
 
 
