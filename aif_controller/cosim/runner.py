@@ -103,14 +103,23 @@ def _route_end(scenario: Scenario, route: tuple[str, ...]) -> RouteEnd | None:
 
 class _IntegratedEgo:
     """The controller drives the ego: the runner integrates it and places it in SUMO, with the
-    wheelbase of the driver's model of it (``wheelbase_ratio`` times its length)."""
+    wheelbase of the driver's model of it (``wheelbase_ratio`` times its length).
+
+    A planning step is one step of the driver's own model (:func:`bicycle_step` over ``dt``),
+    so that the ego goes where its plan said it would (``docs/model.md``, Kinematics); SUMO's
+    shorter steps in between place it along that step, the position, heading, speed and
+    steering angle a linear blend of the step's two ends (the Euler step's straight line)."""
 
     delta_known = True
 
-    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float):
+    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float,
+                 dt: float | None = None, k: int = 1):
         self.sumo, self.ego_id, self.step_length = sumo, ego_id, step_length
-        self.wheelbase_ratio = wheelbase_ratio
+        self.wheelbase_ratio, self.k = wheelbase_ratio, k
+        self.dt = step_length if dt is None else dt
         self.end: RouteEnd | None = None
+        self._from = self._to = None
+        self._sub = 0
 
     def start(self, ego: VehicleView) -> VehicleView:
         self.sumo.take_control(self.ego_id)
@@ -118,11 +127,16 @@ class _IntegratedEgo:
 
     def action(self, ego: VehicleView, decision: Decision) -> tuple[VehicleView, float, float]:
         accel, steer_rate = (float(c) for c in clip_controls(decision.accel, decision.steer_rate))
+        self._from = np.asarray(ego.state, dtype=float)
+        self._to = bicycle_step(self._from, accel, steer_rate, self.dt,
+                                self.wheelbase_ratio * ego.length, EGO_LIMITS)
+        self._sub = 0
         return replace(ego, accel=accel), accel, steer_rate
 
     def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
-        state = bicycle_step(ego.state, accel, steer_rate, self.step_length,
-                             self.wheelbase_ratio * ego.length, EGO_LIMITS)
+        self._sub += 1
+        state = (self._to if self._sub >= self.k
+                 else self._from + (self._sub / self.k) * (self._to - self._from))
         self.sumo.place(self.ego_id, *state[:4], ego.length)
         return replace(ego, state=state)
 
@@ -362,8 +376,11 @@ class _Run:
 
     def _loop(self, sumo: SumoAdapter) -> tuple[str, float]:
         ctrl = self.controller
-        mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.step_length,
-                                                                 self.params.driver.wheelbase_ratio)
+        mode = (_IntegratedEgo(sumo, self.ego_id, self.step_length,
+                               self.params.driver.wheelbase_ratio, self.dt, self.k)
+                if ctrl.drives_ego
+                else _SumoEgo(sumo, self.ego_id, self.step_length,
+                              self.params.driver.wheelbase_ratio))
         first = self.wait_for_ego(sumo)
         self.check_ego_size(first)
         self.check_ego_departure(sumo, first)
