@@ -336,7 +336,7 @@ def safety_accumulate(ego_traj, v_des: float, sums, befores, weights, params: Dr
     """The numpy code of ``planner.safety_terms`` around the vehicles' sums, as it was: each
     vehicle's ``u_sum``, ``seen_sum`` (M, H) (``sums``) and its particles in contact before the
     first step (``befores``, (M or 1, P)) added, then the standstill and, with ``actions``
-    (M, H, 2), their comfort residuals once the trip has ended."""
+    (M, H, 2), their comfort residuals in the futures with a contact."""
     from aif_controller.model.planner import action_terms
 
     m, h = ego_traj.shape[:2]
@@ -349,9 +349,9 @@ def safety_accumulate(ego_traj, v_des: float, sums, befores, weights, params: Dr
         free0 = free0 * (1.0 - np.minimum(before @ w, 1.0))[:, None]
     kernels_standstill(g, free, ego_traj[..., 3], v_des, params)
     if actions is not None and (np.any(free < 1.0) or np.any(free0 < 1.0)):
-        ended = 1.0 - np.concatenate([np.broadcast_to(free0, (m, 1)), free[:, :-1]], axis=1)
+        hit = 1.0 - free[:, -1:]  # a contact somewhere in the horizon
         g_accel, g_steer = action_terms(actions, params)
-        g -= ended * (g_accel + g_steer)
+        g -= hit * (g_accel + g_steer)
     return g
 
 

@@ -255,20 +255,27 @@ def test_a_certain_collision_is_mitigated_not_driven_into(road, distance):
     assert impact[1] < 17.88 - 1.0  # braking does lower it
 
 
-def test_comfort_after_a_predicted_contact_counts_as_a_standstill():
-    """From the step after the first contact, with the probability q of a contact by then, the
-    actions' comfort residuals are removed (docs/model.md, Safety preference)."""
+def test_comfort_counts_only_in_the_futures_without_a_contact():
+    """With the probability q of a contact somewhere in the horizon, every action's comfort
+    residual is removed with weight q (docs/model.md, Safety preference): in a future that ends
+    in a crash, braking costs nothing."""
     ego_traj = np.array([[[0, -1.825, 0, 15, 0], [3, -1.825, 0, 15, 0], [6, -1.825, 0, 15, 0]]],
                         dtype=float)
-    traj = np.array([[[3.5, -1.825, 0, 0, 0, 0, 0]] * 3])
-    other = Other("o", traj, np.array([1.0]), L, W)
+    # one particle in contact from step 0, one 200 m away; weights 0.25 and 0.75
+    traj = np.array([[[3.5, -1.825, 0, 0, 0, 0, 0]] * 3, [[206.0, -1.825, 0, 0, 0, 0, 0]] * 3])
+    other = Other("o", traj, np.array([0.25, 0.75]), L, W)
     actions = np.array([[[-2.0, 0.0], [-3.0, 0.0], [-4.0, 0.1]]])
     plain = safety_terms(ego_traj, L, W, 15.0, [other], P)
     with_actions = safety_terms(ego_traj, L, W, 15.0, [other], P, actions=actions)
-    # in contact from step 0: the actions leading to steps 1 and 2 are after it
     g_a = -(2 * 1 * np.array([2.0, 3.0, 4.0]) - 1) / (2 * P.pref_sigma_accel ** 2)
     g_w = np.array([0.0, 0.0, -(2 * 0.05 * 0.1 - 0.0025) / (2 * P.pref_sigma_steer_rate ** 2)])
-    np.testing.assert_allclose(with_actions[0] - plain[0], [0.0, -g_a[1], -(g_a[2] + g_w[2])])
+    np.testing.assert_allclose(with_actions[0] - plain[0], -0.25 * (g_a + g_w))
+    # a contact only at the last step removes them all the same
+    late = np.array([[[60.0, -1.825, 0, 0, 0, 0, 0]] * 2 + [[9.5, -1.825, 0, 0, 0, 0, 0]]])
+    other = Other("o", late, np.array([1.0]), L, W)
+    plain = safety_terms(ego_traj, L, W, 15.0, [other], P)
+    with_actions = safety_terms(ego_traj, L, W, 15.0, [other], P, actions=actions)
+    np.testing.assert_allclose(with_actions[0] - plain[0], -(g_a + g_w))
 
 
 def test_standing_inside_a_junction_costs_g_junction_standing():

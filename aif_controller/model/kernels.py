@@ -2319,9 +2319,9 @@ def safety_end(g, free, free0, traj, actions, v_des, sigma2_v, q_v, sigma2_a, q_
     of the trip (:func:`standstill`, the speeds of ``traj`` (M, H, >= 4)), and where some
     contact is possible (``free`` (M, H) or ``free0`` (M, 1), the probabilities of none so far
     and before the first step, below 1) and ``actions`` (M, H, 2) are given (M > 0), their
-    comfort residuals counted as a standstill's once the trip has ended before them: ``g -=
-    (1 - free_prev) (g_accel + g_steer)``; ``sigma2_*`` = ``2 sigma^2``, ``q_*`` the Huber
-    knees."""
+    comfort residuals counted only in the futures without a contact: ``g -= (1 - free_end)
+    (g_accel + g_steer)`` with ``free_end = free[:, H - 1]``; ``sigma2_*`` = ``2 sigma^2``,
+    ``q_*`` the Huber knees."""
     standstill(g, free, traj[:, :, 3], v_des, sigma2_v, q_v)
     m, h = g.shape
     if actions.shape[0] == 0:
@@ -2334,10 +2334,10 @@ def safety_end(g, free, free0, traj, actions, v_des, sigma2_v, q_v, sigma2_a, q_
     if not ended:
         return
     for i in range(m):
+        hit = 1.0 - free[i, h - 1]
         for k in range(h):
-            prev = free0[i, 0] if k == 0 else free[i, k - 1]
-            g[i, k] -= (1.0 - prev) * (_comfort(actions[i, k, 0], sigma2_a, q_a)
-                                       + _comfort(actions[i, k, 1], sigma2_w, q_w))
+            g[i, k] -= hit * (_comfort(actions[i, k, 0], sigma2_a, q_a)
+                              + _comfort(actions[i, k, 1], sigma2_w, q_w))
 
 
 @njit(cache=True, inline="always")

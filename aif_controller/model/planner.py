@@ -762,11 +762,10 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     step tau, the step's speed residual counts as a standstill's with probability ``q``, i.e.
     ``q * (speed_term(0) - speed_term(v))`` is added; a predicted crash does not drive on
     through the other vehicle at ``v_des``. With ``actions`` (M, h, 2), the actions leading to
-    the states, their comfort residuals (:func:`action_terms`) count as a standstill's (none)
-    once the trip has ended before them, with the probability ``q`` of a contact by the step
-    before, i.e. ``q_prev * (g_accel + g_steer)`` is subtracted: braking after the impact
-    costs nothing, and braking that lowers the impact speed is not charged for the braking
-    beyond it.
+    the states, their comfort residuals (:func:`action_terms`) count only in the futures
+    without a contact: with ``q_H`` the probability of a contact by the horizon's last step,
+    ``q_H * (g_accel + g_steer)`` is subtracted at every step, so that when a crash is
+    predicted, braking that lowers the impact speed is not charged for.
 
     ``ego_traj`` (M, h, 5) holds the horizon steps ``step_slice`` of the predictions;
     ``collided``: per vehicle (M, P) or (1, P) masks of particles already in contact before its
