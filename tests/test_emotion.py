@@ -390,7 +390,7 @@ def test_tracker_copies_its_inputs():
 
 def test_emotion_params_defaults_and_validation():
     p = EmotionParams()
-    assert p.emotion_window == 5 and p.valence_scale == 1000.0 and p.labels == LABELS
+    assert p.emotion_window == 5 and p.valence_scale == 500.0 and p.labels == LABELS
     for bad in ({"emotion_window": 0}, {"emotion_window": 2.5}, {"valence_scale": 0.0},
                 {"valence_scale": float("inf")}, {"labels": ("a", "b")}):
         with pytest.raises(ValueError):

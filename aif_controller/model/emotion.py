@@ -34,16 +34,17 @@ class EmotionParams:
     ``valence_scale``: ``V_scale`` (1/s) in ``x = tanh(V / V_scale)``. Comfort terms (a speed error
     of 1 m/s held over the horizon) move ``V`` by about 10 /s, a looming collision
     (``g_C * severity`` of -2000 .. -10000, counted once per particle, spread over
-    ``H_N * dt = 5.2 s``) by about 400 .. 2000 /s. With 1000 /s the first stays near neutral
-    (|x| ~ 0.01) and the second uses the sensitive part of ``tanh`` (|x| ~ 0.4 .. 0.96) instead of
-    saturating at once.
+    ``H_N * dt = 5.2 s``) by about 400 .. 2000 /s, the relief of a small collision probability
+    fading (the compliant lateral incursion) by about 170 /s. With 500 /s the first stays near
+    neutral (|x| ~ 0.02) and the relief shows (x ~ 0.33); a certain collision saturates
+    (docs/emotion.md).
 
     ``labels``: the eight octant names, starting at 0 deg (positive valence, neutral arousal) and
     going counter-clockwise in 45 deg steps.
     """
 
     emotion_window: int = 5
-    valence_scale: float = 1000.0
+    valence_scale: float = 500.0
     labels: tuple[str, ...] = LABELS
 
     def __post_init__(self):

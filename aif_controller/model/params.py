@@ -142,10 +142,10 @@ class DriverParams:
     cem_std_steer_rate: float = 0.09  # initial CEM std of the steering rate (rad/s; docs/model.md, Policy search)
     cem_knots: int = 6  # CEM samples a policy as this many piecewise-linear knots over H
     reference_extension: str = "relax"  # the reference's new last action: "relax" the speed error, zero ("hold") or CEM "search"
-    surprise_rate: float = 10 ** -4.65  # lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: docs/model.md)
+    surprise_rate: float = 10 ** -4.72  # lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: docs/model.md)
     surprise_threshold: float = 1.0  # replan fully when E_t reaches it
     replan_collision_p: float = 0.5  # ... or when the plan's predicted collision probability does (above 1: never)
-    replan_collision_time: float = 0.0  # ... on this many seconds of steps in a row after the first (0: at once)
+    replan_collision_time: float = 0.5  # ... on this many seconds of steps in a row after the first (0: at once)
     epistemic_weight: float = 1.0  # alpha in G = -sum(g_prag + alpha * g_epist)
     # belief
     particles: int = 75  # N_p per other vehicle
