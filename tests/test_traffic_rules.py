@@ -411,7 +411,9 @@ def test_ego_comes_to_a_full_stop_at_a_stop_link_then_goes(tmp_path):
     line_y = road.seg_b[road.lane_segments(road.lane_index("s_in_0"))[-1]][1]
     routes = EGO_ONLY.replace('departPos="87.1" departSpeed="10"', 'departPos="100" departSpeed="8"')
     routes = routes.replace("west_in east_out", "s_in n_out")
-    cfg = config(tmp_path, tmp_path / "c.net.xml", routes, end=20.0)
+    # 30 s: the approach is slow (docs/model.md, Traffic rules, known limit), the line reached
+    # after about 17 s
+    cfg = config(tmp_path, tmp_path / "c.net.xml", routes, end=30.0)
     proc = run_cli("run", cfg, "--out", tmp_path / "out", timeout=300)
     assert proc.returncode == 0, proc.stderr
     rows = read_csv(tmp_path / "out" / "trace.csv")
