@@ -61,6 +61,9 @@ EGO_MIN_DISTANCE = {"grid": 300.0, "spider": 300.0, "random": 300.0, "highway": 
 #: lateral acceleration (m/s^2) beyond a tyre's grip on dry asphalt (about 0.8 g, the model's
 #: ``EGO_LIMITS.lateral_accel``): a run whose ego turns harder than this did what no car can
 TYRE_GRIP = EGO_LIMITS.lateral_accel
+#: a run counts as beyond the grip above TYRE_GRIP * (1 + GRIP_TOLERANCE): a turn at the grip's
+#: limit through a whole planning step measures 8 m/s^2 give or take the last bits of a float
+GRIP_TOLERANCE = 1e-6
 #: the ego's route is drawn from this many random trips: the first that fits the duration
 EGO_CANDIDATES = 20
 #: a route fits the duration when ROUTE_SLOWDOWN times its free-flow time (each edge at its
@@ -374,7 +377,7 @@ def table(results: list[Result]) -> list[dict]:
             "stuck": sum(r.stuck for r in ok), "arrived": sum(r.arrived for r in ok),
             "off-road (s)": f"{sum(r.off_road_s for r in ok):.1f}",
             "mean v / v_des": f"{np.mean(ratio):.2f}" if ratio else "",
-            f"over {TYRE_GRIP:g} m/s² lateral": sum(r.max_lat_accel > TYRE_GRIP for r in ok),
+            f"over {TYRE_GRIP:g} m/s² lateral": sum(r.max_lat_accel > TYRE_GRIP * (1 + GRIP_TOLERANCE) for r in ok),
             "max lateral (m/s²)": f"{max(r.max_lat_accel for r in ok):.1f}" if ok else "",
             "real-time factor": f"{rtf:.2f}" if ok else "",
         })
