@@ -2,6 +2,7 @@
 import math
 import re
 
+import numpy as np
 import pytest
 
 from aif_controller.cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS
@@ -143,3 +144,21 @@ def test_cli_prints_where_the_outputs_are(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert str(tmp_path / "trace.csv") in proc.stdout and str(tmp_path / "summary.csv") in proc.stdout
     assert "intersection/noncompliant/seed0: collision at t=" in proc.stdout
+
+
+def test_the_ego_moves_as_its_plan_says(outcome):
+    """With SUMO at 0.1 s and the driver at 0.2 s, a planning step moves the ego by one step of
+    the driver's own model (docs/model.md, Kinematics): from one trace row to the next the
+    ego's centre moves on the straight line of the Euler step, at the new speed along the old
+    heading plus the new slip angle. Integrated in SUMO's two 0.1 s steps instead, it drifted
+    by centimetres from that line wherever its heading changed (the swerve here)."""
+    trace, _ = outcome("lateral_incursion", "noncompliant", "active_inference")
+    rows = trace[:-1]  # the last row is the one after the end (or the collision)
+    x, y, th, v, delta = (np.array([num(r[c]) for r in rows]) for c in
+                          ("ego_x", "ego_y", "ego_heading", "ego_speed", "ego_delta"))
+    dt = np.diff([num(r["time"]) for r in rows])
+    assert np.allclose(dt, 0.2)
+    beta = np.arctan(0.5 * np.tan(delta[1:]))
+    np.testing.assert_allclose(np.diff(x), dt * v[1:] * np.cos(th[:-1] + beta), atol=1e-5)
+    np.testing.assert_allclose(np.diff(y), dt * v[1:] * np.sin(th[:-1] + beta), atol=1e-5)
+    assert np.abs(np.diff(th)).max() > 0.01  # it did turn
