@@ -377,7 +377,8 @@ def table(results: list[Result]) -> list[dict]:
             "stuck": sum(r.stuck for r in ok), "arrived": sum(r.arrived for r in ok),
             "off-road (s)": f"{sum(r.off_road_s for r in ok):.1f}",
             "mean v / v_des": f"{np.mean(ratio):.2f}" if ratio else "",
-            f"over {TYRE_GRIP:g} m/s² lateral": sum(r.max_lat_accel > TYRE_GRIP * (1 + GRIP_TOLERANCE) for r in ok),
+            f"over {TYRE_GRIP:g} m/s² lateral": sum(r.max_lat_accel > TYRE_GRIP * (1 + GRIP_TOLERANCE)
+                                                     for r in ok),
             "max lateral (m/s²)": f"{max(r.max_lat_accel for r in ok):.1f}" if ok else "",
             "real-time factor": f"{rtf:.2f}" if ok else "",
         })

@@ -112,11 +112,10 @@ class _IntegratedEgo:
 
     delta_known = True
 
-    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float,
-                 dt: float | None = None, k: int = 1):
-        self.sumo, self.ego_id, self.step_length = sumo, ego_id, step_length
-        self.wheelbase_ratio, self.k = wheelbase_ratio, k
-        self.dt = step_length if dt is None else dt
+    def __init__(self, sumo: SumoAdapter, ego_id: str, dt: float, k: int, wheelbase_ratio: float):
+        """``dt``: the planning step (s), ``k`` SUMO steps long."""
+        self.sumo, self.ego_id, self.dt, self.k = sumo, ego_id, dt, k
+        self.wheelbase_ratio = wheelbase_ratio
         self.end: RouteEnd | None = None
         self._from = self._to = None
         self._sub = 0
@@ -158,7 +157,7 @@ class _SumoEgo:
 
     delta_known = False
 
-    def __init__(self, sumo: SumoAdapter, ego_id: str, step_length: float, wheelbase_ratio: float):
+    def __init__(self, sumo: SumoAdapter, ego_id: str, dt: float, k: int, wheelbase_ratio: float):
         self.sumo, self.ego_id = sumo, ego_id
 
     def start(self, ego: VehicleView) -> VehicleView:
@@ -376,11 +375,8 @@ class _Run:
 
     def _loop(self, sumo: SumoAdapter) -> tuple[str, float]:
         ctrl = self.controller
-        mode = (_IntegratedEgo(sumo, self.ego_id, self.step_length,
-                               self.params.driver.wheelbase_ratio, self.dt, self.k)
-                if ctrl.drives_ego
-                else _SumoEgo(sumo, self.ego_id, self.step_length,
-                              self.params.driver.wheelbase_ratio))
+        mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.dt, self.k,
+                                                                 self.params.driver.wheelbase_ratio)
         first = self.wait_for_ego(sumo)
         self.check_ego_size(first)
         self.check_ego_departure(sumo, first)
