@@ -132,7 +132,7 @@ class _IntegratedEgo:
         self._sub = 0
         return replace(ego, accel=accel), accel, steer_rate
 
-    def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
+    def advance(self, ego: VehicleView) -> VehicleView:
         self._sub += 1
         state = (self._to if self._sub >= self.k
                  else self._from + (self._sub / self.k) * (self._to - self._from))
@@ -166,7 +166,7 @@ class _SumoEgo:
     def action(self, ego: VehicleView, decision: Decision) -> tuple[VehicleView, float, float]:
         return ego, ego.accel, float(decision.steer_rate)
 
-    def advance(self, ego: VehicleView, accel: float, steer_rate: float) -> VehicleView:
+    def advance(self, ego: VehicleView) -> VehicleView:
         return ego
 
     def arrive_at(self, end: RouteEnd | None) -> None:
@@ -407,7 +407,7 @@ class _Run:
                 return "end_time", t
             step += 1
             for _ in range(self.k):
-                ego = mode.advance(ego, accel, steer_rate)
+                ego = mode.advance(ego)
                 self.place_maneuvers(sumo, t + self.step_length, others)
                 sumo.step()
                 t = sumo.state_time()
