@@ -11,7 +11,6 @@ from ..errors import SimulationError
 from ..model.driver import BeliefError, Driver
 from .interface import Decision, DriverView, Observation, RunContext
 from .outputs import driver_columns, write_atomic
-from .scenario import load_road
 
 
 class ActiveInferenceController:
@@ -26,7 +25,7 @@ class ActiveInferenceController:
     drives_ego = True
 
     def start(self, context: RunContext) -> None:
-        road = load_road(context.net_file)
+        road = context.road
         params = context.params
         v_des = params.driver.v_des
         if math.isnan(v_des):

@@ -33,6 +33,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import SimulationError, UserError
+from ..model.params import Params, describe_parameters, resolve_params
+from ..model.road import load_net
+from .controllers import check_ego_marker
+from .runner import run_scenario
+from .scenario import EGO_KEY, Scenario, load_scenario, parse_xml
+from .sumo_xml import DEMAND_TAGS, local_tag, params_of
 
 MEET_GAP = 10.0  # m: footprint gap below which the ego counts as meeting another vehicle
 WARNINGS = ("step_length", "net_offset", "route_not_connected", "never_meets", "no_width")
@@ -63,14 +69,6 @@ class Report:
         return "\n".join(out)
 
 
-def _local(tag) -> str:
-    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
-
-
-def _params(elem) -> dict[str, str]:
-    return {p.get("key", ""): p.get("value", "") for p in elem if _local(p.tag) == "param"}
-
-
 def _fmt(value) -> str:
     if isinstance(value, tuple):
         return ",".join(map(str, value))
@@ -81,12 +79,10 @@ class _Routes:
     """The vTypes, routes and vehicles of a scenario's route and additional files."""
 
     def __init__(self, scenario):
-        from .scenario import parse_xml
-
         cfg_root = parse_xml(scenario.sumocfg, "SUMO configuration")
         files = list(scenario.route_files)
         for elem in cfg_root.iter():
-            if _local(elem.tag) == "additional-files" and elem.get("value"):
+            if local_tag(elem.tag) == "additional-files" and elem.get("value"):
                 files += [scenario.sumocfg.parent / p.strip() for p in elem.get("value").split(",")
                           if p.strip()]
         self.vtypes: dict[str, tuple[Path, object]] = {}
@@ -94,12 +90,12 @@ class _Routes:
         self.vehicles: dict[str, tuple[Path, object]] = {}  # vehicles, trips and flows
         for path in files:
             for elem in parse_xml(path, "route file").iter():
-                tag = _local(elem.tag)
+                tag = local_tag(elem.tag)
                 if tag == "vType" and elem.get("id"):
                     self.vtypes[elem.get("id")] = (path, elem)
                 elif tag == "route" and elem.get("id"):
                     self.routes[elem.get("id")] = tuple(elem.get("edges", "").split())
-                elif tag in ("vehicle", "trip", "flow") and elem.get("id"):
+                elif tag in DEMAND_TAGS and elem.get("id"):
                     self.vehicles[elem.get("id")] = (path, elem)
 
     def route_of(self, elem) -> tuple[str, ...] | None:
@@ -108,7 +104,7 @@ class _Routes:
         if elem.get("route") in self.routes:
             return self.routes[elem.get("route")]
         for child in elem:
-            if _local(child.tag) == "route":
+            if local_tag(child.tag) == "route":
                 return tuple(child.get("edges", "").split())
         if elem.get("route"):
             return tuple(elem.get("route").split())  # SUMO also accepts edges directly
@@ -120,7 +116,7 @@ def _describe_vehicle(vid: str, elem, routes: _Routes) -> str:
     route = routes.route_of(elem)
     where = (" ".join(route) if route is not None else
              f"{elem.get('from', '?')} -> {elem.get('to', '?')}")
-    return (f"{vid}: <{_local(elem.tag)}> vType '{tid or 'DEFAULT_VEHTYPE'}', depart "
+    return (f"{vid}: <{local_tag(elem.tag)}> vType '{tid or 'DEFAULT_VEHTYPE'}', depart "
             f"{elem.get('depart', '?')}, route {where}")
 
 
@@ -128,9 +124,9 @@ def _junction_params(elem, vtype) -> list[str]:
     out = []
     if vtype is not None:
         out += [f"{k}={v} (vType)" for k, v in vtype.attrib.items() if k.startswith("jm")]
-        out += [f"{k}={v} (vType param)" for k, v in _params(vtype).items()
+        out += [f"{k}={v} (vType param)" for k, v in params_of(vtype).items()
                 if k.startswith("junctionModel.")]
-    out += [f"{k}={v} (vehicle param)" for k, v in _params(elem).items()
+    out += [f"{k}={v} (vehicle param)" for k, v in params_of(elem).items()
             if k.startswith("junctionModel.")]
     return out
 
@@ -179,12 +175,8 @@ def describe_maneuver(m) -> str:
 def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     """The report of ``aif-sumo check`` (see the module docstring). Bad input that stops the
     scenario from loading at all raises UserError."""
-    from ..model.params import Params, describe_parameters, resolve_params
-    from ..model.road import load_net
-    from .runner import run_scenario
-    from .scenario import load_scenario
-
     scenario = load_scenario(Path(sumocfg), ego)
+    check_ego_marker(scenario)
     params = resolve_params(list(scenario.ego_overrides) + list(overrides))
     routes = _Routes(scenario)
     net = load_net(scenario.net_file)
@@ -199,11 +191,21 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
         f"{f'{scenario.end:g} s' if scenario.end is not None else 'not set (the ego leaving ends the run)'}, "
         f"step-length {f'{sl:g} s' if sl is not None else f'not set (the plugin uses dt = {dt:g} s)'}"
         f", planning step dt {dt:g} s")
+    _describe_ego(report, scenario, ego is not None, net, routes)
+    _describe_parameters(report, params, list(scenario.ego_overrides) + list(overrides))
+    _describe_vehicles(report, scenario, routes)
+    _warn(report, scenario, dt, net, routes)
+    _dry_run(report, scenario, ego, overrides)
+    return report
 
-    # the ego
+
+def _describe_ego(report: Report, scenario: Scenario, chosen: bool, net, routes: _Routes) -> None:
+    """The ego, how it was found (``chosen`` with ``--ego``, else its marker), its vType, size,
+    departure and route (warning where the route is not connected)."""
+    add = report.lines.append
     ego_path, ego_elem = routes.vehicles[scenario.ego_id]
-    how = ("chosen with --ego" if ego is not None else
-           f"marked with <param key=\"aif.controller\" value=\"{_params(ego_elem).get('aif.controller')}\"/>")
+    how = ("chosen with --ego" if chosen else
+           f"marked with <param key=\"{EGO_KEY}\" value=\"{params_of(ego_elem).get(EGO_KEY)}\"/>")
     add("")
     add(f"ego: '{scenario.ego_id}' in {ego_path}, {how}")
     tid = ego_elem.get("type", "")
@@ -216,9 +218,13 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     route = _check_route(report, scenario, net, ego_elem, routes)
     add(f"  route: {' '.join(route) if route else '(none resolved)'}")
 
-    # model parameters that differ from the defaults, with their last source
+
+def _describe_parameters(report: Report, params: Params, overrides) -> None:
+    """Every resolved model parameter that differs from its default, with the last of the
+    ``(name, value, source)`` overrides that set it."""
+    add = report.lines.append
     source: dict[str, str] = {}
-    for name, _, src in list(scenario.ego_overrides) + list(overrides):
+    for name, _, src in overrides:
         source[name] = src
     defaults = {n: v for n, _, v in describe_parameters(Params())}
     changed = [(n, v) for n, _, v in describe_parameters(params) if not _same(v, defaults[n])]
@@ -228,15 +234,16 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     for name, value in changed:
         add(f"  {name} = {_fmt(value)} (default {_fmt(defaults[name])}; from {source.get(name, '?')})")
 
-    # scripted manoeuvres
+
+def _describe_vehicles(report: Report, scenario: Scenario, routes: _Routes) -> None:
+    """The scripted manoeuvres, and the other vehicles with their junction-model parameters."""
+    add = report.lines.append
     add("")
     specs = [(vid, spec) for vid, spec in scenario.maneuvers.items()]
     specs += [(f"vType '{tid}'", spec) for tid, spec in scenario.type_maneuvers.items()]
     add("scripted manoeuvres:" if specs else "scripted manoeuvres: none")
     for who, m in specs:
         add(f"  {who}: {describe_maneuver(m)}")
-
-    # the other vehicles
     add("")
     others = [(vid, e) for vid, (_, e) in routes.vehicles.items() if vid != scenario.ego_id]
     add("other vehicles (driven by SUMO):" if others else "other vehicles: none")
@@ -246,7 +253,10 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
         add(f"  {_describe_vehicle(vid, elem, routes)}")
         add(f"    junction model: {', '.join(jm) if jm else 'SUMO defaults (respects the right of way)'}")
 
-    # warnings
+
+def _warn(report: Report, scenario: Scenario, dt: float, net, routes: _Routes) -> None:
+    """The warnings read from the files: the step length, the net's offset, missing widths."""
+    sl = scenario.step_length
     if sl is not None:
         ratio = dt / sl
         if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
@@ -277,7 +287,11 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
                         f"uses its vClass default for the footprints the collision check and the "
                         f"driver use; set width=\"...\" (m) on it")
 
-    # the dry run: SUMO loads it, the ego departs, and whether it meets anyone
+
+def _dry_run(report: Report, scenario: Scenario, ego: str | None, overrides) -> None:
+    """The dry run: SUMO loads the scenario, the ego departs, and whether it meets anyone (an
+    error if it does not run, a warning if it meets no one)."""
+    add = report.lines.append
     with tempfile.TemporaryDirectory(prefix="aif-check-") as tmp:
         try:
             result = run_scenario(scenario.sumocfg, tmp, seed=0, ego=ego, controller="sumo",
@@ -285,7 +299,7 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
         except (UserError, SimulationError) as exc:
             report.errors.append(f"the scenario does not run (dry run with SUMO driving the ego): "
                                  f"{' '.join(str(exc).split())}")
-            return report
+            return
     s = result.summary
     gap = s.get("min_distance")
     add("")
@@ -298,7 +312,6 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
                     f"other vehicle comes within {MEET_GAP:g} m or on a conflict course"
                     + (f" (closest {gap:.1f} m)" if gap is not None else " (none is in the simulation)")
                     + "; check the other vehicles' depart times, departPos and routes")
-    return report
 
 
 def _same(a, b) -> bool:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from ..errors import UserError
 from .interface import Controller, Decision, Observation, RunContext
+from .scenario import EGO_KEY, Scenario
 
 
 class ConstantController:
@@ -55,6 +56,8 @@ class SumoController:
 
 
 def _active_inference() -> Controller:
+    # imported when chosen: the driver model compiles its numba kernels on import (seconds), which
+    # `aif-sumo --help` and the baselines do not need, and an installation may leave it out
     try:
         from .active_inference import ActiveInferenceController
     except ModuleNotFoundError as exc:
@@ -74,11 +77,22 @@ CONTROLLERS: dict[str, Callable[[], Controller]] = {
 
 
 def check_controller(name: str, where: str = "--controller") -> str:
-    """``name`` if it names a controller, else a UserError (``where``: the option or param)."""
-    if name not in CONTROLLERS:
+    """``name`` if it names a controller, else a UserError that starts with ``where``: an option
+    (``--controller``: "--controller NAME: unknown controller; ...") or a file's param (ending in
+    ``value``: "... value 'NAME' names no controller; ...")."""
+    if name in CONTROLLERS:
+        return name
+    if where.startswith("-"):
         raise UserError(f"{where} {name}: unknown controller; "
                         f"choose one of {', '.join(CONTROLLERS)}")
-    return name
+    raise UserError(f"{where} '{name}' names no controller; use one of {', '.join(CONTROLLERS)}")
+
+
+def check_ego_marker(scenario: Scenario) -> None:
+    """UserError naming the file if the ego's ``aif.controller`` value names no controller."""
+    if scenario.ego_controller is not None:
+        check_controller(scenario.ego_controller, f"{scenario.file_of(scenario.ego_id)}: vehicle "
+                                                  f"'{scenario.ego_id}' param '{EGO_KEY}' value")
 
 
 def make_controller(name: str) -> Controller:

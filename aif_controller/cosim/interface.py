@@ -14,11 +14,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..model.params import Params
+
+if TYPE_CHECKING:  # a name for the annotation only: the Road's module loads the numba kernels
+    from ..model.road import Road
 
 
 @dataclass(frozen=True)
@@ -63,9 +66,14 @@ class Observation:
 
 @dataclass(frozen=True)
 class RunContext:
-    """What a controller is started with, once the ego has departed."""
+    """What a controller is started with, once the ego has departed.
+
+    ``road``: the driver model's reading of ``net_file``, loaded once by the runner for a
+    controller that drives the ego (None under one that leaves it to SUMO, ``drives_ego`` False).
+    """
 
     net_file: Path
+    road: Road | None
     params: Params
     rng: np.random.Generator  # the run's seeded generator: the only source of randomness
     dt: float  # planning step (s)

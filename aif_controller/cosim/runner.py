@@ -58,7 +58,7 @@ from ..errors import SimulationError, UserError
 from ..model.kinematics import EGO_LIMITS, bicycle_step, clip_controls
 from ..model.params import resolve_params
 from ..model.road import RouteEnd
-from .controllers import make_controller
+from .controllers import check_ego_marker, make_controller
 from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
 from .metrics import Tally, Truth, measure
@@ -95,10 +95,6 @@ def _planning_ratio(scenario: Scenario, dt: float, step_length: float) -> int:
                         f"planning step dt = {dt:g} s; set <step-length value=\"{dt:g}\"/> or an "
                         f"integer fraction of it, or change dt with --set dt=...")
     return k
-
-
-def _route_end(scenario: Scenario, route: tuple[str, ...]) -> RouteEnd | None:
-    return load_road(scenario.net_file).route_end(route, scenario.ego_arrival_pos)
 
 
 class _IntegratedEgo:
@@ -383,13 +379,14 @@ class _Run:
         t = sumo.state_time()
         ego = mode.start(first)
         route = sumo.route(self.ego_id)
-        ctrl.start(RunContext(net_file=self.scenario.net_file, params=self.params,
+        road = load_road(self.scenario.net_file) if ctrl.drives_ego else None
+        ctrl.start(RunContext(net_file=self.scenario.net_file, road=road, params=self.params,
                               rng=np.random.default_rng(self.seed), dt=self.dt,
                               ego_length=ego.length, ego_width=ego.width,
                               ego_departure_speed=float(first.state[3]), out_dir=self.out_dir,
                               ego_route=route, ego_arrival_pos=self.scenario.ego_arrival_pos))
-        if ctrl.drives_ego:
-            mode.arrive_at(_route_end(self.scenario, route))
+        if road is not None:
+            mode.arrive_at(road.route_end(route, self.scenario.ego_arrival_pos))
         self.clear_earlier_outputs()
         step = 0
         others, truth, collided = self.observe(sumo, t, ego, sumo.vehicle_ids())
@@ -449,6 +446,7 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
         raise UserError(f"--seed {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
     # sumo-gui's own options are fine in a GUI run; ports and outputs never are
     scenario = load_scenario(Path(sumocfg), ego, allow_options=GUI_OPTIONS if gui else frozenset())
+    check_ego_marker(scenario)
     run = _Run(scenario, Path(out_dir), seed, controller, overrides)
     with claim_directory(out_dir) as out_dir:
         return _run_claimed(run, scenario, out_dir, seed, wall0, gui, screenshots)

@@ -19,11 +19,11 @@ from pathlib import Path
 
 from ..errors import UserError
 from .maneuvers import ManeuverSpec, is_maneuver_key, parse_maneuver
+from .sumo_xml import DEMAND_TAGS, ONE_VEHICLE_TAGS, local_tag, params_of
 
 EGO_KEY = "aif.controller"
 MAX_STEP_LENGTH = 1.0  # s: the planning step is at most 1 s (DriverParams RANGES["dt"])
 MAX_TIME = 1e7  # s of simulated time (115 days): begin and end beyond this are typos
-VEHICLE_TAGS = ("vehicle", "trip")
 SUMO_DEFAULT_STEP_LENGTH = 1.0
 MARK_EGO_HINT = ('mark the ego with <param key="aif.controller" value="active_inference"/> '
                  'inside its <vehicle>, or pass --ego ID')
@@ -52,6 +52,7 @@ class Scenario:
     net_boundary: tuple[float, float, float, float] = (-math.inf, -math.inf, math.inf, math.inf)
     vehicle_files: dict[str, Path] = field(default_factory=dict)  # vehicle / flow id -> its file
     ego_departure: dict[str, str] = field(default_factory=dict)  # the ego's depart* attributes
+    ego_controller: str | None = None  # its aif.controller value, unchecked; None: none
 
     def file_of(self, vehicle_id: str) -> Path:
         """The file defining a vehicle in the simulation (or its flow); the first route file (or
@@ -150,14 +151,6 @@ def parse_xml(path: Path, what: str) -> ET.Element:
         raise UserError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
 
 
-def _local(tag: str) -> str:
-    return tag.rsplit("}", 1)[-1]
-
-
-def _params(elem: ET.Element) -> dict[str, str]:
-    return {p.get("key", ""): p.get("value", "") for p in elem if _local(p.tag) == "param"}
-
-
 def _config_options(root: ET.Element) -> dict[str, str]:
     """Option name -> value of a sumocfg (sections do not matter to SUMO, so they don't here).
 
@@ -168,7 +161,7 @@ def _config_options(root: ET.Element) -> dict[str, str]:
             continue
         value = elem.get("value")
         if value is not None:
-            out[_local(elem.tag)] = value
+            out[local_tag(elem.tag)] = value
     return out
 
 
@@ -224,11 +217,57 @@ def load_scenario(sumocfg, ego: str | None = None,
     """Read and check a scenario; see the module docstring. Raises UserError.
 
     ``allow_options``: sumocfg options that :func:`check_sumo_options` lets pass (a GUI run's).
+    The ego's ``aif.controller`` value comes back unchecked in ``Scenario.ego_controller``: the
+    registry of controllers is the caller's (:func:`~.controllers.check_ego_marker`).
     """
     cfg = Path(sumocfg)
+    config = _read_config(cfg, allow_options)
+    boundary = _read_net(config.net_file)
+    demand = _read_demand(config.route_files, config.additional)
+    ego_id = _find_ego(ego, demand, config.route_files + config.additional)
+    ego_path, ego_elem = demand.vehicles[ego_id]
+    depart_text = ego_elem.get("depart", "0")
+    try:
+        ego_depart = float(depart_text)
+    except ValueError:
+        ego_depart = None
+    end = config.end
+    if ego_depart is not None and end is not None and ego_depart > end:
+        raise UserError(f"{ego_path}: the ego '{ego_id}' departs at {ego_depart:g} s, after the "
+                        f"end of the simulation ({end:g} s in {cfg}); it would never depart")
+    ego_arrival_pos = _arrival_pos(ego_elem.get("arrivalPos"), f"{ego_path}: the ego '{ego_id}'")
+    maneuvers, type_maneuvers, vehicle_types = _maneuvers(demand, ego_id)
+    return Scenario(
+        sumocfg=cfg, name=cfg.resolve().parent.name, variant=cfg.stem, net_file=config.net_file,
+        route_files=tuple(config.route_files), step_length=config.step_length,
+        begin=config.begin, end=end, ego_id=ego_id, ego_depart=ego_depart,
+        ego_arrival_pos=ego_arrival_pos, ego_overrides=tuple(_ego_overrides(demand, ego_id)),
+        maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
+        config_options=frozenset(config.options), net_boundary=boundary,
+        vehicle_files={vid: path for vid, (path, _) in {**demand.flows, **demand.vehicles}.items()},
+        ego_departure={k: v for k, v in ego_elem.attrib.items() if k.startswith("depart")},
+        ego_controller=params_of(ego_elem).get(EGO_KEY),
+    )
+
+
+@dataclass(frozen=True)
+class _Config:
+    """What :func:`load_scenario` takes from the sumocfg itself."""
+
+    options: dict[str, str]
+    net_file: Path
+    route_files: list[Path]
+    additional: list[Path]
+    step_length: float | None
+    begin: float
+    end: float | None
+
+
+def _read_config(cfg: Path, allow_options: frozenset[str]) -> _Config:
+    """The sumocfg's options, input files and times, checked."""
     root = parse_xml(cfg, "SUMO configuration")
-    if _local(root.tag) != "configuration":
-        raise UserError(f"{cfg}: not a SUMO configuration (root element <{_local(root.tag)}>, "
+    if local_tag(root.tag) != "configuration":
+        raise UserError(f"{cfg}: not a SUMO configuration (root element <{local_tag(root.tag)}>, "
                         f"expected <configuration>)")
     options = _config_options(root)
     check_sumo_options(options, cfg, allow_options)
@@ -237,7 +276,6 @@ def load_scenario(sumocfg, ego: str | None = None,
     net_files = _file_list(options["net-file"], cfg)
     if len(net_files) != 1:
         raise UserError(f"{cfg}: <net-file value=\"{options['net-file']}\"> must name one net file")
-    net_file = net_files[0]
     route_files = _file_list(options.get("route-files", ""), cfg)
     additional = _file_list(options.get("additional-files", ""), cfg)
     if not route_files and not additional:
@@ -253,28 +291,41 @@ def load_scenario(sumocfg, ego: str | None = None,
     if not 0 <= begin <= MAX_TIME or (end is not None and not begin < end <= MAX_TIME):
         raise UserError(f"{cfg}: begin {begin:g} s and end {end if end is not None else 'none'}: "
                         f"need 0 <= begin < end <= {MAX_TIME:g} s (simulated time)")
-    boundary = _read_net(net_file)
+    return _Config(options, net_files[0], route_files, additional, step_length, begin, end)
 
-    vtypes: dict[str, tuple[Path, dict[str, str]]] = {}
-    vehicles: dict[str, tuple[Path, ET.Element]] = {}
-    flows: dict[str, tuple[Path, ET.Element]] = {}
+
+@dataclass(frozen=True)
+class _Demand:
+    """The vTypes (id -> (file, params)), vehicles and trips, and flows (id -> (file, element))
+    of a scenario's route and additional files."""
+
+    vtypes: dict[str, tuple[Path, dict[str, str]]]
+    vehicles: dict[str, tuple[Path, ET.Element]]
+    flows: dict[str, tuple[Path, ET.Element]]
+
+
+def _read_demand(route_files: list[Path], additional: list[Path]) -> _Demand:
+    """Every vType, vehicle, trip and flow, with their ids unique and their vTypes' sizes
+    positive."""
+    demand = _Demand({}, {}, {})
+    vtypes, vehicles, flows = demand.vtypes, demand.vehicles, demand.flows
     bad_sizes: list[tuple[Path, str, str, str]] = []  # (file, vType id, attribute, value)
     for path in route_files + additional:
         what = "route file" if path in route_files else "additional file"
         root_r = parse_xml(path, what)
         for elem in root_r.iter():
-            tag = _local(elem.tag)
+            tag = local_tag(elem.tag)
             if tag == "vType" and elem.get("id"):
-                vtypes[elem.get("id")] = (path, _params(elem))
+                vtypes[elem.get("id")] = (path, params_of(elem))
                 bad_sizes += [(path, elem.get("id"), *bad) for bad in _bad_sizes(elem)]
-            elif tag in VEHICLE_TAGS + ("flow",) and elem.get("id"):
+            elif tag in DEMAND_TAGS and elem.get("id"):
                 vid = elem.get("id")
-                table = flows if tag == "flow" else vehicles
+                table = vehicles if tag in ONE_VEHICLE_TAGS else flows
                 first = vehicles.get(vid) or flows.get(vid)
                 if first is not None:
                     where = "" if first[0] == path else f" in {first[0]}"
                     raise UserError(f"{path}: duplicate id '{vid}': a <{tag}> here and a "
-                                    f"<{_local(first[1].tag)}> before it{where}; give every "
+                                    f"<{local_tag(first[1].tag)}> before it{where}; give every "
                                     f"vehicle, trip and flow its own id")
                 table[vid] = (path, elem)
     if bad_sizes:
@@ -283,64 +334,57 @@ def load_scenario(sumocfg, ego: str | None = None,
         used = f" (used by {', '.join(repr(u) for u in users[:3])})" if users else ""
         raise UserError(f"{path}: vType '{tid}'{used} has {attr} '{text}'; a vehicle's {attr} must "
                         f"be a finite positive number of metres: set {attr}=\"...\" on the vType")
+    return demand
 
-    # the ego
+
+def _find_ego(ego: str | None, demand: _Demand, files: list[Path]) -> str:
+    """The ego's id: ``--ego``'s, else the one vehicle or trip carrying ``aif.controller``."""
+    vehicles, flows = demand.vehicles, demand.flows
     if ego is not None:
         if ego not in vehicles:
-            where = ", ".join(str(p) for p in route_files + additional)
+            where = ", ".join(str(p) for p in files)
             known = ", ".join(sorted(vehicles)[:10]) or "none"
             raise UserError(f"--ego {ego}: no <vehicle> or <trip> with that id in {where} "
                             f"(vehicles: {known})")
-        ego_id = ego
-    else:
-        marked = [vid for vid, (_, elem) in vehicles.items() if EGO_KEY in _params(elem)]
-        files = ", ".join(str(p) for p in route_files + additional)
-        if not marked:
-            marked_flows = [fid for fid, (_, elem) in flows.items() if EGO_KEY in _params(elem)]
-            if marked_flows:
-                raise UserError(f"{flows[marked_flows[0]][0]}: flow '{marked_flows[0]}' carries "
-                                f"{EGO_KEY}; the ego must be a single <vehicle> or <trip>")
-            raise UserError(f"{files}: no ego vehicle; {MARK_EGO_HINT}")
-        if len(marked) > 1:
-            raise UserError(f"{files}: {len(marked)} vehicles carry {EGO_KEY} "
-                            f"({', '.join(marked)}); mark exactly one, or choose one with --ego ID")
-        ego_id = marked[0]
-    ego_path, ego_elem = vehicles[ego_id]
-    marker = _params(ego_elem).get(EGO_KEY)
-    if marker is not None:
-        from .controllers import CONTROLLERS
+        return ego
+    marked = [vid for vid, (_, elem) in vehicles.items() if EGO_KEY in params_of(elem)]
+    names = ", ".join(str(p) for p in files)
+    if not marked:
+        marked_flows = [fid for fid, (_, elem) in flows.items() if EGO_KEY in params_of(elem)]
+        if marked_flows:
+            raise UserError(f"{flows[marked_flows[0]][0]}: flow '{marked_flows[0]}' carries "
+                            f"{EGO_KEY}; the ego must be a single <vehicle> or <trip>")
+        raise UserError(f"{names}: no ego vehicle; {MARK_EGO_HINT}")
+    if len(marked) > 1:
+        raise UserError(f"{names}: {len(marked)} vehicles carry {EGO_KEY} "
+                        f"({', '.join(marked)}); mark exactly one, or choose one with --ego ID")
+    return marked[0]
 
-        if marker not in CONTROLLERS:
-            raise UserError(f"{ego_path}: vehicle '{ego_id}' param '{EGO_KEY}' value '{marker}' "
-                            f"names no controller; use one of {', '.join(CONTROLLERS)}")
-    depart_text = ego_elem.get("depart", "0")
-    try:
-        ego_depart = float(depart_text)
-    except ValueError:
-        ego_depart = None
-    if ego_depart is not None and end is not None and ego_depart > end:
-        raise UserError(f"{ego_path}: the ego '{ego_id}' departs at {ego_depart:g} s, after the "
-                        f"end of the simulation ({end:g} s in {cfg}); it would never depart")
 
-    ego_arrival_pos = _arrival_pos(ego_elem.get("arrivalPos"), f"{ego_path}: the ego '{ego_id}'")
-
-    # its model parameters: vType first, then the vehicle
+def _ego_overrides(demand: _Demand, ego_id: str) -> list[tuple[str, str, str]]:
+    """The ego's model parameters as ``(name, value, source)``: its vType's ``aif.*`` params,
+    then its own (the vehicle's come later, so they win in ``resolve_params``)."""
+    ego_path, ego_elem = demand.vehicles[ego_id]
     overrides: list[tuple[str, str, str]] = []
     type_id = ego_elem.get("type", "")
     layers = []
-    if type_id in vtypes:
-        layers.append((vtypes[type_id][0], f"vType '{type_id}'", vtypes[type_id][1]))
-    layers.append((ego_path, f"vehicle '{ego_id}'", _params(ego_elem)))
+    if type_id in demand.vtypes:
+        layers.append((demand.vtypes[type_id][0], f"vType '{type_id}'", demand.vtypes[type_id][1]))
+    layers.append((ego_path, f"vehicle '{ego_id}'", params_of(ego_elem)))
     for path, owner, params in layers:
         for key, value in params.items():
             if not key.startswith("aif.") or key == EGO_KEY or is_maneuver_key(key):
                 continue
             overrides.append((key[len("aif."):], value, f"{path}: {owner} param '{key}'"))
+    return overrides
 
-    # scripted manoeuvres: per vType, and per vehicle / flow on top of its vType's
+
+def _maneuvers(demand: _Demand, ego_id: str):
+    """The scripted manoeuvres: ``(by vehicle or flow id, by vType id, vehicle or flow id ->
+    its vType id)``; a vehicle's ``aif.maneuver*`` params complete its vType's."""
     type_maneuvers: dict[str, ManeuverSpec] = {}
     type_maneuver_params: dict[str, dict[str, str]] = {}
-    for tid, (path, params) in vtypes.items():
+    for tid, (path, params) in demand.vtypes.items():
         mparams = {k: v for k, v in params.items() if is_maneuver_key(k)}
         if mparams:
             type_maneuver_params[tid] = mparams
@@ -350,11 +394,11 @@ def load_scenario(sumocfg, ego: str | None = None,
                 type_maneuvers[tid] = spec
     maneuvers: dict[str, ManeuverSpec] = {}
     vehicle_types: dict[str, str] = {}
-    for kind, table in (("vehicle", vehicles), ("flow", flows)):
+    for kind, table in (("vehicle", demand.vehicles), ("flow", demand.flows)):
         for vid, (path, elem) in table.items():
             tid = elem.get("type", "")
             vehicle_types[vid] = tid
-            own = {k: v for k, v in _params(elem).items() if is_maneuver_key(k)}
+            own = {k: v for k, v in params_of(elem).items() if is_maneuver_key(k)}
             if not own:
                 continue
             merged = {**type_maneuver_params.get(tid, {}), **own}
@@ -367,17 +411,8 @@ def load_scenario(sumocfg, ego: str | None = None,
     for tid, mparams in type_maneuver_params.items():
         completed = any(vehicle_types.get(vid) == tid for vid in maneuvers)
         if tid not in type_maneuvers and not completed:
-            parse_maneuver(mparams, f"{vtypes[tid][0]}: vType '{tid}'")  # raises: keys, no kind
-
-    return Scenario(
-        sumocfg=cfg, name=cfg.resolve().parent.name, variant=cfg.stem, net_file=net_file,
-        route_files=tuple(route_files), step_length=step_length, begin=begin, end=end,
-        ego_id=ego_id, ego_depart=ego_depart, ego_arrival_pos=ego_arrival_pos, ego_overrides=tuple(overrides),
-        maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
-        config_options=frozenset(options), net_boundary=boundary,
-        vehicle_files={vid: path for vid, (path, _) in {**flows, **vehicles}.items()},
-        ego_departure={k: v for k, v in ego_elem.attrib.items() if k.startswith("depart")},
-    )
+            parse_maneuver(mparams, f"{demand.vtypes[tid][0]}: vType '{tid}'")  # raises: keys, no kind
+    return maneuvers, type_maneuvers, vehicle_types
 
 
 def _bad_sizes(vtype: ET.Element) -> list[tuple[str, str]]:
