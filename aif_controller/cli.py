@@ -24,7 +24,7 @@ from .options import (add_controller_option, add_ego_option, add_set_option, che
                       overrides_from_args)
 
 PROG = "aif-sumo"
-_EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("commands", "batch", "plot", "report"))
+_EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("commands", "batch", "plot", "reproduce"))
 
 
 def _cmd_run(args) -> int:

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from .cosim.controllers import CONTROLLERS, check_controller
 from .errors import UserError
 
 
 def add_controller_option(p) -> None:
-    from .cosim.controllers import CONTROLLERS
-
     p.add_argument("--controller", default="active_inference", metavar="NAME",
                    help=f"who drives the ego: {', '.join(CONTROLLERS)} (default active_inference)")
 
@@ -33,8 +32,6 @@ def add_set_option(p, every_run: bool = False) -> None:
 
 def check_controller_arg(args) -> None:
     """UserError naming ``--controller`` if it names no controller."""
-    from .cosim.controllers import check_controller
-
     check_controller(args.controller)
 
 

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from aif_controller import cli
-from aif_controller.experiments import collision_avoidance as ca
+from aif_controller.experiments.papers import collision_avoidance as ca
 
 from conftest import read_csv, run_cli
 from test_report import table_after

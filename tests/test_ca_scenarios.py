@@ -175,7 +175,7 @@ def test_check_describes_the_new_kinds():
 def test_every_condition_of_the_experiment_loads_with_its_manoeuvre():
     """All 33 sumocfgs of the experiment read without SUMO, each with the manoeuvre it needs."""
     from aif_controller.cosim.scenario import load_scenario
-    from aif_controller.experiments.collision_avoidance import experiment_configs
+    from aif_controller.experiments.papers.collision_avoidance import experiment_configs
 
     kinds = {"lead_vehicle_braking": "braking", "lateral_incursion": "lateral_incursion",
              "right_turn_conflict": "failure_to_yield"}

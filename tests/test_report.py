@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from aif_controller import cli
-from aif_controller.experiments import report
+from aif_controller.experiments.papers import emotion as report
 
 
 @pytest.fixture(scope="module")

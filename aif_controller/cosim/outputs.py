@@ -50,6 +50,12 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
     "n_replans", "min_distance", "min_valence", "max_arousal", "wall_seconds",
 )
 
+#: a finished run's summary ``outcome`` (:func:`summary_row`; the runner's module docstring),
+#: from the worst
+OUTCOMES: tuple[str, ...] = ("collision", "avoided", "no_conflict")
+#: the ``outcome`` a batch records for a run that failed and has no summary of its own
+FAILED = "error"
+
 # Columns the runner adds after the contract columns of the summary.
 SUMMARY_EXTRA_COLUMNS: tuple[str, ...] = (
     "controller", "ego_id", "end_reason", "end_time", "n_steps", "collision_with",

@@ -5,14 +5,14 @@
 """
 from __future__ import annotations
 
+from .batch import add_batch_parser
+from .plot import add_plot_parser
+from .reproduce import add_reproduce_parser
+from .sweep import add_sweep_parser
+
 
 def add_experiment_commands(subparsers) -> None:
     """Register ``batch``, ``sweep``, ``plot`` and ``reproduce`` on an argparse subparsers object."""
-    from .batch import add_batch_parser
-    from .plot import add_plot_parser
-    from .report import add_reproduce_parser
-    from .sweep import add_sweep_parser
-
     add_batch_parser(subparsers)
     add_sweep_parser(subparsers)
     add_plot_parser(subparsers)

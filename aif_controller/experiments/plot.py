@@ -31,15 +31,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cosim.outputs import make_directory, write_atomic
+from ..cosim.outputs import FAILED, OUTCOMES, make_directory, write_atomic
+from ..cosim.scenario import load_scenario
 from ..errors import UserError
 from ..model.emotion import LABELS
+from .batch import load_state
 
 DPI = 90
 FIGURES_DIR = "figures"
 # octant of each label, in degrees: 0 happy, 45 excited, ..., 315 relaxed (docs/emotion.md)
 LABEL_ANGLES = {label: 45.0 * k for k, label in enumerate(LABELS)}
-_OUTCOME_ORDER = ("no_conflict", "avoided", "collision", "error")
+_OUTCOME_ORDER = OUTCOMES[::-1] + (FAILED,)  # the groups from the calmest
 # colour of a (variant, outcome) group: compliant in cool, non-compliant in warm colours
 GROUP_COLOURS = {
     ("compliant", "no_conflict"): "#1f77b4", ("compliant", "avoided"): "#17becf",
@@ -108,16 +110,12 @@ def _lateral(trace) -> np.ndarray:
 
 def _road_patches(out: Path, scenario: str):
     """Lane polygons and junction shapes ``[(x, y)]`` of the scenario's net, or [] if unknown."""
-    from .batch import load_state
-
     cfgs = [cfg for key, cfg in load_state(out).get("scenarios", {}).items()
             if key.split("/")[0] == scenario]
     for cfg in cfgs:
         try:
             import sumolib
             from shapely.geometry import LineString
-
-            from ..cosim.scenario import load_scenario
 
             # the net as the model reads it (model.road.load_net), without importing the model
             net = sumolib.net.readNet(str(Path(load_scenario(Path(cfg)).net_file).resolve()),
@@ -389,7 +387,8 @@ def load_batch(out: Path):
 SUMMARY_NEEDS = ("run_id", "scenario", "variant", "seed", "outcome")
 #: numeric summary columns, checked where the file has them
 SUMMARY_NUMBERS = ("seed", "n_steps")
-OUTCOMES = ("collision", "avoided", "no_conflict", "error")
+#: a batch summary's outcomes: a finished run's, or a failed run's
+SUMMARY_OUTCOMES = OUTCOMES + (FAILED,)
 TRACE_NUMBERS = ("time", "ego_x", "ego_y", "ego_heading", "ego_speed", "ego_accel")
 TRACE_NEEDS = ("run_id",) + TRACE_NUMBERS
 #: further numeric trace columns the figures draw, checked where the file has them
@@ -499,10 +498,10 @@ def _check_lines(path: Path, data: bytes) -> None:
 
 def _check_summary(path: Path, summary) -> None:
     """UserError if ``summary`` lists a run twice or an outcome the runner does not write."""
-    bad = ~summary.outcome.isin(OUTCOMES).to_numpy()
+    bad = ~summary.outcome.isin(SUMMARY_OUTCOMES).to_numpy()
     if bad.any():
         _damaged(path, summary, bad, f"outcome {summary.outcome[bad].iloc[0]!r} is none of "
-                                     f"{', '.join(OUTCOMES)}")
+                                     f"{', '.join(SUMMARY_OUTCOMES)}")
     twice = summary.run_id.duplicated().to_numpy()
     if twice.any():
         _damaged(path, summary, twice, f"run {summary.run_id[twice].iloc[0]} is listed twice")
@@ -518,7 +517,7 @@ def _check_agreement(out: Path, traces, summary) -> None:
             _damaged(tpath, traces, twice, f"step {traces.step[twice].iloc[0]:g} of run "
                                            f"{traces.run_id[twice].iloc[0]} is there twice")
     counts = traces.run_id.value_counts()
-    finished = summary[summary.outcome != "error"]
+    finished = summary[summary.outcome != FAILED]
     if len(finished) and not len(traces):
         raise UserError(f"{tpath}: no rows, while {spath} lists {len(finished)} finished runs; "
                         f"{DISAGREE}")
@@ -567,7 +566,7 @@ def start_plots(out, jobs: int = 1, batch=None) -> "Drawing":
 
 def _scenarios(out: Path, traces, summary, fig_dir: Path) -> list[tuple]:
     """The arguments of :func:`plot_scenario` for each scenario with finished runs, in order."""
-    finished = summary[summary.outcome != "error"]
+    finished = summary[summary.outcome != FAILED]
     work = []
     for scenario in dict.fromkeys(finished.scenario):
         runs = finished[finished.scenario == scenario]

@@ -6,7 +6,7 @@ paper's number of runs per condition: 32 per lead-vehicle braking condition (28 
 lateral-incursion variant (shallow, medium, steep) and 96 per right-turn conflict variant
 (stopped, rolling), 1280 runs. ``--runs N`` runs N per condition instead and ``--only GLOB``
 keeps the conditions whose ``scenario/variant`` matches (quick checks). The runs go through the
-batch machinery (:func:`~.batch.execute_specs`: one directory per run, ``complete.json``, resume,
+batch machinery (:func:`~..batch.execute_specs`: one directory per run, ``complete.json``, resume,
 ``--jobs``, ``--executor dask``); the batch directory remembers the paper, so a directory of the
 emotion paper's reproduction is never resumed as this one.
 
@@ -16,7 +16,7 @@ Responses, per run, as the paper extracts them (constants below):
   first changes (the lead starts braking, the incursion starts, the right-turner is released):
   its manoeuvre starts within the following planning step, so the onset is known to one step;
 - a **brake response** is the first planning step after the onset with ``ego_accel <
-  BRAKE_RESPONSE``; a **steer response** the first after it with ``|ego_delta| >=
+  BRAKE_ACCEL`` (strictly below: :func:`~..findings.brakes`); a **steer response** the first after it with ``|ego_delta| >=
   STEER_RESPONSE`` (5° at the steering wheel), its direction the sign of ``ego_delta`` then (+:
   left, towards the opposite lane); what the driver did before the stimulus is no response to it;
 - a response *time* is the response's time minus the stimulus onset (at least one planning
@@ -32,17 +32,21 @@ import fnmatch
 import math
 import re
 import time
-from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..cosim.outputs import make_directory, write_atomic
-from ..errors import UserError
-from ..model.emotion import LABELS
-from .report import (Finding, _fmt, _label_sequence, _pct, _sequence_text, _table, load_finished,
-                     machine, outcome_table)
+import aif_controller
+
+from ...cosim.controllers import check_controller
+from ...cosim.outputs import FAILED, make_directory
+from ...errors import UserError
+from ..batch import EXECUTORS, _check_state, check_overrides, execute_specs, is_finished, plan_runs
+from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, Check, Finding, brakes, evaluate,
+                        figure_section, findings_section, first, fmt, header, label_cells,
+                        label_sequence, load_finished, median, outcome_table, pct, per_run,
+                        plan_rows, table, write_markdown)
+from ..plot import FIGURES_DIR, _figure, _save, load_batch, plot_scenario
 
 PAPER = "collision-avoidance"
 LVB, LI, RT = "lead_vehicle_braking", "lateral_incursion", "right_turn_conflict"
@@ -53,20 +57,16 @@ EXPERIMENT = ((LVB, "v*_thw*", 32), (LI, ("shallow", "medium", "noncompliant"), 
 VARIANT_LABELS = {(LI, "noncompliant"): "steep"}
 INCURSION_ORDER = ("shallow", "medium", "steep")
 
-BRAKE_RESPONSE = -1.0  # m/s^2: a brake response is an acceleration below this
 STEER_RESPONSE = 0.0077  # rad: a steer response is a steering angle of at least this
 RT_TOLERANCE = 0.3  # s: "about 1 s" is a median within this of 1 s
 RATE_TOLERANCE = 0.15  # a collision rate "as the paper's" is within 15 percentage points of it
 SAME_ONSET = 0.5  # s: medians "about the same" lie within this of each other
-MAJORITY = 0.5
 _CONDITION = re.compile(r"v(?P<v>\d+(?:\.\d+)?)_thw(?P<g>\d+(?:\.\d+)?)$")
 
 
 # -------------------------------------------------------------------------------- experiment
 
 def _scenario_root() -> Path:
-    import aif_controller
-
     return Path(aif_controller.__file__).resolve().parents[1] / "scenarios"
 
 
@@ -103,9 +103,7 @@ def _condition_order(cfg: Path):
 
 
 def plan_experiment(out, runs: int | None, only, controller: str, overrides):
-    """The :class:`~.batch.RunSpec` of every run: ``runs`` per condition, else the paper's."""
-    from .batch import plan_runs
-
+    """The :class:`~..batch.RunSpec` of every run: ``runs`` per condition, else the paper's."""
     if runs is not None and runs < 1:
         raise UserError(f"--runs {runs}: need at least 1 run per condition")
     specs = []
@@ -121,9 +119,6 @@ def reproduce_ca(out, runs: int | None = None, only=(), jobs: int = 1,
 
     Returns ``(report_path, wall_seconds)``.
     """
-    from ..cosim.controllers import check_controller
-    from .batch import EXECUTORS, _check_state, check_overrides, execute_specs, is_finished
-
     t0 = time.perf_counter()
     if executor not in EXECUTORS:
         raise UserError(f"--executor {executor}: choose one of {', '.join(EXECUTORS)}")
@@ -146,11 +141,6 @@ def reproduce_ca(out, runs: int | None = None, only=(), jobs: int = 1,
 
 # ------------------------------------------------------------------------------------ measures
 
-def _first(tr, mask) -> tuple[float, int | None]:
-    idx = np.flatnonzero(np.asarray(mask, dtype=bool))
-    return (float(tr.time.iloc[idx[0]]), int(idx[0])) if idx.size else (math.nan, None)
-
-
 def stimulus_onset(tr) -> float:
     """Time of the last planning step before the other vehicle's speed or heading first changes
     (NaN if they never change); ``tr``: one run's trace rows in time order."""
@@ -165,16 +155,16 @@ def stimulus_onset(tr) -> float:
 
 def response_measures(tr) -> dict:
     """The responses of one run (module docstring); ``tr`` in time order."""
-    plan = tr[tr.collision.fillna(0).astype(float) == 0] if "collision" in tr else tr
+    plan = plan_rows(tr)
     onset = stimulus_onset(tr)
     after = plan.time.to_numpy(float) > onset + 1e-9  # a response follows the stimulus
     accel = plan.ego_accel.to_numpy(float)
-    brake_t, brake_i = _first(plan, after & (accel < BRAKE_RESPONSE))
+    brake_t, brake_i = first(plan, after & brakes(accel, inclusive=False))
     m = {"onset": onset, "brake_time": brake_t, "brake_rt": brake_t - onset,
          "max_decel": float(max(0.0, -np.nanmin(accel[after]))) if after.any() else math.nan}
     if "ego_delta" in plan and plan.ego_delta.notna().any():
         delta = plan.ego_delta.to_numpy(float)
-        steer_t, steer_i = _first(plan, after & (np.abs(delta) >= STEER_RESPONSE))
+        steer_t, steer_i = first(plan, after & (np.abs(delta) >= STEER_RESPONSE))
         m.update(steer_known=True, steer_time=steer_t, steer_rt=steer_t - onset,
                  steer_dir=("left" if delta[steer_i] > 0 else "right") if steer_i is not None else "")
     else:  # the controller reports no steering angle (SUMO's driver): not measurable
@@ -190,7 +180,7 @@ def response_measures(tr) -> dict:
         m["inv_ttc_at_brake"] = math.nan
     if "arousal_norm" in plan and plan.arousal_norm.notna().any():
         m["peak_arousal"] = float(plan.arousal_norm.max())
-    m["labels"] = _label_sequence(plan)
+    m["labels"] = label_sequence(plan)
     return m
 
 
@@ -204,14 +194,9 @@ def labelled(runs):
 def ca_measures(traces, summary):
     """One row per finished run: the summary's columns, the condition (``speed``, ``thw`` of a
     lead-braking run), the report's ``label`` of its variant and :func:`response_measures`."""
-    import pandas as pd
-
-    rows = []
-    for run_id, tr in traces.groupby("run_id", sort=False):
-        rows.append({"run_id": run_id, **response_measures(tr.sort_values("time"))})
-    if not rows:
-        return summary.iloc[0:0]
-    m = summary.merge(pd.DataFrame(rows), on="run_id", how="inner")
+    m = per_run(traces, summary, response_measures)
+    if not len(traces):
+        return m
     cond = m.variant.astype(str).str.extract(_CONDITION)
     m["speed"], m["thw"] = cond["v"].astype(float), cond["g"].astype(float)
     m["label"] = labelled(m).variant
@@ -220,32 +205,6 @@ def ca_measures(traces, summary):
 
 
 # ------------------------------------------------------------------------------------ findings
-
-@dataclass(frozen=True)
-class CACheck:
-    """One finding of the paper: where (scenario, the variants it concerns, for the table), the
-    statement, the paper's number (text), the criterion and ``measure(runs of that scenario) ->
-    (measured, holds)``; ``holds`` None: not measurable from these runs."""
-
-    scenario: str
-    variant: str
-    statement: str
-    paper: str
-    criterion: str
-    measure: object
-
-
-@dataclass
-class CAFinding(Finding):
-    """A :class:`~.report.Finding` with the paper's number beside it."""
-
-    paper: str = ""
-
-
-def _med(series) -> float:
-    s = series.dropna()
-    return float(s.median()) if len(s) else math.nan
-
 
 def _secs(x: float) -> str:
     return "none" if math.isnan(x) else f"{x:.2f} s"
@@ -257,7 +216,7 @@ def _by(d, label):
 
 def _rt_near_one(d):
     near = d[(d.thw >= 0.5 - 1e-9) & (d.thw <= 1.5 + 1e-9)]
-    med, n = _med(near.brake_rt), int(near.brake_rt.notna().sum())
+    med, n = median(near.brake_rt), int(near.brake_rt.notna().sum())
     if not len(near):
         return "no runs at gaps 0.5–1.5 s", None
     if n == 0:
@@ -304,13 +263,13 @@ def _rate(label, paper_rate):
         if not len(g):
             return "no runs", None
         rate = float(g.collided.mean())
-        return (f"{_pct(rate)} ({int(g.collided.sum())} of {len(g)})",
+        return (f"{pct(rate)} ({int(g.collided.sum())} of {len(g)})",
                 abs(rate - paper_rate) <= RATE_TOLERANCE)
     return measure
 
 
 def _medians(d, column, labels):
-    return {lab: (_med(_by(d, lab)[column]), int(_by(d, lab)[column].notna().sum())) for lab in labels}
+    return {lab: (median(_by(d, lab)[column]), int(_by(d, lab)[column].notna().sum())) for lab in labels}
 
 
 def _brake_same(d):
@@ -335,7 +294,7 @@ def _steer_earlier(d):
 
 def _window(column, lo, hi):
     def measure(d):
-        med, n = _med(d[column]), int(d[column].notna().sum())
+        med, n = median(d[column]), int(d[column].notna().sum())
         if n == 0:
             return f"no brake response in {len(d)} runs", False
         return f"median {med:.2f} s (n={n} of {len(d)})", lo <= med <= hi
@@ -343,7 +302,7 @@ def _window(column, lo, hi):
 
 
 def _rt_stopped_later(d):
-    s, r = _med(_by(d, "stopped").response_rt), _med(_by(d, "rolling").response_rt)
+    s, r = median(_by(d, "stopped").response_rt), median(_by(d, "rolling").response_rt)
     text = f"median response time stopped {_secs(s)}, rolling {_secs(r)}"
     if math.isnan(s) or math.isnan(r):
         return text, False
@@ -354,8 +313,8 @@ def _rolling_collides_more(d):
     s, r = _by(d, "stopped"), _by(d, "rolling")
     if not len(s) or not len(r):
         return "needs both variants", None
-    return (f"rolling {_pct(float(r.collided.mean()))} ({int(r.collided.sum())}/{len(r)}), stopped "
-            f"{_pct(float(s.collided.mean()))} ({int(s.collided.sum())}/{len(s)})",
+    return (f"rolling {pct(float(r.collided.mean()))} ({int(r.collided.sum())}/{len(r)}), stopped "
+            f"{pct(float(s.collided.mean()))} ({int(s.collided.sum())}/{len(s)})",
             bool(r.collided.mean() > s.collided.mean()))
 
 
@@ -365,77 +324,76 @@ def _silent_collisions(d):
         return "no runs", None
     silent = r.collided & r.response_rt.isna()
     rate = float(silent.mean())
-    return f"{_pct(rate)} ({int(silent.sum())} of {len(r)})", abs(rate - 0.10) <= RATE_TOLERANCE
+    return f"{pct(rate)} ({int(silent.sum())} of {len(r)})", abs(rate - 0.10) <= RATE_TOLERANCE
 
 
-def ca_checks() -> list[CACheck]:
+def _check(scenario: str, variant: str, statement: str, paper: str, criterion: str,
+           measure) -> Check:
+    """A row of :func:`ca_checks`, measured on all the scenario's runs (the measure picks its
+    variants by their report label)."""
+    return Check(scenario, variant, statement, criterion, measure, paper=paper)
+
+
+def ca_checks() -> list[Check]:
     """Every finding of the paper the report checks, in one table."""
     pct = f"± {RATE_TOLERANCE * 100:.0f} percentage points"
     return [
-        CACheck(LVB, "gaps 0.5–1.5 s", "response time is about 1 s over time gaps 0.5–1.5 s", "≈ 1 s",
-                f"median brake response time (ego_accel < {BRAKE_RESPONSE:g} m/s², from the lead's "
+        _check(LVB, "gaps 0.5–1.5 s", "response time is about 1 s over time gaps 0.5–1.5 s", "≈ 1 s",
+                f"median brake response time (ego_accel < {BRAKE_ACCEL:g} m/s², from the lead's "
                 f"brake onset) over the runs at gaps 0.5–1.5 s within ± {RT_TOLERANCE:g} s of 1 s",
                 _rt_near_one),
-        CACheck(LVB, "all", "collisions happen only at the 0.5 s time gap", "only at 0.5 s",
+        _check(LVB, "all", "collisions happen only at the 0.5 s time gap", "only at 0.5 s",
                 "at least one collision at 0.5 s and none at a larger gap", _collisions_only_at_half),
-        CACheck(LVB, "all", "deceleration magnitude rises with inverse TTC at brake onset", "rises",
+        _check(LVB, "all", "deceleration magnitude rises with inverse TTC at brake onset", "rises",
                 "rank correlation of the run's largest deceleration with its closing speed / gap "
                 "at the brake response > 0", _decel_with_urgency),
-        CACheck(LI, "steep", "steep incursions draw swerves to the left (towards the opposite lane)", "left",
+        _check(LI, "steep", "steep incursions draw swerves to the left (towards the opposite lane)", "left",
                 f"more than {MAJORITY:.0%} of the steep runs' steer responses (|ego_delta| ≥ "
                 f"{STEER_RESPONSE:g} rad) are to the left", _swerve("steep", "left")),
-        CACheck(LI, "shallow", "shallow incursions draw swerves to the right (towards the shoulder)", "right",
+        _check(LI, "shallow", "shallow incursions draw swerves to the right (towards the shoulder)", "right",
                 f"more than {MAJORITY:.0%} of the shallow runs' steer responses are to the right",
                 _swerve("shallow", "right")),
-        CACheck(LI, "medium", "collision rate", "82.3 %", f"within {pct} of the paper's",
+        _check(LI, "medium", "collision rate", "82.3 %", f"within {pct} of the paper's",
                 _rate("medium", 0.823)),
-        CACheck(LI, "shallow", "collision rate", "6.3 %", f"within {pct} of the paper's",
+        _check(LI, "shallow", "collision rate", "6.3 %", f"within {pct} of the paper's",
                 _rate("shallow", 0.063)),
-        CACheck(LI, "all", "brake onset is about the same across the incursion variants", "about the same",
+        _check(LI, "all", "brake onset is about the same across the incursion variants", "about the same",
                 f"the variants' median brake response times (from the incursion onset) lie within "
                 f"{SAME_ONSET:g} s of each other", _brake_same),
-        CACheck(LI, "all", "steering comes earlier from steep to shallow", "shallow < medium < steep",
+        _check(LI, "all", "steering comes earlier from steep to shallow", "shallow < medium < steep",
                 "median steer response times (from the incursion onset): shallow < medium < steep",
                 _steer_earlier),
-        CACheck(LI, "all", "brake responses at about 3.5–4.5 s (humans; the model close to them)",
+        _check(LI, "all", "brake responses at about 3.5–4.5 s (humans; the model close to them)",
                 "3.5–4.5 s", "median time of the brake response from the start of the run (the "
                 "incursion starts at 0.4 s) in [3.5, 4.5] s", _window("brake_time", 3.5, 4.5)),
-        CACheck(RT, "both", "intersection reaction times: later when the other vehicle starts from its "
+        _check(RT, "both", "intersection reaction times: later when the other vehicle starts from its "
                 "stop line than when it rolls over it (model medians within 0.2 s of the humans')",
                 "stopped > rolling", "median response time (the earlier of brake and steer, from "
                 "the other vehicle's release at its stop line): stopped > rolling",
                 _rt_stopped_later),
-        CACheck(RT, "rolling", "in the rolling variant many drivers collided", "many (humans)",
+        _check(RT, "rolling", "in the rolling variant many drivers collided", "many (humans)",
                 "the rolling variant's collision rate exceeds the stopped variant's",
                 _rolling_collides_more),
-        CACheck(RT, "rolling", "about 10 % collided without a visible reaction (rolling)", "≈ 10 % (humans)",
+        _check(RT, "rolling", "about 10 % collided without a visible reaction (rolling)", "≈ 10 % (humans)",
                 f"share of rolling runs that collide with neither a brake nor a steer response, "
                 f"within {pct} of 10 %", _silent_collisions),
     ]
 
 
-def ca_findings(m) -> list[CAFinding]:
+def ca_findings(m) -> list[Finding]:
     """:func:`ca_checks` evaluated on the run measures ``m`` (:func:`ca_measures`)."""
-    out = []
-    for check in ca_checks():
-        d = m[m.scenario == check.scenario] if len(m) else m
-        measured, holds = check.measure(d) if len(d) else ("no runs", None)
-        out.append(CAFinding(check.scenario, check.variant, check.statement, check.criterion,
-                             measured, None if holds is None else bool(holds), paper=check.paper))
-    return out
+    return evaluate(ca_checks(), m)
 
 
 # -------------------------------------------------------------------------------------- figures
 
 def plot_ca(out) -> list:
     """The report's figures in ``out/figures/``: lead-vehicle braking against the time gap, and the
-    per-scenario figures of :mod:`.plot` for the incursion and the right-turn conflict."""
-    from .plot import FIGURES_DIR, _figure, _save, load_batch, plot_scenario
-
+    per-scenario figures of :mod:`..plot` for the incursion and the right-turn conflict."""
     out = Path(out)
     traces, summary = load_batch(out)
     fig_dir = make_directory(out / FIGURES_DIR, "plot")
-    finished = summary[summary.outcome != "error"]
+    finished = summary[summary.outcome != FAILED]
     written = []
     m = ca_measures(traces[traces.run_id.isin(finished.run_id)], finished)
     lvb = m[m.scenario == LVB] if len(m) else m
@@ -489,101 +447,72 @@ def write_ca_report(out, wall_seconds: float | None = None, command: str | None 
     out = Path(out)
     traces, summary, state, finished = load_finished(out)
     m = ca_measures(traces, finished)
-    lines = ["# Reproduction report: collision avoidance", "",
-             "The experiment of Schumann et al., \"Active inference as a model of collision "
-             "avoidance behavior in human drivers\" (`docs/scenarios.md`), generated by "
-             "`aif-sumo reproduce --paper collision-avoidance` from the run outputs in this "
-             "directory (`summary.csv`, `traces.csv`); every number below is measured from them.", ""]
-    if command:
-        lines.append(f"- command: `{command}`")
-    lines.append(f"- controller: `{state.get('controller', '?')}`; overrides: "
-                 f"{', '.join(f'`{k}={v}`' for k, v in state.get('overrides', [])) or 'none'}")
-    per = summary.groupby("scenario", sort=False).size()
-    lines.append(f"- runs: {len(summary)} ({', '.join(f'{s}: {n}' for s, n in per.items())}), "
-                 f"{int((summary.outcome == 'error').sum())} failed")
-    lines.append(f"- machine: {machine()}")
-    if wall_seconds is not None:
-        text = f"- wall time: {wall_seconds:.0f} s ({wall_seconds / 60:.1f} min), runs, figures and report"
-        if resumed:
-            text += f"; {resumed} runs were already finished and not redone in this invocation"
-        lines.append(text)
-    if "wall_seconds" in summary and summary.wall_seconds.notna().any():
-        lines.append(f"- run time (wall_seconds) summed over runs: {summary.wall_seconds.sum():.0f} s "
-                     f"(median {summary.wall_seconds.median():.1f} s per run)")
+    runs = {s: n for s, n in summary.groupby("scenario", sort=False).size().items()}
+    lines = header("Reproduction report: collision avoidance",
+                   "The experiment of Schumann et al., \"Active inference as a model of collision "
+                   "avoidance behavior in human drivers\" (`docs/scenarios.md`), generated by "
+                   "`aif-sumo reproduce --paper collision-avoidance` from the run outputs in this "
+                   "directory (`summary.csv`, `traces.csv`); every number below is measured from "
+                   "them.", summary, state, runs, command, wall_seconds, resumed)
     lines += ["", "Responses: a brake response is the first planning step after the stimulus "
-              f"onset with `ego_accel` < {BRAKE_RESPONSE:g} m/s², a steer response the first with "
+              f"onset with `ego_accel` < {BRAKE_ACCEL:g} m/s², a steer response the first with "
               f"`|ego_delta|` ≥ {STEER_RESPONSE:g} rad; a response time is counted from the stimulus "
               "onset, the last planning step before the other vehicle's speed or heading first "
               "changes (one planning step of resolution).", ""]
+    lines += findings_section(ca_findings(m) if len(m) else [], "No finished runs.", with_paper=True)
+    lines += ["## Outcomes", "", outcome_table(labelled(summary)), ""]
+    lines += _braking_section(m) + _responses_section(m) + _emotion_section(m)
+    return write_markdown(out, lines + figure_section(out))
 
-    lines += ["## The paper's findings", ""]
-    found = ca_findings(m) if len(m) else []
-    if found:
-        held = sum(f.holds is True for f in found)
-        failed = sum(f.holds is False for f in found)
-        lines += [f"{held} of {len(found)} hold, {failed} do not, {len(found) - held - failed} "
-                  f"cannot be checked from these runs (n/a).", "",
-                  _table(["scenario", "variant", "paper", "paper's value", "criterion", "measured",
-                          "holds"],
-                         [[f.scenario, f.variant, f.statement, f.paper, f.criterion, f.measured,
-                           f.verdict] for f in found]), ""]
-    else:
-        lines += ["No finished runs.", ""]
 
-    lines += ["## Outcomes", "",
-              _table(["scenario", "variant", "runs", "collision", "avoided", "no_conflict", "error"],
-                     outcome_table(labelled(summary))), ""]
-
+def _braking_section(m) -> list[str]:
+    """Lead-vehicle braking: the median brake response time and the collisions per condition."""
     lvb = m[m.scenario == LVB] if len(m) else m
-    if len(lvb):
-        lines += ["## Lead-vehicle braking: response times and collisions", "",
-                  "Median brake response time in s (runs with a response) / collisions of runs, "
-                  "per initial speed (rows) and time gap (columns).", ""]
-        gaps = sorted(lvb.thw.dropna().unique())
-        rows = []
-        for speed, g in lvb.groupby("speed"):
-            cells = []
-            for gap in gaps:
-                c = g[np.isclose(g.thw, gap)]
-                cells.append(f"{_rt_cell(c.brake_rt)} / {int(c.collided.sum())} of {len(c)}"
-                             if len(c) else "")
-            rows.append([f"{speed:g} m/s"] + cells)
-        lines += [_table(["speed"] + [f"{gap:g} s" for gap in gaps], rows), ""]
+    if not len(lvb):
+        return []
+    gaps = sorted(lvb.thw.dropna().unique())
+    rows = []
+    for speed, g in lvb.groupby("speed"):
+        cells = []
+        for gap in gaps:
+            c = g[np.isclose(g.thw, gap)]
+            cells.append(f"{_rt_cell(c.brake_rt)} / {int(c.collided.sum())} of {len(c)}"
+                         if len(c) else "")
+        rows.append([f"{speed:g} m/s"] + cells)
+    return ["## Lead-vehicle braking: response times and collisions", "",
+            "Median brake response time in s (runs with a response) / collisions of runs, "
+            "per initial speed (rows) and time gap (columns).", "",
+            table(["speed"] + [f"{gap:g} s" for gap in gaps], rows), ""]
+
+
+def _responses_section(m) -> list[str]:
+    """The incursion and the right-turn conflict: response times and directions per variant."""
     other = m[m.scenario != LVB] if len(m) else m
-    if len(other):
-        lines += ["## Lateral incursion and right-turn conflict: responses", "",
-                  "Median response times in s from the stimulus onset (runs with that response).", "",
-                  _table(["scenario", "variant", "runs", "onset (s)", "brake", "steer", "steer left",
-                          "steer right", "collisions", "collisions without a response"],
-                         [[s, lab, str(len(g)), _fmt(_med(g.onset)), _rt_cell(g.brake_rt),
-                           _rt_cell(g.steer_rt), str(int((g.steer_dir == "left").sum())),
-                           str(int((g.steer_dir == "right").sum())), str(int(g.collided.sum())),
-                           str(int((g.collided & g.response_rt.isna()).sum()))]
-                          for (s, lab), g in other.groupby(["scenario", "label"], sort=False)]), ""]
+    if not len(other):
+        return []
+    return ["## Lateral incursion and right-turn conflict: responses", "",
+            "Median response times in s from the stimulus onset (runs with that response).", "",
+            table(["scenario", "variant", "runs", "onset (s)", "brake", "steer", "steer left",
+                   "steer right", "collisions", "collisions without a response"],
+                  [[s, lab, str(len(g)), fmt(median(g.onset)), _rt_cell(g.brake_rt),
+                    _rt_cell(g.steer_rt), str(int((g.steer_dir == "left").sum())),
+                    str(int((g.steer_dir == "right").sum())), str(int(g.collided.sum())),
+                    str(int((g.collided & g.response_rt.isna()).sum()))]
+                   for (s, lab), g in other.groupby(["scenario", "label"], sort=False)]), ""]
 
-    lines += ["## Emotions", "",
-              "No published paper reports these: the emotion model of `docs/emotion.md` run on the "
-              "collision-avoidance scenarios. Median over runs of the run's peak `arousal_norm` and "
-              "minimum valence (`min_valence` of the summary), the share of runs that visit each circumplex label, and the most "
-              "common label sequence (consecutive repeats merged).", ""]
-    if len(m) and "peak_arousal" in m and m.labels.map(len).any():
-        rows = []
-        for scenario, group, g in _emotion_rows(m):
-            visits = [_pct(float(g.labels.map(lambda seq, lab=lab: lab in seq).mean())) for lab in LABELS]
-            common, count = Counter(_sequence_text(seq) for seq in g.labels).most_common(1)[0]
-            rows.append([scenario, group, str(len(g)), _fmt(_med(g.peak_arousal)),
-                         _fmt(_med(g.min_valence) if "min_valence" in g else math.nan, 1)]
-                        + visits + [f"{common} ({count}/{len(g)})"])
-        lines += [_table(["scenario", "runs", "n", "peak arousal", "min valence"] + list(LABELS)
-                         + ["most common sequence"], rows), ""]
-    else:
-        lines += ["No emotion in the traces (the controller does not compute it).", ""]
 
-    figures = sorted((out / "figures").glob("*.png"))
-    if figures:
-        lines += ["## Figures", ""]
-        for fig in figures:
-            lines += [f"![{fig.stem}](figures/{fig.name})", ""]
-    path = out / "report.md"
-    write_atomic(path, ("\n".join(lines).rstrip() + "\n").encode("utf-8"))
-    return path
+def _emotion_section(m) -> list[str]:
+    """The emotions of each group of runs (:func:`_emotion_rows`): peak arousal, minimum
+    valence and the labels (:func:`~..findings.label_cells`)."""
+    lines = ["## Emotions", "",
+             "No published paper reports these: the emotion model of `docs/emotion.md` run on the "
+             "collision-avoidance scenarios. Median over runs of the run's peak `arousal_norm` and "
+             "minimum valence (`min_valence` of the summary), the share of runs that visit each circumplex label, and the most "
+             "common label sequence (consecutive repeats merged).", ""]
+    if not (len(m) and "peak_arousal" in m and m.labels.map(len).any()):
+        return lines + ["No emotion in the traces (the controller does not compute it).", ""]
+    rows = [[scenario, group, str(len(g)), fmt(median(g.peak_arousal)),
+             fmt(median(g.min_valence) if "min_valence" in g else math.nan, 1)] + label_cells(g.labels)
+            for scenario, group, g in _emotion_rows(m)]
+    return lines + [table(["scenario", "runs", "n", "peak arousal", "min valence"] + LABEL_COLUMNS,
+                          rows), ""]
