@@ -336,7 +336,9 @@ def _row(scenario: str, variant: str, runs: str, statement: str, check: tuple,
 
 
 def checks() -> list[Check]:
-    """Every finding of ``docs/findings.md`` the report checks, in the order of its table."""
+    """Every finding of ``docs/findings.md`` the report checks, in the order of its table.
+
+    Over 80 lines because it is the table itself, one row per finding, written as data."""
     LI, IS, C, N = "lateral_incursion", "intersection", "compliant", "noncompliant"
     brake = f"median first time of ego_accel ≤ {BRAKE_ACCEL:g} m/s²,"
     rows = [
