@@ -59,6 +59,7 @@ from ..model.kinematics import EGO_LIMITS, bicycle_step, clip_controls
 from ..model.params import resolve_params
 from ..model.road import RouteEnd
 from .controllers import check_ego_marker, make_controller
+from .gui import LiveView, check_display, gui_options
 from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
 from .metrics import Tally, Truth, measure
@@ -459,8 +460,6 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     run.out_dir = out_dir
     trace_columns = None
     if gui:
-        from .gui import LiveView, check_display, gui_options
-
         check_display()
         options, follow = gui_options(scenario, out_dir)
         sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
