@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+import aif_controller
+
 from ..cosim.outputs import FAILED, OUTCOMES, write_atomic
 from ..model.emotion import LABELS
 from .batch import load_state
@@ -91,6 +93,12 @@ def per_run(traces, summary, measure: Callable[..., dict]):
     if not rows:
         return summary.iloc[0:0]
     return summary.merge(pd.DataFrame(rows), on="run_id", how="inner")
+
+
+def scenarios_root() -> Path:
+    """The ``scenarios/`` directory the papers' experiments run, beside the package in a checkout
+    of the repository."""
+    return Path(aif_controller.__file__).resolve().parents[1] / "scenarios"
 
 
 def load_finished(out, batch=None):

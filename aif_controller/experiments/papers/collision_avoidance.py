@@ -36,8 +36,6 @@ from pathlib import Path
 
 import numpy as np
 
-import aif_controller
-
 from ...cosim.controllers import check_controller
 from ...cosim.outputs import FAILED, make_directory
 from ...errors import UserError
@@ -45,7 +43,7 @@ from ..batch import EXECUTORS, _check_state, check_overrides, execute_specs, is_
 from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, Check, Finding, brakes, evaluate,
                         figure_section, findings_section, first, fmt, header, label_cells,
                         label_sequence, load_finished, median, outcome_table, pct, per_run,
-                        plan_rows, table, write_markdown)
+                        plan_rows, scenarios_root, table, write_markdown)
 from ..plot import FIGURES_DIR, _figure, _save, load_batch, plot_scenario
 
 PAPER = "collision-avoidance"
@@ -66,15 +64,11 @@ _CONDITION = re.compile(r"v(?P<v>\d+(?:\.\d+)?)_thw(?P<g>\d+(?:\.\d+)?)$")
 
 # -------------------------------------------------------------------------------- experiment
 
-def _scenario_root() -> Path:
-    return Path(aif_controller.__file__).resolve().parents[1] / "scenarios"
-
-
 def experiment_configs(only=()) -> list[tuple[Path, int]]:
     """``(sumocfg, paper's runs)`` of every condition, in the order of :data:`EXPERIMENT`, kept by
     the ``only`` globs on ``scenario/variant`` if any; a UserError if a file is missing or a glob
     keeps nothing."""
-    root = _scenario_root()
+    root = scenarios_root()
     found = []
     for scenario, variants, runs in EXPERIMENT:
         if isinstance(variants, str):

@@ -36,15 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-import aif_controller
-
 from ...errors import UserError
 from ...model.params import DriverParams
 from ..batch import is_finished, load_state, plan_runs, run_batch
 from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, Check, Finding, brakes, evaluate,
                         figure_section, findings_section, first, fmt, has, header, label_cells,
                         label_sequence, load_finished, median_n, outcome_table, pct, per_run,
-                        plan_rows, share, subsequence, table, write_markdown)
+                        plan_rows, scenarios_root, share, subsequence, table,
+                        write_markdown)
 from ..plot import load_batch, start_plots
 
 PAPER = "emotion"
@@ -510,7 +509,7 @@ def _labels_section(m) -> list[str]:
 
 def paper_scenarios() -> list[Path]:
     """The four sumocfgs of the paper's experiment, from the ``scenarios/`` beside the package."""
-    root = Path(aif_controller.__file__).resolve().parents[1] / "scenarios"
+    root = scenarios_root()
     cfgs = [root / s / f"{v}.sumocfg" for s in PAPER_SCENARIOS for v in PAPER_VARIANTS]
     missing = [str(c) for c in cfgs if not c.is_file()]
     if missing:
