@@ -77,5 +77,9 @@ def test_findings_on_synthetic_measures():
     def verdict(m):
         return {f.statement: f.holds for f in report.findings(m)}["arousal peaks near 3.8 s"]
 
-    assert verdict(measures(3.6)) is True
-    assert verdict(measures(6.0)) is False
+    # the report's table states the criterion "3.8 ± 1 s": just inside holds, just outside
+    # does not, either side (a looser or tighter tolerance, or a one-sided test, fails here)
+    for off in (0.0, 0.95, -0.95):
+        assert verdict(measures(3.8 + off)) is True, off
+    for off in (1.05, -1.05, 2.2):
+        assert verdict(measures(3.8 + off)) is False, off
