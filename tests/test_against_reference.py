@@ -86,13 +86,17 @@ def test_state_compliance_is_the_reference(net, row):
 
 
 CASES = [(net, row, cap, la) for net in NETS for row in (False, True)
-         for cap in (1.0, P.norm_p_gross) for la in (2.0, 0.0)]
+         for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for la in (2.0, 0.0)]
 
 
+@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "stepwise"])
 @pytest.mark.parametrize("net,row,cap,lookahead", CASES)
-def test_candidates_and_transition_are_the_reference(net, row, cap, lookahead):
+def test_candidates_and_transition_are_the_reference(net, row, cap, lookahead, one_call,
+                                                     monkeypatch):
     """The norm-scored candidates and the drawn transition, from the same generator state,
-    with and without a stop line, trusted and not, with and without look-ahead."""
+    with and without a stop line, trusted, capped and no longer trusted, with and without
+    look-ahead, in one compiled call and step by step."""
+    prod.set_one_call(monkeypatch, one_call)
     road = road_of(net)
     params = replace(P, norm_lookahead=lookahead)
     rng = seeded("candidates", net, row, cap, lookahead)
@@ -385,6 +389,7 @@ def test_route_following_is_the_reference(net, one_call, monkeypatch):
                           road.seg_heading[k] + rng.normal(0, 0.2), rng.uniform(0, 18),
                           rng.normal(0, 0.1)])
         many = prod.route_following(start, ego, P, specs)
+        np.testing.assert_array_equal(prod.route_following(start, ego, P, specs[2:3])[0], many[2])
         for got, (g, offset, brake) in zip(many, specs):
             want = r_route.route_following(start, ego, P, g, offset, brake)
             np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)

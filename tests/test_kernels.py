@@ -1,7 +1,7 @@
-"""The compiled prediction kernels against the plain numpy code they replaced
-(``slow_reference``), on random particles around both shipped nets, with and without a stop line
-to respect, with trust lost, and without look-ahead. Same generator seed, same draws: the
-results must agree to floating-point noise (in practice they agree to the last bit)."""
+"""The compiled kernels' own properties: their ways of computing one quantity agree, their
+culling drops no pair that counts, and where a test compares them with a plain computation of
+the quantity, the independent references of ``tests/reference`` are that computation (the
+whole kernels against them: ``tests/test_against_reference.py``)."""
 from __future__ import annotations
 
 import math
@@ -13,7 +13,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-import slow_reference as ref
+from reference import collision as r_collision
+from reference import motor as r_motor
+from reference import prediction as r_pred
+from reference import route as r_route
+from reference import safety as r_safety
 from aif_controller.model import belief as bf
 from aif_controller.model.norms import NormContext
 from aif_controller.model.params import resolve_params
@@ -48,8 +52,24 @@ def random_case(road: Road, rng: np.random.Generator, row: bool, n: int = 40):
     return p, ctx
 
 
-CASES = [(net, row, cap, lookahead) for net in NETS for row in (False, True)
-         for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for lookahead in (2.0, 0.0)]
+def ref_candidates(model, p, rng):
+    """The reference's candidates of the particles ``p`` under the transition ``model``."""
+    return r_pred.candidates(model.road, model.ctx, model.cap, p, rng, model.sigma_accel,
+                             model.sigma_steer_rate, model.params, steer_walk=model.steer_walk,
+                             accel_decay=model.accel_decay, steer_decay=model.steer_decay)
+
+
+def ref_transition(model, p, rng):
+    """The reference's transition of the particles ``p`` under ``model``."""
+    return r_pred.transition(model.road, model.ctx, model.cap, p, rng, model.sigma_accel,
+                             model.sigma_steer_rate, model.params, steer_walk=model.steer_walk,
+                             accel_decay=model.accel_decay, steer_decay=model.steer_decay)
+
+
+def close32(a, b, scale):
+    """Agreement to single precision's rounding at the magnitude ``scale``."""
+    np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-5,
+                               atol=1e-5 * scale)
 
 
 @pytest.fixture(params=[True, False], ids=["one-call", "stepwise"])
@@ -59,45 +79,6 @@ def one_call(request, monkeypatch):
     from aif_controller.model import kernels
     monkeypatch.setattr(kernels, "ONE_CALL", request.param)
     return request.param
-
-
-@pytest.mark.parametrize("net,row,cap,lookahead", CASES)
-def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead, one_call):
-    road = Road.from_net_file(NETS[net])
-    params = replace(P, norm_lookahead=lookahead)
-    rng = np.random.default_rng(zlib.crc32(repr((net, row, cap, lookahead)).encode()))  # hash() varies per process
-    scores = set()
-    for trial in range(6):
-        p, ctx = random_case(road, rng, row)
-        model = bf.Transition(road, ctx, cap, 1.5, 0.3, params, steer_walk=bool(trial % 2),
-                              accel_decay=0.9, steer_decay=(1.0, 0.8)[trial % 4 // 2])
-        seed = int(rng.integers(2**32))
-        s_ref, sc_ref = ref.candidates(model, p, np.random.default_rng(seed))
-        s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
-        np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
-        np.testing.assert_array_equal(sc_new, sc_ref)
-        t_ref = ref.transition(model, p, np.random.default_rng(seed))
-        t_new = bf.transition(model, p, np.random.default_rng(seed))
-        np.testing.assert_allclose(t_new, t_ref, rtol=1e-12, atol=1e-12)
-        scores |= set(np.unique(sc_ref))
-    if cap == 1.0:
-        # the cases exercise every branch: compliant, marginal and gross candidates (and with
-        # a stop line the products of the two norms)
-        levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
-        assert levels <= scores <= ({a * b for a in levels for b in levels} if row else levels)
-
-
-def test_log_likelihood_matches_the_reference():
-    """The belief update's log-likelihood (``kernels.log_likelihood``) against the numpy code,
-    to the last bit, headings far apart and wrapped among them."""
-    rng = np.random.default_rng(4)
-    for _ in range(20):
-        obs = np.array([*rng.normal(0, 50, 2), rng.uniform(-np.pi, np.pi), rng.uniform(0, 20)])
-        s = np.empty((2400, 7))
-        s[:, :2] = obs[:2] + rng.normal(0, rng.choice([0.1, 1.0, 10.0]), (2400, 2))
-        s[:, 2] = obs[2] + rng.normal(0, rng.choice([0.01, 3.0]), 2400)
-        s[:, 3:] = rng.normal(obs[3], 1.0, (2400, 4))
-        np.testing.assert_array_equal(bf.log_likelihood(obs, s, P), ref.log_likelihood(obs, s, P))
 
 
 @pytest.mark.parametrize("net", list(NETS))
@@ -120,43 +101,6 @@ def test_state_compliance_matches_numpy(net, row):
     # with a stop line the two norms multiply (docs/model.md, Transition model)
     products = {a * b for a in levels for b in levels} if row else levels
     assert levels <= seen <= products
-
-
-@pytest.mark.parametrize("net", list(NETS))
-def test_predict_matches_the_reference(net, one_call):
-    road = Road.from_net_file(NETS[net])
-    rng = np.random.default_rng(7)
-    # trusted, and no longer trusted (the held steering angle decays, docs/model.md)
-    for row, cap in ((False, 1.0), (True, 1.0), (False, P.norm_p_gross)):
-        p, ctx = random_case(road, rng, row, n=P.particles)
-        belief = bf.Belief(p, np.full(len(p), 1.0 / len(p)), 4.2, 1.72)
-        ra, rb = np.random.default_rng(3), np.random.default_rng(3)
-        a = ref.predict(belief, road, ctx, cap, 12, P, ra)
-        b = bf.predict(belief, road, ctx, cap, 12, P, rb)
-        np.testing.assert_array_equal(b, a)
-        # the whole horizon's numbers drawn at once leave the stream where step by step does
-        assert ra.bit_generator.state == rb.bit_generator.state
-
-
-@pytest.mark.parametrize("seed", range(3))
-def test_pcg64_draws_are_numpy_s(seed):
-    """The compiled PCG64 and ziggurat draw numpy's numbers (millions of normals: the
-    ziggurat's rare branches, its tail and wedges, are taken thousands of times) and leave the
-    generator where numpy does, whatever it drew before (its buffered 32-bit half too)."""
-    from aif_controller.model import kernels
-    rng, ref_rng = np.random.default_rng(seed), np.random.default_rng(seed)
-    for g in (rng, ref_rng):
-        g.standard_normal(seed)
-        g.integers(0, 10, dtype=np.uint32)  # leaves a buffered uint32
-    for uniforms in (True, False):
-        st = kernels.pcg64_state(rng)
-        z, u = kernels.draw_pcg64(st, 75, 32, 250, uniforms)
-        kernels.set_pcg64_state(rng, st)
-        z_ref, u_ref = ref.draw_normals(ref_rng, 75, 32, 250, uniforms)
-        np.testing.assert_array_equal(z, z_ref)
-        np.testing.assert_array_equal(u, u_ref)
-        assert rng.bit_generator.state == ref_rng.bit_generator.state
-    assert kernels.pcg64_state(np.random.Generator(np.random.MT19937(seed))) is None
 
 
 def test_without_the_ziggurat_tables_the_numpy_draws_run(monkeypatch):
@@ -190,9 +134,10 @@ def test_collision_terms_match_the_reference(seed):
                                 (slice(h - 1, h), [rng.random((1, n)) < 0.3 for _ in others]),
                                 (slice(0, h - 1), None)):
         e = ego[:, : len(range(h)[step_slice])]
-        g_ref, hits_ref = ref.collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
+        g_ref, hits_ref = r_collision.collision_terms(e, 4.2, 1.72, others, P, step_slice,
+                                                      already)
         g_new, hits_new = collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
-        np.testing.assert_allclose(g_new, g_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(g_new, g_ref, rtol=1e-12, atol=1e-9)
         for a, b in zip(hits_new, hits_ref):
             np.testing.assert_array_equal(a, b)
         if step_slice == slice(None):
@@ -242,7 +187,7 @@ def test_rollout_matches_stepping(shape, grip, one_call):
 @pytest.mark.parametrize("seed", range(3))
 def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatch):
     """A policy evaluation's executed policies and rollout in one call
-    (``planner._executed_rollout``) are the plain-Python motor filter (``slow_reference``)
+    (``planner._executed_rollout``) are the plain-Python motor filter (``reference.motor``)
     and H steps of ``bicycle_step``, to the last bit, from pedal states on either pedal and
     mid-hold, with commands that cross the hold's acceleration and exceed the jerk and the
     actuation limits; and the same as the two calls it replaced (``executed``, ``rollout``)."""
@@ -263,10 +208,10 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
         ego = EgoModel(road, 4.2, 1.72, 15.0, np.zeros(0, dtype=int), np.zeros(0, dtype=int),
                        pedals=pedals)
         done, traj, box = _executed_rollout(state, policies, ego, P)
-        for a, b in zip(box, ref.ego_box(traj)):
+        for a, b in zip(box, r_safety.ego_box(traj)):
             np.testing.assert_array_equal(a, b)
-        a, _, _ = ref.motor_filter(policies[..., 0], pedals.accel, pedals.side, pedals.held,
-                                   P.pedal_hold_accel, P.pedal_hold_time, P.jerk_max, P.dt)
+        a, _, _ = r_motor.motor_filter(policies[..., 0], pedals.accel, pedals.side, pedals.held,
+                                       P.pedal_hold_accel, P.pedal_hold_time, P.jerk_max, P.dt)
         np.testing.assert_array_equal(done[..., 0], a)
         np.testing.assert_array_equal(done[..., 1], policies[..., 1])
         s = np.broadcast_to(state, (m, 5))
@@ -303,99 +248,6 @@ def test_within_is_the_wrapped_test():
 
 
 @pytest.mark.parametrize("net", list(NETS))
-def test_lane_term_matches_the_reference(net):
-    from aif_controller.model.planner import EgoModel, lane_term
-
-    road = Road.from_net_file(NETS[net])
-    rng = np.random.default_rng(11)
-    for _ in range(5):
-        centre = road.seg_a[rng.integers(len(road.seg_a))]
-        near = road.segments_near(centre, 60.0)
-        route = near[rng.random(len(near)) < 0.5]
-        # normal lanes that do not lead on (as Road.lanes_off_route gives: never a junction's)
-        off = (rng.random(len(road.lane_ids)) < 0.3) & ~road.lane_internal
-        ego = EgoModel(road, 4.2, 1.72, 15.0, route, near, off_route=off)
-        s = np.zeros((400, 5))
-        s[:, :2] = centre + rng.normal(0, 8.0, (400, 2))
-        s[:, 2] = rng.uniform(-4, 4, 400)
-        s[:, 3] = rng.uniform(0.0, 2.0, 400)  # standing and moving, inside junctions too
-        # lanes inside junctions as wide as they are: the plain term knows no junction widening
-        flat = replace(P, junction_lane_width_factor=1.0)
-        np.testing.assert_allclose(lane_term(ego, s, flat)[0], ref.lane_term(ego, s, flat),
-                                   rtol=1e-12, atol=1e-9)
-
-
-@pytest.mark.parametrize("net", list(NETS))
-def test_ego_terms_match_numpy(net):
-    """The ego terms and the lane term of :func:`kernels.ego_terms` and
-    :func:`kernels.lane_terms` are those of the numpy code they replaced, to the last bit:
-    states on and off the route, aligned and not, standing and moving inside junctions, with
-    and without a stop line, on lanes that lead on and lanes that do not, at a cost-to-go
-    weight of the speed term too."""
-    from aif_controller.model.planner import EgoModel, _ego_terms, lane_term
-    from aif_controller.model.rules import StopLine
-
-    road = Road.from_net_file(NETS[net])
-    rng = np.random.default_rng(12)
-    for trial in range(6):
-        centre = road.seg_a[rng.integers(len(road.seg_a))]
-        near = road.segments_near(centre, 60.0)
-        route = near[rng.random(len(near)) < 0.5] if trial < 5 else near[:0]
-        stop = StopLine(centre, np.array([1.0, 0.0]), "red") if trial % 2 else None
-        off = (rng.random(len(road.lane_ids)) < 0.3) & ~road.lane_internal if trial % 3 else None
-        ego = EgoModel(road, 4.2, 1.72, rng.uniform(5, 20), route, near, stop, off_route=off)
-        s = np.zeros((7, 60, 5))
-        s[..., :2] = centre + rng.normal(0, 8.0, (7, 60, 2))
-        heading = road.seg_heading[rng.choice(near)] if len(near) else 0.0
-        s[..., 2] = np.where(rng.random((7, 60)) < 0.5, heading + rng.normal(0, 0.3, (7, 60)),
-                             rng.uniform(-4, 4, (7, 60)))
-        s[..., 3] = rng.choice([0.0, 0.5, 3.0, 12.0, 25.0]) + rng.uniform(0.0, 2.0, (7, 60))
-        s[..., 4] = rng.normal(0, 0.1, (7, 60))
-        u = rng.normal(0, 2.0, (7, 60, 2)) * rng.choice([0.01, 1.0], (7, 60, 1))
-        for params, weight in ((P, 1.0), (replace(P, junction_lane_width_factor=1.0), 3.7)):
-            want, want_k = ref.ego_terms_numpy(ego, s, u, params, weight)
-            got, got_k = _ego_terms(ego, s, u, params, weight)
-            np.testing.assert_array_equal(got, want)
-            np.testing.assert_array_equal(got_k, want_k)
-            w_lane, w_kappa = ref.lane_term_numpy(ego, s.reshape(-1, 5), params)
-            g_lane, g_kappa = lane_term(ego, s.reshape(-1, 5), params)
-            np.testing.assert_array_equal(g_lane, w_lane)
-            np.testing.assert_array_equal(g_kappa, w_kappa)
-
-
-@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "numpy-loop"])
-@pytest.mark.parametrize("net", list(NETS))
-def test_route_following_matches_the_reference(net, one_call, monkeypatch):
-    """The anchors of a replan, stepped together, are the policies of the plain loop (a kernel
-    for its nearest-sample and curve look-ups), one by one, to the last bit: in one compiled
-    call and in the numpy loop (``kernels.ONE_CALL``)."""
-    from aif_controller.model import kernels
-    monkeypatch.setattr(kernels, "ONE_CALL", one_call)
-    from aif_controller.model.planner import (BRAKE_ANCHORS, SPEED_GAIN, EgoModel,
-                                              route_following, route_following_many)
-
-    road = Road.from_net_file(NETS[net])
-    rng = np.random.default_rng(13)
-    swerve = 3.0 * (np.arange(P.horizon) < 15)
-    specs = ([(SPEED_GAIN, 0.0, None), (0.2, 0.0, None), (SPEED_GAIN, swerve, None),
-              (SPEED_GAIN, -swerve, None)] + [(SPEED_GAIN, 0.0, b) for b in BRAKE_ANCHORS])
-    for trial in range(5):
-        k = rng.integers(len(road.seg_a))
-        near = road.segments_near(road.seg_a[k], 120.0)
-        route = near[road.seg_lane[near] == road.seg_lane[k]] if trial < 4 else near[:0]
-        ego = EgoModel(road, 4.2, 1.72, 15.0, route, near)
-        start = np.array([*(road.seg_a[k] + rng.normal(0, 1.0, 2)),
-                          road.seg_heading[k] + rng.normal(0, 0.2), rng.uniform(0, 18),
-                          rng.normal(0, 0.1)])
-        many = route_following_many(start, ego, P, specs)
-        for got, (gain, offset, brake) in zip(many, specs):
-            plain = ref.route_following(start, ego, P, gain=gain, offset=offset, brake=brake)
-            np.testing.assert_array_equal(got, plain)
-        np.testing.assert_array_equal(route_following(start, ego, P, offset=swerve), many[2])
-        assert trial == 4 or np.abs(many[:, :, 1]).max() > 0  # the steering is exercised
-
-
-@pytest.mark.parametrize("net", list(NETS))
 def test_route_lookup_by_blocks_is_the_plain_search(net):
     """The route look-ups through the samples' blocks give the indices and curvatures of the
     plain search over every sample: the nearest aligned sample of points near and far from
@@ -428,10 +280,8 @@ def test_route_lookup_by_blocks_is_the_plain_search(net):
         j, j2, k_ahead = kernels.route_lookup(pts, dirs, kappa, blocks, size, s, c, sn, fx, fy,
                                               COS_ALIGNED, CURVE_DECEL)
         for i in range(a):
-            assert j[i] == ref.nearest_aligned(pts, dirs, s[i, 0], s[i, 1], c[i], sn[i],
-                                               COS_ALIGNED)
-            assert j2[i] == ref.nearest_aligned(pts, dirs, fx[i], fy[i], c[i], sn[i],
-                                                COS_ALIGNED)
+            assert j[i] == r_route.nearest_aligned(pts, dirs, s[i, 0], s[i, 1], c[i], sn[i])
+            assert j2[i] == r_route.nearest_aligned(pts, dirs, fx[i], fy[i], c[i], sn[i])
             v = s[i, 3]
             reach = v * v / (2.0 * CURVE_DECEL) + v + 5.0
             rel = pts - s[i, :2]
@@ -482,9 +332,9 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
     ego, traj, bunch, kappa = safety_case(rng, m, far=far)
     in_path = 0
     for k, traj in ((None, traj), (kappa, traj), (None, bunch), (kappa, bunch)):
-        want_d, want_c = ref.safety_deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
+        want_d, want_c = r_safety.deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
         got_d, got_c = _safety_deficit(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
-        np.testing.assert_array_equal(got_d, np.asarray(want_d, dtype=np.float32))
+        close32(got_d, want_d, P.safety_min_gap)
         np.testing.assert_array_equal(got_c, want_c)
         in_path += int((want_d > 0).sum())
     assert in_path > 20 and (want_d == 0).mean() > 0.5  # both branches exercised
@@ -525,9 +375,9 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
     traj[..., 1] = cy + spread[..., 0] * np.sin(phi) + spread[..., 1] * np.cos(phi)
     traj[..., 2] = phi + rng.choice([0.0, np.pi, 1.2], (n, 1))
     traj[..., 3] = rng.uniform(0, 20, (n, h))
-    want_d, want_c = ref.safety_deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
+    want_d, want_c = r_safety.deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
     got_d, got_c = _safety_deficit(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
-    np.testing.assert_array_equal(got_d, np.asarray(want_d, dtype=np.float32))
+    close32(got_d, want_d, P.safety_min_gap)
     np.testing.assert_array_equal(got_c, want_c)
     assert (want_d > 0).sum() > 20 and want_c.sum() > 0
     path = _ego_path(ego, 4.2, P)
@@ -637,7 +487,7 @@ def test_standstill_matches_numpy():
 def test_safety_accumulation_matches_numpy(seed):
     """The safety term's sums over the vehicles, the standstill and the comfort of the actions
     after a contact (:func:`kernels.safety_add`, :func:`kernels.safety_end`) are the numpy
-    code they replaced (``slow_reference.safety_accumulate``), to the last bit: sums above 1,
+    reference's (``reference.safety.accumulate``): sums above 1,
     particles in contact before the first step for all policies or each, actions beyond the
     comfort terms' knees, a NaN, without actions, and with no contact at all."""
     from aif_controller.model import kernels
@@ -657,7 +507,7 @@ def test_safety_accumulation_matches_numpy(seed):
         befores = [np.zeros((1, n), dtype=bool), rng.random((1, n)) < 0.2 * contact,
                    rng.random((m, n)) < 0.1 * contact]
         for act in (actions, None):
-            want = ref.safety_accumulate(traj, 15.0, sums, befores, weights, P, act)
+            want = r_safety.accumulate(traj, 15.0, sums, befores, weights, P, act)
             g, free, free0 = np.zeros((m, h)), np.ones((m, h)), np.ones((m, 1))
             for (u_sum, seen_sum), before, w in zip(sums, befores, weights):
                 kernels.safety_add(g, free, u_sum, seen_sum, P.g_safety)
@@ -709,8 +559,8 @@ def test_touched_are_the_contacts(seed):
     got = _touched(ego_traj[:, :11], ego, others, P)
     touched = 0
     for o, mask in zip(others, got):
-        want = ref.safety_deficit_pairs(ego_traj[:, :11], 4.2, 1.72, o.traj[:, :11], o.length,
-                                        o.width, P)[1].any(axis=1)
+        want = r_safety.deficit_pairs(ego_traj[:, :11], 4.2, 1.72, o.traj[:, :11], o.length,
+                                      o.width, P)[1].any(axis=1)
         np.testing.assert_array_equal(mask, want)
         touched += int(want.sum())
     assert touched > 0
@@ -735,9 +585,9 @@ def test_safety_terms_match_the_reference(seed):
                                  (slice(h - 1, h), [rng.random((m, n)) < 0.2 for _ in others])):
         e = ego[:, step_slice]
         k = kappa[:, step_slice]
-        want = ref.safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k)
+        want = r_safety.safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k)
         got = safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k, wb)
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+        close32(got, want, abs(P.g_safety))
         assert (want < 0).any()
 
 
@@ -785,13 +635,15 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
                          (along, lane, np.zeros((m, h))), (along, apart, np.zeros((m, h)))):
         weights = rng.dirichlet(np.ones(n))
         other = Other("a", o_traj, weights, 4.5, 1.8)
+        pairs = r_safety.deficit_pairs(e, 4.2, 1.72, o_traj, 4.5, 1.8, P, k)
         for collided in (np.zeros((1, n), dtype=bool), rng.random((1, n)) < 0.2,
                          rng.random((m, n)) < 0.1):
             path = _ego_path(e, 4.2, P, k, wb)
             got = _safety_sums(path, 4.2, 1.72, other, slice(None), P, collided)
-            want = ref.safety_sums(e, 4.2, 1.72, o_traj, 4.5, 1.8, weights, collided, P, k)
-            np.testing.assert_array_equal(got[0], want[0])
-            np.testing.assert_array_equal(got[1], want[1])
+            want = r_safety.sums(e, 4.2, 1.72, o_traj, 4.5, 1.8, weights, collided, P, k,
+                                 pairs=pairs)
+            close32(got[0], want[0], 1.0)
+            np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-12)
             assert (want[0] > 0).any() and ((want[0] > 0) & (want[1] < want[0])).any()
             if o_traj is apart:  # the steps out of reach are skipped, their contacts kept
                 near = _near(path, 4.2, 1.72, 4.5, 1.8,
@@ -821,7 +673,7 @@ def test_ego_path_matches_numpy(seed):
         nan = traj.copy()
         nan[rng.random((m, h, 5)) < 0.02] = np.nan
         for t in (traj, nan, -np.abs(traj)):
-            got, want = kernels.ego_box(np.ascontiguousarray(t)), ref.ego_box(t)
+            got, want = kernels.ego_box(np.ascontiguousarray(t)), r_safety.ego_box(t)
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
             assert got[2] == want[2] or (np.isnan(got[2]) and np.isnan(want[2]))
@@ -830,7 +682,7 @@ def test_ego_path_matches_numpy(seed):
             kappa = np.where(rng.random((m, h)) < share, np.nan, rng.normal(0, 0.05, (m, h)))
             k = kappa.astype(np.float32)[:, :, None]
             got = _path_circle(e32, wb, k)[5]
-            want = ref.path_kappa(e32, wb, k)
+            want = r_safety.path_kappa(e32, wb, k)
             assert got.dtype == want.dtype
             np.testing.assert_array_equal(got, want)
 
@@ -990,12 +842,12 @@ def test_near_box_matches_numpy():
         if trial % 5 == 0:
             sx[rng.random(h) < 0.3] = np.nan
         reach = float(rng.uniform(0, 40))
-        want = ref.near(lo, hi, sx, sy, srad, sreach, reach)
+        want = r_safety.near(lo, hi, sx, sy, srad, sreach, reach)
         assert kernels.near_box(lo, hi, sx, sy, srad, sreach, reach) == want
         decided.add(want)
         steps = kernels.near_steps(lo, hi, sx, sy, srad, sreach, reach)
         assert [bool(x) for x in steps] == [
-            ref.near(lo[k:k + 1], hi[k:k + 1], sx[k:k + 1], sy[k:k + 1], srad[k:k + 1],
+            r_safety.near(lo[k:k + 1], hi[k:k + 1], sx[k:k + 1], sy[k:k + 1], srad[k:k + 1],
                      sreach[k:k + 1], reach) for k in range(h)]
     assert decided == {True, False}
 
@@ -1025,7 +877,7 @@ def test_particles_of_a_slice_are_the_sliced_ones():
 @pytest.mark.parametrize("single", [True, False])
 def test_lane_bounds_decide_as_the_states(single):
     """The bounds that score a candidate without its states (``kernels._lane_bounds``) against
-    the plain scores of those states (``slow_reference.candidates``): every value they decide
+    the plain scores of those states (``reference.prediction.candidates``): every value they decide
     is the plain one; with one segment in reach they decide compliant, marginal and gross
     candidates (most of them), with more only compliant ones. The same from the steering
     angles, the slip angles bounded without a library call (``kernels._slip_bound``): nearly
@@ -1053,7 +905,7 @@ def test_lane_bounds_decide_as_the_states(single):
         ctx = NormContext(segs, np.zeros(0, dtype=int), 0.0, 4.2, 1.72)
         model = bf.Transition(road, ctx, 1.0, 1.5, 0.1, params, steer_walk=False)
         seed = int(rng.integers(2**32))
-        _, want = ref.candidates(model, p, np.random.default_rng(seed))
+        _, want = ref_candidates(model, p, np.random.default_rng(seed))
         z, _ = kernels.draw_normals(np.random.default_rng(seed), n, P.norm_candidates, 1, False)
         a, _, d1, beta = bf._controls(model, p, z[0])
         args = model.kernel_args
@@ -1148,12 +1000,12 @@ def test_scores_before_a_stop_line_match_the_reference(net, one_call):
         model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P, steer_walk=bool(trial % 2),
                               accel_decay=0.9, steer_decay=1.0)
         seed = int(rng.integers(2**32))
-        s_ref, sc_ref = ref.candidates(model, p, np.random.default_rng(seed))
+        s_ref, sc_ref = ref_candidates(model, p, np.random.default_rng(seed))
         s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
         np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(sc_new, sc_ref)
         np.testing.assert_array_equal(bf.transition(model, p, np.random.default_rng(seed)),
-                                      ref.transition(model, p, np.random.default_rng(seed)))
+                                      ref_transition(model, p, np.random.default_rng(seed)))
         scores |= set(np.unique(sc_ref))
     levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
     assert {a * b for a in levels for b in levels} <= scores | {P.norm_p_gross ** 2}

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import slow_reference as ref
 from aif_controller.model import looming as lm
 from aif_controller.model.driver import Driver, Percept
 from aif_controller.model.params import resolve_params
 from aif_controller.model.planner import Other
 from aif_controller.model.road import Road
+from reference import looming as r_looming
 
 NET = Path(__file__).resolve().parents[1] / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"
 P = resolve_params([("observation_model", "looming", "test")]).driver
@@ -159,7 +159,7 @@ def test_a_belief_from_looming_observations_tracks_an_oncoming_car():
 
 def test_jacobian_is_the_finite_difference_of_the_observation():
     ego, other = _random_pairs(np.random.default_rng(2), 100)
-    j = ref.jacobian(ego, other, W, P)
+    j = r_looming.analytic_jacobian(ego, other, W, P.looming_threshold)
     seen = np.abs(lm.angle_and_rate(ego, other, W)[1]) >= 1.5 * P.looming_threshold
     for c, h in enumerate((1e-4, 1e-4, 1e-6, 1e-4)):
         up, down = other.copy(), other.copy()
@@ -172,7 +172,7 @@ def test_jacobian_is_the_finite_difference_of_the_observation():
     assert np.all(j[below, 2] == 0.0)
 
 
-def test_epistemic_kernel_matches_slow_reference():
+def test_epistemic_kernel_matches_the_reference():
     rng = np.random.default_rng(6)
     for case in range(5):
         ego = np.zeros((7, 12, 5))
@@ -187,4 +187,6 @@ def test_epistemic_kernel_matches_slow_reference():
         traj[..., 3] = np.abs(rng.uniform(0, 25) + rng.normal(0, 1, (40, 12)))
         others = [Other("o", traj, rng.dirichlet(np.ones(40)), 4.2, W)]
         fast = lm.epistemic_value(ego, others, P)
-        assert np.allclose(fast, ref.looming_epistemic_value(ego, others, P), rtol=1e-9, atol=1e-12)
+        # the reference's Jacobian is the finite difference of the observation
+        want = r_looming.epistemic_value(ego, others, lm.sigma(P), P.looming_threshold)
+        assert np.allclose(fast, want, rtol=1e-5, atol=1e-7)

@@ -1,6 +1,6 @@
 """Human motor limits (docs/model.md, "Motor limits"): the pedal-transition hold and the jerk
 limit, on the controls the driver executes and on every policy it predicts; the compiled filter
-against the plain-Python one of ``slow_reference``."""
+against the plain-Python one of ``reference.motor``."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import slow_reference as ref
 from aif_controller.errors import UserError
 from aif_controller.model import kernels, motor
 from aif_controller.model.driver import Driver
 from aif_controller.model.params import resolve_params
 from aif_controller.model.planner import EgoModel, Other, cem_replan, evaluate
 from aif_controller.model.road import Road
+from reference import motor as r_motor
 
 NET = Path(__file__).resolve().parents[1] / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"
 #: the collision-avoidance model's hold (off by default, docs/model.md "Motor limits")
@@ -46,7 +46,7 @@ def assert_human(accel, start=motor.MotorState(), n_hold=motor.hold_steps(P)):
         last, at_a0 = pedal, 0
 
 
-def test_kernel_matches_slow_reference():
+def test_kernel_matches_the_reference():
     rng = np.random.default_rng(3)
     for case in range(60):
         n, h = 7, int(rng.integers(1, 40))
@@ -60,7 +60,7 @@ def test_kernel_matches_slow_reference():
         side, held = int(rng.choice([-1, 0, 1])), int(rng.integers(0, 4))
         n_hold = int(np.ceil(hold / dt - 1e-9))
         fast = kernels.motor_filter(a, a_prev, side, held, A0, n_hold, jerk * dt)
-        slow = ref.motor_filter(a, a_prev, side, held, A0, hold, jerk, dt)
+        slow = r_motor.motor_filter(a, a_prev, side, held, A0, hold, jerk, dt)
         for f, s in zip(fast, slow):
             assert np.array_equal(f, s), case
 

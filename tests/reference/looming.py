@@ -72,3 +72,34 @@ def epistemic_value(ego_traj, others, sigma, threshold: float) -> np.ndarray:
                 c = j @ cov @ j.T + r
                 out[i, k] += 0.5 * (math.log(np.linalg.det(c)) - math.log(np.linalg.det(r)))
     return out
+
+
+def analytic_jacobian(ego, other, width, threshold) -> np.ndarray:
+    """``dh/ds`` (..., 4, 4) by the formulas of docs/model.md (Looming perception), at ego
+    states (..., 5) and other states (..., >= 4): with ``r`` the offset, ``D = |r|``,
+    ``e = r / D``, ``u`` the relative velocity, ``D' = e . u``, ``k = -w / (D^2 + w^2/4)``:
+    ``dpsi/dr = (-r_y, r_x) / D^2``, ``dphi/dr = k e``,
+    ``dphidot/dr = D' (dk/dD) e + k (u - D' e) / D`` with ``dk/dD = 2 w D / (D^2 + w^2/4)^2``,
+    ``dphidot/dtheta = k v e . (-sin theta, cos theta)``, ``dphidot/dv = k e . (cos theta,
+    sin theta)``, ``dtheta/dtheta = 1``; the rate's row 0 below the threshold."""
+    ego, other = np.asarray(ego, float), np.asarray(other, float)
+    rx, ry = other[..., 0] - ego[..., 0], other[..., 1] - ego[..., 1]
+    rng = np.maximum(np.hypot(rx, ry), MIN_RANGE)
+    ex, ey = rx / rng, ry / rng
+    c, sn = np.cos(other[..., 2]), np.sin(other[..., 2])
+    ux = other[..., 3] * c - ego[..., 3] * np.cos(ego[..., 2])
+    uy = other[..., 3] * sn - ego[..., 3] * np.sin(ego[..., 2])
+    rate = ex * ux + ey * uy
+    q = rng * rng + 0.25 * width * width
+    k = -width / q
+    dk = 2.0 * width * rng / (q * q)
+    seen = np.abs(k * rate) >= threshold
+    j = np.zeros(np.broadcast_shapes(rx.shape, other[..., 3].shape) + (4, 4))
+    j[..., 0, 0], j[..., 0, 1] = -ry / (rng * rng), rx / (rng * rng)
+    j[..., 1, 0], j[..., 1, 1] = k * ex, k * ey
+    j[..., 2, 0] = np.where(seen, rate * dk * ex + k * (ux - rate * ex) / rng, 0.0)
+    j[..., 2, 1] = np.where(seen, rate * dk * ey + k * (uy - rate * ey) / rng, 0.0)
+    j[..., 2, 2] = np.where(seen, k * other[..., 3] * (-ex * sn + ey * c), 0.0)
+    j[..., 2, 3] = np.where(seen, k * (ex * c + ey * sn), 0.0)
+    j[..., 3, 2] = 1.0
+    return j

@@ -48,24 +48,19 @@ def samples(road, segs):
 def nearest_aligned(pts, dirs, x, y, c, s) -> int:
     """The index of the sample nearest ``(x, y)`` among those within 60 degrees of the
     heading ``(c, s)`` (the first of equally near ones), or -1."""
-    best, jb = math.inf, -1
-    for j in range(len(pts)):
-        if dirs[j, 0] * c + dirs[j, 1] * s >= COS_ALIGNED:
-            d2 = (x - pts[j, 0]) ** 2 + (y - pts[j, 1]) ** 2
-            if d2 < best:
-                best, jb = d2, j
-    return jb
+    aligned = dirs[:, 0] * c + dirs[:, 1] * s >= COS_ALIGNED
+    if not aligned.any():
+        return -1
+    d2 = (x - pts[:, 0]) ** 2 + (y - pts[:, 1]) ** 2
+    return int(np.argmin(np.where(aligned, d2, np.inf)))
 
 
 def sharpest_ahead(pts, kappa, x, y, c, s, v) -> float:
     """The largest ``|kappa|`` of the samples ahead within ``v^2 / (2 CURVE_DECEL) + v + 5`` m."""
     reach = v * v / (2.0 * CURVE_DECEL) + v + 5.0
-    k = 0.0
-    for j in range(len(pts)):
-        rx, ry = pts[j, 0] - x, pts[j, 1] - y
-        if rx * c + ry * s > 0 and rx * rx + ry * ry <= reach * reach:
-            k = max(k, abs(kappa[j]))
-    return k
+    rx, ry = pts[:, 0] - x, pts[:, 1] - y
+    ahead = (rx * c + ry * s > 0) & (rx * rx + ry * ry <= reach * reach)
+    return float(np.abs(kappa[ahead]).max(initial=0.0))
 
 
 def route_following(state, ego, params, gain: float, offset=0.0, brake=None) -> np.ndarray:
