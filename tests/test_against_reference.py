@@ -337,13 +337,12 @@ def test_ego_terms_are_the_reference(net):
     """Speed (with the route's curves), comfort, lane (arcs, junction widening, standing in a
     junction, the lane choice), off-road and stop-line terms, and the route lane's curvature:
     states on and off the route, aligned and not, standing and moving, at a cost-to-go weight."""
-    from aif_controller.model.rules import StopLine
     road = road_of(net)
     rng = seeded("ego", net)
     kinds = set()
     for trial in range(6):
         ego, centre, near = ego_case(road, rng, trial,
-                                     lambda c: StopLine(c, np.array([1.0, 0.0]), "red"))
+                                     lambda c: prod.stop_line(c, [1.0, 0.0], "red"))
         s = np.zeros((4, 30, 5))
         s[..., :2] = centre + rng.normal(0, 8.0, (4, 30, 2))
         heading = road.seg_heading[rng.choice(near)] if len(near) else 0.0

@@ -12,29 +12,27 @@ def wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def foot(px: float, py: float, ax: float, ay: float, dx: float, dy: float, length: float):
+def foot(px, py, ax, ay, dx, dy, length):
     """The foot of the point ``(px, py)`` on the segment from ``(ax, ay)`` along the unit
-    direction ``(dx, dy)`` over ``length``: ``(t, along, left)``, ``t`` the foot's distance
-    from the start clamped to ``[0, length]``, ``along`` the unclamped projection, ``left`` the
-    signed offset (m, + to the left of the direction)."""
+    direction ``(dx, dy)`` over ``length`` (arrays broadcast): ``(t, along, left)``, ``t`` the
+    foot's distance from the start clamped to ``[0, length]``, ``along`` the unclamped
+    projection, ``left`` the signed offset (m, + to the left of the direction)."""
     rx, ry = px - ax, py - ay
     along = rx * dx + ry * dy
     left = ry * dx - rx * dy
-    t = min(max(along, 0.0), length)
-    return t, along, left
+    return np.minimum(np.maximum(along, 0.0), length), along, left
 
 
-def segment_distance(px, py, ax, ay, dx, dy, length, kappa: float = 0.0) -> tuple[float, float]:
-    """Distance (m) from a point to a segment, or with curvature ``kappa`` (1/m, + to the left)
-    to the circular arc through the segment's ends, whose offset from the chord at ``t`` is
-    ``kappa t (L - t) / 2`` to the right of a left bend (docs/model.md, Preferences: the arc
-    through each segment's ends), and the foot's distance ``t`` along the segment."""
-    t, along, left = foot(px, py, ax, ay, dx, dy, length)
-    # the arc's point at t: on the chord, moved sideways by the sag
+def segment_distance(px, py, ax, ay, dx, dy, length, kappa=0.0):
+    """Distance (m) from a point to a segment (arrays broadcast), or with curvature ``kappa``
+    (1/m, + to the left) to the circular arc through the segment's ends, whose offset from the
+    chord at ``t`` is ``kappa t (L - t) / 2`` to the right of a left bend (docs/model.md,
+    Preferences: the arc through each segment's ends), and the foot's distance ``t`` along the
+    segment."""
+    t, _, _ = foot(px, py, ax, ay, dx, dy, length)
+    # the arc's point at t: on the chord, moved sideways (+ left) by the sag
     sag = -0.5 * kappa * t * (length - t)
-    cx = ax + t * dx - sag * dy
-    cy = ay + t * dy + sag * dx
-    return math.hypot(px - cx, py - cy), t
+    return np.hypot(px - (ax + t * dx - sag * dy), py - (ay + t * dy + sag * dx)), t
 
 
 def box_corners(x: float, y: float, theta: float, length: float, width: float) -> np.ndarray:

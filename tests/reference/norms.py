@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from .geometry import segment_distance
+
 COS_ALIGNED = math.cos(math.radians(60.0))
 #: a vehicle this slow (m/s) at most this far past its line (m) has stopped there
 STOPPED_SPEED, STOP_TOLERANCE = 0.5, 0.5
@@ -32,9 +34,7 @@ def lane_compliance(road, segs, states, length, width, p_marg, p_gross) -> np.nd
     dx, dy = road.seg_dir[segs, 0][None], road.seg_dir[segs, 1][None]
     seg_len, half = road.seg_len[segs][None], road.seg_half_width[segs][None]
     x, y, th = (states[:, i, None] for i in range(3))
-    # the foot of the centre on every segment, clamped to it
-    t = np.minimum(np.maximum((x - ax) * dx + (y - ay) * dy, 0.0), seg_len)
-    dist = np.hypot(x - (ax + t * dx), y - (ay + t * dy))
+    dist, _ = segment_distance(x, y, ax, ay, dx, dy, seg_len)
     cos_rel = np.cos(th) * dx + np.sin(th) * dy
     sin_rel = np.sin(th) * dx - np.cos(th) * dy
     centre = (cos_rel >= COS_ALIGNED) & (dist <= half)
@@ -50,10 +50,9 @@ def stop_gap(road, row_segs, stop_s: float, states, length: float) -> np.ndarray
     states = np.asarray(states, float)
     g = np.asarray(row_segs, int)
     x, y = states[:, 0, None], states[:, 1, None]
-    rx, ry = x - road.seg_a[g, 0][None], y - road.seg_a[g, 1][None]
-    dx, dy = road.seg_dir[g, 0][None], road.seg_dir[g, 1][None]
-    t = np.minimum(np.maximum(rx * dx + ry * dy, 0.0), road.seg_len[g][None])
-    d = np.hypot(rx - t * dx, ry - t * dy)
+    d, t = segment_distance(x, y, road.seg_a[g, 0][None], road.seg_a[g, 1][None],
+                            road.seg_dir[g, 0][None], road.seg_dir[g, 1][None],
+                            road.seg_len[g][None])
     k = np.argmin(d, axis=1)  # the first of equally near ones
     rows = np.arange(len(states))
     arc = road.seg_s0[g][k] + t[rows, k]

@@ -14,6 +14,7 @@ from aif_controller.model import norms as _norms
 from aif_controller.model import planner as _planner
 from aif_controller.model.params import resolve_params
 from aif_controller.model.road import Road
+from aif_controller.model.rules import StopLine
 
 #: the records the references read and the tests build
 Other, EgoModel, NormContext, MotorState = (_planner.Other, _planner.EgoModel, _norms.NormContext,
@@ -104,6 +105,11 @@ def ego_model(road, length, width, v_des, route_segs, road_segs, stop=None, off_
     kw = {} if pedals is None else {"pedals": pedals}
     return _planner.EgoModel(road, length, width, v_des, route_segs, road_segs, stop,
                              off_route=off_route, **kw)
+
+
+def stop_line(point, direction, reason):
+    """The ego's stop line at ``point`` across ``direction``, and why (``reason``)."""
+    return StopLine(np.asarray(point, float), np.asarray(direction, float), reason)
 
 
 def other(name, traj, weights, length, width):

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .preferences import speed_term
+from .preferences import huber, speed_term
 
 F = np.float32
 
@@ -138,7 +138,6 @@ def accumulate(ego_traj, v_des, vehicle_sums, befores, weights, params, actions=
     the standstill's speed term with the probability of a contact by each step; with
     ``actions`` (M, H, 2), the comfort residuals of every step removed with the probability of
     a contact by the horizon's end (or before its first step, ``befores``)."""
-    from .preferences import huber
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     free = np.ones((m, h))
