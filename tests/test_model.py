@@ -9,13 +9,13 @@ import shapely
 
 from aif_controller.model import belief as bf
 from aif_controller.model.driver import Driver, Percept
-from aif_controller.model.geometry import obb_corners, obb_overlap
 from aif_controller.model.norms import NormContext, compliance, norm_context
 from aif_controller.model.params import resolve_params
 from aif_controller.model.planner import (EgoModel, Other, _lane_rows, _route_track,
                                           collision_terms, evaluate, extend_reference,
                                           share_segment_arrays)
 from aif_controller.model.road import Road
+from reference.geometry import box_corners, boxes_overlap
 
 ROOT = Path(__file__).resolve().parents[1]
 ROAD_NET = ROOT / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"
@@ -100,7 +100,7 @@ def test_compliance_matches_a_shapely_reference(road):
     east = shapely.box(-600, -3.65, 1000, 0.0)
     west = shapely.box(-600, 0.0, 1000, 3.65)
     for s, f in zip(states, fast):
-        foot = shapely.Polygon(obb_corners(np.r_[s[:3], 4.2, 1.72]))
+        foot = shapely.Polygon(box_corners(*s[:3], 4.2, 1.72))
         eastbound = np.cos(s[2]) > np.cos(np.radians(60))
         westbound = np.cos(s[2]) < -np.cos(np.radians(60))
         own = east if eastbound else west if westbound else None
@@ -122,8 +122,8 @@ def _slow_collision(ego_traj, other, params):
             for k in range(h):
                 e = ego_traj[i, k]
                 q = other.traj[p, k]
-                a = shapely.Polygon(obb_corners(np.r_[e[:3], 4.2, 1.72]))
-                b = shapely.Polygon(obb_corners(np.r_[q[:3], other.length, other.width]))
+                a = shapely.Polygon(box_corners(*e[:3], 4.2, 1.72))
+                b = shapely.Polygon(box_corners(*q[:3], other.length, other.width))
                 if a.intersects(b):
                     dv = np.hypot(e[3] * np.cos(e[2]) - q[3] * np.cos(q[2]),
                                   e[3] * np.sin(e[2]) - q[3] * np.sin(q[2]))
@@ -150,7 +150,7 @@ def test_collision_terms_match_slow_reference():
     other = Other("o", traj, w / w.sum(), 4.2, 1.72)
     fast, hits = collision_terms(ego, 4.2, 1.72, [other], P)
     assert np.allclose(fast, _slow_collision(ego, other, P))
-    slow_hits = np.array([[any(obb_overlap(np.r_[ego[i, k, :3], 4.2, 1.72], np.r_[traj[p, k, :3], 4.2, 1.72])
+    slow_hits = np.array([[any(boxes_overlap((*ego[i, k, :3], 4.2, 1.72), (*traj[p, k, :3], 4.2, 1.72))
                                 for k in range(h)) for p in range(n)] for i in range(m)])
     assert np.array_equal(hits[0], slow_hits)
 
