@@ -43,6 +43,15 @@ MUTATIONS = [
              "np.where(has_p, 0.4 * wrap_angle(h - road.seg_heading[prv]), 0.0)",
              (f"{REF}::test_ego_terms_are_the_reference",
               f"{REF}::test_route_following_is_the_reference")),
+    Mutation("road-foot-clamp", "shared helper: the road's point-to-segment foot",
+             "t = np.clip(proj, 0.0, length[None])",
+             "t = np.clip(proj, 0.0, None)",
+             (f"{REF}::test_candidates_and_transition_are_the_reference",
+              f"{REF}::test_predict_is_the_reference")),
+    Mutation("slip-angle", "shared helper: the slip angle of every kernel's step",
+             "return math.atan(math.tan(d) * 0.5)",
+             "return math.atan(math.tan(d) * 0.55)",
+             (f"{REF}::test_rollout_is_the_bicycle_step",)),
     Mutation("foot-clamp", "norms: the point-to-segment foot",
              "        t = min(max(proj, 0.0), ln)\n"
              "        dist = math.sqrt(max(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0))\n"
