@@ -7,7 +7,8 @@ Each mutation is located by a source snippet that must occur exactly once in the
 copy of the repository, and the fast tests that guard its concept are run against the copy
 (``PYTHONPATH`` pointing at it). numba's cache is removed from the copy for every mutant, since
 it does not notice a changed callee in another file, so every mutant compiles its kernels
-afresh (a minute or two). A mutant is caught when a selected test fails. The table printed at
+afresh (a minute or two). A mutant is caught when a selected test fails on an assertion (a
+failure by another exception is an error). The table printed at
 the end lists every mutation with its verdict; the exit status is 1 if one was not caught
 (or a snippet was not found exactly once, which is reported before anything runs).
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -134,14 +136,29 @@ def drop_numba_cache(tree: Path) -> None:
             f.unlink()
 
 
-def run_tests(tree: Path, tests) -> tuple[int, float, str]:
+def run_tests(tree: Path, tests) -> tuple[str, float, str]:
+    """Run ``tests`` in ``tree``: ``(verdict, seconds, pytest's last line)``. A mutant is
+    caught when a test fails on an assertion; a failure by another exception (a kernel that no
+    longer compiles, say) is reported as an error, not as caught."""
     env = dict(os.environ, PYTHONPATH=f"{tree}{os.pathsep}{tree / 'tests'}",
                PYTHONDONTWRITEBYTECODE="1")
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
                         *tests], cwd=tree, env=env, capture_output=True, text=True)
-    last = (r.stdout.strip().splitlines() or [""])[-1]
-    return r.returncode, time.monotonic() - t0, last
+    lines = r.stdout.strip().splitlines()
+    last = lines[-1] if lines else ""
+    raised = {m.group(1) for m in map(RAISED.match, lines) if m}
+    if r.returncode == 0:
+        verdict = "NOT CAUGHT"
+    elif r.returncode == 1 and raised <= {"AssertionError"}:
+        verdict = "caught"
+    else:
+        verdict = f"error ({', '.join(sorted(raised - {'AssertionError'})) or f'exit {r.returncode}'})"
+    return verdict, time.monotonic() - t0, last
+
+
+#: an exception in pytest's report of a failure
+RAISED = re.compile(r"^E\s+(?:[\w.]+\.)?(\w+(?:Error|Exception|Exit))\b")
 
 
 def main(argv=None) -> int:
@@ -161,9 +178,10 @@ def main(argv=None) -> int:
             tree = work / "baseline"
             copy_tree(tree)
             tests = sorted({t for m in chosen for t in m.tests})
-            rc, secs, last = run_tests(tree, tests)
-            print(f"baseline: {'pass' if rc == 0 else 'FAIL'} in {secs:.0f} s: {last}", flush=True)
-            if rc != 0:
+            verdict, secs, last = run_tests(tree, tests)
+            ok = verdict == "NOT CAUGHT"  # nothing fails on the unmutated copy
+            print(f"baseline: {'pass' if ok else 'FAIL'} in {secs:.0f} s: {last}", flush=True)
+            if not ok:
                 return 1
         for m in chosen:
             tree = work / m.name
@@ -171,8 +189,7 @@ def main(argv=None) -> int:
             f = locate(tree, m.snippet)
             f.write_text(f.read_text().replace(m.snippet, m.replacement))
             drop_numba_cache(tree)
-            rc, secs, last = run_tests(tree, m.tests)
-            verdict = {0: "NOT CAUGHT", 1: "caught"}.get(rc, f"error (pytest exit {rc})")
+            verdict, secs, last = run_tests(tree, m.tests)
             rows.append((m, f.relative_to(tree), verdict, secs, last))
             print(f"{m.name}: {verdict} in {secs:.0f} s ({last})", flush=True)
             if not args.keep:

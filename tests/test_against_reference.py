@@ -22,6 +22,7 @@ from reference import route as r_route
 from reference import safety as r_safety
 from reference import search as r_search
 from reference import production as prod
+from reference.compare import close_single
 
 ROOT = Path(__file__).resolve().parents[1]
 NETS = {"road": ROOT / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml",
@@ -281,12 +282,6 @@ def safety_case(rng, m=12, h=8, n=25, far=80.0):
     return ego, traj, kappa
 
 
-def close(a, b, scale):
-    """Single-precision agreement: within a few ulps of ``scale``."""
-    np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-5,
-                               atol=1e-5 * scale)
-
-
 @pytest.mark.parametrize("seed", range(4))
 def test_safety_deficits_are_every_pair(seed):
     rng = seeded("deficit", seed)
@@ -294,7 +289,7 @@ def test_safety_deficits_are_every_pair(seed):
     for k in (None, kappa):
         want_d, want_c = r_safety.deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
         got_d, got_c = prod.safety_deficit(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
-        close(got_d, want_d, P.safety_min_gap)
+        close_single(got_d, want_d, P.safety_min_gap)
         np.testing.assert_array_equal(got_c, want_c)
         assert (want_d > 0).any() and (want_d == 0).any() and want_c.any()
 
@@ -317,7 +312,7 @@ def test_safety_terms_are_the_reference(seed):
         k = kappa[:, : e.shape[1]]
         want = r_safety.safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k)
         got = prod.safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k)
-        close(got, want, abs(P.g_safety))
+        close_single(got, want, abs(P.g_safety))
         assert (want < 0).any()
 
 

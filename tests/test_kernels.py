@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from reference import collision as r_collision
+from reference.compare import close_single
 from reference import motor as r_motor
 from reference import prediction as r_pred
 from reference import route as r_route
@@ -64,12 +65,6 @@ def ref_transition(model, p, rng):
     return r_pred.transition(model.road, model.ctx, model.cap, p, rng, model.sigma_accel,
                              model.sigma_steer_rate, model.params, steer_walk=model.steer_walk,
                              accel_decay=model.accel_decay, steer_decay=model.steer_decay)
-
-
-def close32(a, b, scale):
-    """Agreement to single precision's rounding at the magnitude ``scale``."""
-    np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-5,
-                               atol=1e-5 * scale)
 
 
 @pytest.fixture(params=[True, False], ids=["one-call", "stepwise"])
@@ -334,7 +329,7 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
     for k, traj in ((None, traj), (kappa, traj), (None, bunch), (kappa, bunch)):
         want_d, want_c = r_safety.deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
         got_d, got_c = _safety_deficit(ego, 4.2, 1.72, traj, 4.5, 1.8, P, k)
-        close32(got_d, want_d, P.safety_min_gap)
+        close_single(got_d, want_d, P.safety_min_gap)
         np.testing.assert_array_equal(got_c, want_c)
         in_path += int((want_d > 0).sum())
     assert in_path > 20 and (want_d == 0).mean() > 0.5  # both branches exercised
@@ -377,7 +372,7 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
     traj[..., 3] = rng.uniform(0, 20, (n, h))
     want_d, want_c = r_safety.deficit_pairs(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
     got_d, got_c = _safety_deficit(ego, 4.2, 1.72, traj, 4.5, 1.8, P)
-    close32(got_d, want_d, P.safety_min_gap)
+    close_single(got_d, want_d, P.safety_min_gap)
     np.testing.assert_array_equal(got_c, want_c)
     assert (want_d > 0).sum() > 20 and want_c.sum() > 0
     path = _ego_path(ego, 4.2, P)
@@ -587,7 +582,7 @@ def test_safety_terms_match_the_reference(seed):
         k = kappa[:, step_slice]
         want = r_safety.safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k)
         got = safety_terms(e, 4.2, 1.72, 15.0, others, P, step_slice, collided, k, wb)
-        close32(got, want, abs(P.g_safety))
+        close_single(got, want, abs(P.g_safety))
         assert (want < 0).any()
 
 
@@ -642,7 +637,7 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
             got = _safety_sums(path, 4.2, 1.72, other, slice(None), P, collided)
             want = r_safety.sums(e, 4.2, 1.72, o_traj, 4.5, 1.8, weights, collided, P, k,
                                  pairs=pairs)
-            close32(got[0], want[0], 1.0)
+            close_single(got[0], want[0], 1.0)
             np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-12)
             assert (want[0] > 0).any() and ((want[0] > 0) & (want[1] < want[0])).any()
             if o_traj is apart:  # the steps out of reach are skipped, their contacts kept
