@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from reference import collision as r_collision
+from reference import geometry as r_geometry
 from reference import kinematics as r_kin
 from reference import looming as r_looming
 from reference import motor as r_motor
@@ -27,6 +28,7 @@ from reference.compare import close_single
 ROOT = Path(__file__).resolve().parents[1]
 NETS = {"road": ROOT / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml",
         "crossing": ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml"}
+BENDY = ROOT / "sumo_nets" / "bendy_road" / "bendy_road.net.xml"
 P = prod.default_params()
 _ROADS: dict = {}
 
@@ -64,6 +66,33 @@ def random_case(road, rng, row: bool, n: int = 40):
     ctx = prod.norm_context(near, segs if row else np.zeros(0, dtype=int),
                             stop_s if row else 0.0, 4.2, 1.72)
     return p, ctx
+
+
+# -- the lane frame ---------------------------------------------------------------------------
+@pytest.mark.parametrize("net", ["road", "crossing", "bendy"])
+def test_lane_frame_is_the_reference(net):
+    """The road's distance of points to lane segments (to the chords, and to the arcs through
+    their ends) and the arc length of their feet, for points beside, before and beyond
+    segments of straight and bent lanes: the one point-to-segment foot the norms, the lane
+    term and the stop gaps stand on."""
+    road = prod.road(BENDY) if net == "bendy" else road_of(net)
+    rng = seeded("frame", net)
+    beyond = 0
+    for _ in range(5):
+        segs = rng.choice(len(road.seg_a), size=min(12, len(road.seg_a)), replace=False)
+        k = rng.choice(segs)
+        pts = road.seg_a[k] + rng.normal(0, 1.0, 2) * road.seg_len[k] + rng.normal(0, 6.0, (60, 2))
+        kappa = rng.normal(0, 0.05, len(segs))
+        for kap in (None, kappa):
+            dist, s = prod.lane_frame(road, pts, segs, kap)
+            want, t = r_geometry.segment_distance(
+                pts[:, 0, None], pts[:, 1, None], road.seg_a[segs, 0][None], road.seg_a[segs, 1][None],
+                road.seg_dir[segs, 0][None], road.seg_dir[segs, 1][None], road.seg_len[segs][None],
+                0.0 if kap is None else kap[None])
+            np.testing.assert_allclose(dist, want, rtol=1e-12, atol=1e-9)
+            np.testing.assert_allclose(s, road.seg_s0[segs][None] + t, rtol=1e-12, atol=1e-9)
+            beyond += int((t == road.seg_len[segs][None]).sum())
+    assert beyond > 0  # feet clamped to the segments' ends
 
 
 # -- norms and prediction ---------------------------------------------------------------------

@@ -31,6 +31,12 @@ def road(path) -> Road:
     return Road.from_net_file(path)
 
 
+def lane_frame(road, points, segs, kappa=None):
+    """The distance (N, K) of points (N, 2) to segments ``segs`` (K,) (to the arcs through their
+    ends with curvatures ``kappa`` (K,)) and the arc length (N, K) of their feet."""
+    return road.frame(points, segs, kappa=kappa)
+
+
 # -- kinematics and motor ---------------------------------------------------------------------
 def bicycle_step(state, accel, steer_rate, dt, wheelbase, ego: bool):
     limits = _kinematics.EGO_LIMITS if ego else _kinematics.LIMITS
