@@ -30,9 +30,16 @@ def segment_distance(px, py, ax, ay, dx, dy, length, kappa=0.0):
     Preferences: the arc through each segment's ends), and the foot's distance ``t`` along the
     segment."""
     t, _, _ = foot(px, py, ax, ay, dx, dy, length)
-    # the arc's point at t: on the chord, moved sideways (+ left) by the sag
+    cx, cy = arc_point(ax, ay, dx, dy, length, kappa, t)
+    return np.hypot(px - cx, py - cy), t
+
+
+def arc_point(ax, ay, dx, dy, length, kappa, t):
+    """The point at ``t`` along the chord of the arc of curvature ``kappa`` (1/m, + to the
+    left) through a segment's ends: on the chord, moved to its left by the sag
+    ``-kappa t (L - t) / 2`` (the arc of a left bend lies right of its chord)."""
     sag = -0.5 * kappa * t * (length - t)
-    return np.hypot(px - (ax + t * dx - sag * dy), py - (ay + t * dy + sag * dx)), t
+    return ax + t * dx - sag * dy, ay + t * dy + sag * dx
 
 
 def box_corners(x: float, y: float, theta: float, length: float, width: float) -> np.ndarray:

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from . import kinematics as kin
-from .geometry import wrap
+from .geometry import arc_point, wrap
 from .preferences import lane_curvature, segment_arc
 
 COS_ALIGNED = math.cos(math.radians(60.0))
@@ -38,8 +38,7 @@ def samples(road, segs):
         k_lane = lane_curvature(road, g)
         for i in range(n):
             u = i / n * L
-            sag = -0.5 * arc * u * (L - u)  # + to the left of the chord
-            pts.append((ax + u * dx - sag * dy, ay + u * dy + sag * dx))
+            pts.append(arc_point(ax, ay, dx, dy, L, arc, u))
             heading.append(start + arc * u)
             kappa.append(k_lane)
     return np.array(pts).reshape(-1, 2), np.array(heading), np.array(kappa)
