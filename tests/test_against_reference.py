@@ -376,10 +376,13 @@ def test_ego_terms_are_the_reference(net):
         s[..., 4] = rng.normal(0, 0.1, (4, 30))
         u = rng.normal(0, 2.0, (4, 30, 2)) * rng.choice([0.01, 1.0], (4, 30, 1))
         for params, weight in ((P, 1.0), (replace(P, junction_lane_width_factor=1.0), 3.7)):
-            want, want_k = r_pref.ego_terms(ego, s, u, params, weight)
+            tied = np.zeros(s.shape[:-1], dtype=bool)
+            want, want_k = r_pref.ego_terms(ego, s, u, params, weight, tied)
             got, got_k = prod.ego_terms(ego, s, u, params, weight)
-            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-8)
-            np.testing.assert_allclose(got_k, want_k, rtol=1e-12, atol=1e-15)
+            # behind a polyline's vertex two segments are as near: either curvature may count
+            assert tied.mean() < 0.25
+            np.testing.assert_allclose(got[~tied], want[~tied], rtol=1e-12, atol=1e-8)
+            np.testing.assert_allclose(got_k[~tied], want_k[~tied], rtol=1e-12, atol=1e-15)
             lane, _ = r_pref.lane_term(ego, s.reshape(-1, 5), params)
             g_lane, _ = prod.lane_term(ego, s.reshape(-1, 5), params)
             np.testing.assert_allclose(g_lane, lane, rtol=1e-12, atol=1e-8)
@@ -421,6 +424,46 @@ def test_route_following_is_the_reference(net, one_call, monkeypatch):
 
 
 # -- search and looming -----------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(2))
+def test_evaluation_is_the_reference(seed):
+    """A policy evaluation: the motor limits, the ego's steps, the ego, collision and safety
+    terms (on the route lane's curvature, the comfort only without a contact) and the EFE with
+    its epistemic part, for policies from braking hard to accelerating past two vehicles."""
+    rng = seeded("evaluate", seed)
+    road = road_of("crossing")
+    k = int(rng.integers(len(road.seg_a)))
+    near = np.nonzero(np.hypot(*(road.seg_a - road.seg_a[k]).T) < 80.0)[0]
+    route = near[road.seg_lane[near] == road.seg_lane[k]]
+    ego = prod.ego_model(road, 4.2, 1.72, 13.0, route, near,
+                         pedals=prod.MotorState(rng.uniform(-2, 2), int(rng.choice([-1, 1])), 0))
+    start = np.array([*road.seg_a[k], road.seg_heading[k], rng.uniform(5, 12), 0.0])
+    h, m, n = P.horizon, 8, 15
+    policies = np.stack([rng.normal(0, 3.0, (m, h)), rng.normal(0, 0.2, (m, h))], axis=-1)
+    policies[0, :, 0] = -8.0
+    ahead = start[:2] + np.array([np.cos(start[2]), np.sin(start[2])]) * np.linspace(15, 0, h)[:, None]
+    others = []
+    for j in range(2):
+        traj = np.zeros((n, h, 7))
+        traj[..., :2] = ahead[None] + rng.normal(0, 1.5, (n, 1, 2)) + [j * 3.0, 0.0]
+        traj[..., 2] = start[2] + np.pi * j + rng.normal(0, 0.1, (n, h))
+        traj[..., 3] = rng.uniform(0, 8, (n, h))
+        others.append(prod.other(f"v{j}", traj, rng.dirichlet(np.ones(n)), 4.5, 1.8))
+    g_epist = rng.uniform(0, 3, h)
+    got_prag, got_efe = prod.evaluate(start, policies, ego, others, g_epist, P)
+    tied = np.zeros((m, h), dtype=bool)
+    want_prag, want_efe = r_search.evaluate(start, policies, ego, others, g_epist, P, tied)
+    # a policy through a tie of two lane segments (behind a polyline's vertex) may take
+    # either's curvature
+    clear = ~tied.any(axis=1)
+    assert clear.sum() >= m // 2
+    close_single(got_prag[clear], want_prag[clear], abs(P.g_safety))
+    close_single(got_efe[clear], want_efe[clear], h * abs(P.g_safety))
+    # the epistemic part alone: the same policies without it differ by its sum
+    _, plain = prod.evaluate(start, policies, ego, others, np.zeros(h), P)
+    np.testing.assert_allclose(got_efe - plain, -P.epistemic_weight * g_epist.sum(), rtol=1e-9)
+    assert (want_prag.min(axis=1) < -1000).any()  # the vehicles weigh on some policies
+
+
 @pytest.mark.parametrize("knots", [1, 2, 6, 30])
 def test_knot_policies_are_the_reference(knots):
     rng = seeded("knots", knots)

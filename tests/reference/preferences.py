@@ -90,9 +90,16 @@ def on_road(road, segs, x: float, y: float) -> bool:
     return any(shapely.contains_xy(j.area, x, y) for j in road.junctions)
 
 
-def lane_term(ego, states, params, accel=None):
+#: fractions of the half width this close are a tie (two segments equally near: behind a
+#: polyline's vertex both segments' feet are the vertex)
+TIE = 1e-9
+
+
+def lane_term(ego, states, params, accel=None, tied=None):
     """The lane, junction-standing, lane-choice and off-road terms (N,) and the curvature (N,)
-    of the nearest aligned route lane (NaN where none is aligned)."""
+    of the nearest aligned route lane (NaN where none is aligned). ``tied`` (N,) bool, if
+    given, is set where another segment of another curvature is as near within ``TIE``: the
+    docs' "nearest" does not say which of them counts, and rounding decides in the package."""
     road, segs = ego.road, list(ego.route_segs)
     line = params.line_standing_distance if ego.line_standing is None else ego.line_standing
     out, kap = np.zeros(len(states)), np.full(len(states), np.nan)
@@ -111,6 +118,10 @@ def lane_term(ego, states, params, accel=None):
                 feet.append((t, aligned))
             j = int(np.argmin(fracs))  # the first of the nearest
             q, frac, t = segs[j], fracs[j], feet[j][0]
+            if tied is not None:
+                tied[i] = frac < 1.0 and any(
+                    f <= frac + TIE and lane_curvature(road, r) != lane_curvature(road, q)
+                    for f, r in zip(fracs, segs) if r != q)
             g += params.g_lane_change * frac
             if any(a for _, a in feet):
                 kap[i] = lane_curvature(road, q)
@@ -151,12 +162,15 @@ def stop_line_term(stop, states, length, params) -> np.ndarray:
     return out
 
 
-def ego_terms(ego, states, actions, params, speed_weight: float = 1.0):
+def ego_terms(ego, states, actions, params, speed_weight: float = 1.0, tied=None):
     """The ego terms (...,) of states (..., 5) reached under actions (..., 2), and the route
-    lane's curvature (...,)."""
+    lane's curvature (...,); ``tied`` (...,) as :func:`lane_term`'s."""
     shape = states.shape[:-1]
     s, u = states.reshape(-1, 5), actions.reshape(-1, 2)
-    g_lane, kap = lane_term(ego, s, params, accel=u[:, 0])
+    flat = None if tied is None else np.zeros(len(s), dtype=bool)
+    g_lane, kap = lane_term(ego, s, params, accel=u[:, 0], tied=flat)
+    if tied is not None:
+        tied[...] = flat.reshape(shape)
     stop = stop_line_term(ego.stop, s, ego.length, params)
     out = np.empty(len(s))
     for i in range(len(s)):

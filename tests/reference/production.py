@@ -150,9 +150,10 @@ def safety_terms(ego_traj, ego_len, ego_wid, v_des, others, params, step_slice=s
                                  collided, kappa)
 
 
-def evaluate(state, policies, ego, others, params):
-    """A policy evaluation: its ``g_prag`` (M,), ``efe`` (M,) and executed states."""
-    return _planner.evaluate(state, policies, ego, others, 0.0, params)
+def evaluate(state, policies, ego, others, g_epist, params):
+    """A policy evaluation: ``g_prag`` (M, H) and ``efe`` (M,)."""
+    ev = _planner.evaluate(state, policies, ego, others, g_epist, params)
+    return ev.g_prag, ev.efe
 
 
 # -- route following, search, looming ---------------------------------------------------------

@@ -87,8 +87,10 @@ def deficit_pairs(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params, kappa=
 
 
 def safety_terms(ego_traj, ego_len, ego_wid, v_des, others, params, step_slice=slice(None),
-                 collided=None, kappa=None) -> np.ndarray:
-    """The safety part of ``g_prag`` (M, h), the collision's standstill included."""
+                 collided=None, kappa=None, actions=None) -> np.ndarray:
+    """The safety part of ``g_prag`` (M, h), the collision's standstill included; with
+    ``actions`` (M, h, 2) the comfort residuals of the actions count only in the futures
+    without a contact (removed with the probability of a contact by the horizon's end)."""
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     free = np.ones((m, h))
@@ -107,6 +109,11 @@ def safety_terms(ego_traj, ego_len, ego_wid, v_des, others, params, step_slice=s
         for k in range(h):
             v = ego_traj[i, k, 3]
             g[i, k] += (1.0 - free[i, k]) * (speed_term(0.0, v_des, params) - speed_term(v, v_des, params))
+            if actions is not None:
+                g[i, k] -= (1.0 - free[i, -1]) * (
+                    huber(actions[i, k, 0], params.pref_sigma_accel, params.pref_accel_quadratic_max)
+                    + huber(actions[i, k, 1], params.pref_sigma_steer_rate,
+                            params.pref_steer_rate_quadratic_max))
     return g
 
 

@@ -1,11 +1,38 @@
-"""The policy search's pieces (docs/model.md, Policy search and surprise): candidates as a
-reference plus offsets interpolated linearly between evenly spaced knots, clipped to the
+"""The policy search's pieces (docs/model.md, Policy search and surprise; Epistemic value,
+EFE): a policy's expected free energy ``G = -sum_tau (g_prag + alpha g_epist)``, candidates as
+a reference plus offsets interpolated linearly between evenly spaced knots, clipped to the
 actuation limits, and the cross-entropy loop."""
 from __future__ import annotations
 
 import numpy as np
 
+from . import collision, kinematics, motor, preferences, safety
 from .kinematics import ACCEL, STEER_RATE
+
+
+def evaluate(state, policies, ego, others, g_epist, params, tied=None):
+    """``g_prag`` (M, H) and ``G`` (M,) of policies (M, H, 2) from the ego's state (5,): the
+    accelerations executed through the motor limits from ``ego.pedals``, the ego's steps with
+    its grip, and the ego, collision and safety terms (the safety path on the route lane's
+    curvature) of the states; ``g_epist`` (H,) the epistemic value of each step; ``tied``
+    (M, H), if given, as :func:`.preferences.lane_term`'s. (A route end within reach is not
+    modelled here.)"""
+    if ego.route_end is not None:
+        raise NotImplementedError("the reference evaluates egos without a route end in reach")
+    pedals = ego.pedals
+    accel, _, _ = motor.motor_filter(policies[..., 0], pedals.accel, pedals.side, pedals.held,
+                                     params.pedal_hold_accel, params.pedal_hold_time,
+                                     params.jerk_max, params.dt)
+    done = np.stack([accel, policies[..., 1]], axis=-1)
+    traj = np.array([kinematics.rollout(state, a[:, 0], a[:, 1], params.dt, ego.wheelbase,
+                                        kinematics.EGO_GRIP) for a in done])
+    g_ego, kappa = preferences.ego_terms(ego, traj, done, params, tied=tied)
+    g_coll, _ = collision.collision_terms(traj, ego.length, ego.width, others, params)
+    g_safe = safety.safety_terms(traj, ego.length, ego.width, ego.v_des, others, params,
+                                 kappa=kappa, actions=done)
+    g_prag = g_ego + g_coll + g_safe
+    efe = -(g_prag + params.epistemic_weight * np.asarray(g_epist)[None]).sum(axis=1)
+    return g_prag, efe
 
 
 def knot_weights(horizon: int, knots: int) -> np.ndarray:
