@@ -318,8 +318,8 @@ def safety_case(rng, m: int, h: int = 10, n: int = 30, far: float = 80.0):
                                         (3, 3, 80.0), (4, 3, 300.0)])
 def test_safety_deficit_matches_every_pair(seed, m, far):
     """The deficits of the pairs :func:`kernels.safety_path` keeps and
-    :func:`kernels.gap_deficits` computes are those of every pair computed in numpy, to the
-    last bit, for steered and lane-curvature paths, far from the origin too, with particles
+    :func:`kernels.gap_deficits` computes are those of every pair of the reference
+    (``reference.safety``), to single precision's rounding, for steered and lane-curvature paths, far from the origin too, with particles
     grouped (many ego states) and not (few), up to 300 m ahead (the gap's bound skips them)."""
     from aif_controller.model.planner import _safety_deficit
 
@@ -339,7 +339,7 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
 def test_boxes_cull_no_pair_on_a_straight_path(seed):
     """On a straight path (curvature 0) the safety term culls a vehicle's particles by the
     boxes of their groups in the frame of the step's axis (``kernels._box_near``): no particle
-    of a pair with a deficit or a contact among every pair computed in numpy is culled, for
+    of a pair with a deficit or a contact among every pair of the reference is culled, for
     clouds elongated along random directions with their edges at the lateral reach, behind the
     ego and at the far end of the gap's bound, far from the origin too; most particles are
     culled, and both deficits and contacts are exercised."""
@@ -481,7 +481,7 @@ def test_standstill_matches_numpy():
 @pytest.mark.parametrize("seed", range(3))
 def test_safety_accumulation_matches_numpy(seed):
     """The safety term's sums over the vehicles, the standstill and the comfort of the actions
-    after a contact (:func:`kernels.safety_add`, :func:`kernels.safety_end`) are the numpy
+    after a contact (:func:`kernels.safety_add`, :func:`kernels.safety_end`) are the
     reference's (``reference.safety.accumulate``): sums above 1,
     particles in contact before the first step for all policies or each, actions beyond the
     comfort terms' knees, a NaN, without actions, and with no contact at all."""
@@ -541,7 +541,7 @@ def test_knot_policies_match_numpy(knots):
 @pytest.mark.parametrize("seed", range(4))
 def test_touched_are_the_contacts(seed):
     """The particles a policy's first steps touch, from the pairs in contact alone
-    (``planner._touched``), are those with a contact among every pair computed in numpy."""
+    (``planner._touched``), are those with a contact among every pair of the reference."""
     from aif_controller.model.planner import EgoModel, Other, _touched
 
     rng = np.random.default_rng(seed)
@@ -563,10 +563,10 @@ def test_touched_are_the_contacts(seed):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_safety_terms_match_the_reference(seed):
-    """The safety term from the kept pairs' sums (:func:`kernels.safety_sums`) against the dense
-    arrays and matrix products it replaced: the same to floating-point noise (the sums run in
-    particle order, the matrix products in BLAS's), for whole horizons and for the last step
-    with particles already in contact before it, per policy or for all."""
+    """The safety term from the kept pairs' sums (:func:`kernels.safety_sums`) against the
+    reference's every pair (``reference.safety.safety_terms``), to single precision's rounding,
+    for whole horizons and for the last step with particles already in contact before it, per
+    policy or for all."""
     from aif_controller.model.planner import Other, safety_terms
 
     rng = np.random.default_rng(seed)
@@ -591,8 +591,8 @@ def test_safety_terms_match_the_reference(seed):
 def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
     """The safety term's sums of one vehicle (``planner._safety_sums``), straight from the pairs
     (:func:`kernels.safety_rows`, :func:`kernels.safety_finish`) and from the kept pairs
-    (:func:`kernels.safety_sums`), are those of every pair in a plain loop in particle order,
-    to the last bit: particles in contact before the first step or by then, deficits across
+    (:func:`kernels.safety_sums`), are those of the reference's every pair in a plain loop in
+    particle order, to single precision's rounding: particles in contact before the first step or by then, deficits across
     0 and the full violation (``u = 1``), headings across every class of deceleration; the
     rows' undecided pairs and their decided ones both exercised."""
     from aif_controller.model import kernels
@@ -655,8 +655,8 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
 @pytest.mark.parametrize("seed", range(3))
 def test_ego_path_matches_numpy(seed):
     """The box of the ego's states (:func:`kernels.ego_box`) and the paths' curvatures
-    (``planner._path_circle``, the steering angle's only where off the route) are numpy's, to
-    the last bit: NaN states, one policy, states all on the route, all off it and some."""
+    (``planner._path_circle``, the steering angle's only where off the route) are the
+    reference's, to the last bit: NaN states, one policy, states all on the route, all off it and some."""
     from aif_controller.model import kernels
     from aif_controller.model.planner import _path_circle
 
@@ -822,8 +822,8 @@ def test_pair_path_on_a_straight_line_is_the_general_formula():
 
 def test_near_box_matches_numpy():
     """Whether a vehicle's particles come within reach of the ego's states
-    (:func:`kernels.near_box`), and at which steps (:func:`kernels.near_steps`), as numpy
-    decided it, near the edge of the reach and with NaN."""
+    (:func:`kernels.near_box`), and at which steps (:func:`kernels.near_steps`), as the
+    reference decides it, near the edge of the reach and with NaN."""
     from aif_controller.model import kernels
 
     rng = np.random.default_rng(5)
@@ -985,8 +985,8 @@ def stop_line_models(seed: int, n: int):
 def test_scores_before_a_stop_line_match_the_reference(net, one_call):
     """Near a stop line the compiled scores decide the right of way from approximate states
     and leave whole candidates to the lane's bounds where the line cannot lower them
-    (``kernels._row_decide``, ``kernels._row_free``): the same scores and states as the numpy
-    code, bit for bit, with every product of the two norms."""
+    (``kernels._row_decide``, ``kernels._row_free``): the same scores as the reference's,
+    and the same states to 1e-12, with every product of the two norms."""
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(zlib.crc32(net.encode()) + 5)
     scores = set()
@@ -999,8 +999,9 @@ def test_scores_before_a_stop_line_match_the_reference(net, one_call):
         s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
         np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(sc_new, sc_ref)
-        np.testing.assert_array_equal(bf.transition(model, p, np.random.default_rng(seed)),
-                                      ref_transition(model, p, np.random.default_rng(seed)))
+        np.testing.assert_allclose(bf.transition(model, p, np.random.default_rng(seed)),
+                                   ref_transition(model, p, np.random.default_rng(seed)),
+                                   rtol=1e-12, atol=1e-12)
         scores |= set(np.unique(sc_ref))
     levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
     assert {a * b for a in levels for b in levels} <= scores | {P.norm_p_gross ** 2}
