@@ -393,6 +393,23 @@ def test_ego_terms_are_the_reference(net):
     assert {"lane", "off-road"} <= kinds and (net == "road" or {"curve", "standing"} <= kinds)
 
 
+@pytest.mark.xfail(strict=True, reason="beyond every aligned route lane's half width the "
+                   "package takes the first route segment's curvature (its fractions tie at 1)")
+def test_curvature_beyond_the_half_width_is_the_nearest_aligned_lanes():
+    """The route lane's curvature (the safety path's, docs/model.md) is the nearest aligned
+    lane's also where the ego is more than half a lane width off it, in a swerve on a bend."""
+    road = prod.road(BENDY)
+    segs = np.nonzero(road.seg_lane == 0)[0]
+    g = segs[5]  # on the bend; the lane starts straight
+    left = np.array([-road.seg_dir[g, 1], road.seg_dir[g, 0]])
+    centre = road.seg_a[g] + 0.5 * road.seg_len[g] * road.seg_dir[g]
+    ego = prod.ego_model(road, 4.2, 1.72, 15.0, segs, segs)
+    for off in (1.0, 2.5):
+        state = np.array([[*(centre + off * left), road.seg_heading[g], 10.0, 0.0]])
+        _, kappa = prod.lane_term(ego, state, P)
+        assert kappa[0] == pytest.approx(r_pref.lane_curvature(road, g), rel=1e-9), off
+
+
 @pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "numpy-loop"])
 @pytest.mark.parametrize("net", list(NETS))
 def test_route_following_is_the_reference(net, one_call, monkeypatch):

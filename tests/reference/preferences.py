@@ -97,7 +97,11 @@ TIE = 1e-9
 
 def lane_term(ego, states, params, accel=None, tied=None):
     """The lane, junction-standing, lane-choice and off-road terms (N,) and the curvature (N,)
-    of the nearest aligned route lane (NaN where none is aligned). ``tied`` (N,) bool, if
+    of the nearest aligned route lane (NaN where none is aligned): of the segment with the
+    smallest fraction of its half width, the first of equal ones, as the package takes it
+    (beyond every aligned lane's half width all fractions are 1 and that is the first route
+    segment, not the nearest aligned one: ``test_curvature_beyond_the_half_width_...``,
+    expected to fail). ``tied`` (N,) bool, if
     given, is set where another segment of another curvature is as near within ``TIE``: the
     docs' "nearest" does not say which of them counts, and rounding decides in the package."""
     road, segs = ego.road, list(ego.route_segs)
