@@ -9,17 +9,21 @@
 Each subcommand is a ``add_<name>_parser(subparsers)`` function that registers its arguments and
 sets ``func``, a function of the parsed arguments returning the exit code. Bad input
 (:class:`UserError`, exit 2) and a SUMO failure mid-run (:class:`SimulationError`, exit 3) become
-one line ``aif-sumo: error: ...`` on stderr, never a traceback; Ctrl-C exits with 130.
+one line ``aif-sumo: error: ...`` on stderr, never a traceback, and so does a file system that
+refuses a write (a full disk, a name too long, no permission, a read-only file system: exit 2).
+Ctrl-C exits with 130; SIGTERM is handled as Ctrl-C is (:class:`~.errors.Terminated`) and exits
+with 143. Either prints one line on stderr.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from collections.abc import Sequence
 
 from . import __version__
-from .errors import SimulationError, UserError
+from .errors import SimulationError, Terminated, UserError
 from .options import (add_controller_option, add_ego_option, add_set_option, check_controller_arg,
                       overrides_from_args)
 
@@ -154,21 +158,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_sigterm(signum, frame) -> None:
+    # a second SIGTERM must not interrupt the clean-up the first one started
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(args.func(args) or 0)
     except (UserError, SimulationError) as exc:
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)
         return exc.exit_code
+    except Terminated:
+        print(f"{PROG}: terminated (SIGTERM)", file=sys.stderr)
+        return Terminated.exit_code
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader of stdout went away (`aif-sumo params | head`)
         sys.stdout = None
         return 0
+    except OSError as exc:  # a write outside outputs.write_atomic that the file system refused
+        from .cosim.outputs import OUTPUT_ERRNOS
+
+        if exc.errno not in OUTPUT_ERRNOS:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{PROG}: error: {where}cannot write it: {OUTPUT_ERRNOS[exc.errno]}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

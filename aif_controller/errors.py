@@ -14,3 +14,11 @@ class SimulationError(Exception):
     """SUMO (or the model) failed during a run that had started. Exit code 3."""
 
     exit_code = 3
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is when it arrives, so that it unwinds as on Ctrl-C
+    (runs in flight stopped, locks released, scratch removed, aggregates written). Exit code 143
+    (128 + SIGTERM)."""
+
+    exit_code = 143

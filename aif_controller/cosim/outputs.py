@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import fcntl
 import io
 import math
 import os
-import tempfile
+import secrets
+import stat
+import sys
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -133,38 +136,216 @@ def write_atomic(path, data: bytes) -> Path:
 
     The bytes go to a temporary file ``.<name>.<random>.tmp`` in the same directory (created if
     needed), are flushed to disk, and the file replaces ``path`` (``os.replace`` is atomic on one
-    file system). The result gets the permissions of any new file (``0666`` less the umask), not
-    the private ``0600`` of a temporary file. The only place in the package that writes a result.
+    file system). The result gets the permissions of any new file (``0666`` less the umask). The
+    only place in the package that writes a result.
+
+    Symbolic links are never followed (``docs/outputs.md``, "Symbolic links"): the directory is
+    opened with ``O_DIRECTORY | O_NOFOLLOW`` and the file created in it with ``O_EXCL |
+    O_NOFOLLOW``, so a link in place of ``path`` or of its directory is an :class:`OutputError`
+    naming it, and nothing is written through it. Any other failure of the file system (a full
+    disk, a name too long, no permission, a read-only file system) is an :class:`OutputError` too,
+    and ``path`` keeps what it held.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    parent = path.parent
+    dir_fd = open_directory(parent)
+    tmp = f".{path.name}.{secrets.token_hex(4)}.tmp"
+    created = False
     try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        refuse_link(path, dir_fd)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o666, dir_fd=dir_fd)
+        created = True
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path.name, src_dir_fd=dir_fd, dst_dir_fd=dir_fd)
+        created = False
+    except OSError as exc:
+        raise output_error(path, exc) from None
+    finally:
+        if created:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp, dir_fd=dir_fd)
+        os.close(dir_fd)
     return path
 
 
+@contextlib.contextmanager
+def open_for_writing(path, mode: str = "wb"):
+    """A file object writing ``path`` in place (not atomically): for a file another program goes
+    on writing by its path, such as ``sumo.log``. Created or truncated with ``O_NOFOLLOW``: a
+    symbolic link in place of ``path`` or of its directory is an :class:`OutputError`, as in
+    :func:`write_atomic`, and so is any other failure of the file system."""
+    path = Path(path)
+    dir_fd = open_directory(path.parent)
+    try:
+        refuse_link(path, dir_fd)
+        fd = os.open(path.name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o666, dir_fd=dir_fd)
+    except OSError as exc:
+        raise output_error(path, exc) from None
+    finally:
+        os.close(dir_fd)
+    with os.fdopen(fd, mode) as fh:
+        yield fh
+
+
+class OutputError(UserError):
+    """A result file or directory that cannot be written: a symbolic link in its place, a full
+    disk, a name too long, no permission, a read-only file system. Exit code 2; the message names
+    the path and the reason in one line."""
+
+
+#: errno -> what the one-line error says (``README``, Exit codes)
+OUTPUT_ERRNOS = {
+    errno.ENOSPC: "no space left on the device; free some space and run the command again "
+                  "(finished runs are kept)",
+    errno.EDQUOT: "the disk quota is exceeded; free some space and run the command again "
+                  "(finished runs are kept)",
+    errno.ENAMETOOLONG: "the file name is too long for the file system; choose a shorter --out "
+                        "path or shorter names",
+    errno.EACCES: "permission denied; choose a directory you can write",
+    errno.EPERM: "operation not permitted; choose a directory you can write",
+    errno.EROFS: "the file system is read-only; choose a writable --out",
+    errno.ELOOP: "a symbolic link, which aif-sumo never follows inside its output directory; "
+                 "remove the link, or use another --out directory",
+    errno.ENOTDIR: "a file stands where a directory is needed; remove it, or use another --out "
+                   "directory",
+}
+
+
+def output_error(path, exc: OSError) -> OutputError:
+    """The :class:`OutputError` of ``exc``, an OSError met writing ``path``."""
+    if isinstance(exc, OutputError):
+        return exc
+    why = OUTPUT_ERRNOS.get(exc.errno, exc.strerror or type(exc).__name__)
+    return OutputError(f"{path}: cannot write it: {why}")
+
+
+def open_directory(path) -> int:
+    """A descriptor of the directory ``path`` (created with its parents if needed), opened with
+    ``O_DIRECTORY | O_NOFOLLOW``: an :class:`OutputError` if it is a symbolic link or cannot be
+    created or opened."""
+    path = Path(path)
+    try:
+        if not os.path.lexists(path):
+            path.mkdir(parents=True, exist_ok=True)
+        return os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError as exc:
+        if os.path.islink(path):
+            exc = OSError(errno.ELOOP, "a symbolic link")
+        raise output_error(path, exc) from None
+
+
+def refuse_link(path, dir_fd: int | None = None) -> None:
+    """:class:`OutputError` if ``path`` is a symbolic link (its name looked up in ``dir_fd`` if
+    given)."""
+    path = Path(path)
+    try:
+        st = os.lstat(path.name if dir_fd is not None else path, dir_fd=dir_fd)
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(st.st_mode):
+        raise output_error(path, OSError(errno.ELOOP, "a symbolic link"))
+
+
+def check_tree(root, paths) -> None:
+    """:class:`OutputError` naming the first symbolic link at or above any of ``paths`` below the
+    output directory ``root`` (``root`` itself may be a link: it is the user's own path). Called
+    before anything in the tree is rewritten."""
+    root = Path(root)
+    checked: set[Path] = set()
+    for path in paths:
+        path = Path(path)
+        try:
+            parts = path.relative_to(root).parts
+        except ValueError:
+            continue
+        for k in range(1, len(parts) + 1):
+            sub = root.joinpath(*parts[:k])
+            if sub in checked:
+                continue
+            checked.add(sub)
+            refuse_link(sub)
+            if not sub.is_dir():
+                break
+
+
 LOCK_FILE = ".aif-sumo.lock"
+#: the marker of what wrote an output directory: ``batch``, ``sweep`` or ``reproduction``
+KIND_FILE = ".aif-sumo.kind"
+KINDS = ("batch", "sweep", "reproduction")
+
+
+def claim_kind(out, kind: str) -> None:
+    """Record in ``out/.aif-sumo.kind`` that ``out`` holds a ``kind`` (one of :data:`KINDS`), or
+    raise a UserError if it already holds another kind: a command never rewrites the aggregates
+    of another kind of directory. A directory with results but no marker is taken as a batch
+    or a sweep or reproduction by what its ``batch.json`` records (what wrote one before there
+    were markers)."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    out = Path(out)
+    path = out / KIND_FILE
+    refuse_link(path)
+    found = None
+    if path.is_file():
+        try:
+            found = path.read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError):
+            found = "?"
+    elif (out / "batch.json").is_file():  # written before there were markers
+        import json
+
+        try:
+            state = json.loads((out / "batch.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            state = {}
+        state = state if isinstance(state, dict) else {}
+        found = "sweep" if "sweep" in state else "reproduction" if "paper" in state else "batch"
+    if found is not None and found != kind:
+        command = {"batch": "batch", "sweep": "sweep", "reproduction": "reproduce"}.get(found)
+        again = f"`aif-sumo {command}`" if command else "the command that wrote it"
+        raise UserError(f"{out}: holds a {found}, not a {kind}: writing a {kind} there would replace "
+                        f"its results; resume it with {again}, or use another --out directory")
+    if found != kind or not path.is_file():
+        write_atomic(path, f"{kind}\n".encode())
 
 
 def check_kind(path, file: bool, writer: str, fix: str) -> None:
-    """UserError if ``path`` exists but is not a file (``file``) or not a directory: ``writer``
-    (e.g. "the run") could neither replace nor remove it. ``fix`` says what to do."""
+    """UserError if ``path`` exists but is not a file (``file``) or not a directory, or is a
+    symbolic link: ``writer`` (e.g. "the run") could neither replace nor remove it without
+    following the link. ``fix`` says what to do."""
     path = Path(path)
-    if not os.path.lexists(path) or (path.is_file() if file else path.is_dir()):
+    if not os.path.lexists(path):
+        return
+    if path.is_symlink():
+        raise OutputError(f"{path}: is a symbolic link, where {writer} writes a "
+                          f"{'file' if file else 'directory'}; aif-sumo never follows a link inside "
+                          f"its output directory: {fix}")
+    if path.is_file() if file else path.is_dir():
         return
     found = ("a directory" if path.is_dir() else "a file" if path.is_file()
              else "a broken link or a special file")
     raise UserError(f"{path}: is {found}, where {writer} writes a {'file' if file else 'directory'}"
                     f"; {fix}")
+
+
+def check_encodable(path, option: str) -> None:
+    """UserError naming ``option`` if ``path`` cannot be handed to SUMO: libsumo takes UTF-8, and
+    a name the locale could not decode (a C locale without UTF-8 mode) holds surrogates."""
+    text = str(path)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise UserError(f"{option} {text.encode('utf-8', 'surrogateescape').decode('utf-8', 'replace')}: "
+                        f"the path is not valid text in this locale ({sys.getfilesystemencoding()}); "
+                        f"run with a UTF-8 locale (LC_ALL=C.UTF-8) or PYTHONUTF8=1") from None
 
 
 def make_directory(path, option: str = "--out") -> Path:
@@ -177,8 +358,9 @@ def make_directory(path, option: str = "--out") -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
+        why = OUTPUT_ERRNOS.get(exc.errno, exc.strerror or str(exc))
         raise UserError(f"{option} {text}: cannot create the output directory "
-                        f"({exc.strerror or exc}); choose a writable directory") from None
+                        f"({why})") from None
     if not os.access(path, os.W_OK | os.X_OK):
         raise UserError(f"{option} {text}: the output directory is not writable; choose another")
     return path
@@ -191,15 +373,18 @@ def claim_directory(path, option: str = "--out"):
     A second run into the same directory fails at once with a UserError (exit 2) instead of mixing
     its files with the first one's: the lock is an ``flock`` on ``path/.aif-sumo.lock``, released
     when the block ends or the process dies. An empty path, a path that exists as a file, lies
-    under a file or cannot be created or written is a UserError naming ``option`` and the path.
+    under a file or cannot be created or written is a UserError naming ``option`` and the path; so
+    is a symbolic link in place of the lock file (opened with ``O_NOFOLLOW``, never created
+    through a link).
     """
     text = str(path)
     path = make_directory(path, option)
+    lock = path / LOCK_FILE
     try:
-        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        refuse_link(lock)
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
     except OSError as exc:
-        raise UserError(f"{option} {text}: cannot create or write the output directory "
-                        f"({exc.strerror or exc}); choose a writable directory") from None
+        raise output_error(lock, exc) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -209,12 +394,6 @@ def claim_directory(path, option: str = "--out"):
         yield path
     finally:
         os.close(fd)
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def run_id(scenario: str, variant: str, seed: int) -> str:

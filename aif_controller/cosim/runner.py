@@ -46,6 +46,7 @@ only its own. ``sumo.log`` is always the last run's.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time as _time
 from collections.abc import Sequence
@@ -63,8 +64,8 @@ from .interface import Controller, Decision, Observation, RunContext, VehicleVie
 from .maneuvers import ScriptedManeuver
 from .metrics import Tally, Truth, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
-                      check_kind, claim_directory, column_order, run_id, summary_row, trace_row,
-                      write_csv_atomic)
+                      OutputError, check_encodable, check_kind, claim_directory, column_order,
+                      open_for_writing, run_id, summary_row, trace_row, write_csv_atomic)
 from .scenario import GUI_OPTIONS, Scenario, load_road, load_scenario
 from .sumo import COLLISION_OPTIONS, SumoAdapter
 
@@ -448,6 +449,8 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
         raise UserError(f"--seed {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
     # sumo-gui's own options are fine in a GUI run; ports and outputs never are
+    check_encodable(out_dir, "--out")
+    check_encodable(Path(sumocfg).absolute(), "SCENARIO")
     scenario = load_scenario(Path(sumocfg), ego, allow_options=GUI_OPTIONS if gui else frozenset())
     run = _Run(scenario, Path(out_dir), seed, controller, overrides)
     with claim_directory(out_dir) as out_dir:
@@ -456,9 +459,13 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
 
 def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0: float,
                  gui: bool, screenshots: Path | None) -> RunResult:
-    for name in _OUTPUT_FILES + ("sumo.log",):
+    for name in _OUTPUT_FILES + ("sumo.log", "predictions.npz"):
         check_kind(out_dir / name, True, "the run", "remove it, or choose another --out")
     run.out_dir = out_dir
+    # SUMO opens its error log by path: the run creates it first, never through a link, in the
+    # directory it holds, so that SUMO finds a regular file of the run's own there
+    with open_for_writing(out_dir / "sumo.log"):
+        pass
     trace_columns = None
     if gui:
         from .gui import LiveView, check_display, gui_options
@@ -479,18 +486,22 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     except BaseException as exc:
         if run.rows and not isinstance(exc, UserError):
             trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
-            write_csv_atomic(out_dir / "trace.incomplete.csv", run.rows, trace_columns)
+            with contextlib.suppress(OutputError):  # the failure itself is what to report
+                write_csv_atomic(out_dir / "trace.incomplete.csv", run.rows, trace_columns)
         if isinstance(exc, SimulationError):
             raise SimulationError(f"{exc} (rows so far kept in {out_dir / 'trace.incomplete.csv'})"
                                   if run.rows else str(exc)) from None
         raise
     finally:
         sumo.close()
-    run.controller.finish(out_dir)
-    trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
-    trace_path = write_csv_atomic(out_dir / "trace.csv", run.rows, trace_columns)
-    summary = run.summary(_time.perf_counter() - wall0)
-    summary_path = write_csv_atomic(out_dir / "summary.csv", [summary],
-                                    SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
+    try:
+        run.controller.finish(out_dir)
+        trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
+        trace_path = write_csv_atomic(out_dir / "trace.csv", run.rows, trace_columns)
+        summary = run.summary(_time.perf_counter() - wall0)
+        summary_path = write_csv_atomic(out_dir / "summary.csv", [summary],
+                                        SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
+    except OutputError as exc:  # the simulation ran: its results could not be kept (exit 3)
+        raise SimulationError(f"{exc} (the run finished, but no summary.csv was written)") from None
     return RunResult(summary=summary, trace_path=trace_path, summary_path=summary_path,
                      scenario=scenario)
