@@ -223,7 +223,7 @@ def test_traces_aggregate_is_the_runs_rows_as_text(tmp_path):
     """OUT/traces.csv holds every finished run's rows as they are in its trace.csv, under the
     union of the columns, whether the runs share their columns (copied) or not (rewritten)."""
     from aif_controller.cosim.outputs import TRACE_COLUMNS, TRACE_EXTRA_COLUMNS, column_order
-    from aif_controller.experiments.batch import _csv_bytes, _read_rows, write_traces
+    from aif_controller.experiments.batch import csv_bytes, read_rows, write_traces
 
     base = [c for c in TRACE_COLUMNS + TRACE_EXTRA_COLUMNS if c != "run_id"]
     values = [[f"{i}.{k}" if k % 3 else ("a, \"quoted\" field" if i else "") for k, _ in enumerate(base)]
@@ -233,8 +233,8 @@ def test_traces_aggregate_is_the_runs_rows_as_text(tmp_path):
         specs = [_finished_run(out, seed, base + more, [v + ["G"] * len(more) for v in values])
                  for seed, more in enumerate(extra)]
         path = write_traces(out, specs)
-        parts = [_read_rows(Path(s.run_dir) / "trace.csv") for s in specs]
+        parts = [read_rows(Path(s.run_dir) / "trace.csv") for s in specs]
         columns = column_order([h for h, _ in parts], TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
-        assert path.read_bytes() == _csv_bytes(columns, (r for _, rows in parts for r in rows)), name
-        header, rows = _read_rows(path)
+        assert path.read_bytes() == csv_bytes(columns, (r for _, rows in parts for r in rows)), name
+        header, rows = read_rows(path)
         assert header == columns and len(rows) == 6

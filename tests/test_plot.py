@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from aif_controller import cli
-from aif_controller.experiments.batch import run_batch
+from aif_controller.experiments.batch import plan_runs, record_completion, run_batch
 from aif_controller.experiments.plot import key_moments, plot_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,6 +81,10 @@ def test_emotion_figures_and_predictions(batch_dir, tmp_path):
     np.savez(out / "runs" / "lateral_incursion" / "noncompliant" / "seed0" / "predictions.npz",
              time=run.time.to_numpy(), ego_plan=ego_plan, other_pred=other,
              other_weights=np.full((T, P), 1 / P, np.float32))
+    # recorded as a run records its files: plot draws only predictions whose checksum matches
+    spec = plan_runs(SCENARIOS, 2, out, "constant", None, ())[0]
+    assert spec.run_id == "lateral_incursion/noncompliant/seed0"
+    assert record_completion(spec) is None
 
     written = plot_batch(out)
     emotion = (out / "figures" / "lateral_incursion_emotion.png").read_bytes()

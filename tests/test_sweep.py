@@ -150,3 +150,117 @@ def test_figure_lines_for_one_name_heat_maps_for_two(tmp_path):
                         "mean_min_valence": [-1, -2, -3, float("nan")]})
     assert plot_sweep(two, ["a", "b"], tmp_path / "two.png").stat().st_size > 1000
     assert plot_sweep(two, ["a", "b", "runs"], tmp_path / "three.png") is None
+
+
+# ------------------------------------------------------------------------- fidelity of the copies
+
+def other_to_vtype(route):
+    """The other vehicle's manoeuvre declared on a vType of its own, the vehicle keeping its own
+    lateral_offset (which wins over the vType's)."""
+    text = route.read_text()
+    edit(route, r'(<route id="eastbound")',
+         '<vType id="incurser" vClass="passenger" length="4.2" width="1.72" sigma="0" '
+         'maxSpeed="17.88" speedFactor="1" speedDev="0">'
+         '<param key="aif.maneuver" value="lateral_incursion"/>'
+         '<param key="aif.maneuver.trigger_ttc" value="5.15"/>'
+         '<param key="aif.maneuver.lateral_offset" value="1.0"/>'
+         '<param key="aif.maneuver.duration" value="2.5"/></vType>\n\\1')
+    edit(route, r'<vehicle id="other" type="car"', '<vehicle id="other" type="incurser"')
+    for key in ("aif.maneuver", "aif.maneuver.trigger_ttc", "aif.maneuver.duration"):
+        edit(route, rf'<param key="{re.escape(key)}" value="[^"]*"/>\s*(?=<!--|<param|</vehicle)', "")
+    assert text != route.read_text()
+
+
+def offsets(out):
+    """{lateral_offset value: the other vehicle's lateral offset (m) once its incursion is over}."""
+    found = {}
+    for r in read_csv(out / "sweep.csv"):
+        trace = read_csv(out / "runs" / r["scenario"] / r["variant"] / "seed0" / "trace.csv")
+        y = [float(t["other_y"]) for t in trace if 3.2 <= float(t["time"]) <= 3.4]
+        found[r["aif.maneuver.lateral_offset"]] = 1.825 - y[0]
+    return found
+
+
+def test_a_maneuver_key_on_the_vehicle_wins_over_its_vtype(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    other_to_vtype(cfg.with_name("noncompliant.rou.xml"))
+    out = tmp_path / "s"
+    proc = sweep(cfg, out, "aif.maneuver.lateral_offset=3,4.3", controller="constant")
+    assert proc.returncode == 0, proc.stderr
+    found = offsets(out)
+    assert found["3"] == pytest.approx(3.0, abs=0.05) and found["4.3"] == pytest.approx(4.3, abs=0.05)
+
+
+def test_a_vtype_attribute_the_vehicle_sets_itself_is_varied_on_the_vehicle(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    route = cfg.with_name("noncompliant.rou.xml")
+    edit(route, r'(<vType id="car")', r'\1 color="red"')
+    edit(route, r'(<vehicle id="other")', r'\1 color="blue"')
+    files = ScenarioFiles(cfg, "ego")
+    files.write_copy(tmp_path / "p", [(parse_vary("vType:car:color=green", MODEL), "green")], "h")
+    text = (tmp_path / "p" / "noncompliant.rou.xml").read_text()
+    assert re.search(r'<vType id="car"[^>]* color="green"', text)
+    assert re.search(r'<vehicle id="other"[^>]* color="green"', text)
+    assert not re.search(r'<vehicle id="ego"[^>]* color=', text)  # it takes the vType's
+
+
+def test_distinct_values_give_distinct_grid_points(scenario_copy, tmp_path):
+    from aif_controller.experiments.sweep import point_name
+
+    assert point_name(["a"], ("a/b",)) != point_name(["a"], ("a_b",))
+    # '+' and '=' cannot make two assignments one name
+    assert point_name(["x", "y"], ("1+y=2", "3")) != point_name(["x", "y"], ("1", "2+y=3"))
+    long = point_name(["v"], ("9" * 300,))
+    assert long.startswith("p-") and len(long) == 18
+    assert point_name(["v_des"], ("12.5",)) == "v_des=12.5"
+    assert not point_name(["v"], ("..",)).startswith(".")
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    out = tmp_path / "s"
+    proc = sweep(cfg, out, "vehicle:other:param:note=a/b,a_b," + "n" * 300, controller="constant")
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(out / "sweep.csv")
+    assert len({r["scenario"] for r in rows}) == 3
+    index = {r["point"]: r["vehicle:other:param:note"] for r in read_csv(out / "points.csv")}
+    assert sorted(index.values()) == sorted(["a/b", "a_b", "n" * 300])
+    for r in rows:
+        assert index[r["scenario"]] == r["vehicle:other:param:note"]
+        copy = (out / "runs" / r["scenario"] / "noncompliant.rou.xml").read_text()
+        assert f'<param key="note" value="{r["vehicle:other:param:note"]}" />' in copy
+
+
+def test_copies_keep_relative_includes_working(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    route = cfg.with_name("noncompliant.rou.xml")
+    text = route.read_text()
+    start, end = text.index("    <!-- Other vehicle"), text.index("</routes>")
+    (cfg.parent / "sub").mkdir()
+    (cfg.parent / "sub" / "others.xml").write_text("<routes>\n" + text[start:end] + "</routes>\n")
+    route.write_text(text[:start] + '    <include href="sub/others.xml"/>\n' + text[end:])
+    out = tmp_path / "s"
+    proc = sweep(cfg, out, "vehicle:ego:departSpeed=15,17", controller="constant")
+    assert proc.returncode == 0, proc.stderr
+    for r in read_csv(out / "sweep.csv"):
+        trace = read_csv(out / "runs" / r["scenario"] / r["variant"] / "seed0" / "trace.csv")
+        assert trace[0]["other_id"] == "other", "the included vehicle is missing"
+        assert float(trace[0]["ego_speed"]) == pytest.approx(float(r["vehicle:ego:departSpeed"]))
+
+
+@pytest.mark.parametrize("name", ["noncompliant.rou.xml.gz", "noncompliant", "noncompliant.sumocfg"])
+def test_a_gzipped_route_file_or_one_named_like_the_variant_sweeps(scenario_copy, tmp_path, name):
+    import gzip
+
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    route = cfg.with_name("noncompliant.rou.xml")
+    target = cfg.parent / "r" / name if name.endswith(".sumocfg") else cfg.with_name(name)
+    target.parent.mkdir(exist_ok=True)
+    data = route.read_bytes()
+    target.write_bytes(gzip.compress(data) if name.endswith(".gz") else data)
+    route.unlink()
+    relative = target.relative_to(cfg.parent).as_posix()
+    edit(cfg, r'<route-files value="noncompliant.rou.xml"/>', f'<route-files value="{relative}"/>')
+    assert run_cli("run", cfg, "--out", tmp_path / "run", "--controller", "constant").returncode == 0
+    out = tmp_path / "s"
+    proc = sweep(cfg, out, "aif.maneuver.lateral_offset=3,4.3", controller="constant")
+    assert proc.returncode == 0, proc.stderr
+    found = offsets(out)
+    assert found["3"] == pytest.approx(3.0, abs=0.05) and found["4.3"] == pytest.approx(4.3, abs=0.05)

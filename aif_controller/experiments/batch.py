@@ -18,8 +18,11 @@ Finished, failed, resumed
     no ``summary.csv``, so re-running the command retries it (after the input has been fixed). The
     batch's settings (controller, ego, overrides) are kept in ``OUT/batch.json``; resuming with
     other settings is refused, because the finished runs would no longer describe the command;
-    so is a batch directory with a directory in place of one of its files or a file in place of
-    one of its directories (:func:`check_layout`), before anything in it is rewritten.
+    so is a batch directory with a directory or a symbolic link in place of one of its files or
+    directories (:func:`check_layout`), or one that holds another kind of output (a sweep's, a
+    reproduction's: ``.aif-sumo.kind``), before anything in it is rewritten. ``predictions.npz``
+    is checksummed in ``complete.json`` like the trace and the summary. At most ``MAX_RUNS`` runs
+    per scenario and ``MAX_PLANNED_RUNS`` in all (``README``, Bounds).
 
 Aggregates
     ``OUT/summary.csv``: one row per run of the batch, finished or failed, in the order scenario
@@ -38,8 +41,9 @@ Process isolation (libsumo holds one simulation per process)
     as from a fresh process (tested), so the start-up of the interpreter, numba's kernels and
     libsumo is paid once per process, not once per run. A process whose run failed is not
     reused. A process that dies without a result (SUMO crashing, a kill) is recorded as a failed
-    run of exactly that run, and the batch goes on in a new process. On Ctrl-C the runs in flight
-    are terminated.
+    run of exactly that run, and the batch goes on in a new process. On Ctrl-C or SIGTERM the
+    runs in flight are terminated and waited for before the lock is released, and a run process
+    dies with the batch process if that is killed (``docs/outputs.md``, Interruptions).
 
     ``executor="dask"``: a dask worker process runs many tasks, and its processes are daemonic, so
     they cannot use a process pool. Each task runs ``python -m aif_controller run ...`` as a
@@ -64,15 +68,22 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cosim.outputs import claim_directory, make_directory, run_id, write_atomic
+from ..cosim.outputs import (KIND_FILE, OutputError, claim_directory, claim_kind, make_directory,
+                              run_id, write_atomic)
 from ..errors import SimulationError, UserError
 from ..options import add_controller_option, add_ego_option, add_set_option, overrides_from_args
 
 RUNS_DIR = "runs"
 ERROR_FILE = "error.txt"
+PREDICTIONS = "predictions.npz"
 COMPLETE_FILE = "complete.json"
 STATE_FILE = "batch.json"
 EXECUTORS = ("local", "dask")
+#: runs per scenario of a batch (``--runs``), and runs of one batch, sweep or reproduction in all:
+#: the planned runs are held in memory and each gets a directory, so a typo such as
+#: ``--runs 1000000000`` is refused at once instead of planning for minutes (README, "Bounds")
+MAX_RUNS = 10_000
+MAX_PLANNED_RUNS = 100_000
 # files of a run directory the dask path copies back from the worker; summary.csv goes last
 _RUN_FILES = ("trace.csv", "trace.incomplete.csv", "sumo.log", "predictions.npz")
 
@@ -108,11 +119,10 @@ def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: s
     """Every run of the batch, in order scenario (as given), seed."""
     from ..cosim.runner import MAX_SEED
 
-    if not 1 <= runs <= MAX_SEED + 1:
-        raise UserError(f"--runs {runs}: need 1 to {MAX_SEED + 1} runs per scenario (seeds "
-                        f"0..N-1, SUMO's seed range)")
+    check_runs(runs, "scenario")
     if not scenarios:
         raise UserError("batch: name at least one SCENARIO.sumocfg")
+    check_planned(len(scenarios) * runs, f"{len(scenarios)} scenarios x --runs {runs}")
     seen: dict[tuple[str, str], Path] = {}
     specs = []
     for cfg in scenarios:
@@ -129,6 +139,20 @@ def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: s
             specs.append(RunSpec(str(cfg), key[0], key[1], seed, str(run_dir), controller, ego,
                                  tuple(tuple(o) for o in overrides)))
     return specs
+
+
+def check_runs(runs: int, per: str) -> None:
+    """UserError naming ``--runs`` unless ``1 <= runs <= MAX_RUNS`` (seeds ``0 .. runs-1`` of
+    each ``per``: scenario, grid point, condition)."""
+    if not 1 <= runs <= MAX_RUNS:
+        raise UserError(f"--runs {runs}: need 1 to {MAX_RUNS} runs per {per} (seeds 0..N-1)")
+
+
+def check_planned(total: int, how: str) -> None:
+    """UserError if ``total`` runs (``how``: how they were counted) exceed ``MAX_PLANNED_RUNS``."""
+    if total > MAX_PLANNED_RUNS:
+        raise UserError(f"{how} = {total} runs, more than the {MAX_PLANNED_RUNS} runs one command "
+                        f"plans; split them over several --out directories")
 
 
 def check_overrides(scenarios: Sequence, ego: str | None,
@@ -188,8 +212,15 @@ def _check_files(spec: RunSpec, files: dict[str, bytes] | None = None) -> tuple[
             return "trace.csv has rows of the wrong length", {}
     except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
         return f"unreadable files ({type(exc).__name__})", {}
-    return None, {"trace.csv": _sha256(files["trace.csv"]),
-                  "summary.csv": _sha256(files["summary.csv"]), "n_steps": n_steps}
+    record = {"trace.csv": _sha256(files["trace.csv"]),
+              "summary.csv": _sha256(files["summary.csv"]), "n_steps": n_steps}
+    try:
+        record[PREDICTIONS] = _sha256(_file_bytes(run_dir, PREDICTIONS, files))
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        return f"unreadable {PREDICTIONS} ({type(exc).__name__})", {}
+    return None, record
 
 
 def _file_bytes(run_dir: Path, name: str, files: dict[str, bytes]) -> bytes:
@@ -212,7 +243,8 @@ def record_completion(spec: RunSpec) -> str | None:
 def verify_run(spec: RunSpec, files: dict[str, bytes] | None = None) -> str | None:
     """Why the run's files cannot be trusted, or None: ``summary.csv`` with the summary columns,
     one row of this run; ``trace.csv`` with the trace columns and ``n_steps`` rows; both with the
-    SHA-256 checksums recorded in ``complete.json`` when the run ended.
+    SHA-256 checksums recorded in ``complete.json`` when the run ended, and ``predictions.npz``
+    with its checksum where the run wrote one.
 
     ``files``: a dict that gets the bytes of the files read (each is read once), for a caller
     that goes on to use them."""
@@ -222,9 +254,15 @@ def verify_run(spec: RunSpec, files: dict[str, bytes] | None = None) -> str | No
         return "not finished"
     try:
         recorded = json.loads((run_dir / COMPLETE_FILE).read_text(encoding="utf-8"))
-        for name in ("trace.csv", "summary.csv"):
+        for name in ("trace.csv", "summary.csv", PREDICTIONS):
+            if name not in recorded and name == PREDICTIONS:
+                if (run_dir / name).exists():
+                    return f"{name} is not the run's"
+                continue
             if _sha256(_file_bytes(run_dir, name, files)) != recorded[name]:
                 return f"{name} changed since the run ended"
+    except FileNotFoundError as exc:
+        return f"{Path(exc.filename).name} is missing"
     except (OSError, ValueError, KeyError, TypeError):
         return f"no valid {COMPLETE_FILE}"
     return _check_files(spec, files)[0]
@@ -246,9 +284,12 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _record_error(spec: RunSpec, message: str) -> None:
-    run_dir = Path(spec.run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(run_dir / ERROR_FILE, (message.rstrip() + "\n").encode())
+    """Write ``error.txt`` of a failed run; a file system that refuses it (a full disk) leaves
+    the run unrecorded, which is the same to a resume: not finished, so run again."""
+    try:
+        write_atomic(Path(spec.run_dir) / ERROR_FILE, (message.rstrip() + "\n").encode())
+    except OutputError:
+        pass
 
 
 def execute_run(spec: RunSpec) -> dict:
@@ -260,9 +301,9 @@ def execute_run(spec: RunSpec) -> dict:
     from ..cosim.runner import run_scenario
 
     run_dir = Path(spec.run_dir)
-    for name in (ERROR_FILE, "predictions.npz", COMPLETE_FILE):  # the runner clears its own files
-        (run_dir / name).unlink(missing_ok=True)
     try:
+        for name in (ERROR_FILE, PREDICTIONS, COMPLETE_FILE):  # the runner clears its own files
+            (run_dir / name).unlink(missing_ok=True)
         result = run_scenario(Path(spec.sumocfg), run_dir, seed=spec.seed, ego=spec.ego,
                               controller=spec.controller, overrides=spec.overrides)
     except (UserError, SimulationError) as exc:
@@ -270,11 +311,17 @@ def execute_run(spec: RunSpec) -> dict:
     except Exception as exc:  # a bug or an unexpected SUMO error: keep the batch going
         message = f"{type(exc).__name__}: {_one_line(exc)}"
     else:
-        damaged = record_completion(spec)
+        try:
+            damaged = record_completion(spec)
+        except OutputError as exc:
+            damaged = _one_line(exc)
         if damaged is None:
             return {"run_id": spec.run_id, "ok": True, "error": None,
                     "outcome": result.summary.get("outcome")}
-        (run_dir / "summary.csv").unlink(missing_ok=True)
+        try:
+            (run_dir / "summary.csv").unlink(missing_ok=True)
+        except OSError:
+            pass
         message = f"the run's files fail their check: {damaged}"
     _record_error(spec, message)
     return {"run_id": spec.run_id, "ok": False, "error": message, "outcome": "error"}
@@ -338,7 +385,7 @@ def store_files(spec: RunSpec, result: dict) -> dict:
         write_atomic(run_dir / "summary.csv", files["summary.csv"])
         damaged = record_completion(spec)
         if damaged is None:
-            outcome = _read_rows(run_dir / "summary.csv")[1][0].get("outcome")
+            outcome = read_rows(run_dir / "summary.csv")[1][0].get("outcome")
         else:
             (run_dir / "summary.csv").unlink(missing_ok=True)
             error = f"the run's files fail their check: {damaged}"
@@ -350,7 +397,7 @@ def store_files(spec: RunSpec, result: dict) -> dict:
 
 # ---------------------------------------------------------------------------------- aggregates
 
-def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     """Header and rows of a CSV file, every value kept as its text."""
     return _parse_rows(Path(path).read_bytes())
 
@@ -362,7 +409,7 @@ def _parse_rows(data: bytes) -> tuple[list[str], list[dict[str, str]]]:
     return header, [dict(zip(header, row)) for row in reader]
 
 
-def _csv_bytes(columns: Sequence[str], rows: Iterable[dict[str, str]]) -> bytes:
+def csv_bytes(columns: Sequence[str], rows: Iterable[dict[str, str]]) -> bytes:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(columns)
@@ -397,7 +444,7 @@ def write_summary(out: Path, specs: Sequence[RunSpec], rows: dict[str, dict[str,
     columns = column_order(ordered, SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
     columns = [c for c in columns if c != "error"] + ["error"]
     path = Path(out) / "summary.csv"
-    write_atomic(path, _csv_bytes(columns, ordered))
+    write_atomic(path, csv_bytes(columns, ordered))
     return path
 
 
@@ -414,14 +461,14 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
             parts.append(data)
     columns = column_order(headers, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
     path = Path(out) / "traces.csv"
-    head = _csv_bytes(columns, ())
+    head = csv_bytes(columns, ())
     if all(data.startswith(head) for data in parts):
         # every trace has the aggregate's header line, so its rows are already the aggregate's
         # text of them (both written by the same csv writer): copied as they are
         write_atomic(path, head + b"".join(data[len(head):] for data in parts))
     else:
         rows = (row for data in parts for row in _parse_rows(data)[1])
-        write_atomic(path, _csv_bytes(columns, rows))
+        write_atomic(path, csv_bytes(columns, rows))
     return path
 
 
@@ -436,7 +483,7 @@ def check_layout(out: Path, specs: Sequence[RunSpec]) -> None:
 
     out = Path(out)
     fix = "remove it, or use another --out directory"
-    for name in (STATE_FILE, "summary.csv", "traces.csv", LOCK_FILE):
+    for name in (STATE_FILE, "summary.csv", "traces.csv", LOCK_FILE, KIND_FILE):
         check_kind(out / name, True, "the batch", fix)
     root = out.resolve()
     checked: set[Path] = set()
@@ -456,14 +503,18 @@ def check_layout(out: Path, specs: Sequence[RunSpec]) -> None:
                 check_kind(run_dir / name, True, "the batch", fix)
 
 
-def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str | None,
-                 overrides, extra: dict | None = None) -> None:
-    """Refuse to resume a batch directory made with other settings or damaged
-    (:func:`check_layout`); record the settings.
+def check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str | None,
+                overrides, extra: dict | None = None, kind: str | None = None) -> None:
+    """Refuse to resume a batch directory made with other settings, of another kind or damaged
+    (:func:`check_layout`); record the settings and the kind.
 
     ``extra``: further settings that must match too (JSON-serialisable; a sweep's grid).
+    ``kind``: what the directory holds (``outputs.KINDS``; by default ``reproduction`` when
+    ``extra`` names a ``paper``, else ``batch``), recorded in ``.aif-sumo.kind``: another kind of
+    command refuses the directory (:func:`~aif_controller.cosim.outputs.claim_kind`).
     """
     check_layout(out, specs)
+    claim_kind(out, kind or ("reproduction" if "paper" in (extra or {}) else "batch"))
     state = {"controller": controller, "ego": ego,
              "overrides": [[name, value] for name, value, _ in overrides], **(extra or {})}
     path = Path(out) / STATE_FILE
@@ -482,6 +533,9 @@ def _check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str 
     scenarios.update({f"{s.scenario}/{s.variant}": s.sumocfg for s in specs})
     state["scenarios"] = scenarios
     write_atomic(path, (json.dumps(state, indent=2) + "\n").encode())
+
+
+_check_state = check_state  # the name the collision-avoidance reproduction imports
 
 
 def _remove_stale_temporaries(out: Path, specs: Sequence[RunSpec]) -> None:
@@ -528,7 +582,16 @@ class _Progress:
 
 def _worker(conn) -> None:
     """Entry point of a run process: run each spec received, send its result back; ``None``
-    (or a closed pipe) ends it."""
+    (or a closed pipe) ends it.
+
+    Ctrl-C reaches the whole process group: the batch process stops its run processes itself
+    (SIGTERM), after which it writes the aggregates, and a run process dies with the batch
+    process even when that is killed outright, so that no run writes on after the batch
+    directory's lock is released."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
     while True:
         try:
             spec = conn.recv()
@@ -538,6 +601,35 @@ def _worker(conn) -> None:
             break
         conn.send(execute_run(spec))
     conn.close()
+
+
+def _die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when its parent dies (``prctl(PR_SET_PDEATHSIG)``)."""
+    import ctypes
+    import signal
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the pipe closing still ends it after its run
+        pass
+    import multiprocessing
+
+    parent = multiprocessing.parent_process()
+    if parent is not None and os.getppid() != parent.pid:  # it died before the request
+        os._exit(1)
+
+
+def _stop_processes(procs) -> None:
+    """Terminate ``procs`` and wait until every one has ended (killed if it does not)."""
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(5)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
 
 
 def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
@@ -604,13 +696,10 @@ def _run_local(todo: list[RunSpec], jobs: int, on_done) -> None:
                     stop(proc, conn)
                 on_done(spec, result)
     except BaseException:
-        # interrupted: end the runs in flight; their directories have no summary.csv, so a
-        # re-run redoes them
-        for proc, _ in busy.values():
-            if proc.is_alive():
-                proc.terminate()
-        for conn, (proc, _) in busy.items():
-            proc.join(10)
+        # interrupted: end the runs in flight, and wait for them, before the lock is released;
+        # their directories have no summary.csv, so a re-run redoes them
+        _stop_processes([proc for proc, _ in busy.values()])
+        for conn in busy:
             conn.close()
         raise
 
@@ -674,14 +763,15 @@ def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> No
 def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = "active_inference",
               overrides: Sequence[tuple[str, str, str]] = (), executor: str = "local",
               scheduler: str | None = None, client=None, ego: str | None = None,
-              progress: bool = True):
+              progress: bool = True, kind: str = "batch"):
     """Run seeds ``0 .. runs-1`` of every scenario; return the aggregated summary (DataFrame).
 
     ``scenarios``: paths of ``.sumocfg`` files. ``jobs``: simulations at a time (local executor).
     ``overrides``: ``(name, value, source)`` parameter overrides as from ``--set``. ``executor``:
     ``"local"`` (process pool) or ``"dask"`` (``client``, a ``distributed.Client``, or a new one
     connected to ``scheduler``). Finished runs in ``out`` are skipped (see the module docstring).
-    Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted.
+    Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted. ``kind``: what
+    ``out`` is recorded as holding (:func:`check_state`; ``reproduction`` for a reproduction).
     """
     from ..cosim.controllers import check_controller
 
@@ -699,7 +789,7 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
     check_overrides(scenarios, ego, overrides)
     make_directory(out)
-    _check_state(out, specs, controller, ego, overrides)
+    check_state(out, specs, controller, ego, overrides, kind=kind)
     return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
                          progress=progress)
 

@@ -147,17 +147,54 @@ def _span(lo: float, hi: float, pad: float, least: float) -> tuple[float, float]
 
 
 def _load_predictions(run_dir: Path):
+    """The ``predictions.npz`` of a run, None if it has none, or a UserError if it is damaged:
+    not the bytes whose checksum the run recorded in ``complete.json``, or not readable as the
+    arrays of the module docstring. A damaged file is refused, not left out of a figure whose
+    legend would still name it."""
+    import hashlib
+    import json
+    import zipfile
+
     path = run_dir / "predictions.npz"
     if not path.is_file():
         return None
+    fix = ("re-run the `aif-sumo batch` (or `sweep`) command that wrote it: it runs a run whose "
+           "files are damaged again")
     try:
-        with np.load(path) as data:
-            pred = {k: data[k] for k in ("time", "ego_plan", "other_pred", "other_weights")}
-    except Exception:
-        return None
+        data = path.read_bytes()
+        recorded = json.loads((run_dir / "complete.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: cannot check it against complete.json ({type(exc).__name__}); "
+                        f"{fix}") from None
+    if not isinstance(recorded, dict) or recorded.get("predictions.npz") != \
+            hashlib.sha256(data).hexdigest():
+        raise UserError(f"{path}: not the file the run wrote (its checksum differs from "
+                        f"complete.json's); {fix}")
+    try:
+        with np.load(io.BytesIO(data)) as npz:
+            pred = {k: npz[k] for k in ("time", "ego_plan", "other_pred", "other_weights")}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise UserError(f"{path}: damaged ({type(exc).__name__}); {fix}") from None
     if pred["ego_plan"].ndim != 3 or pred["other_pred"].ndim != 4:
-        return None
+        raise UserError(f"{path}: ego_plan or other_pred has the wrong shape; {fix}")
     return pred
+
+
+#: bytes of a figure's file name the file systems take (NAME_MAX), less the longest suffix
+_MAX_STEM = 255 - len("._trajectories.png.12345678.tmp")
+
+
+def figure_stem(scenario: str) -> str:
+    """The start of a scenario's figure names: the scenario itself, or, where that would be too
+    long a file name, its first characters and a hash of the whole (the figure's title names it
+    in full)."""
+    import hashlib
+
+    if len(scenario.encode("utf-8", "surrogateescape")) <= _MAX_STEM:
+        return scenario
+    digest = hashlib.sha256(scenario.encode("utf-8", "surrogateescape")).hexdigest()[:12]
+    head = scenario.encode("utf-8", "surrogateescape")[:_MAX_STEM - 13].decode("utf-8", "ignore")
+    return f"{head}-{digest}"
 
 
 def key_moments(trace, limit: int = 3) -> list[float]:
@@ -498,7 +535,26 @@ def _check_lines(path: Path, data: bytes) -> None:
 
 
 def _check_summary(path: Path, summary) -> None:
-    """UserError if ``summary`` lists a run twice or an outcome the runner does not write."""
+    """UserError if ``summary`` lists a run twice or an outcome the runner does not write, or
+    names a run that is not ``<scenario>/<variant>/seed<seed>`` of plain directory names: the
+    figures are files named by the scenario and the runs are read at ``runs/<run_id>``, so a
+    ``..`` or a ``/`` there would lead outside the batch directory."""
+    import re
+
+    def plain(name) -> bool:
+        name = str(name)
+        return name not in ("", ".", "..", "nan") and not set(name) & {"/", "\0"}
+
+    def run_path(run_id) -> bool:
+        parts = str(run_id).split("/")
+        return len(parts) == 3 and all(map(plain, parts)) and bool(re.fullmatch(r"seed\d+", parts[2]))
+
+    bad = np.array([not (plain(r.scenario) and plain(r.variant) and run_path(r.run_id))
+                    for r in summary.itertuples()], dtype=bool)
+    if bad.any():
+        _damaged(path, summary, bad, f"run {summary.run_id[bad].iloc[0]!r} of scenario "
+                                     f"{summary.scenario[bad].iloc[0]!r} is not "
+                                     f"<scenario>/<variant>/seed<N> of directory names")
     bad = ~summary.outcome.isin(OUTCOMES).to_numpy()
     if bad.any():
         _damaged(path, summary, bad, f"outcome {summary.outcome[bad].iloc[0]!r} is none of "
@@ -672,7 +728,7 @@ def plot_scenario(out, scenario: str, traces, runs, fig_dir: Path) -> list[Path]
                        ("kinematics", lambda p: plot_kinematics(scenario, traces, runs, p)),
                        ("emotion", lambda p: plot_emotion(scenario, traces, runs, p)),
                        ("circumplex", lambda p: plot_circumplex(scenario, traces, runs, p))):
-        path = draw(fig_dir / f"{scenario}_{kind}.png")
+        path = draw(fig_dir / f"{figure_stem(scenario)}_{kind}.png")
         if path is not None:
             written.append(path)
     return written

@@ -13,14 +13,23 @@ A varied NAME is one of (``docs/authoring.md``, "5. Sweep the incursion"):
 - ``vehicle:ID:param:KEY``: the ``<param key="KEY">`` of the vehicle (or trip, flow) ``ID``,
   added if it has none; ``vehicle:ID:ATTR``: one of its attributes (e.g. ``departSpeed``).
 
+A key is written where it takes effect: a vehicle's own value wins over its vType's, so a
+vehicle of a varied vType that sets the attribute itself gets the value too, and an
+``aif.maneuver.*`` key goes to every vehicle whose manoeuvre its vType declares as well.
+
 Safe copies. The user's files are never edited. Each grid point gets a directory
 ``DIR/runs/<point>/`` holding a copy of the sumocfg and modified copies of the route (or
-additional) files that hold a varied element; every other file the sumocfg names is referred to
-by its absolute path. ``<point>`` is ``name=value+name=value`` (not a comma: SUMO splits file lists at commas) with each name shortened to its last
-``.``- or ``:``-separated part (the full name when two would clash); it is also the runs'
-``scenario`` column, and seed ``k`` of the point runs in ``DIR/runs/<point>/<variant>/seed<k>/``,
-the layout of a batch. Every copy is loaded and checked (as ``aif-sumo run`` would) before
-anything runs, so a bad value is one error line, not a grid of failed runs.
+additional) files that hold a varied element, written plain (a ``.gz`` file is read as SUMO reads
+it), named as the original unless that clashes with the sumocfg's copy, the runs' directory or
+another copy; every other file the sumocfg names, and every relative ``<include href>`` of a
+copied file, is referred to by its absolute path. ``<point>`` is :func:`point_name`:
+``name=value+name=value`` (not a comma: SUMO splits file lists at commas) with each name
+shortened to its last ``.``- or ``:``-separated part (the full name when two would clash) where
+that is a short plain name, else a hash; ``DIR/points.csv`` maps each to its values. It is also
+the runs' ``scenario`` column, and seed ``k`` of the point runs in
+``DIR/runs/<point>/<variant>/seed<k>/``, the layout of a batch. Every copy is loaded and checked
+(as ``aif-sumo run`` would) in a scratch directory before anything runs, so a bad value is one
+error line, not a grid of failed runs. At most ``MAX_GRID_POINTS`` grid points.
 
 Runs and resume. The runs go to :func:`~aif_controller.experiments.batch.execute_specs`, the batch
 executor, with its options and its resume rule (a run with a ``summary.csv`` is finished and
@@ -43,6 +52,7 @@ Outputs, besides the batch's ``DIR/summary.csv`` and ``DIR/traces.csv``:
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import math
@@ -53,14 +63,23 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cosim.outputs import make_directory, write_atomic
+from ..cosim.outputs import LOCK_FILE, check_tree, make_directory, write_atomic
 from ..errors import UserError
-from .batch import (RUNS_DIR, RunSpec, _check_state, _csv_bytes, _read_rows, check_scheduler,
-                    execute_specs, is_finished, summary_row)
+from .batch import (RUNS_DIR, RunSpec, check_planned, check_runs, check_scheduler, check_state,
+                    csv_bytes, execute_specs, is_finished, read_rows, summary_row)
 
 SWEEP_CSV = "sweep.csv"
 SWEEP_SUMMARY_CSV = "sweep_summary.csv"
 SWEEP_FIGURE = "sweep.png"
+POINTS_CSV = "points.csv"
+#: grid points of one sweep: each is a directory of scenario copies, checked before any run
+#: (about 10 ms each), so that a typo such as a 1000 x 1000 grid is refused at once (README, Bounds)
+MAX_GRID_POINTS = 1000
+#: characters of a grid point's readable directory name; a longer one, or one with a character
+#: outside ``[A-Za-z0-9._-]`` in a value, is hashed (:func:`point_name`)
+MAX_POINT_NAME = 80
+_NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
+SCRATCH_PREFIX = "aif-sweep-"
 MANEUVER_PREFIX = "aif.maneuver"
 VEHICLE_TAGS = ("vehicle", "trip", "flow")
 # sumocfg options naming input files, resolved against the original sumocfg's directory
@@ -121,14 +140,43 @@ def point_names(varied: list[Varied]) -> list[str]:
     return [v.short if shorts.count(v.short) == 1 else v.name.replace("/", "_") for v in varied]
 
 
+def point_name(short: list[str], combo: tuple[str, ...]) -> str:
+    """The directory name of a grid point (and its runs' ``scenario`` column), one per point.
+
+    ``name=value+name=value`` (not a comma: SUMO splits file lists at commas) where every value
+    is made of ``[A-Za-z0-9._-]`` and the whole is at most ``MAX_POINT_NAME`` characters: then
+    distinct values give distinct names, since ``+`` and ``=`` cannot occur in a value. Else
+    ``p-<sha256 of the values, 16 hex digits>``, and ``points.csv`` maps it to its values. A
+    name never starts with a dot or a dash."""
+    import hashlib
+    import json
+
+    readable = "+".join(f"{s}={value}" for s, value in zip(short, combo))
+    names_ok = all(set(s) <= _NAME_CHARS | {"="} for s in short)
+    if (names_ok and all(value and set(value) <= _NAME_CHARS for value in combo)
+            and len(readable) <= MAX_POINT_NAME and readable[0] not in ".-"):
+        return readable
+    digest = hashlib.sha256(json.dumps([list(short), list(combo)]).encode()).hexdigest()[:16]
+    return f"p-{digest}"
+
+
 # ------------------------------------------------------------------------------- scenario copies
 
 def _parse_keeping_comments(path: Path) -> ET.ElementTree:
+    """The file as SUMO reads it (gunzipped if it ends in ``.gz``), comments kept, with every
+    relative ``<include href>`` made absolute: its copy lies in another directory."""
+    import gzip
+
     from ..cosim.scenario import parse_xml
 
     parse_xml(path, "route file")  # the one place that turns a bad file into a UserError
     parser = ET.XMLParser(target=ET.TreeBuilder(insert_comments=True))
-    return ET.parse(path, parser)
+    with (gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")) as fh:
+        tree = ET.parse(fh, parser)
+    for elem in tree.getroot().iter():
+        if _local(elem.tag) == "include" and elem.get("href"):
+            elem.set("href", str((path.parent / elem.get("href")).resolve()))
+    return tree
 
 
 def _local(tag) -> str:
@@ -163,23 +211,37 @@ class ScenarioFiles:
                                 for p in elem.get("value").split(",") if p.strip()]
 
     def targets(self, v: Varied, trees: dict[Path, ET.ElementTree]) -> list[ET.Element]:
-        """The elements ``v`` modifies, in any of the input files (parsed into ``trees``)."""
-        found = []
+        """The elements ``v`` modifies, in any of the input files (parsed into ``trees``).
+
+        A key is written where it takes effect: a vehicle's own attribute or param wins over its
+        vType's (SUMO's rule, and the scenario reader's for ``aif.*`` params), so a vehicle of
+        the varied vType that sets the key itself is modified too, and an ``aif.maneuver.*`` key
+        goes to every vehicle whose manoeuvre it shapes, declared on the vehicle or its vType."""
+        elems = []
         for path in self.inputs:
             tree = trees.setdefault(path, _parse_keeping_comments(path))
-            for elem in tree.getroot().iter():
-                tag = _local(elem.tag)
-                if v.kind == "vtype" and tag == "vType" and elem.get("id") == v.target:
-                    found.append(elem)
-                elif v.kind in ("vehicle_param", "vehicle_attr") and tag in VEHICLE_TAGS \
-                        and elem.get("id") == v.target:
-                    found.append(elem)
-                elif v.kind == "aif" and v.key.startswith(MANEUVER_PREFIX + ".") \
-                        and tag in VEHICLE_TAGS + ("vType",) and MANEUVER_PREFIX in _params_of(elem):
-                    found.append(elem)
-                elif v.kind == "aif" and not v.key.startswith(MANEUVER_PREFIX) \
-                        and tag in VEHICLE_TAGS and elem.get("id") == self.ego_id:
-                    found.append(elem)
+            elems += [(e, _local(e.tag)) for e in tree.getroot().iter()]
+        vtypes = {e.get("id"): e for e, tag in elems if tag == "vType"}
+        maneuver_types = {tid for tid, e in vtypes.items() if MANEUVER_PREFIX in _params_of(e)}
+        found = []
+        for elem, tag in elems:
+            vehicle = tag in VEHICLE_TAGS
+            if v.kind == "vtype" and tag == "vType" and elem.get("id") == v.target:
+                found.append(elem)
+            elif v.kind == "vtype" and vehicle and elem.get("type") == v.target \
+                    and elem.get(v.key) is not None:
+                found.append(elem)  # it sets the attribute itself: its value would win
+            elif v.kind in ("vehicle_param", "vehicle_attr") and vehicle \
+                    and elem.get("id") == v.target:
+                found.append(elem)
+            elif v.kind == "aif" and v.key.startswith(MANEUVER_PREFIX + ".") \
+                    and (vehicle or tag == "vType") \
+                    and (MANEUVER_PREFIX in _params_of(elem)
+                         or (vehicle and elem.get("type") in maneuver_types)):
+                found.append(elem)
+            elif v.kind == "aif" and not v.key.startswith(MANEUVER_PREFIX) \
+                    and vehicle and elem.get("id") == self.ego_id:
+                found.append(elem)
         if not found:
             where = ", ".join(str(p) for p in self.inputs)
             what = {"vtype": f"no <vType id=\"{v.target}\">",
@@ -188,6 +250,22 @@ class ScenarioFiles:
                     "aif": f"no vehicle or vType declares {MANEUVER_PREFIX}"}[v.kind]
             raise UserError(f"--vary {v.name}: {what} in {where}")
         return found
+
+    def copy_names(self, changed) -> dict[Path, str]:
+        """The file names of the modified copies in a grid point's directory: each file's own
+        name, without ``.gz`` (a copy is written plain), unless it would clash with another
+        copy, with the sumocfg's copy, or with the runs' directory (the sumocfg's stem): then
+        ``<k>_<name>``."""
+        taken = {self.sumocfg.name, self.sumocfg.stem, POINTS_CSV}
+        plain = {p: p.name[:-len(".gz")] if p.name.endswith(".gz") else p.name for p in changed}
+        names: dict[Path, str] = {}
+        for i, path in enumerate(p for p in self.inputs if p in changed):
+            name = plain[path]
+            if name in taken or list(plain.values()).count(name) > 1:
+                name = f"{i}_{name}"
+            taken.add(name)
+            names[path] = name
+        return names
 
     def write_copy(self, point_dir: Path, assignment: list[tuple[Varied, str]], header: str) -> Path:
         """Write the sumocfg and the modified input files of one grid point; the sumocfg's path."""
@@ -206,10 +284,8 @@ class ScenarioFiles:
                     _set_param(elem, v.key, value)
                 changed |= {p for p, t in trees.items() if elem in t.getroot().iter()}
         point_dir.mkdir(parents=True, exist_ok=True)
-        names: dict[Path, str] = {}
-        for i, path in enumerate(p for p in self.inputs if p in changed):
-            name = path.name if [q.name for q in changed].count(path.name) == 1 else f"{i}_{path.name}"
-            names[path] = name
+        names = self.copy_names(changed)
+        for path, name in names.items():
             root = trees[path].getroot()
             root.insert(0, ET.Comment(f" {header}; copy of {path} "))
             ET.indent(root, space="    ")
@@ -249,16 +325,21 @@ class GridPoint:
 def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: str,
                ego: str | None, overrides) -> tuple[ScenarioFiles, list[GridPoint], list[RunSpec]]:
     """Every grid point and its runs (point, then seed), each point's copy checked as
-    ``aif-sumo run`` would check it, in a scratch directory: nothing is written to ``out``."""
-    import tempfile
-
+    ``aif-sumo run`` would check it, in a scratch directory (:func:`scratch_directory`): nothing
+    is written to ``out``. The bounds (``MAX_GRID_POINTS``, ``batch.MAX_RUNS``,
+    ``batch.MAX_PLANNED_RUNS``) are checked first."""
     from ..cosim.scenario import load_scenario
     from ..model.params import resolve_params
 
-    if runs < 1:
-        raise UserError(f"--runs {runs}: need at least one run per grid point")
+    check_runs(runs, "grid point")
     if not varied:
         raise UserError("sweep: give at least one --vary NAME=V1,V2,...")
+    n_points = math.prod(len(v.values) for v in varied)
+    if n_points > MAX_GRID_POINTS:
+        sizes = " x ".join(str(len(v.values)) for v in varied)
+        raise UserError(f"--vary: a grid of {sizes} = {n_points} points, more than the "
+                        f"{MAX_GRID_POINTS} grid points of one sweep; vary fewer values at once")
+    check_planned(n_points * runs, f"{n_points} grid points x --runs {runs}")
     names = [v.name for v in varied]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -274,10 +355,11 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
     short = point_names(varied)
     points, specs = [], []
     out = Path(out).resolve()
-    with tempfile.TemporaryDirectory(prefix="aif-sweep-") as scratch:
+    seen: dict[str, str] = {}
+    with scratch_directory() as scratch:
         for k, combo in enumerate(itertools.product(*(v.values for v in varied))):
             assignment = tuple(zip(varied, combo))
-            name = "+".join(f"{s}={value}" for s, value in zip(short, combo)).replace("/", "_")
+            name = point_name(short, combo)
             point = ", ".join(f"{v.name}={x}" for v, x in assignment)
             header = "aif-sumo sweep grid point " + point
             copy = Path(scratch) / str(k)
@@ -291,6 +373,10 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
                     raise
                 text = str(exc).replace(f"{copy}{os.sep}", "")
                 raise UserError(f"--vary grid point {point}: {text}") from None
+            if name in seen:  # a hash collision: never one simulation credited to two points
+                raise UserError(f"--vary grid points {seen[name]} and {point}: the same directory "
+                                f"name {name}; change one of their values")
+            seen[name] = point
             point_dir = out / RUNS_DIR / name
             cfg = point_dir / files.sumocfg.name
             points.append(GridPoint(name, tuple((v.name, x) for v, x in assignment), cfg,
@@ -300,6 +386,62 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
                                      str(point_dir / cfg.stem / f"seed{seed}"), controller, ego,
                                      tuple(tuple(o) for o in overrides) + model))
     return files, points, specs
+
+
+@contextlib.contextmanager
+def scratch_directory():
+    """A private directory under the system's temporary directory, removed when the block ends
+    (also on Ctrl-C and SIGTERM). It holds an ``flock`` while in use, so that a later sweep
+    removes the scratch directories a killed one (SIGKILL) left behind, and only those."""
+    import fcntl
+    import shutil
+    import tempfile
+
+    remove_stale_scratch()
+    path = Path(tempfile.mkdtemp(prefix=SCRATCH_PREFIX))
+    fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield path
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
+        os.close(fd)
+
+
+def remove_stale_scratch() -> list[Path]:
+    """Remove this user's scratch directories (:func:`scratch_directory`) whose lock nobody
+    holds; returns them. One without a lock file is left alone for an hour: it may be a sweep's
+    that is just creating it."""
+    import fcntl
+    import shutil
+    import stat
+    import tempfile
+
+    removed = []
+    for path in Path(tempfile.gettempdir()).glob(SCRATCH_PREFIX + "*"):
+        try:
+            st = os.lstat(path)
+            if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+                continue
+            try:
+                fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC)
+            except FileNotFoundError:
+                if time.time() - st.st_mtime < 3600:
+                    continue
+                fd = None
+            try:
+                if fd is not None:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+            except BlockingIOError:
+                pass
+            finally:
+                if fd is not None:
+                    os.close(fd)
+        except OSError:
+            continue
+    return removed
 
 
 def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: str = "active_inference",
@@ -322,7 +464,11 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
     make_directory(out)
     grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
                       "vary": [[v.name, list(v.values)] for v in varied]}}
-    _check_state(out, specs, controller, ego, overrides, extra=grid)
+    check_tree(out, [Path(p.sumocfg) for p in points])
+    check_state(out, specs, controller, ego, overrides, extra=grid, kind="sweep")
+    names = [v.name for v in varied]
+    write_atomic(out / POINTS_CSV, csv_bytes(["point"] + names, (
+        {"point": p.name, **dict(p.values)} for p in points)))
     for point in points:
         files.write_copy(point.sumocfg.parent, list(point.assignment), point.header)
     try:
@@ -351,7 +497,7 @@ def _labels_visited(trace: Path) -> set[str] | None:
     """The circumplex labels in a run's trace; None if its controller reports no emotion."""
     if not trace.is_file():
         return None
-    _, rows = _read_rows(trace)
+    _, rows = read_rows(trace)
     return ({r.get("emotion", "") for r in rows} - {""}) or None
 
 
@@ -416,9 +562,9 @@ def write_sweep_tables(out: Path, points: list[GridPoint], specs: list[RunSpec],
                                            if visited else math.nan)
     columns = ["point"] + names + [c for c in column_order(rows, SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
                                    if c not in names and c not in ("point", "error")] + ["error"]
-    write_atomic(out / SWEEP_CSV, _csv_bytes(columns, rows))
+    write_atomic(out / SWEEP_CSV, csv_bytes(columns, rows))
     point_columns = list(point_rows[0]) if point_rows else ["point"] + names
-    write_atomic(out / SWEEP_SUMMARY_CSV, _csv_bytes(point_columns, [
+    write_atomic(out / SWEEP_SUMMARY_CSV, csv_bytes(point_columns, [
         {k: _fmt(v) for k, v in r.items()} for r in point_rows]))
 
 

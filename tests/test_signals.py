@@ -1,0 +1,163 @@
+"""SIGTERM is handled as Ctrl-C is: the runs in flight are stopped before the lock is released,
+the aggregates are written, a sweep's scratch copies are removed, and the exit code is 143; a
+resume then completes with nothing lost and the aggregates of an uninterrupted run.
+
+Every batch and sweep here uses the ``constant`` controller: the machinery is the point."""
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from aif_controller.cosim.outputs import claim_directory
+from aif_controller.experiments.plot import load_batch
+from aif_controller.experiments.sweep import SCRATCH_PREFIX
+
+ROOT = Path(__file__).resolve().parents[1]
+LATERAL = ROOT / "scenarios" / "lateral_incursion" / "compliant.sumocfg"
+RUNS = 6
+
+
+def env(tmp):
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), e.get("PYTHONPATH")) if p)
+    e["TMPDIR"] = str(tmp)  # the scratch directories of a sweep land here, watched by the test
+    return e
+
+
+def command(kind, out):
+    tail = ["--runs", str(RUNS), "--jobs", "2", "--out", str(out), "--controller", "constant",
+            "--no-progress"]
+    if kind == "batch":
+        return ["batch", str(LATERAL), *tail]
+    return ["sweep", str(LATERAL), "--vary", "v_des=10,12", *tail]
+
+
+def start(kind, out, tmp):
+    return subprocess.Popen([sys.executable, "-m", "aif_controller", *command(kind, out)],
+                            env=env(tmp), start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def finished(out):
+    return sorted(p.parent for p in (out / "runs").glob("**/seed*/complete.json"))
+
+
+def run_files(out):
+    """Every file under the run directories with its size and modification time."""
+    return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in (out / "runs").rglob("*")
+            if p.is_file()} if (out / "runs").is_dir() else {}
+
+
+def wait_for(proc, condition, what, timeout=90):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if proc.poll() is not None:
+            pytest.fail(f"ended before {what}: {proc.communicate()}")
+        assert time.monotonic() < deadline, f"not {what} within {timeout} s"
+        time.sleep(0.01)
+
+
+def comparable(path):
+    frame = pd.read_csv(path, keep_default_na=False, dtype=str)
+    return frame.drop(columns=[c for c in ("wall_seconds",) if c in frame.columns])
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The aggregates of uninterrupted runs: {kind: (summary, traces)}."""
+    refs = {}
+    for kind in ("batch", "sweep"):
+        tmp = tmp_path_factory.mktemp(f"ref_{kind}")
+        out = tmp / "out"
+        proc = subprocess.run([sys.executable, "-m", "aif_controller", *command(kind, out)],
+                              env=env(tmp), capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        refs[kind] = (comparable(out / "summary.csv"), comparable(out / "traces.csv"))
+    return refs
+
+
+MOMENTS = {
+    "planning": lambda out, tmp: lambda: (out / "batch.json").exists() or any(
+        tmp.glob(SCRATCH_PREFIX + "*")),
+    "first run": lambda out, tmp: lambda: len(finished(out)) >= 1,
+    "half the runs": lambda out, tmp: lambda: len(finished(out)) >= RUNS // 2,
+}
+
+
+@pytest.mark.parametrize("moment", list(MOMENTS))
+@pytest.mark.parametrize("kind", ["batch", "sweep"])
+def test_sigterm_stops_cleanly_and_a_resume_loses_nothing(kind, moment, tmp_path, reference):
+    out = tmp_path / "out"
+    proc = start(kind, out, tmp_path)
+    wait_for(proc, MOMENTS[moment](out, tmp_path), moment)
+    os.kill(proc.pid, signal.SIGTERM)  # the batch process alone, as a service manager would
+    _, err = proc.communicate(timeout=60)
+    total = RUNS * (2 if kind == "sweep" else 1)
+    done = finished(out)
+    if proc.returncode == 0:
+        pytest.skip("the batch ended before the signal arrived")
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines() == ["aif-sumo: terminated (SIGTERM)"], err
+    assert len(done) < total
+    # the lock is released, and no run process writes on after the batch process ended
+    with claim_directory(out):
+        pass
+    files = run_files(out)
+    time.sleep(1.5)
+    assert run_files(out) == files
+    assert not list(tmp_path.glob(SCRATCH_PREFIX + "*")), "scratch copies left behind"
+    if (out / "summary.csv").exists():
+        traces, summary = load_batch(out)  # consistent: exactly the finished runs
+        assert set(traces.run_id) == set(summary.run_id[summary.outcome != "error"])
+        assert len(set(traces.run_id)) == len(done)
+    resumed = subprocess.run([sys.executable, "-m", "aif_controller", *command(kind, out)],
+                             env=env(tmp_path), capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(finished(out)) == total
+    summary, traces = reference[kind]
+    pd.testing.assert_frame_equal(comparable(out / "summary.csv"), summary)
+    pd.testing.assert_frame_equal(comparable(out / "traces.csv"), traces)
+
+
+def test_sigint_is_still_exit_130_with_one_line(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "aif_controller", *command("batch", out)],
+                            env=env(tmp_path), start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    wait_for(proc, lambda: len(finished(out)) >= 1, "a run finished")
+    os.killpg(proc.pid, signal.SIGINT)  # the whole process group, as Ctrl-C does
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the batch ended before the signal arrived")
+    assert proc.returncode == 130
+    assert err.strip().splitlines() == ["aif-sumo: interrupted"], err
+    assert (out / "traces.csv").is_file()
+
+
+def test_a_sweep_removes_the_scratch_a_killed_one_left(tmp_path):
+    stale = tmp_path / f"{SCRATCH_PREFIX}stale"
+    stale.mkdir()
+    (stale / ".aif-sumo.lock").touch()
+    (stale / "0").mkdir()
+    held = tmp_path / f"{SCRATCH_PREFIX}held"  # a sweep still planning in it
+    held.mkdir()
+    fd = os.open(held / ".aif-sumo.lock", os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        out = tmp_path / "out"
+        proc = subprocess.run([sys.executable, "-m", "aif_controller", "sweep", str(LATERAL),
+                               "--vary", "v_des=10", "--runs", "1", "--jobs", "1", "--out", str(out),
+                               "--controller", "constant", "--no-progress"],
+                              env=env(tmp_path), capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        assert not stale.exists()
+        assert held.is_dir()
+    finally:
+        os.close(fd)
