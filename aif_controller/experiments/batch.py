@@ -773,6 +773,20 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted. ``kind``: what
     ``out`` is recorded as holding (:func:`check_state`; ``reproduction`` for a reproduction).
     """
+    check_run_settings(controller, jobs, executor, scenarios)
+    out = Path(out)
+    overrides = tuple(tuple(o) for o in overrides)
+    specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
+    prepare_directory(out, specs, scenarios, controller, ego, overrides, kind)
+    return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
+                         progress=progress)
+
+
+def check_run_settings(controller: str, jobs: int, executor: str = "local",
+                       scenarios: Sequence = ()) -> None:
+    """The start-up checks of every command that runs a set of runs (batch, sweep, reproduce),
+    before anything is planned: a known controller and executor, at least one job, and every
+    scenario named on the command line an existing file (a typo there is not a failing run)."""
     from ..cosim.controllers import check_controller
 
     if executor not in EXECUTORS:
@@ -782,16 +796,17 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
         raise UserError(f"--jobs {jobs}: need at least one")
     for cfg in scenarios:
         if not Path(cfg).is_file():
-            # a missing file is a typo on the command line, not a failing run
             raise UserError(f"{cfg}: scenario not found (expected a .sumocfg file)")
-    out = Path(out)
-    overrides = tuple(tuple(o) for o in overrides)
-    specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
+
+
+def prepare_directory(out: Path, specs: Sequence[RunSpec], scenarios: Sequence, controller: str,
+                      ego: str | None, overrides, kind: str, extra: dict | None = None) -> None:
+    """The checks after planning and before the first write, in their order: the ``--set``
+    overrides against every scenario (:func:`check_overrides`), then the output directory
+    created and its layout, kind and settings checked and recorded (:func:`check_state`)."""
     check_overrides(scenarios, ego, overrides)
     make_directory(out)
-    check_state(out, specs, controller, ego, overrides, kind=kind)
-    return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
-                         progress=progress)
+    check_state(out, specs, controller, ego, overrides, extra=extra, kind=kind)
 
 
 def execute_specs(specs: Sequence[RunSpec], out, jobs: int, executor: str = "local",

@@ -63,10 +63,11 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cosim.outputs import LOCK_FILE, check_tree, make_directory, write_atomic
+from ..cosim.outputs import LOCK_FILE, check_tree, write_atomic
 from ..errors import UserError
-from .batch import (RUNS_DIR, RunSpec, check_planned, check_runs, check_scheduler, check_state,
-                    csv_bytes, execute_specs, is_finished, read_rows, summary_row)
+from .batch import (RUNS_DIR, RunSpec, check_planned, check_run_settings, check_runs,
+                    check_scheduler, csv_bytes, execute_specs, is_finished, prepare_directory,
+                    read_rows, summary_row)
 
 SWEEP_CSV = "sweep.csv"
 SWEEP_SUMMARY_CSV = "sweep_summary.csv"
@@ -267,8 +268,11 @@ class ScenarioFiles:
             names[path] = name
         return names
 
-    def write_copy(self, point_dir: Path, assignment: list[tuple[Varied, str]], header: str) -> Path:
-        """Write the sumocfg and the modified input files of one grid point; the sumocfg's path."""
+    def write_copy(self, point_dir: Path, assignment: list[tuple[Varied, str]], header: str,
+                   write=write_atomic) -> Path:
+        """Write the sumocfg and the modified input files of one grid point; the sumocfg's path.
+
+        ``write(path, data)``: how a file is written (a scratch copy needs no atomic write)."""
         header = header.replace("--", "- -")  # not allowed inside an XML comment
         trees: dict[Path, ET.ElementTree] = {}
         changed: set[Path] = set()
@@ -289,7 +293,7 @@ class ScenarioFiles:
             root = trees[path].getroot()
             root.insert(0, ET.Comment(f" {header}; copy of {path} "))
             ET.indent(root, space="    ")
-            write_atomic(point_dir / name, _xml_bytes(root))
+            write(point_dir / name, _xml_bytes(root))
         cfg_copy = ET.fromstring(ET.tostring(self.cfg_root))
         for elem in cfg_copy.iter():
             if _local(elem.tag) in FILE_OPTIONS and elem.get("value"):
@@ -303,8 +307,12 @@ class ScenarioFiles:
         cfg_copy.insert(0, ET.Comment(f" {header}; copy of {self.sumocfg} "))
         ET.indent(cfg_copy, space="    ")
         cfg_path = point_dir / self.sumocfg.name
-        write_atomic(cfg_path, _xml_bytes(cfg_copy))
+        write(cfg_path, _xml_bytes(cfg_copy))
         return cfg_path
+
+
+def _write_scratch(path: Path, data: bytes) -> None:
+    path.write_bytes(data)
 
 
 def _xml_bytes(root: ET.Element) -> bytes:
@@ -362,11 +370,12 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
             name = point_name(short, combo)
             point = ", ".join(f"{v.name}={x}" for v, x in assignment)
             header = "aif-sumo sweep grid point " + point
-            copy = Path(scratch) / str(k)
+            copy = Path(scratch) / "point"  # one directory, rewritten for every point
             model = tuple((v.key, value, f"--vary {v.name}") for v, value in assignment
                           if v.kind == "model")
             try:
-                check = load_scenario(files.write_copy(copy, assignment, header), ego)
+                check = load_scenario(files.write_copy(copy, assignment, header, _write_scratch),
+                                      ego)
                 resolve_params(list(check.ego_overrides) + list(overrides) + list(model))
             except UserError as exc:  # named by the grid point, not by its scratch copy
                 if str(copy) not in str(exc):
@@ -448,24 +457,19 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
               overrides=(), executor: str = "local", scheduler: str | None = None, client=None,
               ego: str | None = None, progress: bool = True):
     """Run the sweep (see the module docstring); return the per-point summary (DataFrame)."""
-    from ..cosim.controllers import check_controller
     from ..model.params import describe_parameters
 
-    check_controller(controller)
-    if jobs < 1:
-        raise UserError(f"--jobs {jobs}: need at least one")
-    if not Path(sumocfg).is_file():
-        raise UserError(f"{sumocfg}: scenario not found (expected a .sumocfg file)")
+    check_run_settings(controller, jobs, executor, [sumocfg])
     model_names = {name for name, _, _ in describe_parameters()}
     varied = [parse_vary(text, model_names) for text in vary]
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
     files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides)
-    make_directory(out)
     grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
                       "vary": [[v.name, list(v.values)] for v in varied]}}
     check_tree(out, [Path(p.sumocfg) for p in points])
-    check_state(out, specs, controller, ego, overrides, extra=grid, kind="sweep")
+    # the overrides were resolved with every grid point's own params while planning
+    prepare_directory(out, specs, (), controller, ego, overrides, "sweep", extra=grid)
     names = [v.name for v in varied]
     write_atomic(out / POINTS_CSV, csv_bytes(["point"] + names, (
         {"point": p.name, **dict(p.values)} for p in points)))
