@@ -858,6 +858,12 @@ def _execute_claimed(specs, out: Path, jobs: int, executor, scheduler, client, p
                 _run_dask(todo, scheduler, client, on_done)
     finally:
         bar.close()
+        # a run that ended on disk just before an interruption, unreported, is finished too:
+        # both aggregates are read from the same run directories (the run processes are over)
+        for spec in todo:
+            row = summary_row(spec)
+            if row is not None:
+                rows[spec.run_id] = row
         write_summary(out, specs, rows)
         write_traces(out, specs)
     return pd.read_csv(out / "summary.csv", keep_default_na=True)
