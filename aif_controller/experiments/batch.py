@@ -535,7 +535,6 @@ def check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str |
     write_atomic(path, (json.dumps(state, indent=2) + "\n").encode())
 
 
-_check_state = check_state  # the name the collision-avoidance reproduction imports
 
 
 def _remove_stale_temporaries(out: Path, specs: Sequence[RunSpec]) -> None:

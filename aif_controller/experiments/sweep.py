@@ -63,7 +63,9 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..cosim.controllers import check_ego_marker
 from ..cosim.outputs import LOCK_FILE, check_tree, write_atomic
+from ..cosim.sumo_xml import DEMAND_TAGS, local_tag
 from ..errors import UserError
 from .batch import (RUNS_DIR, RunSpec, check_planned, check_run_settings, check_runs,
                     check_scheduler, csv_bytes, execute_specs, is_finished, prepare_directory,
@@ -82,7 +84,6 @@ MAX_POINT_NAME = 80
 _NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
 SCRATCH_PREFIX = "aif-sweep-"
 MANEUVER_PREFIX = "aif.maneuver"
-VEHICLE_TAGS = ("vehicle", "trip", "flow")
 # sumocfg options naming input files, resolved against the original sumocfg's directory
 FILE_OPTIONS = ("net-file", "route-files", "additional-files", "weight-files", "gui-settings-file",
                 "load-state")
@@ -175,17 +176,13 @@ def _parse_keeping_comments(path: Path) -> ET.ElementTree:
     with (gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")) as fh:
         tree = ET.parse(fh, parser)
     for elem in tree.getroot().iter():
-        if _local(elem.tag) == "include" and elem.get("href"):
+        if local_tag(elem.tag) == "include" and elem.get("href"):
             elem.set("href", str((path.parent / elem.get("href")).resolve()))
     return tree
 
 
-def _local(tag) -> str:
-    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
-
-
 def _params_of(elem: ET.Element) -> dict[str, ET.Element]:
-    return {p.get("key", ""): p for p in elem if _local(p.tag) == "param"}
+    return {p.get("key", ""): p for p in elem if local_tag(p.tag) == "param"}
 
 
 def _set_param(elem: ET.Element, key: str, value: str) -> None:
@@ -207,7 +204,7 @@ class ScenarioFiles:
         self.cfg_root = parse_xml(self.sumocfg, "SUMO configuration")
         self.inputs: list[Path] = []
         for elem in self.cfg_root.iter():
-            if _local(elem.tag) in ("route-files", "additional-files") and elem.get("value"):
+            if local_tag(elem.tag) in ("route-files", "additional-files") and elem.get("value"):
                 self.inputs += [(self.sumocfg.parent / p.strip()).resolve()
                                 for p in elem.get("value").split(",") if p.strip()]
 
@@ -221,12 +218,12 @@ class ScenarioFiles:
         elems = []
         for path in self.inputs:
             tree = trees.setdefault(path, _parse_keeping_comments(path))
-            elems += [(e, _local(e.tag)) for e in tree.getroot().iter()]
+            elems += [(e, local_tag(e.tag)) for e in tree.getroot().iter()]
         vtypes = {e.get("id"): e for e, tag in elems if tag == "vType"}
         maneuver_types = {tid for tid, e in vtypes.items() if MANEUVER_PREFIX in _params_of(e)}
         found = []
         for elem, tag in elems:
-            vehicle = tag in VEHICLE_TAGS
+            vehicle = tag in DEMAND_TAGS
             if v.kind == "vtype" and tag == "vType" and elem.get("id") == v.target:
                 found.append(elem)
             elif v.kind == "vtype" and vehicle and elem.get("type") == v.target \
@@ -296,7 +293,7 @@ class ScenarioFiles:
             write(point_dir / name, _xml_bytes(root))
         cfg_copy = ET.fromstring(ET.tostring(self.cfg_root))
         for elem in cfg_copy.iter():
-            if _local(elem.tag) in FILE_OPTIONS and elem.get("value"):
+            if local_tag(elem.tag) in FILE_OPTIONS and elem.get("value"):
                 parts = []
                 for part in elem.get("value").split(","):
                     if not part.strip():
@@ -356,6 +353,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
     if clash:
         raise UserError(f"--set {clash[0]}: also varied with --vary; drop one")
     base = load_scenario(Path(sumocfg), ego)
+    check_ego_marker(base)
     files = ScenarioFiles(Path(sumocfg), base.ego_id)
     for v in varied:
         if v.kind != "model":
@@ -376,6 +374,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
             try:
                 check = load_scenario(files.write_copy(copy, assignment, header, _write_scratch),
                                       ego)
+                check_ego_marker(check)
                 resolve_params(list(check.ego_overrides) + list(overrides) + list(model))
             except UserError as exc:  # named by the grid point, not by its scratch copy
                 if str(copy) not in str(exc):

@@ -39,7 +39,7 @@ import numpy as np
 from ...cosim.controllers import check_controller
 from ...cosim.outputs import FAILED, make_directory
 from ...errors import UserError
-from ..batch import EXECUTORS, _check_state, check_overrides, execute_specs, is_finished, plan_runs
+from ..batch import EXECUTORS, check_overrides, check_state, execute_specs, is_finished, plan_runs
 from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, Check, Finding, brakes, evaluate,
                         figure_section, findings_section, first, fmt, header, label_cells,
                         label_sequence, load_finished, median, outcome_table, pct, per_run,
@@ -124,7 +124,7 @@ def reproduce_ca(out, runs: int | None = None, only=(), jobs: int = 1,
     specs = plan_experiment(out, runs, only, controller, overrides)
     check_overrides(list(dict.fromkeys(s.sumocfg for s in specs)), None, overrides)
     make_directory(out)
-    _check_state(out, specs, controller, None, overrides, extra={"paper": PAPER})
+    check_state(out, specs, controller, None, overrides, extra={"paper": PAPER})
     resumed = sum(is_finished(s) for s in specs)
     execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, progress=progress)
     plot_ca(out)

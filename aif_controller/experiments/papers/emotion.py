@@ -541,7 +541,8 @@ def reproduce(out, runs: int = 128, jobs: int | None = None, controller: str = "
     resumed = sum(is_finished(s) for s in plan_runs(cfgs, runs // 2, out, controller, None, overrides))
     jobs = jobs or os.cpu_count() or 1
     run_batch(cfgs, runs // 2, jobs, out, controller=controller,
-              overrides=overrides, executor=executor, scheduler=scheduler, progress=progress)
+              overrides=overrides, executor=executor, scheduler=scheduler, progress=progress,
+              kind="reproduction")
     batch = load_batch(out)
     drawing = start_plots(out, jobs, batch)  # in other processes, while this one measures the runs
     try:
