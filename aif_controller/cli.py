@@ -28,14 +28,18 @@ _EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("command
 
 
 def _cmd_run(args) -> int:
+    from .cosim.confine import is_program
     from .cosim.runner import run_scenario
 
     check_controller_arg(args)
     overrides = overrides_from_args(args)
+    gui = args.gui or args.gui_screenshots is not None
+    # the program exists for this one run: the kernel may confine its writes (sumo-gui writes
+    # its own settings, so a --gui run is not confined)
     result = run_scenario(args.scenario, args.out, seed=args.seed, ego=args.ego,
-                          controller=args.controller, overrides=overrides,
-                          gui=args.gui or args.gui_screenshots is not None,
-                          screenshots=args.gui_screenshots)
+                          controller=args.controller, overrides=overrides, gui=gui,
+                          screenshots=args.gui_screenshots, max_sim_time=args.max_sim_time,
+                          confine=is_program() and not gui)
     s = result.summary
     print(f"trace:   {result.trace_path}")
     print(f"summary: {result.summary_path}")
@@ -66,6 +70,9 @@ def add_run_parser(sub) -> None:
     p.add_argument("--gui-screenshots", metavar="DIR", default=None,
                    help="with the live view, save DIR/step<N>.png at every planning step "
                         "(implies --gui)")
+    p.add_argument("--max-sim-time", type=float, default=None, metavar="S",
+                   help="the simulated time the run may last (default 600 s); a scenario without "
+                        "<end> lasts up to 3600 s")
     p.set_defaults(func=_cmd_run)
 
 

@@ -99,9 +99,10 @@ def test_remote_port_fails_at_once_rather_than_listening(li, tmp_path):
 
 
 def test_sumo_reason_is_in_the_load_error(li, capfd, tmp_path):
-    add_option(li, "no-such-option", "1")
+    """SUMO reports a bad option value and loads on without it: bad input, in SUMO's words."""
+    add_option(li, "lateral-resolution", "abc")
     assert_error(capfd, 2, "run", li, "--out", tmp_path / "o", "--controller", "constant",
-                 ("No option with the name 'no-such-option'",))
+                 ("lateral-resolution", "'abc' is not a valid float"))
 
 
 # -- output directories ------------------------------------------------------------------------

@@ -15,7 +15,8 @@ here), then reports:
   ``dt``; a net built without ``--offset.disable-normalization`` (a non-zero ``netOffset``: its
   coordinates are shifted from the ones written in the plain XML); an ego route whose consecutive
   edges are not connected (or name edges the net lacks, or a trip with no path); an ego that never
-  meets another vehicle; a vType (of any vehicle) without ``width``.
+  meets another vehicle; a vType (of any vehicle) without ``width``; a scenario without ``end``,
+  or one lasting more simulated time than ``run`` allows by default (``MAX_SIM_TIME``).
 
 "Meets" is decided by a dry run: the scenario runs once with SUMO's own driver model in the ego's
 seat (the ``sumo`` controller, into a scratch directory), with the manoeuvres as scripted; the ego
@@ -35,7 +36,8 @@ from pathlib import Path
 from ..errors import SimulationError, UserError
 
 MEET_GAP = 10.0  # m: footprint gap below which the ego counts as meeting another vehicle
-WARNINGS = ("step_length", "net_offset", "route_not_connected", "never_meets", "no_width")
+WARNINGS = ("step_length", "net_offset", "route_not_connected", "never_meets", "no_width",
+            "no_end", "long_sim_time")
 
 
 @dataclass
@@ -81,19 +83,11 @@ class _Routes:
     """The vTypes, routes and vehicles of a scenario's route and additional files."""
 
     def __init__(self, scenario):
-        from .scenario import parse_xml
-
-        cfg_root = parse_xml(scenario.sumocfg, "SUMO configuration")
-        files = list(scenario.route_files)
-        for elem in cfg_root.iter():
-            if _local(elem.tag) == "additional-files" and elem.get("value"):
-                files += [scenario.sumocfg.parent / p.strip() for p in elem.get("value").split(",")
-                          if p.strip()]
         self.vtypes: dict[str, tuple[Path, object]] = {}
         self.routes: dict[str, tuple[str, ...]] = {}
         self.vehicles: dict[str, tuple[Path, object]] = {}  # vehicles, trips and flows
-        for path in files:
-            for elem in parse_xml(path, "route file").iter():
+        for inp in scenario.inputs:  # as SUMO reads them: includes expanded
+            for elem, path in inp.iter():
                 tag = _local(elem.tag)
                 if tag == "vType" and elem.get("id"):
                     self.vtypes[elem.get("id")] = (path, elem)
@@ -182,7 +176,7 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     from ..model.params import Params, describe_parameters, resolve_params
     from ..model.road import load_net
     from .runner import run_scenario
-    from .scenario import load_scenario
+    from .scenario import DEFAULT_END, MAX_SIM_TIME, MAX_TIME, load_scenario, sim_duration
 
     scenario = load_scenario(Path(sumocfg), ego)
     params = resolve_params(list(scenario.ego_overrides) + list(overrides))
@@ -253,6 +247,15 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
             report.warn("step_length", f"{scenario.sumocfg}: step-length {sl:g} s does not divide "
                         f"the planning step dt = {dt:g} s; set <step-length value=\"{dt:g}\"/> or "
                         f"an integer fraction of it (0.1, 0.05)")
+    if scenario.end is None:
+        report.warn("no_end", f"{scenario.sumocfg}: no <end>: a run lasts until the ego leaves, up "
+                    f"to {DEFAULT_END:g} s of simulated time, and run refuses more than "
+                    f"{MAX_SIM_TIME:g} s unless given --max-sim-time; set <end value=\"...\"/> "
+                    f"in <time>")
+    elif sim_duration(scenario) > MAX_SIM_TIME:
+        report.warn("long_sim_time", f"{scenario.sumocfg}: the scenario lasts "
+                    f"{sim_duration(scenario):g} s of simulated time, more than the "
+                    f"{MAX_SIM_TIME:g} s run allows unless given --max-sim-time")
     ox, oy = net.getLocationOffset()
     if abs(ox) > 1e-9 or abs(oy) > 1e-9:
         report.warn("net_offset", f"{scenario.net_file}: built without --offset.disable-"
@@ -281,7 +284,7 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     with tempfile.TemporaryDirectory(prefix="aif-check-") as tmp:
         try:
             result = run_scenario(scenario.sumocfg, tmp, seed=0, ego=ego, controller="sumo",
-                                  overrides=overrides)
+                                  overrides=overrides, max_sim_time=MAX_TIME)
         except (UserError, SimulationError) as exc:
             report.errors.append(f"the scenario does not run (dry run with SUMO driving the ego): "
                                  f"{' '.join(str(exc).split())}")

@@ -65,12 +65,11 @@ from .metrics import Tally, Truth, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
                       check_kind, claim_directory, column_order, run_id, summary_row, trace_row,
                       write_csv_atomic)
-from .scenario import GUI_OPTIONS, Scenario, load_road, load_scenario
+from .scenario import DEFAULT_END, GUI_OPTIONS, MAX_SIM_TIME, Scenario, load_road, load_scenario
 from .sumo import COLLISION_OPTIONS, SumoAdapter
 
 LEAVE_MARGIN = 10.0  # m
 MAX_SEED = 2 ** 31 - 1  # SUMO's --seed is a 32-bit signed integer
-DEFAULT_END = 3600.0  # s of simulated time when the sumocfg sets no end
 _EPS = 1e-9
 #: the ego's footprint (m) the driver model is built for, from a motorcycle to a bus with a
 #: trailer: its wheelbase, motor limits and preferences are a road vehicle's (docs/authoring.md)
@@ -435,12 +434,16 @@ class _Run:
 def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
                  controller: str = "active_inference",
                  overrides: Sequence[tuple[str, str, str]] = (), gui: bool = False,
-                 screenshots: Path | None = None) -> RunResult:
+                 screenshots: Path | None = None, max_sim_time: float | None = None,
+                 confine: bool = False) -> RunResult:
     """Run one scenario with one seed and write ``out_dir/trace.csv`` and ``out_dir/summary.csv``.
 
     ``overrides``: ``(name, value, source)`` parameter overrides (``--set``), applied after the
     ego's ``aif.*`` params. ``gui``: run in sumo-gui with the live view of :mod:`.gui` (same
-    trace), saving a PNG per planning step into ``screenshots`` if given. Raises
+    trace), saving a PNG per planning step into ``screenshots`` if given. ``max_sim_time``: the
+    simulated time (s) the run may last (``scenario.check_sim_time``). ``confine``: restrict this
+    process's writes to the run directory and the caches (``cosim.confine``; irrevocable: for a
+    process that exists for this run only). Raises
     :class:`UserError` for bad input (before SUMO starts wherever it can) and
     :class:`SimulationError` if SUMO fails mid-run. See the module docstring.
     """
@@ -448,9 +451,14 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
         raise UserError(f"--seed {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
     # sumo-gui's own options are fine in a GUI run; ports and outputs never are
-    scenario = load_scenario(Path(sumocfg), ego, allow_options=GUI_OPTIONS if gui else frozenset())
+    scenario = load_scenario(Path(sumocfg), ego, allow_options=GUI_OPTIONS if gui else frozenset(),
+                             max_sim_time=MAX_SIM_TIME if max_sim_time is None else max_sim_time)
     run = _Run(scenario, Path(out_dir), seed, controller, overrides)
     with claim_directory(out_dir) as out_dir:
+        if confine:
+            from .confine import confine_writes, run_directories
+
+            confine_writes(run_directories(out_dir))
         return _run_claimed(run, scenario, out_dir, seed, wall0, gui, screenshots)
 
 
@@ -466,10 +474,11 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
         check_display()
         options, follow = gui_options(scenario, out_dir)
         sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
-                           backend="traci", gui_options=options)
+                           backend="traci", gui_options=options, scenario=scenario)
         run.view = LiveView(sumo, run.ego_id, follow, scenario.net_boundary, screenshots)
     else:
-        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options)
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
+                           scenario=scenario)
     try:
         sumo.start()
         run.use_step_length(sumo.step_length)

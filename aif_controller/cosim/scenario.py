@@ -12,17 +12,24 @@ model parameters.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import UserError
+from .inputs import (GUI_OPTIONS, XmlInput, check_gui_settings, check_no_files,  # noqa: F401
+                     check_sumo_options, parse_bytes, read_bytes, read_input)
 from .maneuvers import ManeuverSpec, is_maneuver_key, parse_maneuver
 
 EGO_KEY = "aif.controller"
 MAX_STEP_LENGTH = 1.0  # s: the planning step is at most 1 s (DriverParams RANGES["dt"])
 MAX_TIME = 1e7  # s of simulated time (115 days): begin and end beyond this are typos
+DEFAULT_END = 3600.0  # s of simulated time after begin when the sumocfg sets no end
+#: s of simulated time a run may last unless asked for more (``run --max-sim-time``): the longest
+#: shipped scenario lasts 60 s; a scenario without end would run to DEFAULT_END
+MAX_SIM_TIME = 600.0
 VEHICLE_TAGS = ("vehicle", "trip")
 SUMO_DEFAULT_STEP_LENGTH = 1.0
 MARK_EGO_HINT = ('mark the ego with <param key="aif.controller" value="active_inference"/> '
@@ -52,6 +59,11 @@ class Scenario:
     net_boundary: tuple[float, float, float, float] = (-math.inf, -math.inf, math.inf, math.inf)
     vehicle_files: dict[str, Path] = field(default_factory=dict)  # vehicle / flow id -> its file
     ego_departure: dict[str, str] = field(default_factory=dict)  # the ego's depart* attributes
+    # what SUMO is handed (cosim/inputs.py): the sumocfg's options, the route and additional files
+    # as read (includes expanded) and the hash of the net's bytes
+    options: dict[str, str] = field(default_factory=dict)
+    inputs: tuple[XmlInput, ...] = ()
+    net_sha256: str = ""
 
     def file_of(self, vehicle_id: str) -> Path:
         """The file defining a vehicle in the simulation (or its flow); the first route file (or
@@ -71,83 +83,10 @@ class Scenario:
         return self.type_maneuvers.get(type_id)
 
 
-#: options of sumo-gui only: refused in a headless run, allowed in ``aif-sumo run --gui``
-GUI_OPTIONS = frozenset(("start", "quit-on-end", "delay", "gui-settings-file", "game", "game.mode",
-                         "breakpoints", "window-size", "window-pos", "demo", "disable-textures",
-                         "registry-viewport", "tracker-interval", "osg-view", "gui-testing",
-                         "gui-testing-debug", "gui-testing.setting-output", "edgedata-files",
-                         "alternative-net-file", "selection-file", "gui"))
-
-#: SUMO options a sumocfg may not set in a headless run (docs/architecture.md, "SUMO options"),
-#: by the risk they carry. A GUI run passes its own allowances to :func:`check_sumo_options`.
-REFUSED_OPTIONS: dict[str, str] = {
-    **dict.fromkeys(("remote-port", "num-clients", "traci-server"),
-                    "opens a TraCI server port: the run would wait for a client"),
-    **dict.fromkeys(GUI_OPTIONS, "is an option of sumo-gui, not of a headless run"),
-    **dict.fromkeys(("save-configuration", "save-configuration.relative", "save-template",
-                     "save-schema", "save-commented", "print-options", "help", "version",
-                     "xml-validation.routes", "configuration-file"),
-                    "makes SUMO write a file or print and exit instead of simulating"),
-    **dict.fromkeys(("log", "log-file", "message-log", "error-log", "output-prefix",
-                     "save-state.times", "save-state.period", "save-state.files",
-                     "save-state.prefix", "save-state.suffix"),
-                    "writes files outside the run directory"),
-    "random": "draws a random seed, but --seed sets it (the same seed must give the same trace)",
-}
-
-
-def check_sumo_options(options: dict[str, str], cfg: Path, allow: frozenset[str] = frozenset()) -> None:
-    """UserError naming the first option of a sumocfg that a run must not set.
-
-    Refused (unless in ``allow``): TraCI server ports, sumo-gui options, options that make SUMO
-    write a configuration or exit, any file output (``*-output``, ``*-dump``, logs, saved states:
-    the run's own files are its outputs, and a sumocfg must not write outside the run directory)
-    and the random seed (``--seed`` sets it). The time options are checked by the caller.
-    """
-    for name in options:
-        if name in allow:
-            continue
-        reason = REFUSED_OPTIONS.get(name)
-        if reason is None and (name.endswith("-output") or name.endswith("-dump")
-                               or ".output" in name or name.endswith("-output.") or "-output." in name):
-            reason = "writes a file outside the run directory"
-        if reason:
-            raise UserError(f"{cfg}: option <{name}> {reason}; remove it from the configuration "
-                            f"(the run writes trace.csv, summary.csv and sumo.log into --out)")
-
-
-def _is_file(path: Path, what: str) -> bool:
-    try:
-        return path.is_file()
-    except OSError as exc:  # a name too long, a loop of links, ...
-        raise UserError(f"{str(path)[:200]}: cannot read the {what}: {exc.strerror or exc}") from None
-
-
-def _open_xml(path: Path):
-    """A binary file object of ``path``, decompressed if it ends in ``.gz`` (as SUMO reads it)."""
-    if path.suffix == ".gz":
-        import gzip
-
-        return gzip.open(path, "rb")
-    return open(path, "rb")
-
-
 def parse_xml(path: Path, what: str) -> ET.Element:
     """The root element of an XML file (gzipped if it ends in ``.gz``), or a UserError naming the
     file and line."""
-    if not _is_file(path, what):
-        raise UserError(f"{path}: {what} not found")
-    try:
-        with _open_xml(path) as fh:
-            return ET.parse(fh).getroot()
-    except EOFError:
-        raise UserError(f"{path}: the {what} is a truncated gzip file") from None
-    except ET.ParseError as exc:
-        line, col = getattr(exc, "position", (0, 0))
-        raise UserError(f"{path}:{line}: malformed XML in the {what} (column {col}): "
-                        f"{str(exc).split(':')[0]}") from None
-    except OSError as exc:  # gzip.BadGzipFile is an OSError too
-        raise UserError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+    return parse_bytes(read_bytes(path, what), path, what)
 
 
 def _local(tag: str) -> str:
@@ -161,7 +100,8 @@ def _params(elem: ET.Element) -> dict[str, str]:
 def _config_options(root: ET.Element) -> dict[str, str]:
     """Option name -> value of a sumocfg (sections do not matter to SUMO, so they don't here).
 
-    A option given by its long name only: SUMO's one-letter abbreviations are command-line forms."""
+    Names as written: SUMO also reads its synonyms and one-letter forms from a sumocfg, and
+    :func:`~.inputs.check_sumo_options` refuses them."""
     out = {}
     for elem in root.iter():
         if elem is root:
@@ -187,13 +127,19 @@ def _file_list(text: str, cfg: Path) -> list[Path]:
 
 
 def _read_net(path: Path):
-    """Parse the net with sumolib; its boundary (xmin, ymin, xmax, ymax)."""
+    """Parse the net with sumolib; its boundary (xmin, ymin, xmax, ymax) and the sha256 of its
+    bytes."""
     from xml.sax import SAXParseException
 
     from ..model.road import load_net  # the one reader of the net (cached for the model's Road)
 
-    if not _is_file(path, "net file"):
+    try:
+        found = path.is_file()
+    except OSError:
+        found = True  # read_bytes names the reason
+    if not found:
         raise UserError(f"{path}: net file not found (named by net-file in the sumocfg)")
+    digest = hashlib.sha256(read_bytes(path, "net file")).hexdigest()
     try:
         net = load_net(path)
     except SAXParseException as exc:
@@ -205,7 +151,7 @@ def _read_net(path: Path):
     if not net.getEdges():
         raise UserError(f"{path}: the net has no edges; is this a .net.xml built by netconvert?")
     xmin, ymin, xmax, ymax = net.getBoundary()
-    return float(xmin), float(ymin), float(xmax), float(ymax)
+    return (float(xmin), float(ymin), float(xmax), float(ymax)), digest
 
 
 def load_road(net_file):
@@ -219,11 +165,36 @@ def load_road(net_file):
         raise UserError(f"{exc}; the ego needs a network with lanes for passenger cars") from None
 
 
+def sim_duration(scenario: Scenario) -> float:
+    """The simulated time (s) a run of ``scenario`` may last: end - begin, or DEFAULT_END."""
+    return (scenario.end if scenario.end is not None else scenario.begin + DEFAULT_END) - scenario.begin
+
+
+def check_sim_time(scenario: Scenario, max_sim_time: float | None = None) -> None:
+    """UserError if a run of ``scenario`` may last more simulated time than ``max_sim_time`` (s;
+    None: :data:`MAX_SIM_TIME`)."""
+    limit = MAX_SIM_TIME if max_sim_time is None else float(max_sim_time)
+    if not (math.isfinite(limit) and 0 < limit <= MAX_TIME):
+        raise UserError(f"--max-sim-time {max_sim_time:g}: must be in (0, {MAX_TIME:g}] s")
+    duration = sim_duration(scenario)
+    if duration > limit + 1e-9:
+        why = (f"sets no <end>, so a run lasts up to {duration:g} s of simulated time unless the "
+               f"ego leaves" if scenario.end is None else
+               f"lasts {duration:g} s of simulated time (begin {scenario.begin:g} s, end "
+               f"{scenario.end:g} s)")
+        raise UserError(f"{scenario.sumocfg}: the scenario {why}, more than the {limit:g} s a run "
+                        f"may simulate; set <end value=\"...\"/> in the configuration, or ask for "
+                        f"more with run --max-sim-time {duration:g}")
+
+
 def load_scenario(sumocfg, ego: str | None = None,
-                  allow_options: frozenset[str] = frozenset()) -> Scenario:
+                  allow_options: frozenset[str] = frozenset(),
+                  max_sim_time: float | None = math.inf) -> Scenario:
     """Read and check a scenario; see the module docstring. Raises UserError.
 
     ``allow_options``: sumocfg options that :func:`check_sumo_options` lets pass (a GUI run's).
+    ``max_sim_time``: see :func:`check_sim_time`; the default, ``math.inf``, checks no bound
+    (``check`` warns instead, ``plot`` only reads the net): ``run_scenario`` passes its own.
     """
     cfg = Path(sumocfg)
     root = parse_xml(cfg, "SUMO configuration")
@@ -253,16 +224,21 @@ def load_scenario(sumocfg, ego: str | None = None,
     if not 0 <= begin <= MAX_TIME or (end is not None and not begin < end <= MAX_TIME):
         raise UserError(f"{cfg}: begin {begin:g} s and end {end if end is not None else 'none'}: "
                         f"need 0 <= begin < end <= {MAX_TIME:g} s (simulated time)")
-    boundary = _read_net(net_file)
+    if "gui-settings-file" in options and "gui-settings-file" in allow_options:
+        for settings in _file_list(options["gui-settings-file"], cfg):
+            check_gui_settings(settings)
+    boundary, net_sha256 = _read_net(net_file)
 
     vtypes: dict[str, tuple[Path, dict[str, str]]] = {}
     vehicles: dict[str, tuple[Path, ET.Element]] = {}
     flows: dict[str, tuple[Path, ET.Element]] = {}
     bad_sizes: list[tuple[Path, str, str, str]] = []  # (file, vType id, attribute, value)
+    inputs = []
     for path in route_files + additional:
-        what = "route file" if path in route_files else "additional file"
-        root_r = parse_xml(path, what)
-        for elem in root_r.iter():
+        inp = read_input(path, "route file" if path in route_files else "additional file")
+        check_no_files(inp)
+        inputs.append(inp)
+        for elem, path in inp.iter():
             tag = _local(elem.tag)
             if tag == "vType" and elem.get("id"):
                 vtypes[elem.get("id")] = (path, _params(elem))
@@ -369,15 +345,19 @@ def load_scenario(sumocfg, ego: str | None = None,
         if tid not in type_maneuvers and not completed:
             parse_maneuver(mparams, f"{vtypes[tid][0]}: vType '{tid}'")  # raises: keys, no kind
 
-    return Scenario(
+    scenario = Scenario(
         sumocfg=cfg, name=cfg.resolve().parent.name, variant=cfg.stem, net_file=net_file,
         route_files=tuple(route_files), step_length=step_length, begin=begin, end=end,
         ego_id=ego_id, ego_depart=ego_depart, ego_arrival_pos=ego_arrival_pos, ego_overrides=tuple(overrides),
         maneuvers=maneuvers, type_maneuvers=type_maneuvers, vehicle_types=vehicle_types,
-        config_options=frozenset(options), net_boundary=boundary,
+        config_options=frozenset(options), net_boundary=boundary, options=options,
+        inputs=tuple(inputs), net_sha256=net_sha256,
         vehicle_files={vid: path for vid, (path, _) in {**flows, **vehicles}.items()},
         ego_departure={k: v for k, v in ego_elem.attrib.items() if k.startswith("depart")},
     )
+    if max_sim_time != math.inf:
+        check_sim_time(scenario, max_sim_time)
+    return scenario
 
 
 def _bad_sizes(vtype: ET.Element) -> list[tuple[str, str]]:

@@ -112,10 +112,14 @@ class SumoAdapter:
     ``-c sumocfg``, so they win over the file. SUMO's warnings and errors go to ``log_file``, not
     to the console. ``backend``: ``libsumo`` or ``traci`` (``sumo-gui``; see the module docstring);
     ``gui_options`` are appended for ``sumo-gui`` only (window size, settings file).
+    ``scenario``: the checked :class:`~.scenario.Scenario`; SUMO then loads its checked copy
+    (:func:`~.inputs.stage`, in a private temporary directory removed on :meth:`close`), not the
+    files on disk, and SUMO's messages name the user's files.
     """
 
     def __init__(self, sumocfg: Path, seed: int, log_file: Path, options: dict[str, str] | None = None,
-                 backend: str = "libsumo", gui_options: dict[str, str] | None = None):
+                 backend: str = "libsumo", gui_options: dict[str, str] | None = None,
+                 scenario=None):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.sumocfg = Path(sumocfg)
@@ -140,11 +144,15 @@ class SumoAdapter:
             self._api = traci
             self._errors = SUMO_ERRORS + (traci.TraCIException, traci.FatalTraCIError)
         self._tls_links: dict[str, list[list[tuple[str, str]]]] | None = None
+        self.scenario = scenario
+        self._load_cfg = self.sumocfg  # what SUMO loads: the staged copy once start() made it
+        self._staging: str | None = None
+        self._names: dict[str, str] = {}  # staged path -> the user's file
 
     # lifecycle -------------------------------------------------------------------------------
     def command(self) -> list[str]:
         binary = "sumo" if self.backend == "libsumo" else gui_binary()
-        cmd = [binary, "-c", str(self.sumocfg), "--seed", str(self.seed),
+        cmd = [binary, "-c", str(self._load_cfg), "--seed", str(self.seed),
                "--no-warnings", "true", "--error-log", str(self.log_file),
                "--no-step-log", "true", "--duration-log.disable", "true"]
         for name, value in self.options.items():
@@ -156,6 +164,15 @@ class SumoAdapter:
         return cmd
 
     def start(self) -> None:
+        if self.scenario is not None and self._staging is None:
+            from .inputs import stage
+
+            self._staging = tempfile.mkdtemp(prefix="aif-sumo-input-")  # mode 0700
+            try:
+                self._load_cfg, self._names = stage(self.scenario, Path(self._staging))
+            except BaseException:
+                self._remove_staging()
+                raise
         # SUMO prints what it finds wrong with its options to the process's stderr before its
         # error log exists: capture it, so that the error names SUMO's reason in one line
         captured = tempfile.TemporaryFile()
@@ -178,12 +195,25 @@ class SumoAdapter:
             self._running = True  # a half-started simulation must still be closed
             self.close()
             reason = self._message(failure)
+            logged = self._log_errors()
+            if logged:  # the log's first error is the cause; libsumo raises with the last
+                extra = [] if reason in UNINFORMATIVE or reason in logged else [reason]
+                reason = self._message(failure, logged + extra)
             if early and reason in UNINFORMATIVE:
                 reason = _summary(early)
             elif early and reason.startswith("Could not load"):
                 reason = f"{_summary(early)} ({reason})"
-            raise UserError(f"{self.sumocfg}: SUMO could not load the scenario: {reason}") from None
+            raise UserError(f"{self.sumocfg}: SUMO could not load the scenario: "
+                            f"{self._blame(reason)}") from None
         self._running = True
+        # SUMO reports some errors and loads on without what they name (an option's bad value,
+        # an unreadable file): the run would not be the scenario's, so it is bad input
+        dropped = early + self._log_errors()
+        if dropped:
+            self.close()
+            raise UserError(f"{self.sumocfg}: SUMO reported an error while loading the scenario "
+                            f"and would run without what it names: "
+                            f"{self._blame(self._message(Exception(), dropped))}")
         self.step_length = float(self._api.simulation.getDeltaT())
 
     @staticmethod
@@ -223,6 +253,14 @@ class SumoAdapter:
         if getattr(self, "_devnull", None) is not None:
             self._devnull.close()
             self._devnull = None
+        self._remove_staging()
+
+    def _remove_staging(self) -> None:
+        if getattr(self, "_staging", None) is not None:
+            import shutil
+
+            shutil.rmtree(self._staging, ignore_errors=True)
+            self._staging = None
 
     def __enter__(self) -> "SumoAdapter":
         self.start()
@@ -231,20 +269,40 @@ class SumoAdapter:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _message(self, exc: BaseException) -> str:
-        """SUMO's own message: the exception's, else the last error in the log."""
+    def _log_errors(self) -> list[str]:
+        """The ``Error:`` lines of SUMO's log, one string each, without the prefix."""
+        try:
+            lines = [ln.strip() for ln in self.log_file.read_text(errors="replace").splitlines()]
+        except OSError:
+            return []
+        return [" ".join(ln[len("Error:"):].split()) for ln in lines if ln.startswith("Error:")]
+
+    def _message(self, exc: BaseException, logged: list[str] | None = None) -> str:
+        """SUMO's own message: the exception's, else (or given ``logged``) the errors in the log
+        (the first is the cause: "Invalid vehicle id ..." comes before "vehicle cannot be
+        created"), with the user's file names for the staged copies'."""
         text = str(exc).strip()
-        if text in ("", "Process Error") or text.startswith("<libsumo"):
-            try:
-                lines = [ln.strip() for ln in self.log_file.read_text(errors="replace").splitlines()]
-            except OSError:
-                lines = []
-            errors = [ln for ln in lines if ln.startswith("Error:")]
+        if logged or text in ("", "Process Error") or text.startswith("<libsumo"):
+            errors = logged if logged is not None else self._log_errors()
             if errors:
-                text = errors[-1][len("Error:"):].strip()
+                text = _summary(errors)
             elif not text or text.startswith("<libsumo"):
                 text = "unknown SUMO error"
-        return " ".join(text.split())
+        text = " ".join(text.split())
+        for staged, original in self._names.items():
+            text = text.replace(staged, original)
+        return text
+
+    def _blame(self, reason: str) -> str:
+        """``reason`` with the file that defines the first vehicle id it quotes, if any."""
+        if self.scenario is None:
+            return reason
+        quoted = [(reason.find(f"'{vid}'"), vid) for vid in self.scenario.vehicle_files
+                  if f"'{vid}'" in reason]  # an id may itself hold a quote
+        if quoted:
+            vid = min(quoted)[1]
+            return f"{reason} (vehicle '{vid}' is in {self.scenario.vehicle_files[vid]})"
+        return reason
 
     def fail(self, exc: BaseException, what: str) -> SimulationError:
         """A SimulationError for a libsumo exception raised while doing ``what``."""
