@@ -113,6 +113,7 @@ def test_the_allow_list_is_of_sumos_canonical_names_and_reads_no_file_unchecked(
     ("tripinfo", "t.xml"), ("vehroutes", "v.xml"), ("ndump", "n.xml"), ("netstate", "n.xml"),
     ("summary", "s.xml"), ("l", "l.txt"), ("C", "c.sumocfg"), ("no-such-option", "1"),
     ("device.ssm.probability", "1"), ("device.rerouting.output", "r.xml"), ("threads", "2"),
+    ("ignore-route-errors", "true"), ("gui-testing.setting-output", "g.xml"),
 ])
 def test_synonyms_one_letter_forms_devices_and_unknown_options_are_refused(li, capfd, tmp_path,  # noqa: F811
                                                                              name, value):

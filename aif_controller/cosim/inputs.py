@@ -42,7 +42,7 @@ SAFE_OPTIONS: frozenset[str] = frozenset((
     "begin", "end", "step-length",
     # processing
     "step-method.ballistic", "extrapolate-departpos", "lateral-resolution", "route-steps",
-    "no-internal-links", "ignore-junction-blocker", "ignore-route-errors", "ignore-accidents",
+    "no-internal-links", "ignore-junction-blocker", "ignore-accidents",
     "collision.action", "collision.stoptime", "collision.check-junctions",
     "collision.check-junctions.mingap", "collision.mingap-factor", "intermodal-collision.action",
     "intermodal-collision.stoptime", "keep-after-arrival", "max-num-vehicles", "max-num-teleports",
