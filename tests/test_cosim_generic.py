@@ -41,7 +41,8 @@ ROUTES = """<routes>
 
 def test_cfg_without_step_length_or_end_runs_until_the_ego_leaves(tmp_path, tiny_net):
     cfg = write(tmp_path, tiny_net, "", ROUTES)
-    trace, summary = run_ok(cfg, tmp_path / "o")
+    # without end a run may last 3600 s, more than run allows unless asked (docs/architecture.md)
+    trace, summary = run_ok(cfg, tmp_path / "o", "--max-sim-time", "3600")
     assert float(trace[0]["time"]) == 1.0  # the ego departs at 1 s: the trace starts there
     assert trace[0]["ego_lane"] == "ab_1" and trace[0]["ego_speed"] == "15"
     assert summary["end_reason"] in ("ego_left_net", "ego_arrived")

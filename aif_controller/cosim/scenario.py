@@ -1,6 +1,10 @@
 """Reading a scenario before SUMO starts: the .sumocfg, its net and route files, the ego, its
 ``aif.*`` params and the scripted manoeuvres of other vehicles.
 
+The files are read as SUMO reads them, includes expanded, and checked against what a scenario
+may not do (:mod:`.inputs`: the option allow-list, file-naming attributes, device params);
+SUMO is later handed that checked copy.
+
 Everything a user can get wrong in these files is found here and reported as one
 :class:`~aif_controller.errors.UserError` line naming the file (and line) and the fix, so that
 SUMO is only started on input that loads.
