@@ -288,32 +288,41 @@ def snapshot(root: Path, skip: Path) -> dict[str, tuple]:
     return out
 
 
-def mutate(rng, cfg: Path, case: int, options, elements, devices, sentinel: Path) -> list[str]:
-    """Add 1 to 3 random options, additional elements or vehicle params; what was added."""
+def mutate(rng, cfg: Path, case: int, options, writers, elements, devices, sentinel: Path) -> list[str]:
+    """Add 1 or 2 random options, additional elements or vehicle params, half of them drawn from
+    those that name a file; what was added."""
     def value(kind: str, name: str) -> str:
         if kind == "FILE" or re.search(r"file|output|dest", name, re.I):
             return rng.choice([str(sentinel / f"out{case}_{rng.randrange(99)}.xml"), f"rel{case}.xml"])
         return {"BOOL": "true", "INT": "1", "FLOAT": "1", "TIME": "1"}.get(kind, rng.choice(["1", "x"]))
 
+    def plausible(attr: str, tag: str) -> str:
+        return {"id": f"m{case}", "lane": "east_0", "lanes": "east_0", "edge": "east",
+                "edges": "east", "pos": "5", "period": "1", "freq": "1", "begin": "0",
+                "type": "SaveTLSStates", "source": "x"}.get(attr) or value("", attr)
+
     added, adds, params = [], [], []
-    for _ in range(rng.randint(1, 3)):
-        what = rng.choice(["option", "option", "element", "param"])
+    for _ in range(rng.randint(1, 2)):
+        what = rng.choice(["option", "element", "param"])
         if what == "option":
-            name, kind = rng.choice(options)
+            name, kind = rng.choice(writers if rng.random() < 0.5 else options)
             add_option(cfg, name, value(kind, name))
             added.append(f"<{name}>")
         elif what == "element":
-            tag = rng.choice(sorted(elements))
-            attrs = {a: ("m%d" % case if a == "id" else "east_0" if a == "lane" else
-                         "east" if a in ("edge", "edges", "from", "to") else value("", a))
-                     for a in elements[tag] if a == "id" or rng.random() < 0.6}
+            files = [tag for tag, attrs in elements.items() if any(re.search(r"file|output|dest", a, re.I) for a in attrs)]
+            tag = rng.choice(files if rng.random() < 0.5 else sorted(elements))
+            attrs = {a: plausible(a, tag) for a in elements[tag]
+                     if a in ("id", "lane", "pos", "period", "freq", "edges") or
+                     re.search(r"file|output|dest", a, re.I) or rng.random() < 0.2}
             adds.append(f"<{tag} " + " ".join(f'{k}="{v}"' for k, v in attrs.items()) + "/>")
             added.append(f"<{tag} {sorted(attrs)}>")
         else:
-            device = rng.choice(devices)
+            device = rng.choice(["ssm", "toc", "fcd", "battery"] + devices)
             key = rng.choice([f"has.{device}.device", f"device.{device}.file",
                               f"device.{device}.output", f"device.{device}.probability"])
             params.append(f'<param key="{key}" value="{value("", key) if "has" not in key else "true"}"/>')
+            if key.startswith("device.") and rng.random() < 0.7:
+                params.append(f'<param key="has.{device}.device" value="true"/>')
             added.append(key)
     if adds:
         add_additional(cfg, "\n".join(adds))
@@ -339,6 +348,9 @@ def test_random_options_attributes_and_params_write_nothing_outside_the_run_dire
     options = [(n, a["type"]) for n, a in template.items()]
     options += [(s, a["type"]) for a in template.values() for s in a.get("synonymes", "").split()]
     options += [(n, template[n]["type"]) for n in sorted(inputs.SAFE_OPTIONS)]  # deeper, too
+    writers = [(n, a["type"]) for n, a in template.items() if a["type"] == "FILE"]
+    writers += [(s, a["type"]) for a in template.values() if a["type"] == "FILE"
+                for s in a.get("synonymes", "").split()]
     devices = sorted({n.split(".")[1] for n in template if n.startswith("device.")})
     elements = schema_elements()
     world = tmp_path / "world"
@@ -353,7 +365,8 @@ def test_random_options_attributes_and_params_write_nothing_outside_the_run_dire
         shutil.copytree(SCENARIOS / "lateral_incursion", dst)
         cfg = dst / "noncompliant.sumocfg"
         cfg.write_text(cfg.read_text().replace('<end value="12"/>', '<end value="2"/>'))
-        cases.append((case, cfg, mutate(rng, cfg, case, options, elements, devices, sentinel)))
+        cases.append((case, cfg, mutate(rng, cfg, case, options, writers, elements, devices,
+                                        sentinel)))
     before = snapshot(world, runs)
     env = {**os.environ, "HOME": str(home), "TMPDIR": str(tmp),
            "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}

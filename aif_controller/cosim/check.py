@@ -175,6 +175,7 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     scenario from loading at all raises UserError."""
     from ..model.params import Params, describe_parameters, resolve_params
     from ..model.road import load_net
+    from .confine import is_program
     from .runner import run_scenario
     from .scenario import DEFAULT_END, MAX_SIM_TIME, MAX_TIME, load_scenario, sim_duration
 
@@ -283,8 +284,9 @@ def check_scenario(sumocfg, ego: str | None = None, overrides=()) -> Report:
     # the dry run: SUMO loads it, the ego departs, and whether it meets anyone
     with tempfile.TemporaryDirectory(prefix="aif-check-") as tmp:
         try:
+            # the aif-sumo program only prints after its dry run: the kernel may confine it too
             result = run_scenario(scenario.sumocfg, tmp, seed=0, ego=ego, controller="sumo",
-                                  overrides=overrides, max_sim_time=MAX_TIME)
+                                  overrides=overrides, max_sim_time=MAX_TIME, confine=is_program())
         except (UserError, SimulationError) as exc:
             report.errors.append(f"the scenario does not run (dry run with SUMO driving the ego): "
                                  f"{' '.join(str(exc).split())}")
