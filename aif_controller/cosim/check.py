@@ -15,7 +15,8 @@ here), then reports:
   ``dt``; a net built without ``--offset.disable-normalization`` (a non-zero ``netOffset``: its
   coordinates are shifted from the ones written in the plain XML); an ego route whose consecutive
   edges are not connected (or name edges the net lacks, or a trip with no path); an ego that never
-  meets another vehicle; a vType (of any vehicle) without ``width``.
+  meets another vehicle; a vType (of any vehicle) without ``width``; a scenario without ``end``,
+  or one lasting more simulated time than ``run`` allows by default (``MAX_SIM_TIME``).
 
 "Meets" is decided by a dry run: the scenario runs once with SUMO's own driver model in the ego's
 seat (the ``sumo`` controller, into a scratch directory), with the manoeuvres as scripted; the ego
@@ -35,13 +36,16 @@ from pathlib import Path
 from ..errors import SimulationError, UserError
 from ..model.params import Params, describe_parameters, resolve_params
 from ..model.road import load_net
+from .confine import is_program
 from .controllers import check_ego_marker
 from .runner import run_scenario
-from .scenario import EGO_KEY, Scenario, load_scenario, parse_xml
+from .scenario import (DEFAULT_END, EGO_KEY, MAX_SIM_TIME, MAX_TIME, Scenario, load_scenario,
+                       sim_duration)
 from .sumo_xml import DEMAND_TAGS, local_tag, params_of
 
 MEET_GAP = 10.0  # m: footprint gap below which the ego counts as meeting another vehicle
-WARNINGS = ("step_length", "net_offset", "route_not_connected", "never_meets", "no_width")
+WARNINGS = ("step_length", "net_offset", "route_not_connected", "never_meets", "no_width",
+            "no_end", "long_sim_time")
 
 
 @dataclass
@@ -79,17 +83,11 @@ class _Routes:
     """The vTypes, routes and vehicles of a scenario's route and additional files."""
 
     def __init__(self, scenario):
-        cfg_root = parse_xml(scenario.sumocfg, "SUMO configuration")
-        files = list(scenario.route_files)
-        for elem in cfg_root.iter():
-            if local_tag(elem.tag) == "additional-files" and elem.get("value"):
-                files += [scenario.sumocfg.parent / p.strip() for p in elem.get("value").split(",")
-                          if p.strip()]
         self.vtypes: dict[str, tuple[Path, object]] = {}
         self.routes: dict[str, tuple[str, ...]] = {}
         self.vehicles: dict[str, tuple[Path, object]] = {}  # vehicles, trips and flows
-        for path in files:
-            for elem in parse_xml(path, "route file").iter():
+        for inp in scenario.inputs:  # as SUMO reads them: includes expanded
+            for elem, path in inp.iter():
                 tag = local_tag(elem.tag)
                 if tag == "vType" and elem.get("id"):
                     self.vtypes[elem.get("id")] = (path, elem)
@@ -263,6 +261,15 @@ def _warn(report: Report, scenario: Scenario, dt: float, net, routes: _Routes) -
             report.warn("step_length", f"{scenario.sumocfg}: step-length {sl:g} s does not divide "
                         f"the planning step dt = {dt:g} s; set <step-length value=\"{dt:g}\"/> or "
                         f"an integer fraction of it (0.1, 0.05)")
+    if scenario.end is None:
+        report.warn("no_end", f"{scenario.sumocfg}: no <end>: a run lasts until the ego leaves, up "
+                    f"to {DEFAULT_END:g} s of simulated time, and run refuses more than "
+                    f"{MAX_SIM_TIME:g} s unless given --max-sim-time; set <end value=\"...\"/> "
+                    f"in <time>")
+    elif sim_duration(scenario) > MAX_SIM_TIME:
+        report.warn("long_sim_time", f"{scenario.sumocfg}: the scenario lasts "
+                    f"{sim_duration(scenario):g} s of simulated time, more than the "
+                    f"{MAX_SIM_TIME:g} s run allows unless given --max-sim-time")
     ox, oy = net.getLocationOffset()
     if abs(ox) > 1e-9 or abs(oy) > 1e-9:
         report.warn("net_offset", f"{scenario.net_file}: built without --offset.disable-"
@@ -294,8 +301,9 @@ def _dry_run(report: Report, scenario: Scenario, ego: str | None, overrides) -> 
     add = report.lines.append
     with tempfile.TemporaryDirectory(prefix="aif-check-") as tmp:
         try:
+            # the aif-sumo program only prints after its dry run: the kernel may confine it too
             result = run_scenario(scenario.sumocfg, tmp, seed=0, ego=ego, controller="sumo",
-                                  overrides=overrides)
+                                  overrides=overrides, max_sim_time=MAX_TIME, confine=is_program())
         except (UserError, SimulationError) as exc:
             report.errors.append(f"the scenario does not run (dry run with SUMO driving the ego): "
                                  f"{' '.join(str(exc).split())}")
