@@ -163,7 +163,7 @@ def test_without_the_ziggurat_tables_the_numpy_draws_run(monkeypatch):
     # numba.np.random._constants is not public API: a numba without it falls back to the
     # per-step kernels and numpy's own draws (docs/model.md, Implementation and speed)
     from aif_controller.model import kernels
-    monkeypatch.setattr(kernels, "_zig", None)
+    monkeypatch.setattr(kernels.rng, "_zig", None)
     assert kernels.pcg64_state(np.random.default_rng(0)) is None
 
 
@@ -281,7 +281,7 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
 
 
 def test_within_is_the_wrapped_test():
-    """The lane term's alignment test without the remainder (``kernels._within``) is
+    """The lane term's alignment test without the remainder (``kernels.frame._within``) is
     ``abs(wrap_angle(d)) <= limit`` for every ``d``: at the limit to within 1e-16 of it, near
     3 and pi, beyond a turn, NaN and infinite."""
     from aif_controller.model import kernels
@@ -295,7 +295,7 @@ def test_within_is_the_wrapped_test():
                          [np.nan, np.inf, -np.inf, 2 * np.pi - ALIGNED, -2 * np.pi + ALIGNED]])
     ds = np.concatenate([ds, ds + 2 * np.pi, ds - 4 * np.pi])
     for limit in (ALIGNED, 0.0, 0.5):
-        got = [kernels._within(float(d), limit) for d in ds]
+        got = [kernels.frame._within(float(d), limit) for d in ds]
         with np.errstate(invalid="ignore"):  # the remainder of an infinite angle
             want = [bool(abs(wrap_angle(d)) <= limit) for d in ds]
         assert got == want
@@ -493,7 +493,7 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
 @pytest.mark.parametrize("seed", range(4))
 def test_boxes_cull_no_pair_on_a_straight_path(seed):
     """On a straight path (curvature 0) the safety term culls a vehicle's particles by the
-    boxes of their groups in the frame of the step's axis (``kernels._box_near``): no particle
+    boxes of their groups in the frame of the step's axis (``kernels.safety._box_near``): no particle
     of a pair with a deficit or a contact among every pair computed in numpy is culled, for
     clouds elongated along random directions with their edges at the lateral reach, behind the
     ego and at the far end of the gap's bound, far from the origin too; most particles are
@@ -544,8 +544,8 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
                 row = (path.x0[i, k], path.y0[i, k], path.c[i, k], path.sn[i, k],
                        path.kappa[i, k], stop, np.float32(half_len), np.float32(half_wid),
                        np.float32(lateral), P.safety_min_gap, only)
-                nc = (0 if kernels._step_culled(step, k, *row)
-                      else kernels._row_candidates(size, members, grp, step, k, *row, cand, flag))
+                nc = (0 if kernels.safety._step_culled(step, k, *row)
+                      else kernels.safety._row_candidates(size, members, grp, step, k, *row, cand, flag))
                 kept = np.zeros(n, dtype=bool)
                 kept[cand[:nc]] = True
                 assert not (needed[i, k] & ~kept).any()
@@ -756,7 +756,7 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
 
     if from_rows and not kernels.cos_tol_holds():
         pytest.skip("numpy's single-precision cosine is not as accurate as safety_rows assumes")
-    monkeypatch.setattr(kernels, "_COS_TOL", from_rows)
+    monkeypatch.setattr(kernels.safety, "_COS_TOL", from_rows)
     rows = kernels.safety_rows
     calls = []
     monkeypatch.setattr(kernels, "safety_rows", lambda *a: calls.append(rows(*a)) or calls[-1])
@@ -942,7 +942,7 @@ def test_cem_refit_matches_numpy(seed):
                     np.testing.assert_array_equal(np.signbit(got.reshape(shape)), np.signbit(w))
 
 def test_pair_path_on_a_straight_line_is_the_general_formula():
-    """On a straight line (curvature 0) :func:`kernels._pair_path` skips the hypot and the
+    """On a straight line (curvature 0) :func:`kernels.safety._pair_path` skips the hypot and the
     division: the same verdict, ``s`` and ``|d|`` as the general formula in single precision,
     for points on and off the path, behind the ego, and at infinite, huge and NaN offsets,
     where the general formula's ``0 * (x^2 + y^2)`` is NaN."""
@@ -958,7 +958,7 @@ def test_pair_path_on_a_straight_line_is_the_general_formula():
     for ax, ay, th in ((0.0, 0.0, 0.0), (1.5, -2.0, 0.7), (-3.0, 1.0, -2.9)):
         cc, ss = f32(np.cos(th)), f32(np.sin(th))
         for j in range(pts.shape[1]):
-            got = kernels._pair_path(pts, 0, j, f32(ax), f32(ay), cc, ss, f32(0.0), True,
+            got = kernels.safety._pair_path(pts, 0, j, f32(ax), f32(ay), cc, ss, f32(0.0), True,
                                      lateral, neg_half_len)
             with np.errstate(all="ignore"):
                 dx, dy = pts[0, j, 0] - f32(ax), pts[0, j, 1] - f32(ay)
@@ -1024,11 +1024,11 @@ def test_particles_of_a_slice_are_the_sliced_ones():
 
 @pytest.mark.parametrize("single", [True, False])
 def test_lane_bounds_decide_as_the_states(single):
-    """The bounds that score a candidate without its states (``kernels._lane_bounds``) against
+    """The bounds that score a candidate without its states (``kernels.norms._lane_bounds``) against
     the plain scores of those states (``slow_reference.candidates``): every value they decide
     is the plain one; with one segment in reach they decide compliant, marginal and gross
     candidates (most of them), with more only compliant ones. The same from the steering
-    angles, the slip angles bounded without a library call (``kernels._slip_bound``): nearly
+    angles, the slip angles bounded without a library call (``kernels.norms._slip_bound``): nearly
     as many decided."""
     from aif_controller.model import kernels
 
@@ -1065,14 +1065,14 @@ def test_lane_bounds_decide_as_the_states(single):
             c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
             frame = (rx * seg[2] + ry * seg[3], ry * seg[2] - rx * seg[3],
                      np.arctan2(s * seg[2] - c * seg[3], c * seg[2] + s * seg[3]), p[i, 3])
-            kernels._lane_bounds(*frame, a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
+            kernels.norms._lane_bounds(*frame, a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
                                  seg[5], single, params.norm_p_marginal, params.norm_p_gross, q)
             ok = q >= 0
             np.testing.assert_array_equal(q[ok], want[i, ok])
             decided += int(ok.sum())
             values |= set(q[ok])
             q2 = np.empty_like(q)
-            kernels._lane_bounds(*frame, a[i], d1[i], dt, la_dt, n_la, length, width, seg[4],
+            kernels.norms._lane_bounds(*frame, a[i], d1[i], dt, la_dt, n_la, length, width, seg[4],
                                  seg[5], single, params.norm_p_marginal, params.norm_p_gross, q2,
                                  True)
             np.testing.assert_array_equal(q2[q2 >= 0], want[i, q2 >= 0])
@@ -1083,14 +1083,14 @@ def test_lane_bounds_decide_as_the_states(single):
 
 
 def test_slip_bound_bounds_the_slip_angle():
-    """``kernels._slip_bound`` against the slip angle, over every steering angle."""
+    """``kernels.norms._slip_bound`` against the slip angle, over every steering angle."""
     from aif_controller.model import kernels
     d = np.concatenate([np.linspace(-0.6, 0.6, 200001), np.geomspace(1e-12, 0.6, 5000)])
     want = kernels.libm_slip(d)
     for x, w in zip(d, want):
-        b, eps = kernels._slip_bound(x)
+        b, eps = kernels.norms._slip_bound(x)
         assert abs(b - w) <= eps
-        b, eps = kernels._slip_bound(-x)
+        b, eps = kernels.norms._slip_bound(-x)
         assert abs(b + w) <= eps
 
 
@@ -1138,7 +1138,7 @@ def stop_line_models(seed: int, n: int):
 def test_scores_before_a_stop_line_match_the_reference(net, one_call):
     """Near a stop line the compiled scores decide the right of way from approximate states
     and leave whole candidates to the lane's bounds where the line cannot lower them
-    (``kernels._row_decide``, ``kernels._row_free``): the same scores and states as the numpy
+    (``kernels.norms._row_decide``, ``kernels.norms._row_free``): the same scores and states as the numpy
     code, bit for bit, with every product of the two norms."""
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(zlib.crc32(net.encode()) + 5)
@@ -1160,7 +1160,7 @@ def test_scores_before_a_stop_line_match_the_reference(net, one_call):
 
 
 def test_row_decide_is_the_right_of_way_of_every_nearby_position():
-    """``kernels._row_decide`` of a position, where it decides, is ``_row_p`` of every position
+    """``kernels.norms._row_decide`` of a position, where it decides, is ``_row_p`` of every position
     within ``POS_TOL`` of it; and it decides most positions (not only the far ones)."""
     from aif_controller.model import kernels as K
 
@@ -1169,21 +1169,21 @@ def test_row_decide_is_the_right_of_way_of_every_nearby_position():
     for rng, p, k in stop_line_models(11, 20):
         args = (k.row, k.row_s0, k.stop_s, k.length, k.comfort, k.max_decel, k.pm, k.pg)
         for x, y, _th, v, *_ in p:
-            got = K._row_decide(x, y, v, *args)
+            got = K.norms._row_decide(x, y, v, *args)
             total += 1
             if got < 0:
                 continue
             decided += 1
             seen.add(got)
-            for dx, dy in rng.uniform(-K.POS_TOL, K.POS_TOL, (8, 2)):
-                assert K._row_p(x + dx, y + dy, v, *args) == got
+            for dx, dy in rng.uniform(-K.norms.POS_TOL, K.norms.POS_TOL, (8, 2)):
+                assert K.norms._row_p(x + dx, y + dy, v, *args) == got
     assert decided > 0.95 * total
     assert seen == {1.0, P.norm_p_marginal, P.norm_p_gross}
 
 
 def test_row_free_candidates_stay_at_one():
-    """Every judged state of a candidate that ``kernels._row_free`` leaves to the lane alone has
-    the right of way's value 1 (its states stepped as ``kernels._score_exact`` steps them, in
+    """Every judged state of a candidate that ``kernels.norms._row_free`` leaves to the lane alone has
+    the right of way's value 1 (its states stepped as ``kernels.norms._score_exact`` steps them, in
     any direction); and some candidates near the line are not free."""
     from aif_controller.model import kernels as K
 
@@ -1194,7 +1194,7 @@ def test_row_free_candidates_stay_at_one():
         for x, y, th, v, *_ in p:
             a = rng.uniform(-a_max, a_max, 16)
             free = np.empty(16, dtype=bool)
-            n_free += K._row_free(x, y, v, a, dt, la, n_la, k.row, k.row_s0, k.stop_s,
+            n_free += K.norms._row_free(x, y, v, a, dt, la, n_la, k.row, k.row_s0, k.stop_s,
                                   k.length, k.comfort, np.empty(len(k.row) + 1), free)
             n_all += 16
             for aj, ok in zip(a, free):
@@ -1207,5 +1207,5 @@ def test_row_free_candidates_stay_at_one():
                     if step:
                         vs = max(vs + la * aj, 0.0)
                         xs, ys = xs + la * vs * np.cos(heading), ys + la * vs * np.sin(heading)
-                    assert K._row_p(xs, ys, vs, *args) == 1.0
+                    assert K.norms._row_p(xs, ys, vs, *args) == 1.0
     assert 0.1 * n_all < n_free < 0.9 * n_all

@@ -1,0 +1,51 @@
+"""Compiled kernels of the driver model, one module per concept (docs/model.md, "Implementation
+and speed").
+
+Each kernel computes, operation for operation, what the numpy form of its model term would, so
+that the results are the same to the last bit on every CPU (:mod:`.libm`):
+
+- :mod:`.frame`: the lane frame of a point, shared by every kernel;
+- :mod:`.libm`: the C library's trigonometry for numpy code, and the slip angle;
+- :mod:`.rng`: numpy's PCG64 generator and its normal draws;
+- :mod:`.norms`: the norm compliance of a state and of every control candidate;
+- :mod:`.prediction`: the transition model, the predictions and the observation likelihood;
+- :mod:`.kinematics`: the bicycle model over a rollout, and the motor filter;
+- :mod:`.collision`, :mod:`.safety`, :mod:`.preferences`: the terms of the expected free energy;
+- :mod:`.route`: route following and the anchors of a replan;
+- :mod:`.search`: the policy search's sums and its cross-entropy refit;
+- :mod:`.looming`: the looming observation's gain;
+- :mod:`.warmup`: every kernel compiled on a tiny input.
+
+Every kernel is compiled with ``cache=True``. numba keys a kernel's cache on its own module's
+file only, so a change to a kernel that others in another module inline (``frame``, ``libm``)
+needs the ``__pycache__`` of this package cleared.
+"""
+from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
+from .frame import nearest_aligned, on_lanes, points_box
+from .rng import draw_normals, draw_pcg64, pcg64_state, set_pcg64_state
+from .norms import state_compliance
+from .prediction import (candidate_step, candidates, controls, log_likelihood, predict,
+                         predict_step, transition_step)
+from .collision import collision_step
+from .kinematics import (executed_rollout, grip_steer, motor_filter, rollout, rollout_positions,
+                         rollout_speed_steer)
+from .safety import (GRP_RAD, GRP_REACH, GRP_X, GRP_Y, SAFETY_GROUP, cos_tol, cos_tol_holds,
+                     ego_box, ego_path, gap_deficits, near_box, near_steps, particle_groups,
+                     safety_finish, safety_path, safety_rows, safety_sums)
+from .preferences import (LANE_ARC, LANE_AX, LANE_AY, LANE_DX, LANE_DY, LANE_HALF, LANE_HEADING,
+                          LANE_INTERNAL, LANE_KAPPA, LANE_LEAVE, LANE_LEN, LANE_S0, LANE_STOP,
+                          ego_terms, lane_terms, safety_add, safety_end, standstill)
+from .search import cem_refit, evaluation_sums, knot_policies
+from .route import ROUTE_BLOCK, route_blocks, route_following, route_lookup
+from .looming import looming_gain
+from .warmup import warm_up
+
+#: whether a whole prediction, belief update, ego rollout and a replan's anchors are each one
+#: compiled call (:func:`predict`, :func:`candidates`, :func:`rollout`, :func:`route_following`)
+#: rather than compiled steps around numpy code (the tests set it False to compare the two)
+ONE_CALL = True
+
+
+def one_call() -> bool:
+    """:data:`ONE_CALL`: the two ways compute the same numbers to the last bit."""
+    return ONE_CALL
