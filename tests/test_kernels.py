@@ -15,6 +15,7 @@ import pytest
 
 import slow_reference as ref
 from aif_controller.model import belief as bf
+from aif_controller.model.kinematics import LIMITS
 from aif_controller.model.norms import NormContext
 from aif_controller.model.params import resolve_params
 from aif_controller.model.road import Road
@@ -52,17 +53,8 @@ CASES = [(net, row, cap, lookahead) for net in NETS for row in (False, True)
          for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for lookahead in (2.0, 0.0)]
 
 
-@pytest.fixture(params=[True, False], ids=["one-call", "stepwise"])
-def one_call(request, monkeypatch):
-    """Both ways of ``belief``: the whole prediction (or update) in one compiled call, and
-    compiled steps around the slip angles of ``kernels.libm_slip`` (``kernels.ONE_CALL``)."""
-    from aif_controller.model import kernels
-    monkeypatch.setattr(kernels, "ONE_CALL", request.param)
-    return request.param
-
-
 @pytest.mark.parametrize("net,row,cap,lookahead", CASES)
-def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead, one_call):
+def test_candidates_match_the_reference(net, row, cap, lookahead):
     road = Road.from_net_file(NETS[net])
     params = replace(P, norm_lookahead=lookahead)
     rng = np.random.default_rng(zlib.crc32(repr((net, row, cap, lookahead)).encode()))  # hash() varies per process
@@ -76,9 +68,6 @@ def test_candidates_and_transition_match_the_reference(net, row, cap, lookahead,
         s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
         np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(sc_new, sc_ref)
-        t_ref = ref.transition(model, p, np.random.default_rng(seed))
-        t_new = bf.transition(model, p, np.random.default_rng(seed))
-        np.testing.assert_allclose(t_new, t_ref, rtol=1e-12, atol=1e-12)
         scores |= set(np.unique(sc_ref))
     if cap == 1.0:
         # the cases exercise every branch: compliant, marginal and gross candidates (and with
@@ -123,7 +112,7 @@ def test_state_compliance_matches_numpy(net, row):
 
 
 @pytest.mark.parametrize("net", list(NETS))
-def test_predict_matches_the_reference(net, one_call):
+def test_predict_matches_the_reference(net):
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(7)
     # trusted, and no longer trusted (the held steering angle decays, docs/model.md)
@@ -156,15 +145,17 @@ def test_pcg64_draws_are_numpy_s(seed):
         np.testing.assert_array_equal(z, z_ref)
         np.testing.assert_array_equal(u, u_ref)
         assert rng.bit_generator.state == ref_rng.bit_generator.state
-    assert kernels.pcg64_state(np.random.Generator(np.random.MT19937(seed))) is None
+    with pytest.raises(TypeError, match="PCG64"):
+        kernels.pcg64_state(np.random.Generator(np.random.MT19937(seed)))
 
 
-def test_without_the_ziggurat_tables_the_numpy_draws_run(monkeypatch):
-    # numba.np.random._constants is not public API: a numba without it falls back to the
-    # per-step kernels and numpy's own draws (docs/model.md, Implementation and speed)
+def test_without_the_ziggurat_tables_the_draws_say_so(monkeypatch):
+    # numba.np.random._constants is not public API: a numba without it cannot draw numpy's
+    # numbers, and says what to install (docs/model.md, Implementation and speed)
     from aif_controller.model import kernels
     monkeypatch.setattr(kernels.rng, "_zig", None)
-    assert kernels.pcg64_state(np.random.default_rng(0)) is None
+    with pytest.raises(RuntimeError, match="ziggurat"):
+        kernels.pcg64_state(np.random.default_rng(0))
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -217,8 +208,8 @@ def test_collision_terms_match_the_reference(seed):
 
 @pytest.mark.parametrize("grip", [False, True], ids=["free", "grip"])
 @pytest.mark.parametrize("shape", [(), (7,), (3, 4)])
-def test_rollout_matches_stepping(shape, grip, one_call):
-    """The rollout (one compiled call, or two around numpy's slip angles) is H steps of
+def test_rollout_matches_stepping(shape, grip):
+    """The rollout (one compiled call) is H steps of
     ``bicycle_step``, to the last bit, with the ego's grip (binding at speed) and without."""
     from aif_controller.model.kinematics import EGO_LIMITS, LIMITS, bicycle_step, rollout
 
@@ -363,14 +354,11 @@ def test_ego_terms_match_numpy(net):
             np.testing.assert_array_equal(g_kappa, w_kappa)
 
 
-@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "numpy-loop"])
 @pytest.mark.parametrize("net", list(NETS))
-def test_route_following_matches_the_reference(net, one_call, monkeypatch):
-    """The anchors of a replan, stepped together, are the policies of the plain loop (a kernel
-    for its nearest-sample and curve look-ups), one by one, to the last bit: in one compiled
-    call and in the numpy loop (``kernels.ONE_CALL``)."""
-    from aif_controller.model import kernels
-    monkeypatch.setattr(kernels, "ONE_CALL", one_call)
+def test_route_following_matches_the_reference(net):
+    """The anchors of a replan, stepped together in one compiled call, are the policies of the
+    plain loop (a kernel for its nearest-sample and curve look-ups), one by one, to the last
+    bit."""
     from aif_controller.model.planner import (BRAKE_ANCHORS, SPEED_GAIN, EgoModel,
                                               route_following, route_following_many)
 
@@ -476,7 +464,7 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
     :func:`kernels.gap_deficits` computes are those of every pair computed in numpy, to the
     last bit, for steered and lane-curvature paths, far from the origin too, with particles
     grouped (many ego states) and not (few), up to 300 m ahead (the gap's bound skips them)."""
-    from aif_controller.model.planner import _safety_deficit
+    from test_safety import safety_deficit as _safety_deficit
 
     rng = np.random.default_rng(seed)
     ego, traj, bunch, kappa = safety_case(rng, m, far=far)
@@ -499,7 +487,8 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
     ego and at the far end of the gap's bound, far from the origin too; most particles are
     culled, and both deficits and contacts are exercised."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import _ego_path, _particles, _safety_deficit
+    from aif_controller.model.planner import _ego_path, _particles
+    from test_safety import safety_deficit as _safety_deficit
 
     rng = np.random.default_rng(10 + seed)
     m, h, n = 40, 8, 40
@@ -1054,8 +1043,11 @@ def test_lane_bounds_decide_as_the_states(single):
         model = bf.Transition(road, ctx, 1.0, 1.5, 0.1, params, steer_walk=False)
         seed = int(rng.integers(2**32))
         _, want = ref.candidates(model, p, np.random.default_rng(seed))
-        z, _ = kernels.draw_normals(np.random.default_rng(seed), n, P.norm_candidates, 1, False)
-        a, _, d1, beta = bf._controls(model, p, z[0])
+        z, _ = ref.draw_normals(np.random.default_rng(seed), n, P.norm_candidates, 1, False)
+        a, _, d1 = kernels.controls(p, z[0], *bf._control_args(model), params.dt,
+                                    LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
+        bf.norm_action(model, p, a)
+        beta = kernels.libm_slip(d1)
         args = model.kernel_args
         dt, la_dt, n_la, length, width = args[:5]
         q = np.empty(a.shape[1])
@@ -1135,7 +1127,7 @@ def stop_line_models(seed: int, n: int):
 
 
 @pytest.mark.parametrize("net", list(NETS))
-def test_scores_before_a_stop_line_match_the_reference(net, one_call):
+def test_scores_before_a_stop_line_match_the_reference(net):
     """Near a stop line the compiled scores decide the right of way from approximate states
     and leave whole candidates to the lane's bounds where the line cannot lower them
     (``kernels.norms._row_decide``, ``kernels.norms._row_free``): the same scores and states as the numpy
@@ -1152,8 +1144,6 @@ def test_scores_before_a_stop_line_match_the_reference(net, one_call):
         s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
         np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(sc_new, sc_ref)
-        np.testing.assert_array_equal(bf.transition(model, p, np.random.default_rng(seed)),
-                                      ref.transition(model, p, np.random.default_rng(seed)))
         scores |= set(np.unique(sc_ref))
     levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
     assert {a * b for a in levels for b in levels} <= scores | {P.norm_p_gross ** 2}

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (STARTING_ACCEL, EgoModel, Other, cem_replan, collision_terms,
+from aif_controller.model.planner import (STARTING_ACCEL, EgoModel, Other, _ego_path, _particles,
+                                          _safety_pairs, cem_replan, collision_terms,
                                           curve_speed, ego_terms, evaluate, holds, lane_term,
-                                          route_following, route_offset, safety_deficit,
-                                          safety_terms, speed_term)
+                                          route_following, route_offset, safety_terms, speed_term)
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
 
@@ -25,6 +25,21 @@ L, W = 4.2, 1.72
 @pytest.fixture(scope="module")
 def road():
     return Road.from_net_file(ROOT / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml")
+
+
+def safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params, kappa=None):
+    """(M, H, P) deficits (m) and contacts of every pair of ego states (M, H, 5) and particles
+    ``traj`` (P, H, >= 4), scattered from the pairs the planner's test gives them to."""
+    mi, hi, j, dv, cv = _safety_pairs(_ego_path(ego_traj, ego_len, params, kappa), ego_len,
+                                      ego_wid, _particles(traj, len(ego_traj), params), o_len,
+                                      o_wid, params)
+    m, h, n = ego_traj.shape[0], ego_traj.shape[1], len(traj)
+    deficit = np.zeros((m, h, n), dtype=np.float32)
+    contact = np.zeros((m, h, n), dtype=bool)
+    flat = (mi * h + hi) * n + j
+    deficit.reshape(-1)[flat] = dv
+    contact.reshape(-1)[flat] = cv
+    return deficit, contact
 
 
 def _slow_deficit(ego, other, params, o_len=L, o_wid=W):

@@ -122,45 +122,22 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     acceleration and steering angle held: judged one step ahead only, a vehicle drifting out of
     its lane cannot be told from one turning back into it.
 
-    Returns ``(states (P, M, 7), score (P, M))``. The work is done by
-    :func:`.kernels.candidate_step`; in one call of :func:`.kernels.candidates` (the draws
-    too) where ``rng`` is a PCG64 generator (:func:`.kernels.one_call`).
+    Returns ``(states (P, M, 7), score (P, M))``, in one call of :func:`.kernels.candidates`
+    (the draws too: ``rng`` must be a PCG64 generator, :func:`.kernels.pcg64_state`).
     """
-    st = kernels.pcg64_state(rng) if kernels.one_call() else None
-    if st is not None:
-        out = kernels.candidates(np.ascontiguousarray(particles, dtype=float), st,
-                                 model.params.norm_candidates, *_control_args(model),
-                                 LIMITS.steer_rate, LIMITS.steer, *model.kernel_args)
-        kernels.set_pcg64_state(rng, st)
-        return out
-    z, _ = kernels.draw_normals(rng, len(particles), model.params.norm_candidates, 1, False)
-    a, w, d1, beta = _controls(model, particles, z[0])
-    return kernels.candidate_step(particles, a, w, d1, beta, *model.kernel_args)
-
-
-def _controls(model: Transition, particles, z):
-    """The candidates' clipped controls ``a``, ``w`` (P, M), their new steering angle ``d1`` and
-    slip angle ``beta`` (P, M), as :func:`~.kinematics.bicycle_step` computes them, from the
-    standard normals ``z`` (2, P, M) of :func:`.kernels.draw_normals`: by
-    :func:`.kernels.controls`, ``beta`` by :func:`_slip`, the first acceleration by
-    :func:`norm_action`."""
-    a, w, d1 = kernels.controls(particles, z, *_control_args(model), model.params.dt,
-                                LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
-    norm_action(model, particles, a)
-    return a, w, d1, _slip(d1)
+    st = kernels.pcg64_state(rng)
+    out = kernels.candidates(np.ascontiguousarray(particles, dtype=float), st,
+                             model.params.norm_candidates, *_control_args(model),
+                             LIMITS.steer_rate, LIMITS.steer, *model.kernel_args)
+    kernels.set_pcg64_state(rng, st)
+    return out
 
 
 def _control_args(model: Transition) -> tuple:
-    """The spread and the start of the controls' walk, as :func:`.kernels.controls` takes them."""
+    """The spread and the start of the controls' walk, as :func:`.kernels.candidates` and
+    :func:`.kernels.predict` take them."""
     return (float(model.sigma_accel), float(model.sigma_steer_rate), bool(model.steer_walk),
             float(model.accel_decay), float(model.steer_decay))
-
-
-def _slip(d1, out=None) -> np.ndarray:
-    """The slip angles ``beta = arctan(tan(d1) / 2)`` of steering angles ``d1``, with the C
-    library's ``tan`` and ``arctan`` (:func:`.kernels.libm_slip`; into ``out`` if given, which
-    may be ``d1``'s shape and not ``d1``)."""
-    return kernels.libm_slip(d1, out=out)
 
 
 def norm_action(model: Transition, particles, a) -> None:
@@ -169,7 +146,8 @@ def norm_action(model: Transition, particles, a) -> None:
     deceleration ``v^2 / (2 gap)`` that stops it at the line (docs/model.md, "Transition
     model"). The walk moves a predicted acceleration by about 0.3 m/s^2 per step, so once the
     norm asked for braking no drawn candidate could comply, every one scored alike, and the
-    prediction ran the line."""
+    prediction ran the line. The kernels compute it as ``kernels.prediction._norm_action``;
+    this numpy form serves ``tests/slow_reference.py`` until that is replaced."""
     if not len(model.ctx.row_segs) or not float(model.cap) > model.params.norm_p_gross:
         return
     gap = stop_gap(model.road, model.ctx, particles)
@@ -183,23 +161,6 @@ def _pick(weights, rng: np.random.Generator) -> np.ndarray:
     cum = np.cumsum(weights, axis=1)
     u = rng.random(len(weights)) * cum[:, -1]
     return np.minimum((cum < u[:, None]).sum(axis=1), weights.shape[1] - 1)
-
-
-def transition(model: Transition, particles, rng: np.random.Generator) -> np.ndarray:
-    """One norm-conditioned step of ``particles`` (P, 7) → (P, 7): one of each particle's
-    :func:`candidates`, drawn in proportion to its score ``min(p_n(s'), cap)`` as
-    :func:`_pick` draws it. One call of :func:`.kernels.transition_step`, which computes the
-    state of the drawn candidate only, and scores the others without their states where they
-    provably stay in their lane."""
-    z, u = kernels.draw_normals(rng, len(particles), model.params.norm_candidates, 1, True)
-    return _transition(model, particles, z[0], u[0])
-
-
-def _transition(model: Transition, particles, z, u) -> np.ndarray:
-    """:func:`transition` with its random numbers ``z`` (2, P, M), ``u`` (P,) drawn by
-    :func:`.kernels.draw_normals`."""
-    a, w, d1, beta = _controls(model, particles, z)
-    return kernels.transition_step(particles, a, w, d1, beta, u, *model.kernel_args)
 
 
 def update(belief: Belief, obs, road: Road, ctx: NormContext, cap: float, params: DriverParams,
@@ -296,45 +257,20 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
     predictions) the held steering angle decays towards zero with the time constant
     ``prediction_steer_decay_time`` (:func:`steer_decay`).
     Predictions do not depend on the ego's policy, so one set serves every candidate policy of a
-    planning step. The whole horizon is one call of :func:`.kernels.predict` where ``rng`` is
-    a PCG64 generator (:func:`.kernels.one_call`); else one call of
-    :func:`.kernels.predict_step` per step around the slip angles of :func:`_slip`.
+    planning step. The whole horizon is one call of :func:`.kernels.predict`, which draws from
+    the state of the PCG64 generator ``rng`` (:func:`.kernels.pcg64_state`).
     """
     sa, sw = step_sigmas(params, params.prediction_noise_scale)
-    out = np.empty((len(belief.particles), horizon, 7))
-    p = belief.particles
     steer_walk = params.prediction_steering == "walk"
     tau = params.prediction_accel_decay_time
     decay = float(np.exp(-params.dt / tau)) if tau > 0 else 1.0
     model = Transition(road, ctx, cap, sa, sw, params, steer_walk=steer_walk, accel_decay=decay,
                        steer_decay=steer_decay(cap, params))
-    st = kernels.pcg64_state(rng) if kernels.one_call() else None
-    if st is not None:
-        # the whole horizon in one compiled call, which draws from the generator's state
-        out = kernels.predict(np.ascontiguousarray(p, dtype=float), st, horizon,
-                              params.norm_candidates, *_control_args(model), LIMITS.steer_rate,
-                              LIMITS.steer, *model.kernel_args)
-        kernels.set_pcg64_state(rng, st)
-        return out
-    # every step's random numbers in one call: the generator is handed to compiled code once
-    z, u = kernels.draw_normals(rng, len(p), params.norm_candidates, horizon, True)
-    if horizon == 0:
-        return out
-    ctrl = _control_args(model)
-    a, w, d1 = kernels.controls(p, z[0], *ctrl, params.dt, LIMITS.accel, LIMITS.steer_rate,
-                                LIMITS.steer)
-    norm_action(model, p, a)
-    ctrl += (LIMITS.steer_rate, LIMITS.steer)
-    args = model.kernel_args
-    beta = np.empty_like(d1)
-    last = z[0, :, :0]  # after the last step: no next controls
-    for k in range(horizon):
-        # one call per step: the step and the next step's controls (_transition, in two calls)
-        p, a, w, d1 = kernels.predict_step(p, a, w, d1, _slip(d1, beta), u[k],
-                                           z[k + 1] if k + 1 < horizon else last, *ctrl, *args)
-        if k + 1 < horizon:
-            norm_action(model, p, a)
-        out[:, k] = p
+    st = kernels.pcg64_state(rng)
+    out = kernels.predict(np.ascontiguousarray(belief.particles, dtype=float), st, horizon,
+                          params.norm_candidates, *_control_args(model), LIMITS.steer_rate,
+                          LIMITS.steer, *model.kernel_args)
+    kernels.set_pcg64_state(rng, st)
     return out
 
 

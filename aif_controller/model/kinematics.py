@@ -97,9 +97,8 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
     """Roll ``state`` (..., 5) forward under control sequences of shape (..., H).
 
     Returns the (..., H, 5) states after each of the H steps (the start state excluded). The
-    same arithmetic as H calls of :func:`bicycle_step`, in two compiled loops of
-    :mod:`.kernels` around one call for the slip angles (``wheelbase`` a scalar), or one
-    compiled call (:func:`.kernels.one_call`).
+    same arithmetic as H calls of :func:`bicycle_step`, in one compiled call of
+    :func:`.kernels.rollout` (``wheelbase`` a scalar), else by those calls.
     """
     accel = np.asarray(accel, dtype=float)
     steer_rate = np.asarray(steer_rate, dtype=float)
@@ -108,20 +107,11 @@ def rollout(state, accel, steer_rate, dt: float, wheelbase, limits: Limits = LIM
     if np.ndim(wheelbase) == 0:
         s0 = np.ascontiguousarray(np.broadcast_to(state, lead + (5,)), dtype=float).reshape(-1, 5)
         l_r = float(0.5 * np.asarray(wheelbase, dtype=float))
-        if kernels.one_call():
-            out = kernels.rollout(
-                s0, np.ascontiguousarray(np.broadcast_to(accel, lead + (horizon,))).reshape(-1, horizon),
-                np.ascontiguousarray(np.broadcast_to(steer_rate, lead + (horizon,))).reshape(-1, horizon),
-                float(dt), float(limits.accel), float(limits.steer_rate), float(limits.steer), l_r,
-                float(limits.lateral_accel))
-            return out.reshape(lead + (horizon, 5))
-        a, w = clip_controls(accel, steer_rate, limits)
-        a = np.ascontiguousarray(np.broadcast_to(a, lead + (horizon,))).reshape(-1, horizon)
-        w = np.ascontiguousarray(np.broadcast_to(w, lead + (horizon,))).reshape(-1, horizon)
-        v, delta = kernels.rollout_speed_steer(s0, a, w, float(dt), float(limits.steer), l_r,
-                                               float(limits.lateral_accel))
-        beta = kernels.libm_slip(delta)
-        out = kernels.rollout_positions(s0, v, delta, beta, float(dt), l_r)
+        out = kernels.rollout(
+            s0, np.ascontiguousarray(np.broadcast_to(accel, lead + (horizon,))).reshape(-1, horizon),
+            np.ascontiguousarray(np.broadcast_to(steer_rate, lead + (horizon,))).reshape(-1, horizon),
+            float(dt), float(limits.accel), float(limits.steer_rate), float(limits.steer), l_r,
+            float(limits.lateral_accel))
         return out.reshape(lead + (horizon, 5))
     out = np.empty(lead + (horizon, 5))
     s = np.broadcast_to(state, lead + (5,))

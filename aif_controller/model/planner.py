@@ -194,7 +194,10 @@ def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weigh
 
 def action_terms(actions, params: DriverParams):
     """The comfort residuals of the acceleration and of the steering rate (each (...,)) of
-    ``actions`` (..., 2) (:func:`comfort_term`, ``docs/model.md`` Preferences)."""
+    ``actions`` (..., 2) (:func:`comfort_term`, ``docs/model.md`` Preferences).
+    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
+    ``tests/slow_reference.py`` until that is replaced.
+    """
     return (comfort_term(actions[..., 0], params.pref_sigma_accel, params.pref_accel_quadratic_max),
             comfort_term(actions[..., 1], params.pref_sigma_steer_rate,
                          params.pref_steer_rate_quadratic_max))
@@ -216,7 +219,10 @@ def speed_term(v, v_des: float, params: DriverParams, v_curve=np.inf):
     ``v_t`` and the excess over ``v_t`` counts beyond, ``-[f(v_des - min(v, v_t)) + f(max(v -
     v_t, 0))]``: the ego prefers ``v_t`` in the curve, and standing still costs the same
     everywhere, in a curve too (a lower ``v_des`` there would make a junction a cheap place to
-    stop)."""
+    stop).
+    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
+    ``tests/slow_reference.py`` until that is replaced.
+    """
     v = np.asarray(v, float)
     vt = np.minimum(v_des, v_curve)
     short = v_des - np.minimum(v, vt)
@@ -229,7 +235,10 @@ def comfort_term(x, sigma: float, quadratic_max: float):
     """A comfort residual (broadcasts): ``-x^2 / (2 sigma^2)`` up to ``|x| = quadratic_max``
     (``q``), growing linearly beyond with the slope it has there (a Huber loss),
     ``-(2 q |x| - q^2) / (2 sigma^2)``: hard braking or brisk steering is unpleasant, not
-    unthinkable."""
+    unthinkable.
+    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
+    ``tests/slow_reference.py`` until that is replaced.
+    """
     x = np.abs(np.asarray(x))
     q = quadratic_max
     return -np.where(x <= q, x * x, 2 * q * x - q * q) / (2 * sigma ** 2)
@@ -362,7 +371,8 @@ def segment_arc(road: Road, segs: np.ndarray):
 
 
 def ego_boxes(traj, length: float, width: float) -> np.ndarray:
-    """Footprint boxes (..., 5) of states (..., 5)."""
+    """Footprint boxes (..., 5) of states (..., 5). (Serves ``tests/slow_reference.py``
+    until that is replaced.)"""
     box = np.empty(traj.shape[:-1] + (5,))
     box[..., :3] = traj[..., :3]
     box[..., 3] = length
@@ -421,23 +431,19 @@ def _heading_trig(o: Other, step_slice: slice) -> np.ndarray:
     return trig
 
 
-def path_frame(ego_traj, wheelbase: float, points, kappa=None):
-    """Arc length ``s`` and signed lateral offset ``d`` (+ left) of ``points`` (..., 2) along the
-    ego's path ahead, and the path's heading there.
+def _path_circle(ego_traj, wheelbase: float, kappa=None):
+    """The path ahead of each state of ``ego_traj`` (..., 5) against which the safety test
+    measures a particle: its start ``x0``, ``y0``, heading ``th`` with its cosine and sine, and
+    curvature, each (...).
 
     The path is the circle the ego drives with its current steering angle (curvature
     ``kappa = sin(beta) / l_r``, ``l_r = wheelbase / 2``, ``beta = atan(tan(delta) / 2)``, a
     straight line at ``delta = 0``), or where ``kappa`` (broadcasting like ``ego_traj[..., 0]``)
     is finite, the circle of that curvature: the route lane's, so that the path follows the lane
-    rather than a steering angle that overshoots it. ``ego_traj`` (..., 5) broadcasts against
-    ``points`` (..., 2). ``valid`` is False for points beyond the half circle.
+    rather than a steering angle that overshoots it. A point's arc length ``s`` along it and
+    signed lateral offset ``d`` (+ left) are computed by :func:`.kernels.safety_path`; it is
+    False beyond the half circle.
     """
-    return _path_coords(*_path_circle(ego_traj, wheelbase, kappa), points)
-
-
-def _path_circle(ego_traj, wheelbase: float, kappa=None):
-    """The path of :func:`path_frame` at each state of ``ego_traj`` (..., 5): its start
-    ``x0``, ``y0``, heading ``th`` with its cosine and sine, and curvature, each (...)."""
     x0, y0, th, delta = (ego_traj[..., i] for i in (0, 1, 2, 4))
     if kappa is not None and np.shape(kappa) == delta.shape:
         # the steering angle's curvature only where the state is off the route (elementwise,
@@ -450,61 +456,6 @@ def _path_circle(ego_traj, wheelbase: float, kappa=None):
     k_steer = np.sin(np.arctan(0.5 * np.tan(delta))) / (0.5 * wheelbase)
     kappa = k_steer if kappa is None else np.where(np.isfinite(kappa), kappa, k_steer).astype(k_steer.dtype)
     return x0, y0, th, np.cos(th), np.sin(th), kappa
-
-
-def _path_coords(x0, y0, th, c, sn, kappa, points):
-    """``s``, ``d``, the path's heading and ``valid`` of :func:`path_frame` from the path of
-    :func:`_path_circle`; elementwise (broadcasting), so that a subset of the pairs gives the
-    same values as the whole."""
-    dx, dy = points[..., 0] - x0, points[..., 1] - y0
-    x, y = c * dx + sn * dy, -sn * dx + c * dy
-    u = 1.0 - kappa * y
-    q = np.hypot(u, kappa * x)
-    d = (2.0 * y - kappa * (x * x + y * y)) / (1.0 + q)
-    straight = np.abs(kappa) < 1e-9
-    ang = kernels.libm_arctan2(kappa * x, u)  # the C library's, as kernels.safety_path's
-    s = np.where(straight, x, ang / np.where(straight, 1.0, kappa))
-    return s, d, th + np.where(straight, 0.0, ang), u > 0
-
-
-def safety_deficit(ego_traj, ego_len: float, ego_wid: float, traj, o_len: float, o_wid: float,
-                   params: DriverParams, kappa=None, wheelbase=None):
-    """The safety preference's test at every predicted step: (M, H, P) deficits (m) and contacts.
-
-    ``ego_traj`` (M, H, 5): the ego's predicted states; ``traj`` (P, H, >= 4): one vehicle's
-    predicted particles. For a particle in the ego's path (:func:`path_frame`; lateral offset
-    within the half widths plus ``safety_lateral_margin``, not behind the ego), the ego holds its
-    speed ``v_e`` for ``safety_response_time`` ``t_r`` and then brakes at ``safety_brake`` ``b``,
-    while the particle, with speed ``v_o`` along the path (negative when it comes towards the
-    ego), brakes at ``a = |a_OV,min|``: ``safety_decel_lead`` when it heads the ego's way
-    (within 60°), ``safety_decel_oncoming`` when it heads against it, ``safety_decel_crossing``
-    otherwise. ``deficit = max(0, safety_min_gap - min_t gap(t))``: 0 where the ego could still
-    stop with the minimum gap left, or out of the path.
-
-    The gap is piecewise quadratic in t and its minimum is exact: at t = 0, at the end (both
-    stopped: ``gap0 + sign(v_o) v_o^2 / (2a) - v_e t_r - v_e^2 / (2b)``), or, when ``v_o > 0``
-    and ``b > a``, where the speeds become equal with both braking,
-    ``t2 = (v_e + b t_r - v_o) / (b - a)``. ``contact`` (M, H, P): in the path without the
-    margin and with a gap ≤ 0 (touching). Computed in single precision, and only for the
-    pairs that can have either (:func:`_safety_values`). ``wheelbase`` (m; None:
-    ``wheelbase_ratio`` times ``ego_len``) gives the path's curvature where ``kappa`` is not
-    finite (:func:`path_frame`).
-    """
-    other = Other("", np.asarray(traj), np.zeros(len(traj)), o_len, o_wid)
-    return _scatter(ego_traj, len(traj), *_safety_values(
-        _ego_path(ego_traj, ego_len, params, kappa, wheelbase), ego_len, ego_wid, other,
-        slice(None), params))
-
-
-def _scatter(ego_traj, n: int, mi, hi, j, dv, cv):
-    """(M, H, P) deficits and contacts from the pairs that have them (:func:`_safety_pairs`)."""
-    m, h = ego_traj.shape[:2]
-    deficit = np.zeros((m, h, n), dtype=np.float32)
-    contact = np.zeros((m, h, n), dtype=bool)
-    flat = (mi * h + hi) * n + j
-    deficit.reshape(-1)[flat] = dv
-    contact.reshape(-1)[flat] = cv
-    return deficit, contact
 
 
 @dataclass(frozen=True)
@@ -531,7 +482,7 @@ class EgoPath:
 def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=None,
               box=None) -> EgoPath:
     """The :class:`EgoPath` of ego states (M, H, 5); ``kappa`` (M, H) and ``wheelbase`` (m,
-    None: ``wheelbase_ratio`` times ``ego_len``) as in :func:`safety_deficit`; ``box``: their
+    None: ``wheelbase_ratio`` times ``ego_len``) as in :func:`safety_terms`; ``box``: their
     :func:`.kernels.ego_box` where the caller has it."""
     if wheelbase is None:
         wheelbase = p.wheelbase_ratio * ego_len
@@ -555,7 +506,7 @@ def _ego_path(ego_traj, ego_len: float, p: DriverParams, kappa=None, wheelbase=N
     # single precision: half the memory traffic; positions of a net a few km across keep mm
     e32 = np.asarray(ego_traj, dtype=np.float32)
     k = None if kappa is None else np.asarray(kappa, dtype=np.float32)[:, :, None]
-    # the path of every ego state, as path_frame computes it over (M, H, P)
+    # the path of every ego state, as _path_circle computes it over (M, H, P)
     x0, y0, th, c, sn, kap = (np.ascontiguousarray(a[..., 0]) for a in
                               _path_circle(e32[:, :, None, :], wheelbase, k))
     return EgoPath(x0, y0, th, c, sn, kap, np.abs(kap) < 1e-9, np.ascontiguousarray(e32[:, :, 3]),
@@ -631,7 +582,7 @@ def _stop_distance(v: float, decel: float, response: float) -> float:
 
 def _safety_values(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
                    p: DriverParams, contact_only: bool = False):
-    """The pairs of :func:`safety_deficit` of the ego's states and ``o``'s particles at the
+    """The pairs of :func:`_safety_pairs` of the ego's states and ``o``'s particles at the
     steps ``step_slice`` that may have a deficit or a contact (every other pair has neither):
     ego-state indices ``mi``, ``hi`` into (M, H), particle indices ``j`` and their deficits
     (float32) and contacts (N,), in row-major order; none where the vehicle is out of reach
@@ -700,7 +651,7 @@ def _safety_args(o: Other, ego_len, ego_wid, p: DriverParams) -> tuple:
 
 def _touched(ego_traj, ego: EgoModel, others: list[Other], params: DriverParams) -> list:
     """Per vehicle the (1, P) mask of the particles that the ego's states (1, h, 5) touch at
-    some step of :func:`safety_deficit`'s test (``ego_traj`` at the first h predicted steps),
+    some step of the safety test (:func:`_safety_pairs`) (``ego_traj`` at the first h predicted steps),
     from the pairs in contact alone."""
     h = ego_traj.shape[1]
     path = _ego_path(ego_traj, ego.length, params, wheelbase=ego.wheelbase) if others else None
@@ -714,23 +665,31 @@ def _touched(ego_traj, ego: EgoModel, others: list[Other], params: DriverParams)
     return out
 
 
-def _safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, p: DriverParams, kappa=None,
-                    wheelbase=None):
-    """(M, H, P) deficits and contacts of every pair of ego states (M, H, 5) and particles
-    ``traj`` (P, H, >= 4): :func:`_safety_pairs` scattered."""
-    return _scatter(ego_traj, len(traj), *_safety_pairs(
-        _ego_path(ego_traj, ego_len, p, kappa, wheelbase), ego_len, ego_wid,
-        _particles(traj, len(ego_traj), p), o_len, o_wid, p))
-
-
 def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: DriverParams,
                   contact_only: bool = False):
-    """The deficits and contacts of the pairs that may have either (:func:`.kernels.safety_path`):
-    ego-state indices ``mi``, ``hi``, particle indices ``j`` and their deficits (float32) and
-    contacts (N,), in row-major order; every other pair has neither. In single precision,
-    each the value :func:`path_frame` and the gap of :func:`safety_deficit` give it computed
-    over every pair in numpy (``tests/slow_reference.py``). ``parts``: the particles'
-    :func:`_particles`. ``contact_only``: the pairs in contact alone, and no deficits (None)."""
+    """The safety preference's test at every predicted step: the deficits (m) and contacts of
+    the pairs that may have either (:func:`.kernels.safety_path`): ego-state indices ``mi``,
+    ``hi``, particle indices ``j`` and their deficits (float32) and contacts (N,), in row-major
+    order; every other pair has neither. ``parts``: the particles' :func:`_particles`.
+    ``contact_only``: the pairs in contact alone, and no deficits (None).
+
+    ``path``: the ego's predicted states (M, H); ``parts``: one vehicle's predicted particles
+    (P, H). For a particle in the ego's path (:func:`_path_circle`; lateral offset
+    within the half widths plus ``safety_lateral_margin``, not behind the ego), the ego holds its
+    speed ``v_e`` for ``safety_response_time`` ``t_r`` and then brakes at ``safety_brake`` ``b``,
+    while the particle, with speed ``v_o`` along the path (negative when it comes towards the
+    ego), brakes at ``a = |a_OV,min|``: ``safety_decel_lead`` when it heads the ego's way
+    (within 60°), ``safety_decel_oncoming`` when it heads against it, ``safety_decel_crossing``
+    otherwise. ``deficit = max(0, safety_min_gap - min_t gap(t))``: 0 where the ego could still
+    stop with the minimum gap left, or out of the path.
+
+    The gap is piecewise quadratic in t and its minimum is exact: at t = 0, at the end (both
+    stopped: ``gap0 + sign(v_o) v_o^2 / (2a) - v_e t_r - v_e^2 / (2b)``), or, when ``v_o > 0``
+    and ``b > a``, where the speeds become equal with both braking,
+    ``t2 = (v_e + b t_r - v_o) / (b - a)``. ``contact`` (M, H, P): in the path without the
+    margin and with a gap ≤ 0 (touching). Computed in single precision, each value the one the
+    numpy form over every pair gives (``tests/slow_reference.py``).
+    """
     pts, o_heading, o_speed, groups = parts[:4]
     half_len = np.float32(0.5 * (ego_len + o_len))
     half_wid = 0.5 * (ego_wid + o_wid)
@@ -756,7 +715,7 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     """Safety part of ``g_prag`` (M, H).
 
     ``g_safety * sum_i w_i u_i`` over every vehicle's particles, with
-    ``u = min(1, deficit / safety_deficit_scale)`` (:func:`safety_deficit`) and ``u = 1`` from a
+    ``u = min(1, deficit / safety_deficit_scale)`` (:func:`_safety_pairs`) and ``u = 1`` from a
     particle's first contact on: a collision does not end the violation. A collision also ends
     the trip: with ``q`` the probability that the ego has been in contact with some particle by
     step tau, the step's speed residual counts as a standstill's with probability ``q``, i.e.
@@ -770,7 +729,8 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     ``ego_traj`` (M, h, 5) holds the horizon steps ``step_slice`` of the predictions;
     ``collided``: per vehicle (M, P) or (1, P) masks of particles already in contact before its
     first step; ``kappa`` (M, h): the route lane's curvature at each state, NaN off the route
-    (:func:`path_frame`); ``wheelbase`` (m) as in :func:`safety_deficit`; ``box``: the
+    (:func:`_path_circle`); ``wheelbase`` (m; None: ``wheelbase_ratio`` times ``ego_len``) gives
+    the path's curvature where ``kappa`` is not finite; ``box``: the
     :func:`.kernels.ego_box` of ``ego_traj``, ``args`` the ego's :class:`_KernelArgs` with
     ``params``, where the caller has them.
     """
@@ -905,11 +865,11 @@ _EPIST_VIEW: list = [None]
 def _executed_rollout(ego_state, policies, ego: EgoModel, params: DriverParams):
     """:func:`executed` ``policies`` (M, H, 2), the states (M, H, 5) they reach from
     ``ego_state`` (5,) (:func:`.kinematics.rollout`) and their :func:`.kernels.ego_box`; in
-    one compiled call (:func:`.kernels.executed_rollout`, :func:`.kernels.one_call`)."""
+    one compiled call (:func:`.kernels.executed_rollout`) for one start state and a wheelbase."""
     state = np.asarray(ego_state, dtype=float)
     pol = np.asarray(policies, dtype=float)
     args = _kernel_args(ego, params).rollout  # None: a wheelbase per state
-    if state.shape == (5,) and pol.ndim == 3 and args is not None and kernels.one_call():
+    if state.shape == (5,) and pol.ndim == 3 and args is not None:
         done, traj, lo, hi, v_max = kernels.executed_rollout(state, np.ascontiguousarray(pol),
                                                              *args)
         return done, traj, (lo, hi, v_max)
@@ -1099,51 +1059,16 @@ def route_following_many(ego_state, ego: EgoModel, params: DriverParams, specs) 
         return out
     pts, heading, kappa, dirs, blocks = _route_track(ego)
     l_r = 0.5 * ego.wheelbase
-    if kernels.one_call():
-        # every step of every policy in one compiled call
-        return kernels.route_following(
-            np.ascontiguousarray(ego_state, dtype=float), np.ascontiguousarray(pts),
-            np.ascontiguousarray(dirs), np.ascontiguousarray(heading, dtype=float),
-            np.ascontiguousarray(kappa, dtype=float), blocks, kernels.ROUTE_BLOCK, gain,
-            np.ascontiguousarray(offset),
-            brake, h, float(dt), float(l_r), float(ego.v_des),
-            float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
-            CURVE_DECEL, EGO_LIMITS.accel, EGO_LIMITS.steer_rate, EGO_LIMITS.steer,
-            EGO_LIMITS.lateral_accel)
-    beta_max = kernels.libm_slip(EGO_LIMITS.steer)
-    s = np.tile(np.asarray(ego_state, float), (n, 1))  # (A, 5)
-    for k in range(h):
-        c, sn = np.cos(s[:, 2]), np.sin(s[:, 2])
-        # the nearest sample aligned with the ego, and the path's curvature where the ego will
-        # be once the steering angle has followed (the nearest aligned sample there)
-        fx = s[:, 0] + s[:, 3] * STEER_TIME * c
-        fy = s[:, 1] + s[:, 3] * STEER_TIME * sn
-        j, j2, k_ahead = kernels.route_lookup(pts, dirs, kappa, blocks, kernels.ROUTE_BLOCK, s,
-                                              c, sn, fx, fy, COS_ALIGNED, CURVE_DECEL)
-        found = j >= 0
-        jj = np.maximum(j, 0)
-        rel = s[:, :2] - pts[jj]
-        e = -dirs[jj, 1] * rel[:, 0] + dirs[jj, 0] * rel[:, 1] - offset[:, k]  # + when left
-        # the course against the path: the heading plus the slip angle at the centre
-        # (l_r kappa in a steady turn), less the half step's turn that the Euler step
-        # (positions move along the old heading) lags behind; the heading alone left the
-        # car 0.3 m off the lane centre on a 60 m bend
-        slip = kernels.libm_slip(s[:, 4])
-        psi = wrap_angle(s[:, 2] + slip - heading[jj] - 0.5 * dt * s[:, 3] * np.sin(slip) / l_r)
-        v = np.maximum(s[:, 3], 1.0)
-        # yaw rate of the path plus a critically damped correction of heading and offset
-        rate = s[:, 3] * kappa[np.maximum(j2, 0)] - 2.0 * TRACK_FREQ * psi - TRACK_FREQ ** 2 * e / v
-        beta = kernels.libm_arcsin(np.clip(rate * l_r / v, -np.sin(beta_max), np.sin(beta_max)))
-        delta = kernels.libm_arctan(2.0 * kernels.libm_tan(beta))
-        out[:, k, 1] = np.where(found, np.clip((delta - s[:, 4]) / STEER_TIME,
-                                               -EGO_LIMITS.steer_rate, EGO_LIMITS.steer_rate), 0.0)
-        with np.errstate(divide="ignore"):
-            curve = np.where(k_ahead > 0, np.sqrt(params.comfort_lateral_accel / k_ahead), np.inf)
-        target = np.minimum(ego.v_des, curve)
-        out[:, k, 0] = np.where(braking, -np.minimum(brake, s[:, 3] / dt),
-                                np.clip(gain * (target - s[:, 3]), -CURVE_DECEL, 1.0))
-        s = bicycle_step(s, out[:, k, 0], out[:, k, 1], dt, ego.wheelbase, EGO_LIMITS)
-    return out
+    # every step of every policy in one compiled call
+    return kernels.route_following(
+        np.ascontiguousarray(ego_state, dtype=float), np.ascontiguousarray(pts),
+        np.ascontiguousarray(dirs), np.ascontiguousarray(heading, dtype=float),
+        np.ascontiguousarray(kappa, dtype=float), blocks, kernels.ROUTE_BLOCK, gain,
+        np.ascontiguousarray(offset),
+        brake, h, float(dt), float(l_r), float(ego.v_des),
+        float(params.comfort_lateral_accel), STEER_TIME, TRACK_FREQ, COS_ALIGNED,
+        CURVE_DECEL, EGO_LIMITS.accel, EGO_LIMITS.steer_rate, EGO_LIMITS.steer,
+        EGO_LIMITS.lateral_accel)
 
 
 #: the route-following policy slows down for a curve at up to this rate (m/s^2)

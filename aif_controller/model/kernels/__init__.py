@@ -22,13 +22,12 @@ needs the ``__pycache__`` of this package cleared.
 """
 from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
 from .frame import nearest_aligned, on_lanes, points_box
-from .rng import draw_normals, draw_pcg64, pcg64_state, set_pcg64_state
+from .rng import draw_pcg64, pcg64_state, set_pcg64_state
 from .norms import state_compliance
 from .prediction import (candidate_step, candidates, controls, log_likelihood, predict,
-                         predict_step, transition_step)
+                         transition_step)
 from .collision import collision_step
-from .kinematics import (executed_rollout, grip_steer, motor_filter, rollout, rollout_positions,
-                         rollout_speed_steer)
+from .kinematics import executed_rollout, grip_steer, motor_filter, rollout
 from .safety import (GRP_RAD, GRP_REACH, GRP_X, GRP_Y, SAFETY_GROUP, cos_tol, cos_tol_holds,
                      ego_box, ego_path, gap_deficits, near_box, near_steps, particle_groups,
                      safety_finish, safety_path, safety_rows, safety_sums)
@@ -40,12 +39,3 @@ from .route import ROUTE_BLOCK, route_blocks, route_following, route_lookup
 from .looming import looming_gain
 from .warmup import warm_up
 
-#: whether a whole prediction, belief update, ego rollout and a replan's anchors are each one
-#: compiled call (:func:`predict`, :func:`candidates`, :func:`rollout`, :func:`route_following`)
-#: rather than compiled steps around numpy code (the tests set it False to compare the two)
-ONE_CALL = True
-
-
-def one_call() -> bool:
-    """:data:`ONE_CALL`: the two ways compute the same numbers to the last bit."""
-    return ONE_CALL

@@ -29,54 +29,12 @@ def grip_steer(d, v, l_r, a_grip):
 
 
 @njit(cache=True)
-def rollout_speed_steer(s0, a, w, dt, steer, l_r, a_grip):
-    """Speeds and steering angles (N, H) of :func:`~aif_controller.model.kinematics.rollout`
-    from start states ``s0`` (N, 5) under clipped controls ``a``, ``w`` (N, H), the angles
-    within the grip ``a_grip`` (:func:`grip_steer`): they do not depend on the position, so the
-    slip angles of every step can be computed in one numpy call between this kernel and
-    :func:`rollout_positions`."""
-    n, h = a.shape
-    v = np.empty((n, h))
-    d = np.empty((n, h))
-    for i in range(n):
-        vi, di = s0[i, 3], s0[i, 4]
-        for k in range(h):
-            vi = max(vi + dt * a[i, k], 0.0)
-            di = grip_steer(min(max(di + dt * w[i, k], -steer), steer), vi, l_r, a_grip)[0]
-            v[i, k] = vi
-            d[i, k] = di
-    return v, d
-
-
-@njit(cache=True)
-def rollout_positions(s0, v, d, beta, dt, l_r):
-    """States (N, H, 5) of the rollout from ``s0`` (N, 5), its speeds, steering angles and slip
-    angles (N, H), stepped as :func:`~aif_controller.model.kinematics.bicycle_step` steps."""
-    n, h = v.shape
-    out = np.empty((n, h, 5))
-    for i in range(n):
-        x, y, th = s0[i, 0], s0[i, 1], s0[i, 2]
-        for k in range(h):
-            b = beta[i, k]
-            x1 = x + dt * v[i, k] * math.cos(th + b)
-            y1 = y + dt * v[i, k] * math.sin(th + b)
-            th = th + dt * v[i, k] / l_r * math.sin(b)
-            x, y = x1, y1
-            out[i, k, 0] = x
-            out[i, k, 1] = y
-            out[i, k, 2] = th
-            out[i, k, 3] = v[i, k]
-            out[i, k, 4] = d[i, k]
-    return out
-
-
-@njit(cache=True)
 def rollout(s0, accel, steer_rate, dt, a_lim, w_lim, steer, l_r, a_grip):
     """States (N, H, 5) of :func:`~aif_controller.model.kinematics.rollout` from ``s0``
     (N, 5) under the controls ``accel``, ``steer_rate`` (N, H) (clipped here to ``a_lim``,
-    ``w_lim``, the steering angle to the grip ``a_grip``) in one call: :func:`rollout_speed_steer`
-    and :func:`rollout_positions` with the C library's slip angles in between
-    (:func:`libm_slip`)."""
+    ``w_lim``, the steering angle to the grip ``a_grip``), stepped as
+    :func:`~aif_controller.model.kinematics.bicycle_step` steps, with the C library's slip
+    angles."""
     n, h = accel.shape
     out = np.empty((n, h, 5))
     for i in range(n):

@@ -23,7 +23,7 @@ def _slip1(d):
 @njit(cache=True, inline="always")
 def _slip(d1, beta):
     """The slip angles ``beta = atan(tan(d1) / 2)`` (P, M) of steering angles ``d1`` into
-    ``beta``, with the C library's ``tan`` and ``atan``: ``belief._slip``."""
+    ``beta``, with the C library's ``tan`` and ``atan``."""
     n, m = d1.shape
     for i in range(n):
         for j in range(m):

@@ -1,5 +1,5 @@
 """The norm-conditioned transition model in compiled code (``belief.candidates``,
-``belief.transition``, ``belief.predict``) and the belief's observation likelihood.
+``belief.predict``) and the belief's observation likelihood.
 
 One call of :func:`transition_step` does, for every particle, what the draw of one candidate
 does: step its ``M`` control candidates with the bicycle model, judge each candidate and its
@@ -26,7 +26,7 @@ from .norms import _scores, _stop_gap
 def controls(p, z, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay, dt, a_lim,
              w_lim, steer_lim):
     """The controls of the candidates of particles ``p`` (P, 7) from standard normals ``z``
-    (2, P, M) (:func:`draw_normals`): ``a``, ``w`` (P, M) clipped to ``a_lim``, ``w_lim`` and
+    (2, P, M): ``a``, ``w`` (P, M) clipped to ``a_lim``, ``w_lim`` and
     the new steering angle ``d1`` (P, M) clipped to ``steer_lim``, as ``belief.candidates``
     computed them in numpy. Without ``steer_walk`` the steering rate is drawn around
     ``-(1 - steer_decay) delta / dt``, which takes the steering angle ``delta`` to
@@ -70,7 +70,7 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
 
     ``a``, ``w`` (P, M): the candidates' controls, clipped to the actuation limits; ``d1``,
     ``beta`` (P, M): their new steering angle and its slip angle; ``u`` (P,): the uniform
-    draws (:func:`draw_normals`) that pick one candidate per particle (``numpy.cumsum`` order,
+    draws that pick one candidate per particle (``numpy.cumsum`` order,
     as in ``belief._pick``); ``la_dt``, ``n_la``: step and number of look-ahead states; ``cap`` ≤
     ``p_gross``: every score is ``cap`` and no norm is judged; ``a_max``: the acceleration
     limit (m/s^2). With ``lazy``, ``beta`` (P, M) is filled here instead, with the C library's
@@ -105,21 +105,6 @@ def transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, r
 
 
 @njit(cache=True)
-def predict_step(p, a, w, d1, beta, u, z, sigma_accel, sigma_steer_rate, steer_walk,
-                 accel_decay, steer_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
-                 stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
-    """One step of the predictions: :func:`transition_step`, then the controls ``a``, ``w``,
-    ``d1`` (P', M) of the next step from its normals ``z`` (2, P', M) (:func:`controls`, with
-    the acceleration limit ``a_max``; P' = 0 after the last step). One call per horizon step
-    instead of two; arguments as theirs."""
-    q = transition_step(p, a, w, d1, beta, u, dt, la_dt, n_la, length, width, seg, row, row_s0,
-                        stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max)
-    a2, w2, d2 = controls(q[: z.shape[1]], z, sigma_accel, sigma_steer_rate, steer_walk,
-                          accel_decay, steer_decay, dt, a_max, w_lim, steer_lim)
-    return q, a2, w2, d2
-
-
-@njit(cache=True)
 def candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
                    cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """Every candidate: ``states`` (P, M, 7) and ``score`` (P, M); arguments as
@@ -151,10 +136,12 @@ def predict(p, st, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_
             steer_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
             stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
     """The predictions (P, H) of ``horizon`` norm-conditioned steps of particles ``p`` (P, 7)
-    with ``m`` candidates each, in one call: what ``belief.predict`` computes with
-    :func:`draw_normals`, :func:`controls`, ``belief.norm_action``, ``belief._slip`` and
-    :func:`predict_step` (arguments as theirs), drawing each step's numbers from the PCG64 state ``st`` (:func:`pcg64_state`) when
-    the step needs them (the same numbers in the same order)."""
+    with ``m`` candidates each, in one call: per step the controls (:func:`controls`), the
+    norm's own action (:func:`_norm_action`) and :func:`transition_step` (arguments as theirs),
+    drawing each step's numbers from the PCG64 state ``st`` (:func:`.rng.pcg64_state`) when the
+    step needs them, in numpy's order: per step the normals of the accelerations (P, M), then
+    those of the steering rates (P, M), each in row-major order, then the P uniforms that pick
+    one candidate per particle."""
     n = p.shape[0]
     out = np.empty((n, horizon, 7))
     if horizon == 0:

@@ -2,8 +2,7 @@
 code draws the same numbers in the same order as numpy.
 
 :func:`pcg64_state` reads a generator's state as uint64 (4,), :func:`draw_pcg64` and
-:func:`_draw` advance it, :func:`set_pcg64_state` hands it back to numpy;
-:func:`draw_normals` draws through numba's Generator support instead.
+:func:`_draw` advance it, :func:`set_pcg64_state` hands it back to numpy.
 """
 from __future__ import annotations
 
@@ -14,31 +13,8 @@ from numba.core import types
 from numba.extending import intrinsic
 try:  # numpy's ziggurat tables, as numba's own Generator support copies them (not public API)
     from numba.np.random import _constants as _zig
-except ImportError:  # pragma: no cover - another numba: the numpy draws (pcg64_state is None)
+except ImportError:  # pragma: no cover - another numba: pcg64_state says so
     _zig = None
-
-
-@njit(cache=True)
-def draw_normals(rng, n, m, steps, uniforms):
-    """The random numbers of ``steps`` norm-conditioned steps of ``n`` particles with ``m``
-    candidates each, drawn from ``rng`` (a ``numpy.random.Generator``, whose stream numba's
-    draws continue exactly as numpy's would) in the order in which the steps, one after the
-    other, consume them: per step the normals of the accelerations (n, m), then those of the
-    steering rates (n, m), each in row-major order, then, with ``uniforms``, the ``n`` uniforms
-    that pick one candidate per particle. Drawn in one call for a whole prediction, they are
-    the numbers that drawing them step by step gives. Returns ``z`` (steps, 2, n, m) and ``u``
-    (steps, n), (steps, 0) without ``uniforms``."""
-    z = np.empty((steps, 2, n, m))
-    u = np.empty((steps, n if uniforms else 0))
-    for k in range(steps):
-        for c in range(2):
-            for i in range(n):
-                for j in range(m):
-                    z[k, c, i, j] = rng.standard_normal()
-        if uniforms:
-            for i in range(n):
-                u[k, i] = rng.random()
-    return z, u
 
 
 # numpy's PCG64 (its 128-bit LCG and XSL-RR output) and the ziggurat of its standard_normal
@@ -160,8 +136,11 @@ def _normal(hi, lo, inc_hi, inc_lo):
 
 @njit(cache=True)
 def draw_pcg64(st, n, m, steps, uniforms):
-    """:func:`draw_normals` from the PCG64 state ``st`` (uint64 (4,), :func:`pcg64_state`),
-    which it advances as numpy's generator would advance."""
+    """The random numbers of ``steps`` steps of ``n`` particles with ``m`` candidates each, as
+    :func:`.prediction.predict` draws them (:func:`_draw`): ``z`` (steps, 2, n, m) and ``u``
+    (steps, n), (steps, 0) without ``uniforms``, from the PCG64 state ``st`` (uint64 (4,),
+    :func:`pcg64_state`), which it advances as numpy's generator would advance. The test of
+    the copy against numpy's own draws."""
     z = np.empty((steps, 2, n, m))
     u = np.empty((steps, n if uniforms else 0))
     for k in range(steps):
@@ -170,11 +149,15 @@ def draw_pcg64(st, n, m, steps, uniforms):
 
 
 def pcg64_state(rng: np.random.Generator):
-    """The state of ``rng``'s bit generator as the uint64 (4,) of the compiled draws, or None
-    where it is not a PCG64 (or numba lacks numpy's ziggurat tables)."""
+    """The state of ``rng``'s bit generator as the uint64 (4,) of the compiled draws. Raises
+    TypeError where it is not a PCG64 (``numpy.random.default_rng`` gives one), and RuntimeError
+    where numba lacks numpy's ziggurat tables (``numba.np.random._constants``)."""
     bg = rng.bit_generator
-    if type(bg) is not np.random.PCG64 or _zig is None:
-        return None
+    if type(bg) is not np.random.PCG64:
+        raise TypeError(f"the model draws from a PCG64 generator, not {type(bg).__name__}")
+    if _zig is None:
+        raise RuntimeError("this numba has no copy of numpy's ziggurat tables "
+                           "(numba.np.random._constants): install numba >= 0.60")
     s = bg.state["state"]
     m = (1 << 64) - 1
     return np.array([s["state"] >> 64, s["state"] & m, s["inc"] >> 64, s["inc"] & m],
@@ -191,8 +174,9 @@ def set_pcg64_state(rng: np.random.Generator, st) -> None:
 @njit(cache=True, inline="always")
 def _draw(st, z, u):
     """Standard normals into ``z`` (2, P, M) and, where ``u`` is not empty, uniforms into ``u``
-    (P,) from the PCG64 state ``st`` (:func:`pcg64_state`), in the order of one step of
-    :func:`draw_normals`."""
+    (P,) from the PCG64 state ``st`` (:func:`pcg64_state`), in numpy's order: the normals of
+    the accelerations (P, M), then those of the steering rates (P, M), each in row-major order,
+    then the uniforms that pick one candidate per particle."""
     hi, lo, inc_hi, inc_lo = st[0], st[1], st[2], st[3]
     for c in range(2):
         for i in range(z.shape[1]):

@@ -277,9 +277,11 @@ def _step_culled(step, k, ax, ay, cc, ss, kk, ego_stop, half_len, half_wid, late
 def _pair_path(pts, k, j, ax, ay, cc, ss, kk, st, lateral, neg_half_len):
     """Whether particle ``j`` of step ``k`` is in the path of the ego state at ``(ax, ay)``
     (``valid``, ``|d| <= lateral``, ``s >= -half_len``), and its ``s``, ``d`` and the path's
-    turn ``ang`` there: :func:`~aif_controller.model.planner.path_frame` in single precision,
-    operation for operation (float32 throughout), but on a straight line (``st`` and ``kk``
-    0), where its ``u`` is 1 and its ``d`` is ``yf``."""
+    turn ``ang`` there, in single precision throughout (docs/model.md, "Safety preference").
+    With ``(x, y)`` the particle in the frame of the ego state and ``kappa`` the path's
+    curvature: ``u = 1 - kappa y``, ``d = (2 y - kappa (x^2 + y^2)) / (1 + hypot(u, kappa x))``,
+    ``ang = atan2(kappa x, u)``, ``s = ang / kappa`` (``s = x`` on a straight line, ``st``,
+    where ``u`` is 1 and ``d`` is ``y``); ``valid`` where ``u > 0`` (the near half circle)."""
     one = np.float32(1.0)
     two = np.float32(2.0)
     zero = np.float32(0.0)
@@ -405,9 +407,7 @@ def _nanmax(a, b):
 def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
                 half_len, half_wid, lateral, min_gap, a_min, brake, response, contact_only=False):
     """The pairs (ego state, particle) that the safety term needs, with their path coordinates
-    in single precision, computed as :func:`~aif_controller.model.planner.path_frame` computes
-    them operation for operation (``hypot`` and ``atan2`` are the C library's in numpy and
-    numba alike).
+    in single precision (:func:`_pair_path`; ``hypot`` and ``atan2`` are the C library's).
 
     ``x0``, ``y0``, ``th``, ``c``, ``sn`` (the heading's cosine and sine), ``kappa`` (M, H):
     the path of each ego state, ``straight`` (M, H) where ``|kappa| < 1e-9`` there; ``pts``

@@ -7,11 +7,11 @@ import numpy as np
 
 from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
 from .frame import nearest_aligned, on_lanes, points_box
-from .rng import draw_normals, draw_pcg64, pcg64_state
+from .rng import draw_pcg64, pcg64_state
 from .norms import state_compliance
-from .prediction import (candidate_step, candidates, controls, log_likelihood, predict, predict_step, transition_step)
+from .prediction import candidates, log_likelihood, predict
 from .collision import collision_step
-from .kinematics import (executed_rollout, motor_filter, rollout, rollout_positions, rollout_speed_steer)
+from .kinematics import executed_rollout, motor_filter, rollout
 from .safety import (cos_tol, ego_box, ego_path, gap_deficits, near_box, near_steps, particle_groups, safety_finish, safety_path, safety_rows, safety_sums)
 from .preferences import safety_add, safety_end, standstill
 from .search import cem_refit, evaluation_sums, knot_policies
@@ -34,11 +34,9 @@ def warm_up() -> None:
     motor_filter(z, 0.0, 0, 0, -0.1, 1, 2.4)
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
                  np.ones(4))
-    v, d = rollout_speed_steer(np.zeros((2, 5)), z, z, 0.2, 0.6, 1.3, 8.0)
     rollout(np.zeros((2, 5)), z, z, 0.2, 8.0, 1.22, 0.6, 1.3, 8.0)
     executed_rollout(np.zeros(5), np.zeros((2, 3, 2)), 0.0, 0, 0, -0.1, 1, 2.4, 0.2, 8.0, 1.22,
                      0.6, 1.3, 8.0)
-    rollout_positions(np.zeros((2, 5)), v, d, z, 0.2, 2.1)
     nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
     blocks = route_blocks(np.zeros((2, 2)), np.zeros(2), 1)
     nearest_blocks(np.zeros((2, 2)), np.ones((2, 2)), blocks, 1, 0.0, 0.0, 1.0, 0.0, 0.5)
@@ -79,12 +77,8 @@ def warm_up() -> None:
     safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), z32, f, np.full(2, 0.5), f32,
                   2.0, 8.0, 4.0, 6.0, 8.0, 1.0, 5.0)
     cos_tol()
-    zn, un = draw_normals(np.random.default_rng(0), 2, 3, 1, True)
-    draw_normals(np.random.default_rng(0), 2, 3, 1, False)
-    st0 = pcg64_state(np.random.default_rng(0))  # None without the ziggurat tables
-    if st0 is not None:
-        draw_pcg64(st0, 2, 3, 1, True)
-    controls(p, zn[0], 1.0, 0.1, True, 1.0, 1.0, 0.2, 8.0, 1.2, 0.6)
+    st0 = pcg64_state(np.random.default_rng(0))
+    draw_pcg64(st0.copy(), 2, 3, 1, True)
     libm_slip(np.zeros(2))
     libm_tan(np.zeros(2))
     libm_arctan(np.zeros(2))
@@ -98,14 +92,6 @@ def warm_up() -> None:
                     blocks, 1, np.ones(2), np.zeros((2, 3)), np.full(2, np.nan), 3, 0.2, 1.3, 10.0, 2.0,
                     0.4, 1.0, 0.5, 2.0, 8.0, 1.22, 0.6, 8.0)
     for r in (row, row[:0]):
-        predict_step(p, z, z, z, z, un[0], zn[0], 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0, 2, 4.2,
-                     1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        transition_step(p, z, z, z, z, un[0], 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
-                        0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        candidate_step(p, z, z, z, z, 0.2, 1.0, 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0,
-                       0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        if st0 is None:
-            continue
         predict(p, st0.copy(), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
                 2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
         candidates(p, st0.copy(), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
