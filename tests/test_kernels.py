@@ -160,7 +160,8 @@ def test_without_the_ziggurat_tables_the_draws_say_so(monkeypatch):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_collision_terms_match_the_reference(seed):
-    from aif_controller.model.planner import Other, collision_terms
+    from aif_controller.model.collision import collision_terms
+    from aif_controller.model.ego import Other
 
     rng = np.random.default_rng(seed)
     m, h, n = 20, 12, 30
@@ -240,7 +241,8 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
     from aif_controller.model import kernels
     from aif_controller.model.kinematics import EGO_LIMITS, bicycle_step
     from aif_controller.model.motor import MotorState
-    from aif_controller.model.planner import EgoModel, _executed_rollout, executed
+    from aif_controller.model.ego import EgoModel
+    from aif_controller.model.planner import executed, _executed_rollout
     from aif_controller.model.kinematics import rollout
 
     rng = np.random.default_rng(seed)
@@ -295,7 +297,8 @@ def test_within_is_the_wrapped_test():
 
 @pytest.mark.parametrize("net", list(NETS))
 def test_lane_term_matches_the_reference(net):
-    from aif_controller.model.planner import EgoModel, lane_term
+    from aif_controller.model.ego import EgoModel
+    from aif_controller.model.preferences import lane_term
 
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(11)
@@ -323,7 +326,8 @@ def test_ego_terms_match_numpy(net):
     states on and off the route, aligned and not, standing and moving inside junctions, with
     and without a stop line, on lanes that lead on and lanes that do not, at a cost-to-go
     weight of the speed term too."""
-    from aif_controller.model.planner import EgoModel, _ego_terms, lane_term
+    from aif_controller.model.ego import EgoModel
+    from aif_controller.model.preferences import _ego_terms, lane_term
     from aif_controller.model.rules import StopLine
 
     road = Road.from_net_file(NETS[net])
@@ -359,8 +363,9 @@ def test_route_following_matches_the_reference(net):
     """The anchors of a replan, stepped together in one compiled call, are the policies of the
     plain loop (a kernel for its nearest-sample and curve look-ups), one by one, to the last
     bit."""
-    from aif_controller.model.planner import (BRAKE_ANCHORS, SPEED_GAIN, EgoModel,
-                                              route_following, route_following_many)
+    from aif_controller.model.anchors import (BRAKE_ANCHORS, route_following, route_following_many,
+                                              SPEED_GAIN)
+    from aif_controller.model.ego import EgoModel
 
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(13)
@@ -390,7 +395,8 @@ def test_route_lookup_by_blocks_is_the_plain_search(net):
     the route (the lowest index among samples as near, which the samples repeated twice
     make common), and the sharpest curve ahead within the reach."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import COS_ALIGNED, CURVE_DECEL, _route_samples
+    from aif_controller.model.anchors import CURVE_DECEL, _route_samples
+    from aif_controller.model.road import COS_ALIGNED
 
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(5)
@@ -487,7 +493,7 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
     ego and at the far end of the gap's bound, far from the origin too; most particles are
     culled, and both deficits and contacts are exercised."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import _ego_path, _particles
+    from aif_controller.model.safety import _ego_path, _particles
     from test_safety import safety_deficit as _safety_deficit
 
     rng = np.random.default_rng(10 + seed)
@@ -606,7 +612,7 @@ def test_standstill_matches_numpy():
     """The collision's end of the trip in the safety term (:func:`kernels.standstill`) is the
     numpy expression it replaced, to the last bit: signed zeros and NaN speeds too."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import speed_term
+    from aif_controller.model.preferences import speed_term
 
     rng = np.random.default_rng(3)
     for v_des in (0.0, 8.0, 17.88, 30.0):
@@ -686,7 +692,8 @@ def test_knot_policies_match_numpy(knots):
 def test_touched_are_the_contacts(seed):
     """The particles a policy's first steps touch, from the pairs in contact alone
     (``planner._touched``), are those with a contact among every pair computed in numpy."""
-    from aif_controller.model.planner import EgoModel, Other, _touched
+    from aif_controller.model.ego import EgoModel, Other
+    from aif_controller.model.safety import _touched
 
     rng = np.random.default_rng(seed)
     ego_traj, traj, bunch, _ = safety_case(rng, 1, h=12, n=40, far=40.0)
@@ -711,7 +718,8 @@ def test_safety_terms_match_the_reference(seed):
     arrays and matrix products it replaced: the same to floating-point noise (the sums run in
     particle order, the matrix products in BLAS's), for whole horizons and for the last step
     with particles already in contact before it, per policy or for all."""
-    from aif_controller.model.planner import Other, safety_terms
+    from aif_controller.model.ego import Other
+    from aif_controller.model.safety import safety_terms
 
     rng = np.random.default_rng(seed)
     m, h, n = 40, 10, 30
@@ -740,8 +748,8 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
     0 and the full violation (``u = 1``), headings across every class of deceleration; the
     rows' undecided pairs and their decided ones both exercised."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import (Other, _ego_path, _near, _safety_sums,
-                                              _vehicle_particles)
+    from aif_controller.model.ego import Other
+    from aif_controller.model.safety import _ego_path, _near, _safety_sums, _vehicle_particles
 
     if from_rows and not kernels.cos_tol_holds():
         pytest.skip("numpy's single-precision cosine is not as accurate as safety_rows assumes")
@@ -800,7 +808,7 @@ def test_ego_path_matches_numpy(seed):
     (``planner._path_circle``, the steering angle's only where off the route) are numpy's, to
     the last bit: NaN states, one policy, states all on the route, all off it and some."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import _path_circle
+    from aif_controller.model.safety import _path_circle
 
     rng = np.random.default_rng(seed)
     for m, h in ((1, 30), (40, 10), (100, 30)):
@@ -832,7 +840,7 @@ def test_ego_path_casts_match_numpy(seed):
     ``planner._path_circle`` over (M, H, 1), to the last bit and in dtype: NaN states, a
     curvature of -0, one beyond single precision's range and ones at the straight test's
     bound of 1e-9 (in single precision), states all on the route, all off it and some."""
-    from aif_controller.model.planner import _ego_path, _path_circle
+    from aif_controller.model.safety import _ego_path, _path_circle
 
     rng = np.random.default_rng(seed)
     tol = np.float32(1e-9)
@@ -993,7 +1001,8 @@ def test_particles_of_a_slice_are_the_sliced_ones():
     """A vehicle's particles as the safety term reads them at some horizon steps
     (``planner._vehicle_particles``, sliced from the whole horizon) are those computed from
     the predictions at those steps alone."""
-    from aif_controller.model.planner import Other, _particles, _vehicle_particles
+    from aif_controller.model.ego import Other
+    from aif_controller.model.safety import _particles, _vehicle_particles
 
     rng = np.random.default_rng(6)
     traj = rng.normal(0, 20, (30, 12, 7))

@@ -13,7 +13,7 @@ import slow_reference as ref
 from aif_controller.model import looming as lm
 from aif_controller.model.driver import Driver, Percept
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import Other
+from aif_controller.model.ego import Other
 from aif_controller.model.road import Road
 
 NET = Path(__file__).resolve().parents[1] / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"

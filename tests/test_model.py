@@ -12,9 +12,11 @@ from aif_controller.model.driver import Driver, Percept
 from aif_controller.model.geometry import obb_corners, obb_overlap
 from aif_controller.model.norms import NormContext, compliance, norm_context
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (EgoModel, Other, _lane_rows, _route_track,
-                                          collision_terms, evaluate, extend_reference,
-                                          share_segment_arrays)
+from aif_controller.model.anchors import _route_track
+from aif_controller.model.collision import collision_terms
+from aif_controller.model.ego import EgoModel, Other, share_segment_arrays
+from aif_controller.model.planner import evaluate, extend_reference
+from aif_controller.model.preferences import _lane_rows
 from aif_controller.model.road import Road
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -369,7 +371,8 @@ def test_the_route_end_is_a_line_across_its_last_edge_at_the_arrival_position():
 
 
 def test_no_preference_counts_once_a_predicted_trip_has_ended():
-    from aif_controller.model.planner import EgoModel, arrived, evaluate
+    from aif_controller.model.ego import EgoModel
+    from aif_controller.model.planner import arrived, evaluate
     from aif_controller.model.road import Road
     road = Road.from_net_file(ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml")
     near = road.segments_near(np.array([-30.0, -1.75]), 80.0)

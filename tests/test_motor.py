@@ -13,7 +13,8 @@ from aif_controller.errors import UserError
 from aif_controller.model import kernels, motor
 from aif_controller.model.driver import Driver
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import EgoModel, Other, cem_replan, evaluate
+from aif_controller.model.ego import EgoModel, Other
+from aif_controller.model.planner import cem_replan, evaluate
 from aif_controller.model.road import Road
 
 NET = Path(__file__).resolve().parents[1] / "sumo_nets" / "two_lane_road" / "two_lane_road.net.xml"

@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (STARTING_ACCEL, EgoModel, Other, _ego_path, _particles,
-                                          _safety_pairs, cem_replan, collision_terms,
-                                          curve_speed, ego_terms, evaluate, holds, lane_term,
-                                          route_following, route_offset, safety_terms, speed_term)
+from aif_controller.model.anchors import holds, route_following, route_offset
+from aif_controller.model.collision import collision_terms
+from aif_controller.model.ego import EgoModel, Other
+from aif_controller.model.planner import cem_replan, evaluate
+from aif_controller.model.preferences import (curve_speed, ego_terms, lane_term, speed_term,
+                                              STARTING_ACCEL)
+from aif_controller.model.safety import _ego_path, _particles, _safety_pairs, safety_terms
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
 

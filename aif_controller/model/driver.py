@@ -22,9 +22,11 @@ from . import motor
 from .emotion import ValenceTracker, arousal, circumplex, kinematic_arousal
 from .norms import norm_context, state_compliance
 from .params import Params
-from .planner import (EgoModel, Other, cem_replan, collision_terms, ego_terms, epistemic_value,
-                      evaluate, extend_reference, relax_reference, safety_terms,
-                      share_segment_arrays)
+from .collision import collision_terms
+from .ego import EgoModel, Other, share_segment_arrays
+from .planner import cem_replan, epistemic_value, evaluate, extend_reference, relax_reference
+from .preferences import ego_terms
+from .safety import safety_terms
 from .road import Road
 from .rules import Rules, Seen
 

@@ -1,5 +1,5 @@
 """The collision term of the expected free energy in one pass over policies, horizon and
-particles (``planner.collision``; docs/model.md, "Preferences").
+particles (``collision.collision_terms``; docs/model.md, "Preferences").
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from numba import njit
 def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c, sev_speed,
                    sev_min, g, trig):
     """The collision part of ``g_prag`` of one other vehicle, added to ``g`` (M, h); returns
-    the hit mask (M, P). As :func:`~aif_controller.model.planner.collision_terms` computes it,
+    the hit mask (M, P). As :func:`~aif_controller.model.collision.collision_terms` computes it,
     with the separating-axis test of :func:`~aif_controller.model.geometry.obb_overlap`.
 
     ``ego`` (M, h, 5): the ego's states; ``traj`` (P, h, >= 4): the particles' predictions at the

@@ -79,7 +79,7 @@ def _nearest_in(pts, dirs, lo, hi, x, y, c, s, cos_aligned, best, jb):
 def nearest_aligned(pts, dirs, x, y, c, s, cos_aligned):
     """Index of the point of ``pts`` (N, 2) nearest (x, y) among those whose direction
     ``dirs`` (N, 2) is within the alignment of the heading (c, s) = (cos, sin), or -1: the
-    reference point of ``planner.route_following`` (ties: the first)."""
+    reference point of ``anchors.route_following`` (ties: the first)."""
     return _nearest_in(pts, dirs, 0, pts.shape[0], x, y, c, s, cos_aligned, np.inf, -1)[1]
 
 

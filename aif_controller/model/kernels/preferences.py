@@ -11,21 +11,21 @@ from numba import njit
 from .frame import _within
 
 
-#: columns of the route-segment rows of :func:`ego_terms` (``planner._lane_rows``)
+#: columns of the route-segment rows of :func:`ego_terms` (``preferences._lane_rows``)
 (LANE_AX, LANE_AY, LANE_DX, LANE_DY, LANE_LEN, LANE_S0, LANE_ARC, LANE_HEADING, LANE_HALF,
  LANE_KAPPA, LANE_INTERNAL, LANE_STOP, LANE_LEAVE) = range(13)
 
 
 @njit(cache=True, inline="always")
 def _comfort(x, sigma2, q):
-    """``planner.comfort_term`` of one value; ``sigma2`` = ``2 sigma^2``."""
+    """``preferences.comfort_term`` of one value; ``sigma2`` = ``2 sigma^2``."""
     x = abs(x)
     return -(x * x if x <= q else 2.0 * q * x - q * q) / sigma2
 
 
 @njit(cache=True, inline="always")
 def _speed(v, v_des, v_curve, sigma2, q):
-    """``planner.speed_term`` of one speed ``v`` where the route's curve allows ``v_curve``."""
+    """``preferences.speed_term`` of one speed ``v`` where the route's curve allows ``v_curve``."""
     vt = v_des if v_des <= v_curve else v_curve
     short = v_des - (v if v <= vt else vt)
     excess = max(v - vt, 0.0)
@@ -36,7 +36,7 @@ def _speed(v, v_des, v_curve, sigma2, q):
 def standstill(g, free, v, v_des, sigma2, q):
     """Add to the safety term ``g`` (M, H) the collision's end of the trip: ``(1 - free)
     (speed_term(0) - speed_term(v))`` with ``free`` (M, H) the probability of no contact so far
-    and ``v`` (M, H) the ego's speeds, as ``planner.safety_terms`` computed it in numpy."""
+    and ``v`` (M, H) the ego's speeds, as ``safety.safety_terms`` computed it in numpy."""
     st0 = _speed(0.0, v_des, np.inf, sigma2, q)
     m, h = g.shape
     for i in range(m):
@@ -51,7 +51,7 @@ def standstill(g, free, v, v_des, sigma2, q):
 
 @njit(cache=True)
 def safety_add(g, free, u_sum, seen_sum, g_safety):
-    """One vehicle's part of ``planner.safety_terms``, as its numpy code computed it: ``g +=
+    """One vehicle's part of ``safety.safety_terms``, as its numpy code computed it: ``g +=
     g_safety * u_sum`` and ``free *= 1 - minimum(seen_sum, 1)``, all (M, H)."""
     m, h = g.shape
     for i in range(m):
@@ -64,7 +64,7 @@ def safety_add(g, free, u_sum, seen_sum, g_safety):
 @njit(cache=True)
 def safety_end(g, free, free0, traj, actions, v_des, sigma2_v, q_v, sigma2_a, q_a, sigma2_w,
                q_w):
-    """The end of ``planner.safety_terms``, as its numpy code computed it: the collision's end
+    """The end of ``safety.safety_terms``, as its numpy code computed it: the collision's end
     of the trip (:func:`standstill`, the speeds of ``traj`` (M, H, >= 4)), and where some
     contact is possible (``free`` (M, H) or ``free0`` (M, 1), the probabilities of none so far
     and before the first step, below 1) and ``actions`` (M, H, 2) are given (M > 0), their
@@ -92,7 +92,7 @@ def safety_end(g, free, free0, traj, actions, v_des, sigma2_v, q_v, sigma2_a, q_
 @njit(cache=True)
 def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_change, g_standing,
                standing_speed, start_accel, g_off_road, g_choice, choice_distance, line_distance):
-    """``planner.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
+    """``preferences.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
     off-road terms (N,) and the curvature (N,) of the nearest aligned route lane (NaN where
     none is), operation for operation as the numpy code, and the lane-choice term. ``rows``
     (K, 13): the route's
@@ -154,7 +154,7 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
 @njit(cache=True)
 def ego_terms(s, u, g_lane, kappa, v_des, speed_weight, a_lat, sigma2_v, q_v, sigma2_a, q_a,
               sigma2_w, q_w):
-    """``planner.ego_terms`` but the stop-line term (N,), operation for operation as the numpy
+    """``preferences.ego_terms`` but the stop-line term (N,), operation for operation as the numpy
     code: the speed term (``speed_term`` with ``curve_speed`` of ``kappa``, NaN as 0) times
     ``speed_weight``, the comfort terms of the actions ``u`` (N, 2) and ``g_lane`` (N,) of
     :func:`lane_terms`; ``sigma2_*`` = ``2 sigma^2`` and ``q_*`` the Huber knees of the speed,

@@ -1,5 +1,5 @@
 """Route following: the nearest aligned route point of a state, its curvature and the anchors of
-a replan (``planner.route_following``; docs/model.md, "Curves and turns").
+a replan (``anchors.route_following``; docs/model.md, "Curves and turns").
 """
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ def route_lookup(pts, dirs, kappa, blocks, size, s, c, sn, fx, fy, cos_aligned, 
     with it (:func:`nearest_aligned`, -1 where none is), the same nearest the point ``(fx,
     fy)`` (A,) ahead, and the largest ``|kappa|`` (N,) of the samples ahead of the state within
     the distance ``v^2 / (2 curve_decel) + v + 5`` (0 where none is): what
-    ``planner.route_following`` looks up at each step. ``blocks`` of ``size``: the samples'
+    ``anchors.route_following`` looks up at each step. ``blocks`` of ``size``: the samples'
     :func:`route_blocks`, by which the searches skip the samples that cannot count (a block
     farther than the reach, or whose largest ``|kappa|`` is no larger than the largest so far),
     with the results of searching every sample."""
@@ -117,7 +117,7 @@ def route_lookup(pts, dirs, kappa, blocks, size, s, c, sn, fx, fy, cos_aligned, 
 def route_following(s0, pts, dirs, heading, kappa, blocks, size, gain, offset, brake, h, dt,
                     l_r, v_des, a_lat, steer_time, track_freq, cos_aligned, curve_decel, a_lim,
                     w_lim, steer_lim, a_grip):
-    """``planner.route_following_many`` with route lanes (``pts``, ``dirs``, ``heading``,
+    """``anchors.route_following_many`` with route lanes (``pts``, ``dirs``, ``heading``,
     ``kappa`` its ``_route_samples``, ``blocks`` of ``size`` their :func:`route_blocks`): the
     policies (A, H, 2) of the A specs ``gain``, ``offset`` (A, H) and ``brake`` (A,) (NaN:
     none) from the ego state ``s0`` (5,), each step as the numpy code computes it operation

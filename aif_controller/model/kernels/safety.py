@@ -1,5 +1,5 @@
 """The safety term: the pairwise gap deficit between the ego's path and every particle of
-another vehicle's prediction, and its sums over particles (``planner.safety``; docs/model.md,
+another vehicle's prediction, and its sums over particles (``safety.safety_terms``; docs/model.md,
 "Safety preference").
 
 Over 800 lines: the culling of particle groups (:func:`particle_groups`, :func:`near_steps`),
@@ -373,7 +373,7 @@ def _near_at(lo, hi, sx, sy, srad, sreach, reach, k):
 
 @njit(cache=True)
 def near_box(lo, hi, sx, sy, srad, sreach, reach):
-    """``planner._near``'s test: whether at some step the circle of the particles (centre
+    """``safety._near``'s test: whether at some step the circle of the particles (centre
     ``sx``, ``sy``, radius ``srad``, (H,)) comes within ``reach + sreach`` (with a relative
     margin of 1e-4) of the box ``lo``, ``hi`` (H, 2) of the ego's states, as numpy computed it
     (``maximum`` and a NaN: never near)."""
@@ -492,10 +492,10 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
 
 @njit(cache=True, inline="always")
 def _gap_min(s, cos_rel, vo, ve, half_len, lead, oncoming, crossing, b, tr):
-    """The least gap (float64) of one pair in the path over the braking manoeuvre, as
-    ``planner._gap_deficit`` computes it (single precision where its operands are, double where
-    numpy promotes them): ``s``, ``cos_rel``, ``vo`` (the particle's speed along the path),
-    ``ve``, ``half_len`` float32, the rest float64."""
+    """The least gap (float64) of one pair in the path over the braking manoeuvre, as the
+    numpy form computes it (``tests/slow_reference.py``; single precision where its operands
+    are, double where numpy promotes them): ``s``, ``cos_rel``, ``vo`` (the particle's speed
+    along the path), ``ve``, ``half_len`` float32, the rest float64."""
     gap0 = s - half_len
     a = (lead if cos_rel > np.float32(0.5) else
          (oncoming if cos_rel < np.float32(-0.5) else crossing))
@@ -873,7 +873,7 @@ def cos_tol() -> bool:
 
 @njit(cache=True)
 def ego_path(traj, kappa):
-    """The single-precision path arrays of ``planner._ego_path`` from the ego's states ``traj``
+    """The single-precision path arrays of ``safety._ego_path`` from the ego's states ``traj``
     (M, H, >= 5) and the route's curvature ``kappa`` (M, H) in one pass: ``out`` (6, M, H)
     holds the positions ``x0``, ``y0``, headings ``th`` and speeds ``ve``, ``traj`` cast to
     float32, then ``kap``, ``kappa`` cast to float32, and in its last row's first N values the

@@ -1,5 +1,5 @@
 """The policy search: the knot policies of a replan, the sums of a policy evaluation and the
-cross-entropy refit (``planner.evaluate``, ``planner.search``; docs/model.md, "Policy search and surprise").
+cross-entropy refit (``planner.evaluate``, ``planner.cem_search``; docs/model.md, "Policy search and surprise").
 
 A policy evaluation's glue between the kernels: each kernel here does what a few numpy calls
 did, operation for operation.

@@ -1,0 +1,271 @@
+"""The ego's own preference terms of ``g_prag`` (docs/model.md, "Preferences"): speed, comfort,
+lane position, junction standing, off-road and lane choice, and the arrays of the route's
+segments they are scored against.
+
+Sign convention: every term is a log preference in residual form, ≤ 0 (its maximum is 0).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels, motor
+from .ego import EgoModel
+from .kinematics import EGO_LIMITS, wrap_angle
+from .params import DriverParams
+from .road import ALIGNED, Road
+from .rules import stop_line_term
+
+
+@dataclass(frozen=True)
+class _KernelArgs:
+    """The scalar arguments of a policy evaluation's kernels for one ego and its parameters,
+    each as the code that passed it computed it (a policy search evaluates many policies with
+    the same): ``rollout``, those of :func:`.kernels.executed_rollout` after the policies
+    (None where the wheelbase is not one number, :func:`_executed_rollout`); ``v_des``;
+    ``a_lat``, the curve speed's lateral acceleration; ``comfort``, ``2 sigma^2`` and the Huber
+    knee of the speed, acceleration and steering-rate terms (:func:`.kernels.ego_terms`,
+    :func:`.kernels.safety_end`); ``lane_terms``, those of :func:`.kernels.lane_terms` after
+    ``on``."""
+
+    rollout: tuple | None
+    v_des: float
+    a_lat: float
+    comfort: tuple
+    lane_terms: tuple
+
+
+def _kernel_args(ego: EgoModel, params: DriverParams) -> _KernelArgs:
+    """The :class:`_KernelArgs` of ``ego`` and ``params``, kept with ``ego`` (per ``params``,
+    by identity)."""
+    kept = ego.kernel_args.get(id(params))
+    if kept is not None and kept[0] is params:
+        return kept[1]
+    p, m = params, ego.pedals
+    rollout = None
+    if np.ndim(ego.wheelbase) == 0:
+        rollout = (float(m.accel), int(m.side), int(m.held), float(p.pedal_hold_accel),
+                   motor.hold_steps(p), float(p.jerk_max * p.dt), float(p.dt),
+                   float(EGO_LIMITS.accel), float(EGO_LIMITS.steer_rate),
+                   float(EGO_LIMITS.steer), float(0.5 * np.asarray(ego.wheelbase, dtype=float)),
+                   float(EGO_LIMITS.lateral_accel))
+    out = _KernelArgs(
+        rollout, float(ego.v_des), float(p.comfort_lateral_accel),
+        (2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
+         2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
+         2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max)),
+        (0.5 * ego.length, ego.stop is None, ALIGNED, float(p.g_lane_change),
+         float(p.g_junction_standing), float(p.junction_standing_speed), STARTING_ACCEL,
+         float(p.g_off_road), float(p.g_lane_choice), float(p.lane_choice_distance),
+         float(p.line_standing_distance if ego.line_standing is None else ego.line_standing)))
+    ego.kernel_args[id(params)] = (params, out)
+    return out
+
+
+def ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight: float = 1.0
+              ) -> np.ndarray:
+    """Ego-only log preferences (...,) of states (..., 5) reached under actions (..., 2).
+
+    Speed (:func:`speed_term`, with the :func:`curve_speed` of the route there), acceleration and steering-rate
+    residuals (:func:`comfort_term`); the triangular lane-position term against
+    the route's lanes (0 on a lane centre, ``g_lane_change`` at its boundary, in an opposite lane or
+    off the route); ``g_off_road`` where the centre is on no lane and no junction.
+    ``speed_weight`` scales the speed term (a cost-to-go, :func:`relax_reference`).
+    """
+    return _ego_terms(ego, states, actions, params, speed_weight)[0]
+
+
+def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight: float = 1.0):
+    """:func:`ego_terms` (...,) and the route lane's curvature (...,) of :func:`lane_term`,
+    computed by :func:`.kernels.ego_terms` operation for operation as :func:`speed_term`,
+    :func:`curve_speed` and :func:`comfort_term` compute them."""
+    shape = states.shape[:-1]
+    s = np.ascontiguousarray(states.reshape(-1, 5), dtype=float)
+    u = np.ascontiguousarray(actions.reshape(-1, 2), dtype=float)
+    g_lane, kappa = lane_term(ego, s, params, accel=u[:, 0])
+    a = _kernel_args(ego, params)
+    g = kernels.ego_terms(s, u, g_lane, kappa, a.v_des, float(speed_weight), a.a_lat, *a.comfort)
+    if ego.stop is None:
+        g += 0.0  # stop_line_term's zeros (which turn a -0 into +0)
+    else:
+        g += stop_line_term(ego.stop, s, ego.length, params)
+    return g.reshape(shape), kappa.reshape(shape)
+
+
+def action_terms(actions, params: DriverParams):
+    """The comfort residuals of the acceleration and of the steering rate (each (...,)) of
+    ``actions`` (..., 2) (:func:`comfort_term`, ``docs/model.md`` Preferences).
+    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
+    ``tests/slow_reference.py`` until that is replaced.
+    """
+    return (comfort_term(actions[..., 0], params.pref_sigma_accel, params.pref_accel_quadratic_max),
+            comfort_term(actions[..., 1], params.pref_sigma_steer_rate,
+                         params.pref_steer_rate_quadratic_max))
+
+
+def curve_speed(kappa, params: DriverParams):
+    """The speed (broadcasts, m/s) at which a route curve of curvature ``kappa`` (1/m) needs the
+    lateral acceleration ``comfort_lateral_accel``: ``sqrt(a_lat / |kappa|)``, inf on a straight."""
+    k = np.abs(np.asarray(kappa, float))
+    with np.errstate(divide="ignore"):
+        return np.sqrt(params.comfort_lateral_accel / k)
+
+
+def speed_term(v, v_des: float, params: DriverParams, v_curve=np.inf):
+    """The speed residual (broadcasts), :func:`comfort_term` of the speed error with
+    ``pref_sigma_speed`` and ``pref_speed_quadratic_max``: ``-(v - v_des)^2 / (2 sigma_v^2)``
+    where the route is straight enough for ``v_des``. Where a curve allows only
+    ``v_t = v_curve < v_des`` (:func:`curve_speed`), the shortfall from ``v_des`` counts up to
+    ``v_t`` and the excess over ``v_t`` counts beyond, ``-[f(v_des - min(v, v_t)) + f(max(v -
+    v_t, 0))]``: the ego prefers ``v_t`` in the curve, and standing still costs the same
+    everywhere, in a curve too (a lower ``v_des`` there would make a junction a cheap place to
+    stop).
+    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
+    ``tests/slow_reference.py`` until that is replaced.
+    """
+    v = np.asarray(v, float)
+    vt = np.minimum(v_des, v_curve)
+    short = v_des - np.minimum(v, vt)
+    excess = np.maximum(v - vt, 0.0)
+    sd, q = params.pref_sigma_speed, params.pref_speed_quadratic_max
+    return comfort_term(short, sd, q) + comfort_term(excess, sd, q)
+
+
+def comfort_term(x, sigma: float, quadratic_max: float):
+    """A comfort residual (broadcasts): ``-x^2 / (2 sigma^2)`` up to ``|x| = quadratic_max``
+    (``q``), growing linearly beyond with the slope it has there (a Huber loss),
+    ``-(2 q |x| - q^2) / (2 sigma^2)``: hard braking or brisk steering is unpleasant, not
+    unthinkable.
+    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
+    ``tests/slow_reference.py`` until that is replaced.
+    """
+    x = np.abs(np.asarray(x))
+    q = quadratic_max
+    return -np.where(x <= q, x * x, 2 * q * x - q * q) / (2 * sigma ** 2)
+
+
+#: a state reached accelerating at this rate or more (m/s^2) is starting up, not standing, however
+#: slow (docs/model.md, Standing inside a junction)
+STARTING_ACCEL = 0.5
+
+
+def lane_term(ego: EgoModel, s, params: DriverParams, accel=None):
+    """Lane position, junction-standing and off-road terms (N,) for ego states (N, 5), and the
+    curvature (N,) (1/m) of the nearest aligned route lane at each state
+    (:func:`segment_curvature`; NaN off the route).
+
+    ``g_lane_change`` times the distance to the nearest route lane aligned with the ego (to the
+    arc through its segment's ends, :meth:`Road.frame`) over its half width, at most 1 (1 off
+    the route); a junction has no lane markings, so its notional lanes are
+    ``junction_lane_width_factor`` wider. ``g_junction_standing`` is added where the ego is
+    slower than ``junction_standing_speed``, unless it got there accelerating at
+    ``STARTING_ACCEL`` or more (``accel`` (N,), the acceleration that led to each state; None:
+    none did), with its footprint inside a junction, which blocks
+    it: the centre on an internal lane, or the front past the stop line of a lane that leads
+    into a junction or within ``ego.line_standing`` of it (``line_standing_distance``, up to
+    the rear of a vehicle ahead on the ego's lane), but not while a rule tells the ego to wait
+    at that line (a nose over the line at red waits there rather than enter; with no rule,
+    nothing the ego could wait for is ahead of it there). ``g_off_road`` where the centre is on no lane
+    and no junction. ``g_lane_choice`` times ``min(1, lane_choice_distance / d)`` where the
+    nearest route lane does not lead to the route's next edge and ends ``d`` metres ahead
+    (``docs/model.md``, Choosing the lane). Computed by :func:`.kernels.lane_terms`."""
+    road = ego.road
+    s = np.ascontiguousarray(s, dtype=float)
+    if len(ego.road_segs):
+        rows = ego.road_rows.get("road")
+        if rows is None:
+            rows = ego.road_rows["road"] = road.seg_rows(ego.road_segs)
+        on = road.on_road(s, ego.road_segs, rows=rows)
+    else:
+        on = np.zeros(len(s), dtype=bool)
+    accel = np.zeros(len(s)) if accel is None else np.ascontiguousarray(accel, dtype=float)
+    return kernels.lane_terms(s, accel, _lane_rows(ego, params), on,
+                              *_kernel_args(ego, params).lane_terms)
+
+
+def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
+    """The route's segments as the rows (K, 13) of :func:`.kernels.lane_terms` (columns
+    ``kernels.LANE_*``), kept with ``ego`` per ``junction_lane_width_factor`` (a policy search
+    scores many states against the same segments)."""
+    factor = float(params.junction_lane_width_factor)
+    rows = ego.lane_rows.get(factor)
+    if rows is None:
+        road, segs = ego.road, ego.route_segs
+        internal = _internal(road)[road.seg_lane[segs]]
+        # a junction has no lane markings: its notional lanes are wider
+        half = road.seg_half_width[segs] * np.where(internal, params.junction_lane_width_factor,
+                                                    1.0)
+        rows = np.ascontiguousarray(np.column_stack(
+            [road.seg_a[segs], road.seg_dir[segs], road.seg_len[segs], road.seg_s0[segs],
+             segment_arc(road, segs)[1], road.seg_heading[segs], half,
+             segment_curvature(road, segs), internal.astype(float),
+             _stop_line_arc(road)[road.seg_lane[segs]],
+             _leave_arc(road, ego.off_route)[road.seg_lane[segs]]]).reshape(-1, 13))
+        ego.lane_rows[factor] = rows
+    return rows
+
+
+def _internal(road: Road) -> np.ndarray:
+    """(n_lanes,) True for the lanes inside junctions (SUMO's internal lanes, ids ``:...``)."""
+    mask = getattr(road, "_internal_lanes", None)
+    if mask is None:
+        mask = np.array([lid.startswith(":") for lid in road.lane_ids], dtype=bool)
+        road._internal_lanes = mask
+    return mask
+
+
+def _stop_line_arc(road: Road) -> np.ndarray:
+    """(n_lanes,) the arc length of the stop line of each normal lane that leads into a junction
+    (its end); inf for internal lanes and dead ends."""
+    arc = getattr(road, "_stop_line_arcs", None)
+    if arc is None:
+        leads = np.array([bool(road.lane_links[i]) for i in range(len(road.lane_ids))], dtype=bool)
+        arc = np.where(leads & ~_internal(road), road.lane_length, np.inf)
+        road._stop_line_arcs = arc
+    return arc
+
+
+def _leave_arc(road: Road, off_route: np.ndarray | None) -> np.ndarray:
+    """(n_lanes,) the arc length of the end (:meth:`.Road.lane_end`) of each lane in
+    ``off_route``, which the ego must leave by there; inf for the other lanes."""
+    out = np.full(len(road.lane_ids), np.inf)
+    if off_route is not None:
+        for li in np.nonzero(off_route)[0]:
+            out[li] = road.lane_end(int(li))
+    return out
+
+
+def segment_curvature(road: Road, segs: np.ndarray) -> np.ndarray:
+    """Curvature (K,) (1/m, + to the left) of the lane at segments ``segs``: the heading change
+    to the lane's next segment over the distance between the segments' midpoints, the mean with
+    the previous segment's where it has one (a polyline's bends are shared by the two segments
+    that meet there); 0 on a one-segment lane."""
+    n = len(road.seg_lane)
+    nxt = np.minimum(segs + 1, n - 1)
+    prv = np.maximum(segs - 1, 0)
+    has_n = (road.seg_lane[nxt] == road.seg_lane[segs]) & (nxt != segs)
+    has_p = (road.seg_lane[prv] == road.seg_lane[segs]) & (prv != segs)
+    k_n = wrap_angle(road.seg_heading[nxt] - road.seg_heading[segs]) / (0.5 * (road.seg_len[segs] + road.seg_len[nxt]))
+    k_p = wrap_angle(road.seg_heading[segs] - road.seg_heading[prv]) / (0.5 * (road.seg_len[segs] + road.seg_len[prv]))
+    total = np.where(has_n, k_n, 0.0) + np.where(has_p, k_p, 0.0)
+    count = has_n.astype(int) + has_p.astype(int)
+    return np.where(count > 0, total / np.maximum(count, 1), 0.0)
+
+
+def segment_arc(road: Road, segs: np.ndarray):
+    """The lane centre along segments ``segs`` (K,) drawn as arcs: the heading (K,) at each
+    segment's start and the curvature (K,) (1/m, + to the left) that turns it into the heading at
+    the segment's end. A polyline point's heading is the mean of the two segments meeting there;
+    a lane's first and last points keep their segment's own heading (the lane before or after is
+    another lane). Both are used for the route's points (:func:`_route_samples`) and the lane
+    term's distances (:meth:`Road.frame` with ``kappa``)."""
+    n = len(road.seg_lane)
+    nxt = np.minimum(segs + 1, n - 1)
+    prv = np.maximum(segs - 1, 0)
+    has_n = (road.seg_lane[nxt] == road.seg_lane[segs]) & (nxt != segs)
+    has_p = (road.seg_lane[prv] == road.seg_lane[segs]) & (prv != segs)
+    h = road.seg_heading[segs]
+    start = h - np.where(has_p, 0.5 * wrap_angle(h - road.seg_heading[prv]), 0.0)
+    end = h + np.where(has_n, 0.5 * wrap_angle(road.seg_heading[nxt] - h), 0.0)
+    return start, wrap_angle(end - start) / np.maximum(road.seg_len[segs], 1e-9)
