@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from . import kernels
-
+from .kernels.frame import lane_foot_arrays
 from .kinematics import wrap_angle
 
 #: lanes whose ends have no connection are extended by this much (m), so that the road does not
@@ -252,15 +252,10 @@ class Road:
         """
         pts = np.asarray(points, float)
         a, d, length = self.seg_a[segs], self.seg_dir[segs], self.seg_len[segs]
-        rx = pts[:, 0, None] - a[None, :, 0]  # (N, K)
-        ry = pts[:, 1, None] - a[None, :, 1]
-        proj = rx * d[None, :, 0] + ry * d[None, :, 1]
-        t = np.clip(proj, 0.0, length[None])
-        if kappa is None:
-            # |rel - t d|^2 = |rel|^2 - 2 t proj + t^2
-            dist2 = np.maximum(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0)
-        else:
-            left = ry * d[None, :, 0] - rx * d[None, :, 1]
+        proj, t, left, _, dist2 = lane_foot_arrays(  # (N, K) each
+            pts[:, 0, None], pts[:, 1, None], a[None, :, 0], a[None, :, 1], d[None, :, 0],
+            d[None, :, 1], length[None])
+        if kappa is not None:
             lat = left + 0.5 * np.asarray(kappa, float)[None] * t * (length[None] - t)
             dist2 = (proj - t) ** 2 + lat * lat
         return np.sqrt(dist2), self.seg_s0[segs][None] + t
@@ -502,6 +497,7 @@ def _spread_bound(points) -> float:
 
 def _point_segment_distance(points, a, b, d, length):
     rel = points[:, None, :] - a[None]
-    t = np.clip(np.einsum("nkj,kj->nk", rel, d), 0.0, length)
+    t = lane_foot_arrays(points[:, 0, None], points[:, 1, None], a[None, :, 0], a[None, :, 1],
+                         d[None, :, 0], d[None, :, 1], length)[1]
     diff = rel - t[..., None] * d[None]
     return np.hypot(diff[..., 0], diff[..., 1])

@@ -12,14 +12,37 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def lane_foot(px, py, ax, ay, dx, dy, length):
+    """The point ``(px, py)`` in the frame of the lane segment from ``(ax, ay)`` along the unit
+    vector ``(dx, dy)`` for ``length`` (m): ``proj``, its distance along the segment's line from
+    the start (m); ``t``, that clamped to the segment, the arc length of its foot (m); ``left``,
+    its signed lateral offset from the line (m, + to the left); ``r2``, its squared distance
+    from the start (m^2); ``d2``, its squared distance from the segment (m^2),
+    ``|rel - t d|^2 = r2 - 2 t proj + t^2``. Every kernel and :meth:`.Road.frame` (through
+    :func:`lane_foot_arrays`) take a point's lane frame from here."""
+    rx = px - ax
+    ry = py - ay
+    proj = rx * dx + ry * dy
+    t = min(max(proj, 0.0), length)
+    r2 = rx * rx + ry * ry
+    return proj, t, ry * dx - rx * dy, r2, max(r2 - t * (2.0 * proj - t), 0.0)
+
+
+def lane_foot_arrays(px, py, ax, ay, dx, dy, length):
+    """:func:`lane_foot` of arrays (broadcasting), the same operations in the same order."""
+    rx = px - ax
+    ry = py - ay
+    proj = rx * dx + ry * dy
+    t = np.clip(proj, 0.0, length)
+    r2 = rx * rx + ry * ry
+    return proj, t, ry * dx - rx * dy, r2, np.maximum(r2 - t * (2.0 * proj - t), 0.0)
+
+
 @njit(cache=True)
 def _seg_dist(px, py, seg, k):
-    """Distance of (px, py) to segment row ``k`` of ``seg``, as ``Road.frame`` computes it."""
-    rx = px - seg[k, 0]
-    ry = py - seg[k, 1]
-    proj = rx * seg[k, 2] + ry * seg[k, 3]
-    t = min(max(proj, 0.0), seg[k, 4])
-    return math.sqrt(max(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0))
+    """Distance of (px, py) to segment row ``k`` of ``seg`` (:func:`lane_foot`)."""
+    return math.sqrt(lane_foot(px, py, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3], seg[k, 4])[4])
 
 
 @njit(cache=True)

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from .libm import _slip1
-from .frame import _seg_dist, _wrap
+from .frame import _seg_dist, _wrap, lane_foot
 
 
 #: how far (m) a state computed by :func:`_score_fast` may be from the exact one, and its
@@ -56,11 +56,7 @@ def _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross):
     s = 0.0
     for k in range(seg.shape[0]):
         ax, ay, dx, dy, ln, half = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3], seg[k, 4], seg[k, 5]
-        rx = px - ax
-        ry = py - ay
-        proj = rx * dx + ry * dy
-        t = min(max(proj, 0.0), ln)
-        dist = math.sqrt(max(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0))
+        dist = math.sqrt(lane_foot(px, py, ax, ay, dx, dy, ln)[4])
         if not dist <= half:
             continue
         if not have_heading:
@@ -108,12 +104,8 @@ def _row_foot(px, py, row, k):
     """The squared distance ``r2`` of ``(px, py)`` from the start of segment ``k`` of ``row``,
     the arc length ``t`` of its foot on the segment (clamped to it) and its squared distance
     ``d2`` from the segment, as :func:`_stop_gap` computes them."""
-    rx = px - row[k, 0]
-    ry = py - row[k, 1]
-    r2 = rx * rx + ry * ry
-    proj = rx * row[k, 2] + ry * row[k, 3]
-    t = min(max(proj, 0.0), row[k, 4])
-    return r2, t, max(r2 - t * (2.0 * proj - t), 0.0)
+    _, t, _, r2, d2 = lane_foot(px, py, row[k, 0], row[k, 1], row[k, 2], row[k, 3], row[k, 4])
+    return r2, t, d2
 
 
 @njit(cache=True)
@@ -239,13 +231,8 @@ def _lane_decide(px, py, c, s, seg, length, width, cos_aligned, p_marg, p_gross)
         cos_rel = c * dx + s * dy
         if cos_rel < cos_aligned - TRIG_TOL:
             continue
-        ax, ay, ln, half = seg[k, 0], seg[k, 1], seg[k, 4], seg[k, 5]
-        rx = px - ax
-        ry = py - ay
-        proj = rx * dx + ry * dy
-        t = min(max(proj, 0.0), ln)
-        r2 = rx * rx + ry * ry
-        dist2 = max(r2 - t * (2.0 * proj - t), 0.0)
+        half = seg[k, 5]
+        _, _, _, r2, dist2 = lane_foot(px, py, seg[k, 0], seg[k, 1], dx, dy, seg[k, 4])
         e2 = 1e-14 * r2
         tol = POS_TOL
         hi = half + tol
@@ -622,9 +609,8 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             single = True
             for k in range(1, own.shape[0]):
                 single = single and _seg_dist(x, y, own, k) > reach + own[k, 5]
-            rx, ry = x - own[0, 0], y - own[0, 1]
             dx, dy = own[0, 2], own[0, 3]
-            s0, e0 = rx * dx + ry * dy, ry * dx - rx * dy
+            s0, _, e0, _, _ = lane_foot(x, y, own[0, 0], own[0, 1], dx, dy, own[0, 4])
             if trig:
                 phi0 = math.atan2(s * dx - c * dy, c * dx + s * dy)
             else:

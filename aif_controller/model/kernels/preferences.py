@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .frame import _within
+from .frame import _within, lane_foot
 
 
 #: columns of the route-segment rows of :func:`ego_terms` (``preferences._lane_rows``)
@@ -119,13 +119,10 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
             any_aligned = False
             for k in range(k_n):
                 dx, dy, ln = rows[k, LANE_DX], rows[k, LANE_DY], rows[k, LANE_LEN]
-                rx = px - rows[k, LANE_AX]
-                ry = py - rows[k, LANE_AY]
-                proj = rx * dx + ry * dy
-                t = min(max(proj, 0.0), ln)
+                proj, t, left, _, _ = lane_foot(px, py, rows[k, LANE_AX], rows[k, LANE_AY], dx,
+                                                dy, ln)
                 if _within(th - rows[k, LANE_HEADING], aligned):
                     any_aligned = True
-                    left = ry * dx - rx * dy
                     lat = left + 0.5 * rows[k, LANE_ARC] * t * (ln - t)
                     e = proj - t
                     frac = min(math.sqrt(e * e + lat * lat) / rows[k, LANE_HALF], 1.0)
