@@ -91,16 +91,21 @@ def add_check_parser(sub) -> None:
 
 def _cmd_params(args) -> int:
     from .model.params import (MAX_BELIEF_WORK, MAX_POLICY_WORK, describe_parameters,
-                               parameter_range)
+                               parameter_info)
 
     rows = describe_parameters()
     width = max(len(name) for name, _, _ in rows)
-    ranges = {name: parameter_range(name) for name, _, _ in rows}
-    rwidth = max(len(r) for r in ranges.values())
-    print(f"{'name':<{width}}  {'group':<7}  {'valid range':<{rwidth}}  default")
-    for name, group, value in rows:
-        shown = ",".join(map(str, value)) if isinstance(value, tuple) else value
-        print(f"{name:<{width}}  {group:<7}  {ranges[name]:<{rwidth}}  {shown}")
+    info = {name: parameter_info(name) for name, _, _ in rows}
+    rwidth = max(len(r) for r, _, _ in info.values())
+    uwidth = max(len("unit"), *(len(u) for _, u, _ in info.values()))
+    shown = {name: ",".join(map(str, v)) if isinstance(v, tuple) else str(v) for name, _, v in rows}
+    dwidth = max(len("default"), *(len(v) for v in shown.values()))
+    print(f"{'name':<{width}}  {'group':<7}  {'valid range':<{rwidth}}  {'unit':<{uwidth}}  "
+          f"{'default':<{dwidth}}  meaning")
+    for name, group, _ in rows:
+        valid, unit, meaning = info[name]
+        print(f"{name:<{width}}  {group:<7}  {valid:<{rwidth}}  {unit:<{uwidth}}  "
+              f"{shown[name]:<{dwidth}}  {meaning}")
     print(f"\nAlso: cem_elites <= cem_samples, cem_knots <= horizon, emotion_window < horizon, "
           f"norm_p_gross <= norm_p_marginal, dt a whole number of milliseconds, "
           f"cem_samples x horizon x particles <= {MAX_POLICY_WORK:g} and "

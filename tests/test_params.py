@@ -97,3 +97,24 @@ def test_wrong_typed_sumo_param(tmp_path, net):
 def test_controller_and_maneuver_keys_are_not_model_params(tmp_path, net):
     cfg = write_routes(tmp_path, net)
     assert load_scenario(cfg).ego_overrides == ()
+
+
+def test_every_parameter_declares_its_range_unit_and_meaning():
+    """Each field carries its valid range (numbers), unit and one-line meaning beside its
+    default (``ranges.param``); the default lies in the range, and ``aif-sumo params`` reads
+    them from there."""
+    import dataclasses
+
+    from aif_controller.model.emotion import EmotionParams
+    from aif_controller.model.params import DriverParams, parameter_info
+    from aif_controller.model.ranges import field_info
+
+    for cls in (DriverParams, EmotionParams):
+        for f in dataclasses.fields(cls):
+            valid, unit, meaning = field_info(f)
+            assert meaning and "\n" not in meaning, f.name
+            numeric = isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
+            assert (valid is not None) == numeric, f.name
+            if numeric:
+                assert f.default in valid, f.name
+            assert parameter_info(f.name) == (str(valid) if numeric else "", unit, meaning)

@@ -15,41 +15,7 @@ from typing import Any
 
 from ..errors import UserError
 from .emotion import EmotionParams
-
-
-class ParamRangeError(ValueError):
-    """A parameter outside its valid range; ``name`` is the parameter to blame."""
-
-    def __init__(self, name: str, message: str):
-        super().__init__(message)
-        self.name = name
-
-
-@dataclass(frozen=True)
-class Range:
-    """The valid values of a numeric parameter: ``lo`` to ``hi``, each end open or closed."""
-
-    lo: float
-    hi: float
-    lo_open: bool = False
-    hi_open: bool = False
-    nan_ok: bool = False  # NaN has a meaning (v_des: the ego's departure speed)
-
-    def __contains__(self, value) -> bool:
-        v = float(value)
-        if math.isnan(v):
-            return self.nan_ok
-        above = v > self.lo if self.lo_open else v >= self.lo
-        below = v < self.hi if self.hi_open else v <= self.hi
-        return above and below
-
-    def __str__(self) -> str:
-        text = f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
-        return text + " or nan" if self.nan_ok else text
-
-
-def _r(lo, hi, lo_open=False, **kw) -> Range:
-    return Range(lo, hi, lo_open, **kw)
+from .ranges import ParamRangeError, Range, check_ranges, field_info, param, span
 
 
 #: one planning step scores cem_samples policies over horizon steps against particles predictions;
@@ -57,69 +23,6 @@ def _r(lo, hi, lo_open=False, **kw) -> Range:
 #: keep a step below about 100 MB and a few seconds (measured: 84 MB peak, 2.3 s at the bound).
 MAX_POLICY_WORK = 4.5e6
 MAX_BELIEF_WORK = 48000
-
-#: the valid range of every numeric parameter (``aif-sumo params`` shows them). Memory and time
-#: bounds: horizon, particles, samples and candidates, see also MAX_POLICY_WORK, MAX_BELIEF_WORK.
-RANGES: dict[str, Range] = {
-    "dt": _r(0, 1, True), "horizon": _r(1, 150), "cem_samples": _r(1, 1000),
-    "cem_elites": _r(1, 1000), "cem_iterations": _r(1, 100), "cem_iterations_replan": _r(1, 200),
-    "cem_std_accel": _r(0, 16, True), "cem_std_steer_rate": _r(0, 2.44, True),
-    "cem_knots": _r(1, 150), "surprise_rate": _r(0, 1e6, True),
-    "surprise_threshold": _r(0, 1e12, True), "replan_collision_p": _r(0, 1e12, True),
-    "replan_collision_time": _r(0, 10),
-    "epistemic_weight": _r(0, 1e3),
-    "particles": _r(1, 1000), "perception_range": _r(0, 1e4, True),
-    "obs_sigma_pos": _r(0, 100, True), "obs_sigma_heading": _r(0, 3.15, True),
-    "obs_sigma_speed": _r(0, 50, True), "belief_sigma_accel": _r(0, 50),
-    "belief_sigma_steer_rate": _r(0, 10), "accel_walk_time": _r(0, 1e4, True),
-    "steer_walk_time": _r(0, 1e4, True), "prediction_noise_scale": _r(0, 10),
-    "prediction_accel_decay_time": _r(0, 1e4), "prediction_steer_decay_time": _r(0, 1e4),
-    "jitter_pos": _r(0, 100),
-    "jitter_heading": _r(0, 3.15), "jitter_speed": _r(0, 50), "jitter_steer": _r(0, 0.6),
-    "jitter_accel": _r(0, 16), "jitter_steer_rate": _r(0, 2.44), "norm_candidates": _r(1, 256),
-    "norm_lookahead": _r(0, 10), "norm_p_marginal": _r(0, 1, True), "norm_p_gross": _r(0, 1, True),
-    "row_comfort_decel": _r(0, 50, True), "row_max_decel": _r(0, 50, True),
-    "v_des": _r(0, 70, nan_ok=True), "pref_sigma_speed": _r(0, 100, True),
-    "pref_sigma_accel": _r(0, 100, True), "pref_sigma_steer_rate": _r(0, 10, True),
-    "g_lane_change": _r(-1e9, 0), "g_off_road": _r(-1e9, 0), "g_collision": _r(-1e9, 0),
-    "severity_speed": _r(0, 1e3, True), "severity_min": _r(0, 1e3),
-    "g_stop_line": _r(-1e9, 0), "yield_gap": _r(0, 60, True),
-    "g_junction_standing": _r(-1e9, 0), "junction_standing_speed": _r(0, 10),
-    "line_standing_distance": _r(0, 100),
-    "g_lane_choice": _r(-1e9, 0), "lane_choice_distance": _r(1, 10000),
-    "pref_speed_quadratic_max": _r(0, 100, True), "pref_accel_quadratic_max": _r(0, 16, True),
-    "pref_steer_rate_quadratic_max": _r(0, 2.44, True), "comfort_lateral_accel": _r(0, 20, True),
-    "junction_lane_width_factor": _r(1, 10), "g_safety": _r(-1e9, 0),
-    "wheelbase_ratio": _r(0.3, 1.0),
-    "safety_response_time": _r(0, 5), "safety_brake": _r(0, 16, True),
-    "safety_decel_lead": _r(0, 16, True), "safety_decel_crossing": _r(0, 16, True),
-    "safety_decel_oncoming": _r(0, 16, True), "safety_min_gap": _r(0, 50),
-    "safety_lateral_margin": _r(0, 10), "safety_deficit_scale": _r(0, 1e3, True),
-    "looming_threshold": _r(0, 1), "obs_sigma_bearing": _r(0, 3.15, True),
-    "obs_sigma_visual_angle": _r(0, 1, True), "obs_sigma_looming": _r(0, 1, True),
-    "pedal_hold_time": _r(0, 5), "pedal_hold_accel": _r(-2, 0), "jerk_max": _r(0, 1e3, True),
-    "emotion_window": _r(1, 149), "valence_scale": _r(0, 1e12, True),
-}
-
-
-def check_ranges(params) -> None:
-    """ParamRangeError for the first numeric field of a params dataclass outside its Range."""
-    for f in dataclasses.fields(params):
-        value = getattr(params, f.name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            continue
-        rng = RANGES.get(f.name)
-        if rng is None:
-            raise ParamRangeError(f.name, f"{f.name} has no documented valid range (RANGES)")
-        if isinstance(value, float) and f.type in (int, "int"):
-            raise ParamRangeError(f.name, f"{f.name} must be an integer, got {value!r}")
-        if value not in rng:
-            raise ParamRangeError(f.name, f"{f.name} must be in {rng}, got {value!r}")
-
-
-def parameter_range(name: str) -> str:
-    """The valid range of a parameter as text (``aif-sumo params``); '' for a non-number."""
-    return str(RANGES[name]) if name in RANGES else ""
 
 
 @dataclass(frozen=True)
@@ -130,96 +33,179 @@ class DriverParams:
     """
 
     # the ego's body
-    wheelbase_ratio: float = 0.6  # the ego's wheelbase over its length (docs/model.md, Kinematics)
+    wheelbase_ratio: float = param(0.6, span(0.3, 1.0), "",
+                                   "the ego's wheelbase over its length (docs/model.md, "
+                                   "Kinematics)")
     # planning
-    dt: float = 0.2  # planning step (s); SUMO's step length must divide it
-    horizon: int = 30  # H, actions per policy (6 s at dt = 0.2 s)
-    cem_samples: int = 100  # policies sampled per CEM iteration
-    cem_elites: int = 10  # elites refitting the CEM Gaussian
-    cem_iterations: int = 10  # CEM iterations of the per-step search of the appended action
-    cem_iterations_replan: int = 20  # CEM iterations of a full replan
-    cem_std_accel: float = 2.0  # initial CEM std of the acceleration (m/s^2)
-    cem_std_steer_rate: float = 0.09  # initial CEM std of the steering rate (rad/s; docs/model.md, Policy search)
-    cem_knots: int = 6  # CEM samples a policy as this many piecewise-linear knots over H
-    reference_extension: str = "relax"  # the reference's new last action: "relax" the speed error, zero ("hold") or CEM "search"
-    surprise_rate: float = 10 ** -4.72  # lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: docs/model.md)
-    surprise_threshold: float = 1.0  # replan fully when E_t reaches it
-    replan_collision_p: float = 0.5  # ... or when the plan's predicted collision probability does (above 1: never)
-    replan_collision_time: float = 0.5  # ... on this many seconds of steps in a row after the first (0: at once)
-    epistemic_weight: float = 1.0  # alpha in G = -sum(g_prag + alpha * g_epist)
+    dt: float = param(0.2, span(0, 1, True), "s", "planning step; SUMO's step length must divide it")
+    horizon: int = param(30, span(1, 150), "", "H, actions per policy (6 s at dt = 0.2 s)")
+    cem_samples: int = param(100, span(1, 1000), "", "policies sampled per CEM iteration")
+    cem_elites: int = param(10, span(1, 1000), "", "elites refitting the CEM Gaussian")
+    cem_iterations: int = param(10, span(1, 100), "",
+                                "CEM iterations of the per-step search of the appended action")
+    cem_iterations_replan: int = param(20, span(1, 200), "", "CEM iterations of a full replan")
+    cem_std_accel: float = param(2.0, span(0, 16, True), "m/s^2",
+                                 "initial CEM std of the acceleration")
+    cem_std_steer_rate: float = param(0.09, span(0, 2.44, True), "rad/s",
+                                      "initial CEM std of the steering rate (docs/model.md, "
+                                      "Policy search)")
+    cem_knots: int = param(6, span(1, 150), "",
+                           "CEM samples a policy as this many piecewise-linear knots over H")
+    reference_extension: str = param("relax", None, "",
+                                     "the reference's new last action: \"relax\" the speed error, "
+                                     'zero ("hold") or CEM "search"')
+    surprise_rate: float = param(10 ** -4.72, span(0, 1e6, True), "",
+                                 "lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: "
+                                 "docs/model.md)")
+    surprise_threshold: float = param(1.0, span(0, 1e12, True), "",
+                                      "replan fully when E_t reaches it")
+    replan_collision_p: float = param(0.5, span(0, 1e12, True), "",
+                                      "replan fully also when the plan's predicted collision "
+                                      "probability reaches this (above 1: never)")
+    replan_collision_time: float = param(0.5, span(0, 10), "s",
+                                         "... on steps in a row this long after the first (0: "
+                                         "at once)")
+    epistemic_weight: float = param(1.0, span(0, 1e3), "",
+                                    "alpha in G = -sum(g_prag + alpha * g_epist)")
     # belief
-    particles: int = 75  # N_p per other vehicle
-    perception_range: float = 250.0  # other vehicles farther than this (m) are not perceived
-    obs_sigma_pos: float = 0.1  # observation noise of x and y (m)
-    obs_sigma_heading: float = 0.005  # observation noise of the heading (rad)
-    obs_sigma_speed: float = 0.1  # observation noise of the speed (m/s)
+    particles: int = param(75, span(1, 1000), "", "N_p, particles per other vehicle")
+    perception_range: float = param(250.0, span(0, 1e4, True), "m",
+                                    "other vehicles farther than this are not perceived")
+    obs_sigma_pos: float = param(0.1, span(0, 100, True), "m", "observation noise of x and y")
+    obs_sigma_heading: float = param(0.005, span(0, 3.15, True), "rad",
+                                     "observation noise of the heading")
+    obs_sigma_speed: float = param(0.1, span(0, 50, True), "m/s", "observation noise of the speed")
     # looming perception (docs/model.md, "Looming perception"): what the driver observes of others
-    observation_model: str = "gaussian"  # "gaussian": (x, y, theta, v); "looming": bearing, visual angle, its rate, heading
-    looming_threshold: float = 0.00215  # below this |visual angle rate| no approach is seen (rad/s)
-    obs_sigma_bearing: float = 0.003  # looming: noise of the bearing (rad)
-    obs_sigma_visual_angle: float = 0.001  # looming: noise of the visual angle (rad)
-    obs_sigma_looming: float = 0.001  # looming: noise of the visual angle's rate (rad/s)
-    belief_sigma_accel: float = 3.0  # random walk of the acceleration per step, belief update (m/s^2)
-    belief_sigma_steer_rate: float = 0.4575  # random walk of the steering rate, belief update (rad/s)
-    accel_walk_time: float = 1.0  # the acceleration's walk reaches belief_sigma_accel after this time (s)
-    steer_walk_time: float = 25.0  # the steering rate's walk reaches belief_sigma_steer_rate after this time (s)
-    prediction_noise_scale: float = 0.2  # the random walk's scale over the horizon
-    prediction_accel_decay_time: float = 2.0  # predicted accelerations decay with this time constant (s); 0: pure walk
-    prediction_steer_decay_time: float = 1.0  # of a vehicle no longer trusted, the predicted steering angle decays with this time constant (s); 0: held
-    prediction_steering: str = "hold"  # predictions hold the steering angle ("hold") or walk its rate ("walk")
-    jitter_pos: float = 0.1  # regularisation jitter of x, y after resampling (m)
-    jitter_heading: float = 0.003  # (rad)
-    jitter_speed: float = 0.05  # (m/s)
-    jitter_steer: float = 0.003  # steering angle (rad)
-    jitter_accel: float = 0.3  # (m/s^2)
-    jitter_steer_rate: float = 0.03  # (rad/s)
+    observation_model: str = param("gaussian", None, "",
+                                   '"gaussian": (x, y, theta, v); "looming": bearing, visual '
+                                   "angle, its rate, heading")
+    looming_threshold: float = param(0.00215, span(0, 1), "rad/s",
+                                     "below this |visual angle rate| no approach is seen")
+    obs_sigma_bearing: float = param(0.003, span(0, 3.15, True), "rad",
+                                     "looming: noise of the bearing")
+    obs_sigma_visual_angle: float = param(0.001, span(0, 1, True), "rad",
+                                          "looming: noise of the visual angle")
+    obs_sigma_looming: float = param(0.001, span(0, 1, True), "rad/s",
+                                     "looming: noise of the visual angle's rate")
+    belief_sigma_accel: float = param(3.0, span(0, 50), "m/s^2",
+                                      "random walk of the acceleration per step, belief update")
+    belief_sigma_steer_rate: float = param(0.4575, span(0, 10), "rad/s",
+                                           "random walk of the steering rate, belief update")
+    accel_walk_time: float = param(1.0, span(0, 1e4, True), "s",
+                                   "the acceleration's walk reaches belief_sigma_accel after this "
+                                   "time")
+    steer_walk_time: float = param(25.0, span(0, 1e4, True), "s",
+                                   "the steering rate's walk reaches belief_sigma_steer_rate "
+                                   "after this time")
+    prediction_noise_scale: float = param(0.2, span(0, 10), "",
+                                          "the random walk's scale over the horizon")
+    prediction_accel_decay_time: float = param(2.0, span(0, 1e4), "s",
+                                               "predicted accelerations decay with this time "
+                                               "constant; 0: pure walk")
+    prediction_steer_decay_time: float = param(1.0, span(0, 1e4), "s",
+                                               "of a vehicle no longer trusted, the predicted "
+                                               "steering angle decays with this time constant; 0: "
+                                               "held")
+    prediction_steering: str = param("hold", None, "",
+                                     'predictions hold the steering angle ("hold") or walk its '
+                                     'rate ("walk")')
+    jitter_pos: float = param(0.1, span(0, 100), "m",
+                              "regularisation jitter of x, y after resampling")
+    jitter_heading: float = param(0.003, span(0, 3.15), "rad", "regularisation jitter of the heading")
+    jitter_speed: float = param(0.05, span(0, 50), "m/s", "jitter of the speed")
+    jitter_steer: float = param(0.003, span(0, 0.6), "rad", "jitter of the steering angle")
+    jitter_accel: float = param(0.3, span(0, 16), "m/s^2", "jitter of the acceleration")
+    jitter_steer_rate: float = param(0.03, span(0, 2.44), "rad/s", "jitter of the steering rate")
     # norms
-    norm_candidates: int = 32  # M_n control candidates per particle and step
-    norm_lookahead: float = 2.0  # a candidate's compliance is also judged this far ahead (s); 0: off
-    norm_p_marginal: float = 1e-3  # compliance of a marginal violation
-    norm_p_gross: float = 1e-5  # compliance of a gross violation
-    row_comfort_decel: float = 3.0  # stopping before the stop line at most this hard is compliant (m/s^2)
-    row_max_decel: float = 8.0  # beyond this, giving way is a gross violation (m/s^2)
+    norm_candidates: int = param(32, span(1, 256), "", "M_n control candidates per particle and step")
+    norm_lookahead: float = param(2.0, span(0, 10), "s",
+                                  "a candidate's compliance is also judged this far ahead; 0: off")
+    norm_p_marginal: float = param(1e-3, span(0, 1, True), "", "compliance of a marginal violation")
+    norm_p_gross: float = param(1e-5, span(0, 1, True), "", "compliance of a gross violation")
+    row_comfort_decel: float = param(3.0, span(0, 50, True), "m/s^2",
+                                     "stopping before the stop line at most this hard is "
+                                     "compliant")
+    row_max_decel: float = param(8.0, span(0, 50, True), "m/s^2",
+                                 "beyond this, giving way is a gross violation")
     # traffic rules of the ego (docs/model.md, Traffic rules); the same two decelerations decide
     # whether it stops at yellow (row_comfort_decel) and at red (row_max_decel)
-    g_stop_line: float = -5000.0  # per predicted step with the front past a line the ego must stop at
-    yield_gap: float = 6.0  # yield to a foe with priority this many seconds or less from its stop line (s)
+    g_stop_line: float = param(-5000.0, span(-1e9, 0), "",
+                               "per predicted step with the front past a line the ego must stop "
+                               "at")
+    yield_gap: float = param(6.0, span(0, 60, True), "s",
+                             "yield to a foe with priority this many seconds or less from its "
+                             "stop line")
     # preferences (log preference prior, residual form: maximum 0)
-    v_des: float = math.nan  # desired speed (m/s); NaN: the speed limit of the ego's lane
-    pref_sigma_speed: float = 0.5  # (m/s)
-    pref_speed_quadratic_max: float = 10.0  # the speed term is quadratic up to this error, linear beyond (m/s)
-    pref_sigma_accel: float = 0.1  # (m/s^2)
-    comfort_lateral_accel: float = 2.5  # the route-following policy slows for curves to keep below this (m/s^2)
-    pref_accel_quadratic_max: float = 1.0  # the acceleration term is quadratic up to this, linear beyond (m/s^2)
-    pref_sigma_steer_rate: float = 0.02  # (rad/s)
-    pref_steer_rate_quadratic_max: float = 0.05  # the steering-rate term is quadratic up to this, linear beyond (rad/s)
-    g_lane_change: float = -1000.0  # g_LC, at the lane boundary and in an opposite lane
-    g_junction_standing: float = -1000.0  # per predicted step standing inside a junction (<= 0)
-    junction_standing_speed: float = 1.0  # slower than this inside a junction is standing (m/s)
-    line_standing_distance: float = 30.0  # with no rule to wait and no vehicle ahead, the front this close to a junction's stop line stands in the junction (m)
-    g_off_road: float = -15000.0  # g_LL
-    g_lane_choice: float = -500.0  # per predicted step on a lane that does not lead to the route's next edge, within lane_choice_distance of its end (<= 0)
-    lane_choice_distance: float = 100.0  # farther from the lane's end the lane-choice term falls as this over the distance (m)
-    junction_lane_width_factor: float = 3.0  # inside a junction the lane term's half width is this many times the lane's (>= 1)
-    g_collision: float = -10000.0  # g_C, times the severity
-    severity_speed: float = 10.0  # severity = max(dv / severity_speed, severity_min)
-    severity_min: float = 0.2
+    v_des: float = param(math.nan, span(0, 70, nan_ok=True), "m/s",
+                         "desired speed; NaN: the speed limit of the ego's lane")
+    pref_sigma_speed: float = param(0.5, span(0, 100, True), "m/s", "sigma_v of the speed term")
+    pref_speed_quadratic_max: float = param(10.0, span(0, 100, True), "m/s",
+                                            "the speed term is quadratic up to this error, linear "
+                                            "beyond")
+    pref_sigma_accel: float = param(0.1, span(0, 100, True), "m/s^2", "sigma_a of the acceleration term")
+    comfort_lateral_accel: float = param(2.5, span(0, 20, True), "m/s^2",
+                                         "the route-following policy slows for curves to keep "
+                                         "below this")
+    pref_accel_quadratic_max: float = param(1.0, span(0, 16, True), "m/s^2",
+                                            "the acceleration term is quadratic up to this, "
+                                            "linear beyond")
+    pref_sigma_steer_rate: float = param(0.02, span(0, 10, True), "rad/s",
+                                         "sigma of the steering-rate term")
+    pref_steer_rate_quadratic_max: float = param(0.05, span(0, 2.44, True), "rad/s",
+                                                 "the steering-rate term is quadratic up to this, "
+                                                 "linear beyond")
+    g_lane_change: float = param(-1000.0, span(-1e9, 0), "",
+                                 "g_LC, at the lane boundary and in an opposite lane")
+    g_junction_standing: float = param(-1000.0, span(-1e9, 0), "",
+                                       "per predicted step standing inside a junction (<= 0)")
+    junction_standing_speed: float = param(1.0, span(0, 10), "m/s",
+                                           "slower than this inside a junction is standing")
+    line_standing_distance: float = param(30.0, span(0, 100), "m",
+                                          "with no rule to wait and no vehicle ahead, the front "
+                                          "this close to a junction's stop line stands in the "
+                                          "junction")
+    g_off_road: float = param(-15000.0, span(-1e9, 0), "", "g_LL")
+    g_lane_choice: float = param(-500.0, span(-1e9, 0), "",
+                                 "per predicted step on a lane that does not lead to the route's "
+                                 "next edge, within lane_choice_distance of its end (<= 0)")
+    lane_choice_distance: float = param(100.0, span(1, 10000), "m",
+                                        "farther from the lane's end the lane-choice term falls "
+                                        "as this over the distance")
+    junction_lane_width_factor: float = param(3.0, span(1, 10), "",
+                                              "inside a junction the lane term's half width is "
+                                              "this many times the lane's (>= 1)")
+    g_collision: float = param(-10000.0, span(-1e9, 0), "", "g_C, times the severity")
+    severity_speed: float = param(10.0, span(0, 1e3, True), "",
+                                  "severity = max(dv / severity_speed, severity_min)")
+    severity_min: float = param(0.2, span(0, 1e3), "", "the least severity of a collision")
     # safety preference (docs/model.md, "Safety preference")
-    g_safety: float = -1000.0  # per step at a full deficit, times the particle's weight (<= 0)
-    safety_response_time: float = 1.0  # the ego's response time before it brakes (s)
-    safety_brake: float = 8.0  # the ego's maximum braking (m/s^2)
-    safety_decel_lead: float = 8.0  # |a_OV,min| of a vehicle ahead going the ego's way (m/s^2)
-    safety_decel_crossing: float = 6.0  # |a_OV,min| of a vehicle crossing the ego's path (m/s^2)
-    safety_decel_oncoming: float = 4.0  # |a_OV,min| of an oncoming vehicle in the ego's path (m/s^2)
-    safety_min_gap: float = 2.0  # the gap left when both have stopped (m)
-    safety_lateral_margin: float = 0.5  # in the ego's path: lateral overlap plus this margin (m)
-    safety_deficit_scale: float = 5.0  # a deficit of this many metres is a full violation (m)
+    g_safety: float = param(-1000.0, span(-1e9, 0), "",
+                            "per step at a full deficit, times the particle's weight (<= 0)")
+    safety_response_time: float = param(1.0, span(0, 5), "s",
+                                        "the ego's response time before it brakes")
+    safety_brake: float = param(8.0, span(0, 16, True), "m/s^2", "the ego's maximum braking")
+    safety_decel_lead: float = param(8.0, span(0, 16, True), "m/s^2",
+                                     "|a_OV,min| of a vehicle ahead going the ego's way")
+    safety_decel_crossing: float = param(6.0, span(0, 16, True), "m/s^2",
+                                         "|a_OV,min| of a vehicle crossing the ego's path")
+    safety_decel_oncoming: float = param(4.0, span(0, 16, True), "m/s^2",
+                                         "|a_OV,min| of an oncoming vehicle in the ego's path")
+    safety_min_gap: float = param(2.0, span(0, 50), "m", "the gap left when both have stopped")
+    safety_lateral_margin: float = param(0.5, span(0, 10), "m",
+                                         "in the ego's path: lateral overlap plus this margin")
+    safety_deficit_scale: float = param(5.0, span(0, 1e3, True), "m",
+                                        "a deficit of this many metres is a full violation")
     # human motor limits of the pedals (docs/model.md, "Motor limits"): executed and predicted alike
-    pedal_hold_time: float = 0.0  # between accelerator and brake the foot holds pedal_hold_accel this long (s); 0: off (the model's 0.2 s: docs/model.md)
-    pedal_hold_accel: float = -0.1  # the acceleration with the foot off both pedals (m/s^2)
-    jerk_max: float = 12.0  # |da/dt| of the executed acceleration (m/s^3); 1000: no limit
+    pedal_hold_time: float = param(0.0, span(0, 5), "s",
+                                   "between accelerator and brake the foot holds pedal_hold_accel "
+                                   "this long; 0: off (the model's 0.2 s: docs/model.md)")
+    pedal_hold_accel: float = param(-0.1, span(-2, 0), "m/s^2",
+                                    "the acceleration with the foot off both pedals")
+    jerk_max: float = param(12.0, span(0, 1e3, True), "m/s^3",
+                            "|da/dt| of the executed acceleration; 1000: no limit")
     # outputs
-    save_predictions: bool = False  # write the predicted trajectories to predictions.npz
+    save_predictions: bool = param(False, None, "",
+                                   "write the predicted trajectories to predictions.npz")
 
     def __post_init__(self):
         check_ranges(self)
@@ -350,6 +336,18 @@ def resolve_params(overrides: Iterable[tuple[str, Any, str]] = (), base: Params 
         where = sources.get(culprit, "parameters") if culprit else ", ".join(sorted(set(sources.values())))
         raise UserError(f"{where}: {exc}; see `aif-sumo params` for the valid ranges") from None
     return params
+
+
+#: the valid range of every numeric parameter, read from its field (:func:`~.ranges.param`)
+RANGES: dict[str, Range] = {f.name: field_info(f)[0] for cls in (DriverParams, EmotionParams)
+                            for f in dataclasses.fields(cls) if field_info(f)[0] is not None}
+
+
+def parameter_info(name: str) -> tuple[str, str, str]:
+    """The valid range of a parameter as text ('' for a non-number), its unit and its meaning,
+    as its field declares them (``aif-sumo params``)."""
+    valid, unit, meaning = field_info(_fields()[name][1])
+    return ("" if valid is None else str(valid)), unit, meaning
 
 
 def describe_parameters(params: Params | None = None) -> list[tuple[str, str, Any]]:
