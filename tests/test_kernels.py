@@ -659,9 +659,7 @@ def test_safety_accumulation_matches_numpy(seed):
                 free0 = free0 * (1.0 - np.minimum(before @ w, 1.0))[:, None]
             kernels.safety_end(g, free, free0, traj,
                                np.zeros((0, h, 2)) if act is None else act, 15.0,
-                               2 * P.pref_sigma_speed ** 2, P.pref_speed_quadratic_max,
-                               2 * P.pref_sigma_accel ** 2, P.pref_accel_quadratic_max,
-                               2 * P.pref_sigma_steer_rate ** 2, P.pref_steer_rate_quadratic_max)
+                               P.kernel.comfort)
             np.testing.assert_array_equal(g, want)
             assert (free < 1).any() == contact
 
@@ -1057,8 +1055,9 @@ def test_lane_bounds_decide_as_the_states(single):
                                     LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
         bf.norm_action(model, p, a)
         beta = kernels.libm_slip(d1)
-        args = model.kernel_args
-        dt, la_dt, n_la, length, width = args[:5]
+        norms, vehicle = model.params.kernel.norms, model.vehicle
+        dt, la_dt, n_la, length, width = (norms.dt, norms.la_dt, norms.n_la, vehicle.length,
+                                          vehicle.width)
         q = np.empty(a.shape[1])
         seg = road.seg_rows(np.array([k]))[0]
         for i in range(n):
@@ -1119,11 +1118,6 @@ def stop_line_case(road: Road, rng: np.random.Generator, n: int = 40):
     return p, ctx
 
 
-#: the names of ``Transition.kernel_args``
-KERNEL_ARGS = ("dt", "la", "n_la", "length", "width", "seg", "row", "row_s0", "stop_s",
-               "cos_al", "comfort", "max_decel", "pm", "pg", "cap", "a_max")
-
-
 def stop_line_models(seed: int, n: int):
     """60 :func:`stop_line_case` cases on the crossing net: the generator (its draws go on in
     the test), the particles and the kernels' arguments by name."""
@@ -1131,8 +1125,13 @@ def stop_line_models(seed: int, n: int):
     rng = np.random.default_rng(seed)
     for _ in range(60):
         p, ctx = stop_line_case(road, rng, n=n)
-        args = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P).kernel_args
-        yield rng, p, SimpleNamespace(**dict(zip(KERNEL_ARGS, args)))
+        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P)
+        nm, v = P.kernel.norms, model.vehicle
+        yield rng, p, SimpleNamespace(
+            dt=nm.dt, la=nm.la_dt, n_la=nm.n_la, length=v.length, width=v.width, seg=v.seg,
+            row=v.row, row_s0=v.row_s0, stop_s=v.stop_s, cos_al=nm.cos_aligned,
+            comfort=nm.comfort, max_decel=nm.max_decel, pm=nm.p_marg, pg=nm.p_gross, cap=v.cap,
+            a_max=nm.a_max)
 
 
 @pytest.mark.parametrize("net", list(NETS))

@@ -17,7 +17,7 @@ from . import kernels
 from .kinematics import LIMITS, wrap_angle
 from .norms import NormContext, stop_gap
 from .params import DriverParams
-from .road import COS_ALIGNED, Road
+from .road import Road
 
 #: below this log-likelihood of the best particle every weight underflows in double precision
 LOG_UNDERFLOW = -700.0
@@ -98,15 +98,14 @@ class Transition:
     steer_decay: float = 1.0
 
     @functools.cached_property
-    def kernel_args(self) -> tuple:
-        """The arguments of :mod:`.kernels` that do not change over the planning step: the
-        norm context as flat arrays (its lane segments, its stop-line lane) and the parameters."""
-        road, ctx, p = self.road, self.ctx, self.params
-        seg, row_arr, row_s0 = ctx.arrays(road)
-        n_la = 2 if p.norm_lookahead > 0 else 0
-        return (p.dt, 0.5 * p.norm_lookahead, n_la, float(ctx.length), float(ctx.width),
-                seg, row_arr, row_s0, float(ctx.stop_s), COS_ALIGNED, p.row_comfort_decel, p.row_max_decel, p.norm_p_marginal,
-                p.norm_p_gross, float(self.cap), LIMITS.accel)
+    def vehicle(self) -> kernels.prediction.Vehicle:
+        """The vehicle's side of the kernels' transition model, fixed over the planning step:
+        its size, its norm context as flat arrays (its lane segments, its stop-line lane) and
+        the trust cap."""
+        seg, row_arr, row_s0 = self.ctx.arrays(self.road)
+        return kernels.prediction.Vehicle(float(self.ctx.length), float(self.ctx.width), seg,
+                                          row_arr, row_s0, float(self.ctx.stop_s),
+                                          float(self.cap))
 
 
 def candidates(model: Transition, particles, rng: np.random.Generator):
@@ -127,8 +126,7 @@ def candidates(model: Transition, particles, rng: np.random.Generator):
     """
     st = kernels.pcg64_state(rng)
     out = kernels.candidates(np.ascontiguousarray(particles, dtype=float), st,
-                             model.params.norm_candidates, *_control_args(model),
-                             LIMITS.steer_rate, LIMITS.steer, *model.kernel_args)
+                             _control_args(model), model.params.kernel.norms, model.vehicle)
     kernels.set_pcg64_state(rng, st)
     return out
 
@@ -268,8 +266,7 @@ def predict(belief: Belief, road: Road, ctx: NormContext, cap: float, horizon: i
                        steer_decay=steer_decay(cap, params))
     st = kernels.pcg64_state(rng)
     out = kernels.predict(np.ascontiguousarray(belief.particles, dtype=float), st, horizon,
-                          params.norm_candidates, *_control_args(model), LIMITS.steer_rate,
-                          LIMITS.steer, *model.kernel_args)
+                          _control_args(model), params.kernel.norms, model.vehicle)
     kernels.set_pcg64_state(rng, st)
     return out
 

@@ -62,8 +62,8 @@ class EgoModel:
     #: the route's samples as the route-following policy tracks them (:func:`_route_track`),
     #: under the key ``"track"`` once computed
     route_track: dict = field(default_factory=dict, init=False, compare=False, repr=False)
-    #: the scalar arguments of a policy evaluation's kernels (:func:`_kernel_args`), under the
-    #: key ``id(params)`` with the ``params`` they were computed from
+    #: the scalar arguments of a policy evaluation's kernels (``preferences._kernel_args``),
+    #: under the key ``"args"`` with the ``params`` they were computed from
     kernel_args: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def __post_init__(self):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -206,6 +207,15 @@ class DriverParams:
     # outputs
     save_predictions: bool = param(False, None, "",
                                    "write the predicted trajectories to predictions.npz")
+
+    @functools.cached_property
+    def kernel(self):
+        """The parameters as the kernels read them (:func:`.records.kernel_records`), built once."""
+        # imported here: the records' types come with the compiled kernels, whose start-up
+        # (7 s against 0.8 s for this module, measured with -X importtime) `aif-sumo params`
+        # and the checks of a scenario do not need
+        from .records import kernel_records
+        return kernel_records(self)
 
     def __post_init__(self):
         check_ranges(self)

@@ -90,8 +90,7 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     g_coll, hits = collision_terms(traj, ego.length, ego.width, others, params)
     kappa = kappa if others else None
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
-                          wheelbase=ego.wheelbase, actions=policies, box=box,
-                          args=_kernel_args(ego, params))
+                          wheelbase=ego.wheelbase, actions=policies, box=box)
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
     # g_prag = g_ego + g_coll + g_safe, each 0 once arrived(), and the efe, compiled
     reached = (_NO_STEPS if ego.route_end is None

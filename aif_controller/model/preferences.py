@@ -24,22 +24,20 @@ class _KernelArgs:
     each as the code that passed it computed it (a policy search evaluates many policies with
     the same): ``rollout``, those of :func:`.kernels.executed_rollout` after the policies
     (None where the wheelbase is not one number, :func:`_executed_rollout`); ``v_des``;
-    ``a_lat``, the curve speed's lateral acceleration; ``comfort``, ``2 sigma^2`` and the Huber
-    knee of the speed, acceleration and steering-rate terms (:func:`.kernels.ego_terms`,
-    :func:`.kernels.safety_end`); ``lane_terms``, those of :func:`.kernels.lane_terms` after
-    ``on``."""
+    ``a_lat``, the curve speed's lateral acceleration; ``lane_terms``, those of
+    :func:`.kernels.lane_terms` after ``on``. (The parameters alone are
+    :attr:`.DriverParams.kernel`.)"""
 
     rollout: tuple | None
     v_des: float
     a_lat: float
-    comfort: tuple
     lane_terms: tuple
 
 
 def _kernel_args(ego: EgoModel, params: DriverParams) -> _KernelArgs:
-    """The :class:`_KernelArgs` of ``ego`` and ``params``, kept with ``ego`` (per ``params``,
-    by identity)."""
-    kept = ego.kernel_args.get(id(params))
+    """The :class:`_KernelArgs` of ``ego`` and ``params``, kept with ``ego`` with the
+    ``params`` they were computed from (a driver evaluates its ego with one set)."""
+    kept = ego.kernel_args.get("args")
     if kept is not None and kept[0] is params:
         return kept[1]
     p, m = params, ego.pedals
@@ -52,14 +50,11 @@ def _kernel_args(ego: EgoModel, params: DriverParams) -> _KernelArgs:
                    float(EGO_LIMITS.lateral_accel))
     out = _KernelArgs(
         rollout, float(ego.v_des), float(p.comfort_lateral_accel),
-        (2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
-         2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
-         2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max)),
         (0.5 * ego.length, ego.stop is None, ALIGNED, float(p.g_lane_change),
          float(p.g_junction_standing), float(p.junction_standing_speed), STARTING_ACCEL,
          float(p.g_off_road), float(p.g_lane_choice), float(p.lane_choice_distance),
          float(p.line_standing_distance if ego.line_standing is None else ego.line_standing)))
-    ego.kernel_args[id(params)] = (params, out)
+    ego.kernel_args["args"] = (params, out)
     return out
 
 
@@ -85,7 +80,8 @@ def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weigh
     u = np.ascontiguousarray(actions.reshape(-1, 2), dtype=float)
     g_lane, kappa = lane_term(ego, s, params, accel=u[:, 0])
     a = _kernel_args(ego, params)
-    g = kernels.ego_terms(s, u, g_lane, kappa, a.v_des, float(speed_weight), a.a_lat, *a.comfort)
+    g = kernels.ego_terms(s, u, g_lane, kappa, a.v_des, float(speed_weight), a.a_lat,
+                          params.kernel.comfort)
     if ego.stop is None:
         g += 0.0  # stop_line_term's zeros (which turn a -0 into +0)
     else:

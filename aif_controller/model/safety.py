@@ -108,7 +108,7 @@ def _particles(traj, m: int, p: DriverParams) -> tuple:
     heading = np.ascontiguousarray(t32[:, :, 2].T)
     size = kernels.SAFETY_GROUP if m >= 8 else max(len(t32), 1)
     h64 = heading.astype(float)
-    groups = kernels.particle_groups(pts, o_speed, float(_decel_min(p)), size)
+    groups = kernels.particle_groups(pts, o_speed, p.kernel.safety.a_min, size)
     h_cos, h_sin = np.cos(h64), np.sin(h64)
     return pts, heading, o_speed, groups, h_cos, h_sin
 
@@ -116,7 +116,7 @@ def _particles(traj, m: int, p: DriverParams) -> tuple:
 def _vehicle_particles(o: Other, step_slice: slice, m: int, p: DriverParams) -> tuple:
     """:func:`_particles` of ``o``'s predictions at the steps ``step_slice``, kept with ``o``:
     a policy search looks at the same particles in every iteration."""
-    key = (step_slice.start, step_slice.stop, step_slice.step, m >= 8, _decel_min(p))
+    key = (step_slice.start, step_slice.stop, step_slice.step, m >= 8, p.kernel.safety.a_min)
     out = o.cache.get(key)
     if out is None:
         # each step's arrays and groups are the step's alone: those of the whole horizon,
@@ -154,11 +154,6 @@ def _near(path: EgoPath, ego_len, ego_wid, o_len, o_wid, groups, p: DriverParams
     return test(path.lo, path.hi, sx, sy, srad, sreach, reach)
 
 
-def _decel_min(p: DriverParams) -> float:
-    """The lowest braking the safety test grants another vehicle (m/s^2)."""
-    return min(p.safety_decel_lead, p.safety_decel_crossing, p.safety_decel_oncoming)
-
-
 def _stop_distance(v: float, decel: float, response: float) -> float:
     return v * response + v * v / (2.0 * decel)
 
@@ -185,7 +180,8 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
     Where numpy's single-precision cosine is as accurate as :func:`.kernels.safety_rows`
     assumes (:func:`.kernels.cos_tol`), the sums come straight from the pairs, with numpy's
     cosine only for the pairs it does not decide without it (:func:`.kernels.safety_finish`)."""
-    weights, scale, half_len, rows_args, finish_args = _safety_args(o, ego_len, ego_wid, p)
+    weights, sizes = _safety_args(o, ego_len, ego_wid, p)
+    rec = p.kernel.safety
     m, h = path.x0.shape
     parts = _vehicle_particles(o, step_slice, m, p)
     near = (_near(path, ego_len, ego_wid, o.length, o.width, parts[3], p, steps=True)
@@ -194,42 +190,37 @@ def _safety_sums(path: EgoPath, ego_len, ego_wid, o: Other, step_slice: slice,
         pts, o_heading, o_speed, groups, h_cos, h_sin = parts
         u_sum, seen_sum, ri, rk, start, ej, need, s, rel = kernels.safety_rows(
             path.x0, path.y0, path.th, path.c, path.sn, path.kappa, path.straight, pts,
-            o_heading, o_speed, groups, path.ve, *rows_args, weights, before, scale, h_cos,
-            h_sin, near)
+            o_heading, o_speed, groups, path.ve, *sizes, rec, weights, before, h_cos, h_sin,
+            near)
         if len(ri):
             # numpy's single-precision cosine (a vectorised one, not the C library's)
             kernels.safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), o_speed,
-                                  path.ve, weights, half_len, *finish_args, scale)
+                                  path.ve, weights, sizes[0], rec)
         return u_sum, seen_sum
     mi, hi, pj, dv, cv = _safety_values(path, ego_len, ego_wid, o, step_slice, p)
     if len(mi) == 0 and not before.any():
         return None
-    return kernels.safety_sums(mi, hi, pj, dv, cv, weights, before, scale, m, h)
+    return kernels.safety_sums(mi, hi, pj, dv, cv, weights, before, rec.scale, m, h)
 
 
 def _safety_args(o: Other, ego_len, ego_wid, p: DriverParams) -> tuple:
-    """The arguments of :func:`.kernels.safety_rows` and :func:`.kernels.safety_finish` that do
-    not change in a policy search, as :func:`_safety_sums` computed them, kept with ``o`` (per
-    ego size and ``p``, by identity): the weights, ``safety_deficit_scale``, the half length
-    (float32), those of ``safety_rows`` from the half length to the decelerations and those of
-    ``safety_finish`` from ``safety_min_gap`` to the response time."""
-    key = ("safety", ego_len, ego_wid, id(p))
-    kept = o.cache.get(key)
-    if kept is not None and kept[0] is p:
-        return kept[1]
-    half_len = np.float32(0.5 * (ego_len + o.length))
-    half_wid = 0.5 * (ego_wid + o.width)
-    decel = (float(p.safety_decel_lead), float(p.safety_decel_oncoming),
-             float(p.safety_decel_crossing))
-    out = (np.ascontiguousarray(o.weights, dtype=float), float(p.safety_deficit_scale),
-           half_len,
-           (half_len, np.float32(half_wid), np.float32(half_wid + p.safety_lateral_margin),
-            float(p.safety_min_gap), float(_decel_min(p)), float(p.safety_brake),
-            float(p.safety_response_time), *decel),
-           (float(p.safety_min_gap), *decel, float(p.safety_brake),
-            float(p.safety_response_time)))
-    o.cache[key] = (p, out)
+    """What :func:`.kernels.safety_rows` and :func:`.kernels.safety_finish` read of ``o`` and
+    the ego's size, kept with ``o`` (a policy search asks for the same in every iteration): its
+    weights and the pair's ``(half_len, half_wid, lateral)`` (float32, :func:`_pair_sizes`)."""
+    key = ("safety", ego_len, ego_wid, p.safety_lateral_margin)
+    out = o.cache.get(key)
+    if out is None:
+        out = o.cache[key] = (np.ascontiguousarray(o.weights, dtype=float),
+                              _pair_sizes(ego_len, ego_wid, o.length, o.width, p))
     return out
+
+
+def _pair_sizes(ego_len, ego_wid, o_len, o_wid, p: DriverParams) -> tuple:
+    """The half length and half width (float32, m) of the ego and another vehicle together,
+    and the half width plus ``safety_lateral_margin``: who is in the ego's path."""
+    half_wid = 0.5 * (ego_wid + o_wid)
+    return (np.float32(0.5 * (ego_len + o_len)), np.float32(half_wid),
+            np.float32(half_wid + p.safety_lateral_margin))
 
 
 def _touched(ego_traj, ego: EgoModel, others: list[Other], params: DriverParams) -> list:
@@ -274,27 +265,21 @@ def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: Drive
     numpy form over every pair gives (``tests/slow_reference.py``).
     """
     pts, o_heading, o_speed, groups = parts[:4]
-    half_len = np.float32(0.5 * (ego_len + o_len))
-    half_wid = 0.5 * (ego_wid + o_wid)
+    sizes = _pair_sizes(ego_len, ego_wid, o_len, o_wid, p)
     mi, hi, j, s, rel, cv = kernels.safety_path(
         path.x0, path.y0, path.th, path.c, path.sn, path.kappa, path.straight, pts, o_heading,
-        o_speed, groups, path.ve, half_len, np.float32(half_wid),
-        np.float32(half_wid + p.safety_lateral_margin), float(p.safety_min_gap),
-        float(_decel_min(p)), float(p.safety_brake), float(p.safety_response_time),
-        contact_only)
+        o_speed, groups, path.ve, *sizes, p.kernel.safety, contact_only)
     if contact_only:
         return mi, hi, j, None, cv
     # numpy's single-precision cosine (a vectorised one, not the C library's)
-    dv = kernels.gap_deficits(hi, j, mi, s, np.cos(rel), o_speed, path.ve, half_len,
-                              float(p.safety_min_gap), float(p.safety_decel_lead),
-                              float(p.safety_decel_oncoming), float(p.safety_decel_crossing),
-                              float(p.safety_brake), float(p.safety_response_time))
+    dv = kernels.gap_deficits(hi, j, mi, s, np.cos(rel), o_speed, path.ve, sizes[0],
+                              p.kernel.safety)
     return mi, hi, j, dv, cv
 
 
 def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others: list[Other],
                  params: DriverParams, step_slice=slice(None), collided=None, kappa=None,
-                 wheelbase=None, actions=None, box=None, args=None) -> np.ndarray:
+                 wheelbase=None, actions=None, box=None) -> np.ndarray:
     """Safety part of ``g_prag`` (M, H).
 
     ``g_safety * sum_i w_i u_i`` over every vehicle's particles, with
@@ -314,8 +299,7 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     first step; ``kappa`` (M, h): the route lane's curvature at each state, NaN off the route
     (:func:`_path_circle`); ``wheelbase`` (m; None: ``wheelbase_ratio`` times ``ego_len``) gives
     the path's curvature where ``kappa`` is not finite; ``box``: the
-    :func:`.kernels.ego_box` of ``ego_traj``, ``args`` the ego's :class:`_KernelArgs` with
-    ``params``, where the caller has them.
+    :func:`.kernels.ego_box` of ``ego_traj`` where the caller has it.
     """
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
@@ -336,14 +320,9 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
             # (with none collided and finite weights, a product of ones)
             free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
     # the standstill, and the actions' comfort residuals (action_terms) once the trip has ended
-    p = params
-    comfort = (args.comfort if args is not None else
-               (2 * p.pref_sigma_speed ** 2, float(p.pref_speed_quadratic_max),
-                2 * p.pref_sigma_accel ** 2, float(p.pref_accel_quadratic_max),
-                2 * p.pref_sigma_steer_rate ** 2, float(p.pref_steer_rate_quadratic_max)))
     kernels.safety_end(g, free, np.ascontiguousarray(free0, dtype=float),
                        np.ascontiguousarray(ego_traj, dtype=float),
                        np.zeros((0, h, 2)) if actions is None
                        else np.ascontiguousarray(actions, dtype=float),
-                       float(v_des), *comfort)
+                       float(v_des), params.kernel.comfort)
     return g

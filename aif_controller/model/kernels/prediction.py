@@ -12,6 +12,7 @@ themselves from the state of its PCG64 generator (:mod:`.rng`).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -20,6 +21,43 @@ from .libm import _slip, _slip1
 from .frame import _wrap
 from .rng import _draw
 from .norms import _scores, _stop_gap
+
+
+
+class Norms(NamedTuple):
+    """The transition model's parameters (``params.DriverParams.kernel``; docs/model.md,
+    "Transition model"): ``m`` candidates per particle, the steering rate's and angle's limits
+    ``w_lim`` (rad/s), ``steer_lim`` (rad), the step ``dt`` (s), the look-ahead's step ``la_dt``
+    (s) and its ``n_la`` states, ``cos_aligned`` of the alignment with a lane, the right of
+    way's ``comfort`` and ``max_decel`` (m/s^2), the compliances ``p_marg``, ``p_gross`` and
+    the acceleration limit ``a_max`` (m/s^2)."""
+
+    m: int
+    w_lim: float
+    steer_lim: float
+    dt: float
+    la_dt: float
+    n_la: int
+    cos_aligned: float
+    comfort: float
+    max_decel: float
+    p_marg: float
+    p_gross: float
+    a_max: float
+
+
+class Vehicle(NamedTuple):
+    """One vehicle's side of the transition model (``belief.Transition``): its ``length`` and
+    ``width`` (m), its norm context's arrays ``seg``, ``row``, ``row_s0`` and ``stop_s`` (m)
+    (:mod:`.norms`) and the trust ``cap`` on every score."""
+
+    length: float
+    width: float
+    seg: np.ndarray
+    row: np.ndarray
+    row_s0: np.ndarray
+    stop_s: float
+    cap: float
 
 
 @njit(cache=True)
@@ -132,16 +170,22 @@ def _norm_action(p, a, row, row_s0, stop_s, length, a_max):
 
 
 @njit(cache=True)
-def predict(p, st, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay,
-            steer_decay, w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0,
-            stop_s, cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
+def predict(p, st, horizon, walk, norms, vehicle):
     """The predictions (P, H) of ``horizon`` norm-conditioned steps of particles ``p`` (P, 7)
     with ``m`` candidates each, in one call: per step the controls (:func:`controls`), the
     norm's own action (:func:`_norm_action`) and :func:`transition_step` (arguments as theirs),
     drawing each step's numbers from the PCG64 state ``st`` (:func:`.rng.pcg64_state`) when the
     step needs them, in numpy's order: per step the normals of the accelerations (P, M), then
     those of the steering rates (P, M), each in row-major order, then the P uniforms that pick
-    one candidate per particle."""
+    one candidate per particle. ``walk``: ``(sigma_accel, sigma_steer_rate, steer_walk,
+    accel_decay, steer_decay)`` of :func:`controls`; ``norms``: the :class:`Norms` record;
+    ``vehicle``: the :class:`Vehicle` record."""
+    sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay = walk
+    m, w_lim, steer_lim, dt, la_dt, n_la = (norms.m, norms.w_lim, norms.steer_lim, norms.dt,
+                                             norms.la_dt, norms.n_la)
+    cos_aligned, comfort, max_decel = norms.cos_aligned, norms.comfort, norms.max_decel
+    p_marg, p_gross, a_max = norms.p_marg, norms.p_gross, norms.a_max
+    length, width, seg, row, row_s0, stop_s, cap = vehicle
     n = p.shape[0]
     out = np.empty((n, horizon, 7))
     if horizon == 0:
@@ -172,12 +216,16 @@ def predict(p, st, horizon, m, sigma_accel, sigma_steer_rate, steer_walk, accel_
 
 
 @njit(cache=True)
-def candidates(p, st, m, sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay,
-               w_lim, steer_lim, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s,
-               cos_aligned, comfort, max_decel, p_marg, p_gross, cap, a_max):
+def candidates(p, st, walk, norms, vehicle):
     """``belief.candidates`` in one call (its draws, controls, the norm's action, the slip
     angles of the C library as in :func:`predict`, and :func:`candidate_step`): ``states``
-    (P, M, 7) and ``score`` (P, M)."""
+    (P, M, 7) and ``score`` (P, M); the arguments as :func:`predict`'s."""
+    sigma_accel, sigma_steer_rate, steer_walk, accel_decay, steer_decay = walk
+    m, w_lim, steer_lim, dt, la_dt, n_la = (norms.m, norms.w_lim, norms.steer_lim, norms.dt,
+                                             norms.la_dt, norms.n_la)
+    cos_aligned, comfort, max_decel = norms.cos_aligned, norms.comfort, norms.max_decel
+    p_marg, p_gross, a_max = norms.p_marg, norms.p_gross, norms.a_max
+    length, width, seg, row, row_s0, stop_s, cap = vehicle
     n = p.shape[0]
     z = np.empty((2, n, m))
     _draw(st, z, z[0, 0, :0])

@@ -4,6 +4,7 @@ safety term's weight (``planner``; docs/model.md, "Preferences").
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -14,6 +15,20 @@ from .frame import _within, lane_foot
 #: columns of the route-segment rows of :func:`ego_terms` (``preferences._lane_rows``)
 (LANE_AX, LANE_AY, LANE_DX, LANE_DY, LANE_LEN, LANE_S0, LANE_ARC, LANE_HEADING, LANE_HALF,
  LANE_KAPPA, LANE_INTERNAL, LANE_STOP, LANE_LEAVE) = range(13)
+
+
+
+class Comfort(NamedTuple):
+    """The comfort terms' parameters (``params.DriverParams.kernel``): ``sigma2_*`` =
+    ``2 sigma^2`` and ``q_*`` the Huber knees of the speed (m/s), acceleration (m/s^2) and
+    steering-rate (rad/s) terms."""
+
+    sigma2_v: float
+    q_v: float
+    sigma2_a: float
+    q_a: float
+    sigma2_w: float
+    q_w: float
 
 
 @njit(cache=True, inline="always")
@@ -62,15 +77,15 @@ def safety_add(g, free, u_sum, seen_sum, g_safety):
 
 
 @njit(cache=True)
-def safety_end(g, free, free0, traj, actions, v_des, sigma2_v, q_v, sigma2_a, q_a, sigma2_w,
-               q_w):
+def safety_end(g, free, free0, traj, actions, v_des, comfort):
     """The end of ``safety.safety_terms``, as its numpy code computed it: the collision's end
     of the trip (:func:`standstill`, the speeds of ``traj`` (M, H, >= 4)), and where some
     contact is possible (``free`` (M, H) or ``free0`` (M, 1), the probabilities of none so far
     and before the first step, below 1) and ``actions`` (M, H, 2) are given (M > 0), their
     comfort residuals counted only in the futures without a contact: ``g -= (1 - free_end)
-    (g_accel + g_steer)`` with ``free_end = free[:, H - 1]``; ``sigma2_*`` = ``2 sigma^2``,
-    ``q_*`` the Huber knees."""
+    (g_accel + g_steer)`` with ``free_end = free[:, H - 1]``; ``comfort`` the :class:`Comfort`
+    record."""
+    sigma2_v, q_v, sigma2_a, q_a, sigma2_w, q_w = comfort
     standstill(g, free, traj[:, :, 3], v_des, sigma2_v, q_v)
     m, h = g.shape
     if actions.shape[0] == 0:
@@ -149,13 +164,12 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
 
 
 @njit(cache=True)
-def ego_terms(s, u, g_lane, kappa, v_des, speed_weight, a_lat, sigma2_v, q_v, sigma2_a, q_a,
-              sigma2_w, q_w):
+def ego_terms(s, u, g_lane, kappa, v_des, speed_weight, a_lat, comfort):
     """``preferences.ego_terms`` but the stop-line term (N,), operation for operation as the numpy
     code: the speed term (``speed_term`` with ``curve_speed`` of ``kappa``, NaN as 0) times
     ``speed_weight``, the comfort terms of the actions ``u`` (N, 2) and ``g_lane`` (N,) of
-    :func:`lane_terms`; ``sigma2_*`` = ``2 sigma^2`` and ``q_*`` the Huber knees of the speed,
-    acceleration and steering-rate terms."""
+    :func:`lane_terms`; ``comfort`` the :class:`Comfort` record."""
+    sigma2_v, q_v, sigma2_a, q_a, sigma2_w, q_w = comfort
     n = s.shape[0]
     out = np.empty(n)
     for i in range(n):

@@ -9,9 +9,29 @@ the pair geometry (:func:`safety_path`) and the deficit rows (:func:`safety_rows
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+
+
+class Safety(NamedTuple):
+    """The safety test's parameters (``params.DriverParams.kernel``; docs/model.md, "Safety
+    preference"): ``min_gap`` (m), ``a_min`` the least of the three decelerations, ``brake``
+    the ego's (m/s^2), ``response`` its response time (s), ``lead``, ``oncoming``,
+    ``crossing`` the other vehicle's decelerations (m/s^2), ``lateral_margin`` (m), ``scale``
+    the deficit of a full violation (m)."""
+
+    min_gap: float
+    a_min: float
+    brake: float
+    response: float
+    lead: float
+    oncoming: float
+    crossing: float
+    lateral_margin: float
+    scale: float
 
 
 #: the rounding of the safety term's single-precision arithmetic is bounded by this factor
@@ -405,7 +425,7 @@ def _nanmax(a, b):
 
 @njit(cache=True)
 def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
-                half_len, half_wid, lateral, min_gap, a_min, brake, response, contact_only=False):
+                half_len, half_wid, lateral, rec, contact_only=False):
     """The pairs (ego state, particle) that the safety term needs, with their path coordinates
     in single precision (:func:`_pair_path`; ``hypot`` and ``atan2`` are the C library's).
 
@@ -439,6 +459,7 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     ``contact_only`` the pairs in contact alone, and a group is skipped where its centre is
     farther from the ego than ``half_len + half_wid`` plus its radius (``s`` is at least the
     distance less ``|d|``)."""
+    min_gap, a_min, brake, response = rec.min_gap, rec.a_min, rec.brake, rec.response
     gsize, members, grp, step = groups
     m, h = x0.shape
     n = pts.shape[1]
@@ -527,11 +548,12 @@ def _gap_deficit(s, cos_rel, vo, ve, half_len, min_gap, lead, oncoming, crossing
 
 
 @njit(cache=True)
-def gap_deficits(oh, op, om, s, cos_rel, o_speed, ve, half_len, min_gap, lead, oncoming,
-                 crossing, b, tr):
+def gap_deficits(oh, op, om, s, cos_rel, o_speed, ve, half_len, rec):
     """Deficits (N,) float32 of the pairs of :func:`safety_path` from the cosines ``cos_rel``
     (N,) of their ``rel``, the particles' speeds ``o_speed`` (H, P) and the ego's ``ve`` (M, H),
     float32: :func:`_gap_deficit` of each."""
+    min_gap, b, tr = rec.min_gap, rec.brake, rec.response
+    lead, oncoming, crossing = rec.lead, rec.oncoming, rec.crossing
     n = s.shape[0]
     out = np.empty(n, dtype=np.float32)
     for q in range(n):
@@ -669,8 +691,7 @@ def _deficit_decided(sf, cr, speed, ve, half_len, min_gap, lead, oncoming, cross
 
 @njit(cache=True)
 def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, groups, ve,
-                half_len, half_wid, lateral, min_gap, a_min, brake, response, lead, oncoming,
-                crossing, weights, collided, scale, h_cos, h_sin, near):
+                half_len, half_wid, lateral, rec, weights, collided, h_cos, h_sin, near):
     """The sums of :func:`safety_sums` of one vehicle's particles straight from the pairs of
     :func:`safety_path` (the same pairs, found the same way), without the pairs: ``u_sum``
     (M, H) and ``seen_sum`` (M, H), each summed over the particles in index order as
@@ -689,6 +710,8 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     :func:`safety_path` and :func:`safety_sums`; ``lead``, ``oncoming``, ``crossing`` as in
     :func:`gap_deficits`; ``near`` (H,): :func:`near_steps`, False at the steps where no pair
     can count (their rows hold the particles in contact alone)."""
+    min_gap, a_min, brake, response = rec.min_gap, rec.a_min, rec.brake, rec.response
+    lead, oncoming, crossing, scale = rec.lead, rec.oncoming, rec.crossing, rec.scale
     gsize, members, grp, step = groups
     m, h = x0.shape
     n = pts.shape[1]
@@ -822,11 +845,13 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
 
 @njit(cache=True)
 def safety_finish(u_sum, ri, rk, rstart, ej, eneed, ns_, cos_rel, o_speed, ve, weights,
-                  half_len, min_gap, lead, oncoming, crossing, b, tr, scale):
+                  half_len, rec):
     """``u_sum`` (M, H) of the rows :func:`safety_rows` leaves, from the cosines ``cos_rel``
     (numpy's, float32) of its undecided pairs: each particle that counts in turn, in index
     order, ``u = min(deficit / scale, 1)`` (:func:`_gap_deficit`, float32) of an undecided pair
     and 1 of the others, as :func:`safety_sums` sums them."""
+    min_gap, b, tr, scale = rec.min_gap, rec.brake, rec.response, rec.scale
+    lead, oncoming, crossing = rec.lead, rec.oncoming, rec.crossing
     scale32 = np.float32(scale)
     q = 0
     for r in range(ri.shape[0]):

@@ -9,11 +9,12 @@ from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
 from .frame import nearest_aligned, on_lanes, points_box
 from .rng import draw_pcg64, pcg64_state
 from .norms import state_compliance
-from .prediction import candidates, log_likelihood, predict
+from .prediction import Norms, Vehicle, candidates, log_likelihood, predict
 from .collision import collision_step
 from .kinematics import executed_rollout, motor_filter, rollout
-from .safety import (cos_tol, ego_box, ego_path, gap_deficits, near_box, near_steps, particle_groups, safety_finish, safety_path, safety_rows, safety_sums)
-from .preferences import safety_add, safety_end, standstill
+from .safety import (Safety, cos_tol, ego_box, ego_path, gap_deficits, near_box, near_steps,
+                     particle_groups, safety_finish, safety_path, safety_rows, safety_sums)
+from .preferences import Comfort, safety_add, safety_end, standstill
 from .search import cem_refit, evaluation_sums, knot_policies
 from .route import nearest_blocks, route_blocks, route_following, route_lookup
 from .looming import looming_gain
@@ -21,6 +22,10 @@ from .looming import looming_gain
 
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny input."""
+    # the records with the types of those the model builds (records.kernel_records)
+    sf = Safety(2.0, 4.0, 8.0, 1.0, 8.0, 4.0, 6.0, 0.5, 5.0)
+    norms = Norms(3, 1.2, 0.6, 0.2, 1.0, 2, 0.5, 3.0, 8.0, 1e-3, 1e-5, 8.0)
+    walk = (1.0, 0.1, False, 1.0, 1.0)
     p = np.zeros((2, 7))
     p[:, 3] = 10.0
     z = np.zeros((2, 3))
@@ -49,7 +54,7 @@ def warm_up() -> None:
     safety_add(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), -1.0)
     for m in (2, 0):
         safety_end(np.zeros((2, 3)), np.ones((2, 3)), np.ones((2, 1)), np.zeros((2, 3, 5)),
-                   np.zeros((m, 3, 2)), 10.0, 0.5, 1.0, 0.02, 4.0, 0.02, 1.0)
+                   np.zeros((m, 3, 2)), 10.0, Comfort(0.5, 1.0, 0.02, 4.0, 0.02, 1.0))
     lo, hi, _ = ego_box(np.zeros((2, 3, 5)))
     ego_path(np.zeros((2, 3, 5)), np.zeros((2, 3)))
     for reached in (np.zeros((0, 3), dtype=np.bool_), np.zeros((2, 3), dtype=np.bool_)):
@@ -65,17 +70,15 @@ def warm_up() -> None:
         groups = particle_groups(pts, z32, 4.0, size)
         for only in (False, True):
             mi, hi, j, sp, rel, cv = safety_path(f, f, f, f + 1, f, f, f == 0, pts, z32, z32,
-                                                 groups, f, f32, f32, f32, 2.0, 4.0, 8.0, 1.0,
-                                                 only)
-    dv = gap_deficits(hi, j, mi, sp, np.cos(rel), np.zeros((3, 2), dtype=np.float32), f, f32,
-                      2.0, 8.0, 4.0, 6.0, 8.0, 1.0)
+                                                 groups, f, f32, f32, f32, sf, only)
+    dv = gap_deficits(hi, j, mi, sp, np.cos(rel), np.zeros((3, 2), dtype=np.float32), f, f32, sf)
     safety_sums(mi, hi, j, dv, cv, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, 2, 3)
     u_sum, _, ri, rk, start, ej, need, s, rel = safety_rows(
-        f, f, f, f + 1, f, f, f == 0, pts, z32, z32, groups, f, f32, f32, f32, 2.0, 4.0, 8.0, 1.0,
-        8.0, 4.0, 6.0, np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), 5.0, np.ones((3, 2)),
-        np.zeros((3, 2)), near_steps(np.zeros((3, 2)), np.ones((3, 2)), *np.zeros((4, 3)), 1.0))
+        f, f, f, f + 1, f, f, f == 0, pts, z32, z32, groups, f, f32, f32, f32, sf,
+        np.full(2, 0.5), np.zeros((1, 2), dtype=np.bool_), np.ones((3, 2)), np.zeros((3, 2)),
+        near_steps(np.zeros((3, 2)), np.ones((3, 2)), *np.zeros((4, 3)), 1.0))
     safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), z32, f, np.full(2, 0.5), f32,
-                  2.0, 8.0, 4.0, 6.0, 8.0, 1.0, 5.0)
+                  sf)
     cos_tol()
     st0 = pcg64_state(np.random.default_rng(0))
     draw_pcg64(st0.copy(), 2, 3, 1, True)
@@ -92,8 +95,6 @@ def warm_up() -> None:
                     blocks, 1, np.ones(2), np.zeros((2, 3)), np.full(2, np.nan), 3, 0.2, 1.3, 10.0, 2.0,
                     0.4, 1.0, 0.5, 2.0, 8.0, 1.22, 0.6, 8.0)
     for r in (row, row[:0]):
-        predict(p, st0.copy(), 2, 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
-                2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0, 8.0)
-        candidates(p, st0.copy(), 3, 1.0, 0.1, False, 1.0, 1.0, 1.2, 0.6, 0.2, 1.0,
-                   2, 4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 0.5, 3.0, 8.0, 1e-3, 1e-5, 1.0,
-                   8.0)
+        vehicle = Vehicle(4.2, 1.7, seg, r, np.zeros(len(r)), 100.0, 1.0)
+        predict(p, st0.copy(), 2, walk, norms, vehicle)
+        candidates(p, st0.copy(), walk, norms, vehicle)
