@@ -26,6 +26,9 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
     particles. ``trig`` (P, h, 2): the cosine and sine of
     each particle's heading, NaN until a pair needs them (then computed here and kept: a
     policy search tests the same particles in every iteration).
+
+    Over 80 lines as one pass over policies, steps and particles: the first-overlap
+    bookkeeping and the headings' cosines computed on demand share the loop's state.
     """
     m, h = ego.shape[0], ego.shape[1]
     n = traj.shape[0]

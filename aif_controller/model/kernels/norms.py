@@ -562,7 +562,11 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
     """Scores ``min(p_n, cap)`` (P, M) of every candidate. With the steering angles ``d1``
     (P, M), ``beta`` is filled here: the C library's slip angles (:func:`_slip1`) of the
     candidates whose states are computed, NaN for those that bounds decide (their slip angles
-    bounded by :func:`_slip_bound`)."""
+    bounded by :func:`_slip_bound`).
+
+    Over 80 lines as one loop per particle: the bounds, the fast states and the exact
+    fallback share the particle's frame and decide each candidate in turn.
+    """
     n, m = a.shape
     score = np.empty((n, m))
     if d1 is not None:

@@ -458,7 +458,11 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     the caller), and ``contact`` (N,): within the half widths and ``s <= half_len``. With
     ``contact_only`` the pairs in contact alone, and a group is skipped where its centre is
     farther from the ego than ``half_len + half_wid`` plus its radius (``s`` is at least the
-    distance less ``|d|``)."""
+    distance less ``|d|``).
+
+    Over 80 lines as one loop: the culling of groups and of particles and the pair geometry
+    share the loop's state (the ego state's path and the groups' bounds) on the hot path.
+    """
     min_gap, a_min, brake, response = rec.min_gap, rec.a_min, rec.brake, rec.response
     gsize, members, grp, step = groups
     m, h = x0.shape
@@ -709,7 +713,12 @@ def safety_rows(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
     turn its ``s`` and ``rel`` (float32), whose cosine numpy computes. Arguments as in
     :func:`safety_path` and :func:`safety_sums`; ``lead``, ``oncoming``, ``crossing`` as in
     :func:`gap_deficits`; ``near`` (H,): :func:`near_steps`, False at the steps where no pair
-    can count (their rows hold the particles in contact alone)."""
+    can count (their rows hold the particles in contact alone).
+
+    Over 80 lines as one loop: the culling, the pair geometry and the row sums share about
+    twenty values per ego state and particle group, which numba does not keep in registers
+    across calls, and the pairs must be visited in the order of :func:`safety_path`.
+    """
     min_gap, a_min, brake, response = rec.min_gap, rec.a_min, rec.brake, rec.response
     lead, oncoming, crossing, scale = rec.lead, rec.oncoming, rec.crossing, rec.scale
     gsize, members, grp, step = groups
