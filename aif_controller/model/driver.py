@@ -157,7 +157,11 @@ class Driver:
     # -- the planning step -----------------------------------------------------------------------
     def step(self, step: int, ego_state, percepts: list[Percept], signals=None) -> StepResult:
         """``signals``: live traffic-light link states, (incoming lane, outgoing lane) -> SUMO
-        signal character (see ``docs/model.md``, Traffic rules)."""
+        signal character (see ``docs/model.md``, Traffic rules).
+
+        Over 80 lines: the planning step's stages in their order (perception, rules, the ego's
+        model, the reference, the replan, the chosen action and the emotion), each a call; it is
+        not yet split into one function per stage."""
         p = self.p
         ego_state = np.asarray(ego_state, float)
         others, resets, caps = self._perceive(step, ego_state, percepts, signals or {})

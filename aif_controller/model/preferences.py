@@ -188,7 +188,7 @@ def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
     rows = ego.lane_rows.get(factor)
     if rows is None:
         road, segs = ego.road, ego.route_segs
-        internal = _internal(road)[road.seg_lane[segs]]
+        internal = road.lane_internal[road.seg_lane[segs]]
         # a junction has no lane markings: its notional lanes are wider
         half = road.seg_half_width[segs] * np.where(internal, params.junction_lane_width_factor,
                                                     1.0)
@@ -203,12 +203,9 @@ def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
 
 
 def _internal(road: Road) -> np.ndarray:
-    """(n_lanes,) True for the lanes inside junctions (SUMO's internal lanes, ids ``:...``)."""
-    mask = getattr(road, "_internal_lanes", None)
-    if mask is None:
-        mask = np.array([lid.startswith(":") for lid in road.lane_ids], dtype=bool)
-        road._internal_lanes = mask
-    return mask
+    """``road.lane_internal``, under the name ``tests/slow_reference.py`` takes it by, until that
+    is replaced."""
+    return road.lane_internal
 
 
 def _stop_line_arc(road: Road) -> np.ndarray:
@@ -217,7 +214,7 @@ def _stop_line_arc(road: Road) -> np.ndarray:
     arc = getattr(road, "_stop_line_arcs", None)
     if arc is None:
         leads = np.array([bool(road.lane_links[i]) for i in range(len(road.lane_ids))], dtype=bool)
-        arc = np.where(leads & ~_internal(road), road.lane_length, np.inf)
+        arc = np.where(leads & ~road.lane_internal, road.lane_length, np.inf)
         road._stop_line_arcs = arc
     return arc
 

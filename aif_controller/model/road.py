@@ -105,26 +105,14 @@ class Road:
     """
 
     def __init__(self, net, source: str = "<net>"):
+        # Over 80 lines: one pass over the net's lanes fills a dozen lists that must stay
+        # aligned lane by lane and segment by segment (the junctions are read apart)
         self.source = source
         self.lane_ids: list[str] = []
         widths, internal, to_junction, links, offsets = [], [], [], [], []
         seg_a, seg_b, seg_lane, seg_s0 = [], [], [], []
-        self.junctions: list[Junction] = []
-        junction_index: dict[str, int] = {}
-        for node in net.getNodes():
-            shape = node.getShape()
-            if len(shape) >= 3:
-                area = shapely.Polygon([p[:2] for p in shape]).buffer(0)
-            else:
-                area = shapely.Point(node.getCoord()[:2]).buffer(1.0)
-            if area.is_empty:
-                continue
-            shapely.prepare(area)
-            c = np.array(node.getCoord()[:2], dtype=float)
-            xy = np.asarray(area.exterior.coords) if area.geom_type == "Polygon" else c[None]
-            radius = float(np.max(np.hypot(*(xy - c).T))) if len(xy) else 1.0
-            junction_index[node.getID()] = len(self.junctions)
-            self.junctions.append(Junction(node.getID(), c, radius, area))
+        self.junctions = _junctions(net)
+        junction_index = {j.id: k for k, j in enumerate(self.junctions)}
         # the junctions' circles as arrays, for the tests of every junction at once
         self._junction_centre = np.array([j.centre for j in self.junctions]).reshape(-1, 2)
         self._junction_radius = np.array([j.radius for j in self.junctions], dtype=float)
@@ -493,6 +481,26 @@ def _spread_bound(points) -> float:
     """An upper bound of :func:`_spread` (points not empty): the diagonal of their box."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     return float(np.hypot(hi[0] - lo[0], hi[1] - lo[1])) * (1.0 + 1e-9) + 1e-9
+
+
+def _junctions(net) -> list[Junction]:
+    """The junctions of ``net`` with an area: each node's shape (or a 1 m disc around a node
+    without one), prepared for point tests, and the circle around its centre that holds it."""
+    out = []
+    for node in net.getNodes():
+        shape = node.getShape()
+        if len(shape) >= 3:
+            area = shapely.Polygon([p[:2] for p in shape]).buffer(0)
+        else:
+            area = shapely.Point(node.getCoord()[:2]).buffer(1.0)
+        if area.is_empty:
+            continue
+        shapely.prepare(area)
+        c = np.array(node.getCoord()[:2], dtype=float)
+        xy = np.asarray(area.exterior.coords) if area.geom_type == "Polygon" else c[None]
+        radius = float(np.max(np.hypot(*(xy - c).T))) if len(xy) else 1.0
+        out.append(Junction(node.getID(), c, radius, area))
+    return out
 
 
 def _point_segment_distance(points, a, b, d, length):
