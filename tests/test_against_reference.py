@@ -119,14 +119,11 @@ CASES = [(net, row, cap, la) for net in NETS for row in (False, True)
          for cap in (1.0, P.norm_p_marginal, P.norm_p_gross) for la in (2.0, 0.0)]
 
 
-@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "stepwise"])
 @pytest.mark.parametrize("net,row,cap,lookahead", CASES)
-def test_candidates_and_transition_are_the_reference(net, row, cap, lookahead, one_call,
-                                                     monkeypatch):
+def test_candidates_and_transition_are_the_reference(net, row, cap, lookahead):
     """The norm-scored candidates and the drawn transition, from the same generator state,
     with and without a stop line, trusted, capped and no longer trusted, with and without
-    look-ahead, in one compiled call and step by step."""
-    prod.set_one_call(monkeypatch, one_call)
+    look-ahead."""
     road = road_of(net)
     params = replace(P, norm_lookahead=lookahead)
     rng = seeded("candidates", net, row, cap, lookahead)
@@ -146,12 +143,10 @@ def test_candidates_and_transition_are_the_reference(net, row, cap, lookahead, o
         np.testing.assert_allclose(t_new, t_ref, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "stepwise"])
 @pytest.mark.parametrize("net", list(NETS))
-def test_predict_is_the_reference(net, one_call, monkeypatch):
+def test_predict_is_the_reference(net):
     """Whole predictions over 8 steps, trusted, before a stop line, and no longer trusted (the
     held steering angle decays); the generator left where the reference leaves it."""
-    prod.set_one_call(monkeypatch, one_call)
     road = road_of(net)
     rng = seeded("predict", net)
     for row, cap in ((False, 1.0), (True, 1.0), (False, P.norm_p_gross)):
@@ -193,12 +188,10 @@ def test_compiled_generator_draws_numpys_numbers(seed):
 
 
 # -- kinematics and motor ---------------------------------------------------------------------
-@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "stepwise"])
 @pytest.mark.parametrize("ego", [False, True], ids=["other", "ego-grip"])
-def test_rollout_is_the_bicycle_step(ego, one_call, monkeypatch):
+def test_rollout_is_the_bicycle_step(ego):
     """Rollouts (the ego's with its tyres' grip, binding at speed) are H reference steps, and
     so is one step of the package's step function; controls beyond the limits too."""
-    prod.set_one_call(monkeypatch, one_call)
     rng = seeded("rollout", ego)
     grip = r_kin.EGO_GRIP if ego else math.inf
     bound = 0
@@ -410,12 +403,10 @@ def test_curvature_beyond_the_half_width_is_the_nearest_aligned_lanes():
         assert kappa[0] == pytest.approx(r_pref.lane_curvature(road, g), rel=1e-9), off
 
 
-@pytest.mark.parametrize("one_call", [True, False], ids=["one-call", "numpy-loop"])
 @pytest.mark.parametrize("net", list(NETS))
-def test_route_following_is_the_reference(net, one_call, monkeypatch):
+def test_route_following_is_the_reference(net):
     """The replan's route-following anchors (speed gains, swerves, braking), stepped together,
     are the reference's policies one by one."""
-    prod.set_one_call(monkeypatch, one_call)
     road = road_of(net)
     rng = seeded("route", net)
     gain = prod.ROUTE["speed_gain"]

@@ -17,9 +17,11 @@ from reference import collision as r_collision
 from reference.compare import close_single
 from reference import motor as r_motor
 from reference import prediction as r_pred
+from reference import preferences as r_pref
 from reference import route as r_route
 from reference import safety as r_safety
 from aif_controller.model import belief as bf
+from aif_controller.model.kinematics import LIMITS
 from aif_controller.model.norms import NormContext
 from aif_controller.model.params import resolve_params
 from aif_controller.model.road import Road
@@ -60,55 +62,25 @@ def ref_candidates(model, p, rng):
                              accel_decay=model.accel_decay, steer_decay=model.steer_decay)
 
 
-def ref_transition(model, p, rng):
-    """The reference's transition of the particles ``p`` under ``model``."""
-    return r_pred.transition(model.road, model.ctx, model.cap, p, rng, model.sigma_accel,
-                             model.sigma_steer_rate, model.params, steer_walk=model.steer_walk,
-                             accel_decay=model.accel_decay, steer_decay=model.steer_decay)
-
-
-@pytest.fixture(params=[True, False], ids=["one-call", "stepwise"])
-def one_call(request, monkeypatch):
-    """Both ways of ``belief``: the whole prediction (or update) in one compiled call, and
-    compiled steps around the slip angles of ``kernels.libm_slip`` (``kernels.ONE_CALL``)."""
+def test_a_generator_other_than_pcg64_is_refused():
     from aif_controller.model import kernels
-    monkeypatch.setattr(kernels, "ONE_CALL", request.param)
-    return request.param
+    with pytest.raises(TypeError, match="PCG64"):
+        kernels.pcg64_state(np.random.Generator(np.random.MT19937(0)))
 
 
-@pytest.mark.parametrize("net", list(NETS))
-@pytest.mark.parametrize("row", [False, True])
-def test_state_compliance_matches_numpy(net, row):
-    """The compliance of one state (``norms.state_compliance``, the trust cap) is
-    ``norms.compliance`` of it, for random states around random lanes (every value)."""
-    from aif_controller.model.norms import compliance, state_compliance
-
-    road = Road.from_net_file(NETS[net])
-    rng = np.random.default_rng(21 + row)
-    seen = set()
-    for _ in range(30):
-        p, ctx = random_case(road, rng, row)
-        want = compliance(road, ctx, p, P)
-        got = [state_compliance(road, ctx, s, P) for s in p]
-        np.testing.assert_array_equal(got, want)
-        seen |= set(want)
-    levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
-    # with a stop line the two norms multiply (docs/model.md, Transition model)
-    products = {a * b for a in levels for b in levels} if row else levels
-    assert levels <= seen <= products
-
-
-def test_without_the_ziggurat_tables_the_numpy_draws_run(monkeypatch):
-    # numba.np.random._constants is not public API: a numba without it falls back to the
-    # per-step kernels and numpy's own draws (docs/model.md, Implementation and speed)
+def test_without_the_ziggurat_tables_the_draws_say_so(monkeypatch):
+    # numba.np.random._constants is not public API: a numba without it cannot draw numpy's
+    # numbers, and says what to install (docs/model.md, Implementation and speed)
     from aif_controller.model import kernels
-    monkeypatch.setattr(kernels, "_zig", None)
-    assert kernels.pcg64_state(np.random.default_rng(0)) is None
+    monkeypatch.setattr(kernels.rng, "_zig", None)
+    with pytest.raises(RuntimeError, match="ziggurat"):
+        kernels.pcg64_state(np.random.default_rng(0))
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_collision_terms_match_the_reference(seed):
-    from aif_controller.model.planner import Other, collision_terms
+    from aif_controller.model.collision import collision_terms
+    from aif_controller.model.ego import Other
 
     rng = np.random.default_rng(seed)
     m, h, n = 20, 12, 30
@@ -157,8 +129,8 @@ def test_collision_terms_match_the_reference(seed):
 
 @pytest.mark.parametrize("grip", [False, True], ids=["free", "grip"])
 @pytest.mark.parametrize("shape", [(), (7,), (3, 4)])
-def test_rollout_matches_stepping(shape, grip, one_call):
-    """The rollout (one compiled call, or two around numpy's slip angles) is H steps of
+def test_rollout_matches_stepping(shape, grip):
+    """The rollout (one compiled call) is H steps of
     ``bicycle_step``, to the last bit, with the ego's grip (binding at speed) and without."""
     from aif_controller.model.kinematics import EGO_LIMITS, LIMITS, bicycle_step, rollout
 
@@ -189,7 +161,8 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
     from aif_controller.model import kernels
     from aif_controller.model.kinematics import EGO_LIMITS, bicycle_step
     from aif_controller.model.motor import MotorState
-    from aif_controller.model.planner import EgoModel, _executed_rollout, executed
+    from aif_controller.model.ego import EgoModel
+    from aif_controller.model.planner import executed, _executed_rollout
     from aif_controller.model.kinematics import rollout
 
     rng = np.random.default_rng(seed)
@@ -221,7 +194,7 @@ def test_executed_rollout_matches_the_motor_filter_and_stepping(seed, monkeypatc
 
 
 def test_within_is_the_wrapped_test():
-    """The lane term's alignment test without the remainder (``kernels._within``) is
+    """The lane term's alignment test without the remainder (``kernels.frame._within``) is
     ``abs(wrap_angle(d)) <= limit`` for every ``d``: at the limit to within 1e-16 of it, near
     3 and pi, beyond a turn, NaN and infinite."""
     from aif_controller.model import kernels
@@ -235,7 +208,7 @@ def test_within_is_the_wrapped_test():
                          [np.nan, np.inf, -np.inf, 2 * np.pi - ALIGNED, -2 * np.pi + ALIGNED]])
     ds = np.concatenate([ds, ds + 2 * np.pi, ds - 4 * np.pi])
     for limit in (ALIGNED, 0.0, 0.5):
-        got = [kernels._within(float(d), limit) for d in ds]
+        got = [kernels.frame._within(float(d), limit) for d in ds]
         with np.errstate(invalid="ignore"):  # the remainder of an infinite angle
             want = [bool(abs(wrap_angle(d)) <= limit) for d in ds]
         assert got == want
@@ -249,7 +222,8 @@ def test_route_lookup_by_blocks_is_the_plain_search(net):
     the route (the lowest index among samples as near, which the samples repeated twice
     make common), and the sharpest curve ahead within the reach."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import COS_ALIGNED, CURVE_DECEL, _route_samples
+    from aif_controller.model.anchors import CURVE_DECEL, _route_samples
+    from aif_controller.model.road import COS_ALIGNED
 
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(5)
@@ -321,7 +295,7 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
     :func:`kernels.gap_deficits` computes are those of every pair of the reference
     (``reference.safety``), to single precision's rounding, for steered and lane-curvature paths, far from the origin too, with particles
     grouped (many ego states) and not (few), up to 300 m ahead (the gap's bound skips them)."""
-    from aif_controller.model.planner import _safety_deficit
+    from reference.production import safety_deficit as _safety_deficit
 
     rng = np.random.default_rng(seed)
     ego, traj, bunch, kappa = safety_case(rng, m, far=far)
@@ -338,13 +312,14 @@ def test_safety_deficit_matches_every_pair(seed, m, far):
 @pytest.mark.parametrize("seed", range(4))
 def test_boxes_cull_no_pair_on_a_straight_path(seed):
     """On a straight path (curvature 0) the safety term culls a vehicle's particles by the
-    boxes of their groups in the frame of the step's axis (``kernels._box_near``): no particle
+    boxes of their groups in the frame of the step's axis (``kernels.safety._box_near``): no particle
     of a pair with a deficit or a contact among every pair of the reference is culled, for
     clouds elongated along random directions with their edges at the lateral reach, behind the
     ego and at the far end of the gap's bound, far from the origin too; most particles are
     culled, and both deficits and contacts are exercised."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import _ego_path, _particles, _safety_deficit
+    from aif_controller.model.safety import _ego_path, _particles
+    from reference.production import safety_deficit as _safety_deficit
 
     rng = np.random.default_rng(10 + seed)
     m, h, n = 40, 8, 40
@@ -389,8 +364,8 @@ def test_boxes_cull_no_pair_on_a_straight_path(seed):
                 row = (path.x0[i, k], path.y0[i, k], path.c[i, k], path.sn[i, k],
                        path.kappa[i, k], stop, np.float32(half_len), np.float32(half_wid),
                        np.float32(lateral), P.safety_min_gap, only)
-                nc = (0 if kernels._step_culled(step, k, *row)
-                      else kernels._row_candidates(size, members, grp, step, k, *row, cand, flag))
+                nc = (0 if kernels.safety._step_culled(step, k, *row)
+                      else kernels.safety._row_candidates(size, members, grp, step, k, *row, cand, flag))
                 kept = np.zeros(n, dtype=bool)
                 kept[cand[:nc]] = True
                 assert not (needed[i, k] & ~kept).any()
@@ -460,9 +435,9 @@ def test_on_road_tests_every_junction_near(net):
 
 def test_standstill_matches_numpy():
     """The collision's end of the trip in the safety term (:func:`kernels.standstill`) is the
-    numpy expression it replaced, to the last bit: signed zeros and NaN speeds too."""
+    reference's ``(1 - free) (speed_term(0) - speed_term(v))`` added element by element, to the
+    last bit: signed zeros and NaN speeds too."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import speed_term
 
     rng = np.random.default_rng(3)
     for v_des in (0.0, 8.0, 17.88, 30.0):
@@ -470,8 +445,9 @@ def test_standstill_matches_numpy():
         free = np.where(rng.random((50, 30)) < 0.5, 1.0, rng.random((50, 30)))
         g = rng.normal(0, 100, (50, 30)) * rng.choice([0.0, -0.0, 1.0], (50, 30))
         v[0, :3] = np.nan, np.inf, v_des
-        with np.errstate(invalid="ignore"):  # no contact times an infinite speed's term
-            want = g + (1.0 - free) * (speed_term(0.0, v_des, P) - speed_term(v, v_des, P))
+        st0 = r_pref.speed_term(0.0, v_des, P)
+        want = np.array([[gik + (1.0 - fik) * (st0 - r_pref.speed_term(vik, v_des, P))
+                          for gik, fik, vik in zip(*rows)] for rows in zip(g, free, v)])
         kernels.standstill(g, free, v, v_des, 2 * P.pref_sigma_speed ** 2,
                            P.pref_speed_quadratic_max)
         np.testing.assert_array_equal(g, want)
@@ -509,9 +485,7 @@ def test_safety_accumulation_matches_numpy(seed):
                 free0 = free0 * (1.0 - np.minimum(before @ w, 1.0))[:, None]
             kernels.safety_end(g, free, free0, traj,
                                np.zeros((0, h, 2)) if act is None else act, 15.0,
-                               2 * P.pref_sigma_speed ** 2, P.pref_speed_quadratic_max,
-                               2 * P.pref_sigma_accel ** 2, P.pref_accel_quadratic_max,
-                               2 * P.pref_sigma_steer_rate ** 2, P.pref_steer_rate_quadratic_max)
+                               P.kernel.comfort)
             np.testing.assert_array_equal(g, want)
             assert (free < 1).any() == contact
 
@@ -541,8 +515,9 @@ def test_knot_policies_match_numpy(knots):
 @pytest.mark.parametrize("seed", range(4))
 def test_touched_are_the_contacts(seed):
     """The particles a policy's first steps touch, from the pairs in contact alone
-    (``planner._touched``), are those with a contact among every pair of the reference."""
-    from aif_controller.model.planner import EgoModel, Other, _touched
+    (``safety._touched``), are those with a contact among every pair of the reference."""
+    from aif_controller.model.ego import EgoModel, Other
+    from aif_controller.model.safety import _touched
 
     rng = np.random.default_rng(seed)
     ego_traj, traj, bunch, _ = safety_case(rng, 1, h=12, n=40, far=40.0)
@@ -567,7 +542,8 @@ def test_safety_terms_match_the_reference(seed):
     reference's every pair (``reference.safety.safety_terms``), to single precision's rounding,
     for whole horizons and for the last step with particles already in contact before it, per
     policy or for all."""
-    from aif_controller.model.planner import Other, safety_terms
+    from aif_controller.model.ego import Other
+    from aif_controller.model.safety import safety_terms
 
     rng = np.random.default_rng(seed)
     m, h, n = 40, 10, 30
@@ -589,19 +565,19 @@ def test_safety_terms_match_the_reference(seed):
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("from_rows", [True, False], ids=["rows", "pairs"])
 def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
-    """The safety term's sums of one vehicle (``planner._safety_sums``), straight from the pairs
+    """The safety term's sums of one vehicle (``safety._safety_sums``), straight from the pairs
     (:func:`kernels.safety_rows`, :func:`kernels.safety_finish`) and from the kept pairs
     (:func:`kernels.safety_sums`), are those of the reference's every pair in a plain loop in
     particle order, to single precision's rounding: particles in contact before the first step or by then, deficits across
     0 and the full violation (``u = 1``), headings across every class of deceleration; the
     rows' undecided pairs and their decided ones both exercised."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import (Other, _ego_path, _near, _safety_sums,
-                                              _vehicle_particles)
+    from aif_controller.model.ego import Other
+    from aif_controller.model.safety import _ego_path, _near, _safety_sums, _vehicle_particles
 
     if from_rows and not kernels.cos_tol_holds():
         pytest.skip("numpy's single-precision cosine is not as accurate as safety_rows assumes")
-    monkeypatch.setattr(kernels, "_COS_TOL", from_rows)
+    monkeypatch.setattr(kernels.safety, "_COS_TOL", from_rows)
     rows = kernels.safety_rows
     calls = []
     monkeypatch.setattr(kernels, "safety_rows", lambda *a: calls.append(rows(*a)) or calls[-1])
@@ -655,10 +631,10 @@ def test_safety_sums_match_every_pair(seed, from_rows, monkeypatch):
 @pytest.mark.parametrize("seed", range(3))
 def test_ego_path_matches_numpy(seed):
     """The box of the ego's states (:func:`kernels.ego_box`) and the paths' curvatures
-    (``planner._path_circle``, the steering angle's only where off the route) are the
+    (``safety._path_circle``, the steering angle's only where off the route) are the
     reference's, to the last bit: NaN states, one policy, states all on the route, all off it and some."""
     from aif_controller.model import kernels
-    from aif_controller.model.planner import _path_circle
+    from aif_controller.model.safety import _path_circle
 
     rng = np.random.default_rng(seed)
     for m, h in ((1, 30), (40, 10), (100, 30)):
@@ -685,12 +661,12 @@ def test_ego_path_matches_numpy(seed):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_ego_path_casts_match_numpy(seed):
-    """The path arrays of ``planner._ego_path`` from one compiled pass (:func:`kernels.ego_path`,
+    """The path arrays of ``safety._ego_path`` from one compiled pass (:func:`kernels.ego_path`,
     the steering angle's curvature off the route in numpy) are those of the numpy casts and
-    ``planner._path_circle`` over (M, H, 1), to the last bit and in dtype: NaN states, a
+    ``safety._path_circle`` over (M, H, 1), to the last bit and in dtype: NaN states, a
     curvature of -0, one beyond single precision's range and ones at the straight test's
     bound of 1e-9 (in single precision), states all on the route, all off it and some."""
-    from aif_controller.model.planner import _ego_path, _path_circle
+    from aif_controller.model.safety import _ego_path, _path_circle
 
     rng = np.random.default_rng(seed)
     tol = np.float32(1e-9)
@@ -789,7 +765,7 @@ def test_cem_refit_matches_numpy(seed):
                     np.testing.assert_array_equal(np.signbit(got.reshape(shape)), np.signbit(w))
 
 def test_pair_path_on_a_straight_line_is_the_general_formula():
-    """On a straight line (curvature 0) :func:`kernels._pair_path` skips the hypot and the
+    """On a straight line (curvature 0) :func:`kernels.safety._pair_path` skips the hypot and the
     division: the same verdict, ``s`` and ``|d|`` as the general formula in single precision,
     for points on and off the path, behind the ego, and at infinite, huge and NaN offsets,
     where the general formula's ``0 * (x^2 + y^2)`` is NaN."""
@@ -805,7 +781,7 @@ def test_pair_path_on_a_straight_line_is_the_general_formula():
     for ax, ay, th in ((0.0, 0.0, 0.0), (1.5, -2.0, 0.7), (-3.0, 1.0, -2.9)):
         cc, ss = f32(np.cos(th)), f32(np.sin(th))
         for j in range(pts.shape[1]):
-            got = kernels._pair_path(pts, 0, j, f32(ax), f32(ay), cc, ss, f32(0.0), True,
+            got = kernels.safety._pair_path(pts, 0, j, f32(ax), f32(ay), cc, ss, f32(0.0), True,
                                      lateral, neg_half_len)
             with np.errstate(all="ignore"):
                 dx, dy = pts[0, j, 0] - f32(ax), pts[0, j, 1] - f32(ay)
@@ -849,9 +825,10 @@ def test_near_box_matches_numpy():
 
 def test_particles_of_a_slice_are_the_sliced_ones():
     """A vehicle's particles as the safety term reads them at some horizon steps
-    (``planner._vehicle_particles``, sliced from the whole horizon) are those computed from
+    (``safety._vehicle_particles``, sliced from the whole horizon) are those computed from
     the predictions at those steps alone."""
-    from aif_controller.model.planner import Other, _particles, _vehicle_particles
+    from aif_controller.model.ego import Other
+    from aif_controller.model.safety import _particles, _vehicle_particles
 
     rng = np.random.default_rng(6)
     traj = rng.normal(0, 20, (30, 12, 7))
@@ -871,11 +848,11 @@ def test_particles_of_a_slice_are_the_sliced_ones():
 
 @pytest.mark.parametrize("single", [True, False])
 def test_lane_bounds_decide_as_the_states(single):
-    """The bounds that score a candidate without its states (``kernels._lane_bounds``) against
+    """The bounds that score a candidate without its states (``kernels.norms._lane_bounds``) against
     the plain scores of those states (``reference.prediction.candidates``): every value they decide
     is the plain one; with one segment in reach they decide compliant, marginal and gross
     candidates (most of them), with more only compliant ones. The same from the steering
-    angles, the slip angles bounded without a library call (``kernels._slip_bound``): nearly
+    angles, the slip angles bounded without a library call (``kernels.norms._slip_bound``): nearly
     as many decided."""
     from aif_controller.model import kernels
 
@@ -901,10 +878,14 @@ def test_lane_bounds_decide_as_the_states(single):
         model = bf.Transition(road, ctx, 1.0, 1.5, 0.1, params, steer_walk=False)
         seed = int(rng.integers(2**32))
         _, want = ref_candidates(model, p, np.random.default_rng(seed))
-        z, _ = kernels.draw_normals(np.random.default_rng(seed), n, P.norm_candidates, 1, False)
-        a, _, d1, beta = bf._controls(model, p, z[0])
-        args = model.kernel_args
-        dt, la_dt, n_la, length, width = args[:5]
+        # the reference's draws: numpy's normals (2, P, M); no stop line, so no norm action
+        z = np.random.default_rng(seed).standard_normal((2, n, P.norm_candidates))
+        a, _, d1 = kernels.controls(p, z, *bf._control_args(model), params.dt,
+                                    LIMITS.accel, LIMITS.steer_rate, LIMITS.steer)
+        beta = kernels.libm_slip(d1)
+        norms, vehicle = model.params.kernel.norms, model.vehicle
+        dt, la_dt, n_la, length, width = (norms.dt, norms.la_dt, norms.n_la, vehicle.length,
+                                          vehicle.width)
         q = np.empty(a.shape[1])
         seg = road.seg_rows(np.array([k]))[0]
         for i in range(n):
@@ -912,14 +893,14 @@ def test_lane_bounds_decide_as_the_states(single):
             c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
             frame = (rx * seg[2] + ry * seg[3], ry * seg[2] - rx * seg[3],
                      np.arctan2(s * seg[2] - c * seg[3], c * seg[2] + s * seg[3]), p[i, 3])
-            kernels._lane_bounds(*frame, a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
+            kernels.norms._lane_bounds(*frame, a[i], beta[i], dt, la_dt, n_la, length, width, seg[4],
                                  seg[5], single, params.norm_p_marginal, params.norm_p_gross, q)
             ok = q >= 0
             np.testing.assert_array_equal(q[ok], want[i, ok])
             decided += int(ok.sum())
             values |= set(q[ok])
             q2 = np.empty_like(q)
-            kernels._lane_bounds(*frame, a[i], d1[i], dt, la_dt, n_la, length, width, seg[4],
+            kernels.norms._lane_bounds(*frame, a[i], d1[i], dt, la_dt, n_la, length, width, seg[4],
                                  seg[5], single, params.norm_p_marginal, params.norm_p_gross, q2,
                                  True)
             np.testing.assert_array_equal(q2[q2 >= 0], want[i, q2 >= 0])
@@ -930,14 +911,14 @@ def test_lane_bounds_decide_as_the_states(single):
 
 
 def test_slip_bound_bounds_the_slip_angle():
-    """``kernels._slip_bound`` against the slip angle, over every steering angle."""
+    """``kernels.norms._slip_bound`` against the slip angle, over every steering angle."""
     from aif_controller.model import kernels
     d = np.concatenate([np.linspace(-0.6, 0.6, 200001), np.geomspace(1e-12, 0.6, 5000)])
     want = kernels.libm_slip(d)
     for x, w in zip(d, want):
-        b, eps = kernels._slip_bound(x)
+        b, eps = kernels.norms._slip_bound(x)
         assert abs(b - w) <= eps
-        b, eps = kernels._slip_bound(-x)
+        b, eps = kernels.norms._slip_bound(-x)
         assert abs(b + w) <= eps
 
 
@@ -965,11 +946,6 @@ def stop_line_case(road: Road, rng: np.random.Generator, n: int = 40):
     return p, ctx
 
 
-#: the names of ``Transition.kernel_args``
-KERNEL_ARGS = ("dt", "la", "n_la", "length", "width", "seg", "row", "row_s0", "stop_s",
-               "cos_al", "comfort", "max_decel", "pm", "pg", "cap", "a_max")
-
-
 def stop_line_models(seed: int, n: int):
     """60 :func:`stop_line_case` cases on the crossing net: the generator (its draws go on in
     the test), the particles and the kernels' arguments by name."""
@@ -977,16 +953,21 @@ def stop_line_models(seed: int, n: int):
     rng = np.random.default_rng(seed)
     for _ in range(60):
         p, ctx = stop_line_case(road, rng, n=n)
-        args = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P).kernel_args
-        yield rng, p, SimpleNamespace(**dict(zip(KERNEL_ARGS, args)))
+        model = bf.Transition(road, ctx, 1.0, 1.5, 0.3, P)
+        nm, v = P.kernel.norms, model.vehicle
+        yield rng, p, SimpleNamespace(
+            dt=nm.dt, la=nm.la_dt, n_la=nm.n_la, length=v.length, width=v.width, seg=v.seg,
+            row=v.row, row_s0=v.row_s0, stop_s=v.stop_s, cos_al=nm.cos_aligned,
+            comfort=nm.comfort, max_decel=nm.max_decel, pm=nm.p_marg, pg=nm.p_gross, cap=v.cap,
+            a_max=nm.a_max)
 
 
 @pytest.mark.parametrize("net", list(NETS))
-def test_scores_before_a_stop_line_match_the_reference(net, one_call):
+def test_scores_before_a_stop_line_match_the_reference(net):
     """Near a stop line the compiled scores decide the right of way from approximate states
     and leave whole candidates to the lane's bounds where the line cannot lower them
-    (``kernels._row_decide``, ``kernels._row_free``): the same scores as the reference's,
-    and the same states to 1e-12, with every product of the two norms."""
+    (``kernels.norms._row_decide``, ``kernels.norms._row_free``): the same scores as the
+    reference's, and the same states to 1e-12, with every product of the two norms."""
     road = Road.from_net_file(NETS[net])
     rng = np.random.default_rng(zlib.crc32(net.encode()) + 5)
     scores = set()
@@ -999,16 +980,13 @@ def test_scores_before_a_stop_line_match_the_reference(net, one_call):
         s_new, sc_new = bf.candidates(model, p, np.random.default_rng(seed))
         np.testing.assert_allclose(s_new, s_ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(sc_new, sc_ref)
-        np.testing.assert_allclose(bf.transition(model, p, np.random.default_rng(seed)),
-                                   ref_transition(model, p, np.random.default_rng(seed)),
-                                   rtol=1e-12, atol=1e-12)
         scores |= set(np.unique(sc_ref))
     levels = {1.0, P.norm_p_marginal, P.norm_p_gross}
     assert {a * b for a in levels for b in levels} <= scores | {P.norm_p_gross ** 2}
 
 
 def test_row_decide_is_the_right_of_way_of_every_nearby_position():
-    """``kernels._row_decide`` of a position, where it decides, is ``_row_p`` of every position
+    """``kernels.norms._row_decide`` of a position, where it decides, is ``_row_p`` of every position
     within ``POS_TOL`` of it; and it decides most positions (not only the far ones)."""
     from aif_controller.model import kernels as K
 
@@ -1017,21 +995,21 @@ def test_row_decide_is_the_right_of_way_of_every_nearby_position():
     for rng, p, k in stop_line_models(11, 20):
         args = (k.row, k.row_s0, k.stop_s, k.length, k.comfort, k.max_decel, k.pm, k.pg)
         for x, y, _th, v, *_ in p:
-            got = K._row_decide(x, y, v, *args)
+            got = K.norms._row_decide(x, y, v, *args)
             total += 1
             if got < 0:
                 continue
             decided += 1
             seen.add(got)
-            for dx, dy in rng.uniform(-K.POS_TOL, K.POS_TOL, (8, 2)):
-                assert K._row_p(x + dx, y + dy, v, *args) == got
+            for dx, dy in rng.uniform(-K.norms.POS_TOL, K.norms.POS_TOL, (8, 2)):
+                assert K.norms._row_p(x + dx, y + dy, v, *args) == got
     assert decided > 0.95 * total
     assert seen == {1.0, P.norm_p_marginal, P.norm_p_gross}
 
 
 def test_row_free_candidates_stay_at_one():
-    """Every judged state of a candidate that ``kernels._row_free`` leaves to the lane alone has
-    the right of way's value 1 (its states stepped as ``kernels._score_exact`` steps them, in
+    """Every judged state of a candidate that ``kernels.norms._row_free`` leaves to the lane alone has
+    the right of way's value 1 (its states stepped as ``kernels.norms._score_exact`` steps them, in
     any direction); and some candidates near the line are not free."""
     from aif_controller.model import kernels as K
 
@@ -1042,7 +1020,7 @@ def test_row_free_candidates_stay_at_one():
         for x, y, th, v, *_ in p:
             a = rng.uniform(-a_max, a_max, 16)
             free = np.empty(16, dtype=bool)
-            n_free += K._row_free(x, y, v, a, dt, la, n_la, k.row, k.row_s0, k.stop_s,
+            n_free += K.norms._row_free(x, y, v, a, dt, la, n_la, k.row, k.row_s0, k.stop_s,
                                   k.length, k.comfort, np.empty(len(k.row) + 1), free)
             n_all += 16
             for aj, ok in zip(a, free):
@@ -1055,5 +1033,5 @@ def test_row_free_candidates_stay_at_one():
                     if step:
                         vs = max(vs + la * aj, 0.0)
                         xs, ys = xs + la * vs * np.cos(heading), ys + la * vs * np.sin(heading)
-                    assert K._row_p(xs, ys, vs, *args) == 1.0
+                    assert K.norms._row_p(xs, ys, vs, *args) == 1.0
     assert 0.1 * n_all < n_free < 0.9 * n_all

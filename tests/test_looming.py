@@ -12,7 +12,7 @@ import pytest
 from aif_controller.model import looming as lm
 from aif_controller.model.driver import Driver, Percept
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import Other
+from aif_controller.model.ego import Other
 from aif_controller.model.road import Road
 from reference import looming as r_looming
 

@@ -9,11 +9,13 @@ import shapely
 
 from aif_controller.model import belief as bf
 from aif_controller.model.driver import Driver, Percept
-from aif_controller.model.norms import NormContext, compliance, norm_context
+from aif_controller.model.norms import NormContext, norm_context, state_compliance
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (EgoModel, Other, _lane_rows, _route_track,
-                                          collision_terms, evaluate, extend_reference,
-                                          share_segment_arrays)
+from aif_controller.model.anchors import _route_track
+from aif_controller.model.collision import collision_terms
+from aif_controller.model.ego import EgoModel, Other, share_segment_arrays
+from aif_controller.model.planner import evaluate, extend_reference
+from aif_controller.model.preferences import _lane_rows
 from aif_controller.model.road import Road
 from reference.geometry import box_corners, boxes_overlap
 
@@ -42,7 +44,7 @@ def test_particle_filter_tracks_constant_velocity(road):
         truth = truth + np.array([-17.88 * P.dt, 0, 0, 0])
         obs = bf.observe(truth, P, obs_rng)
         ctx = norm_context(road, obs, 4.2, 1.72, ego, {}, 130.0)
-        cap = float(compliance(road, ctx, obs[None], P)[0])
+        cap = state_compliance(road, ctx, obs, P)
         if b is None:
             b = bf.init_belief(obs, P, rng, 4.2, 1.72)
         else:
@@ -70,7 +72,7 @@ def test_all_weights_underflow_resets_without_nan(road):
 def _predict(road, obs, ego, seed=0):
     rng = np.random.default_rng(seed)
     ctx = norm_context(road, obs, 4.2, 1.72, ego, {}, 130.0)
-    cap = float(compliance(road, ctx, obs[None], P)[0])
+    cap = state_compliance(road, ctx, obs, P)
     b = bf.init_belief(obs, P, rng, 4.2, 1.72)
     return cap, bf.predict(b, road, ctx, cap, P.horizon, P, rng)
 
@@ -96,7 +98,7 @@ def test_compliance_matches_a_shapely_reference(road):
                    rng.choice([0.0, np.pi], 400) + rng.normal(0, 0.2, 400), np.full(400, 10.0)]
     # every lane of the road scored (norm_context keeps only the lanes ahead of one vehicle)
     ctx = NormContext(np.arange(len(road.seg_a)), np.zeros(0, dtype=int), 0.0, 4.2, 1.72)
-    fast = compliance(road, ctx, states, P)
+    fast = [state_compliance(road, ctx, s, P) for s in states]
     east = shapely.box(-600, -3.65, 1000, 0.0)
     west = shapely.box(-600, 0.0, 1000, 3.65)
     for s, f in zip(states, fast):
@@ -369,7 +371,8 @@ def test_the_route_end_is_a_line_across_its_last_edge_at_the_arrival_position():
 
 
 def test_no_preference_counts_once_a_predicted_trip_has_ended():
-    from aif_controller.model.planner import EgoModel, arrived, evaluate
+    from aif_controller.model.ego import EgoModel
+    from aif_controller.model.planner import arrived, evaluate
     from aif_controller.model.road import Road
     road = Road.from_net_file(ROOT / "sumo_nets" / "priority_crossing" / "priority_crossing.net.xml")
     near = road.segments_near(np.array([-30.0, -1.75]), 80.0)

@@ -10,10 +10,14 @@ import numpy as np
 import pytest
 
 from aif_controller.model.params import resolve_params
-from aif_controller.model.planner import (STARTING_ACCEL, EgoModel, Other, cem_replan, collision_terms,
-                                          curve_speed, ego_terms, evaluate, holds, lane_term,
-                                          route_following, route_offset, safety_deficit,
-                                          safety_terms, speed_term)
+from aif_controller.model.anchors import holds, route_following, route_offset
+from aif_controller.model.collision import collision_terms
+from aif_controller.model.ego import EgoModel, Other
+from aif_controller.model.planner import cem_replan, evaluate
+from aif_controller.model import kernels
+from aif_controller.model.preferences import curve_speed, ego_terms, lane_term, STARTING_ACCEL
+from aif_controller.model.safety import safety_terms
+from reference.production import safety_deficit
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
 
@@ -148,6 +152,11 @@ def test_every_term_of_the_preference_prior_by_hand(road):
     # 5 m/s, the excess beyond; standing still costs as much as anywhere
     v_c = float(curve_speed(0.1, P))
     assert v_c == pytest.approx(5.0)
+    comfort = P.kernel.comfort
+
+    def speed_term(v, v_des, _params, v_curve=np.inf):  # the kernels' speed term of one speed
+        return kernels.preferences._speed(v, v_des, float(v_curve), comfort.sigma2_v, comfort.q_v)
+
     assert float(speed_term(5.0, 15.0, P, v_c)) == pytest.approx(-100 / (2 * 0.5 ** 2))
     assert float(speed_term(7.0, 15.0, P, v_c)) == pytest.approx(-(100 + 4) / (2 * 0.5 ** 2))
     assert float(speed_term(0.0, 15.0, P, v_c)) == pytest.approx(float(speed_term(0.0, 15.0, P)))

@@ -22,9 +22,11 @@ from . import motor
 from .emotion import ValenceTracker, arousal, circumplex, kinematic_arousal
 from .norms import norm_context, state_compliance
 from .params import Params
-from .planner import (EgoModel, Other, cem_replan, collision_terms, ego_terms, epistemic_value,
-                      evaluate, extend_reference, relax_reference, safety_terms,
-                      share_segment_arrays)
+from .collision import collision_terms
+from .ego import EgoModel, Other, share_segment_arrays
+from .planner import cem_replan, epistemic_value, evaluate, extend_reference, relax_reference
+from .preferences import ego_terms
+from .safety import safety_terms
 from .road import Road
 from .rules import Rules, Seen
 
@@ -155,7 +157,11 @@ class Driver:
     # -- the planning step -----------------------------------------------------------------------
     def step(self, step: int, ego_state, percepts: list[Percept], signals=None) -> StepResult:
         """``signals``: live traffic-light link states, (incoming lane, outgoing lane) -> SUMO
-        signal character (see ``docs/model.md``, Traffic rules)."""
+        signal character (see ``docs/model.md``, Traffic rules).
+
+        Over 80 lines: the planning step's stages in their order (perception, rules, the ego's
+        model, the reference, the replan, the chosen action and the emotion), each a call; it is
+        not yet split into one function per stage."""
         p = self.p
         ego_state = np.asarray(ego_state, float)
         others, resets, caps = self._perceive(step, ego_state, percepts, signals or {})

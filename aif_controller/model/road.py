@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from . import kernels
-
+from .kernels.frame import lane_foot_arrays
 from .kinematics import wrap_angle
 
 #: lanes whose ends have no connection are extended by this much (m), so that the road does not
@@ -105,26 +105,14 @@ class Road:
     """
 
     def __init__(self, net, source: str = "<net>"):
+        # Over 80 lines: one pass over the net's lanes fills a dozen lists that must stay
+        # aligned lane by lane and segment by segment (the junctions are read apart)
         self.source = source
         self.lane_ids: list[str] = []
         widths, internal, to_junction, links, offsets = [], [], [], [], []
         seg_a, seg_b, seg_lane, seg_s0 = [], [], [], []
-        self.junctions: list[Junction] = []
-        junction_index: dict[str, int] = {}
-        for node in net.getNodes():
-            shape = node.getShape()
-            if len(shape) >= 3:
-                area = shapely.Polygon([p[:2] for p in shape]).buffer(0)
-            else:
-                area = shapely.Point(node.getCoord()[:2]).buffer(1.0)
-            if area.is_empty:
-                continue
-            shapely.prepare(area)
-            c = np.array(node.getCoord()[:2], dtype=float)
-            xy = np.asarray(area.exterior.coords) if area.geom_type == "Polygon" else c[None]
-            radius = float(np.max(np.hypot(*(xy - c).T))) if len(xy) else 1.0
-            junction_index[node.getID()] = len(self.junctions)
-            self.junctions.append(Junction(node.getID(), c, radius, area))
+        self.junctions = _junctions(net)
+        junction_index = {j.id: k for k, j in enumerate(self.junctions)}
         # the junctions' circles as arrays, for the tests of every junction at once
         self._junction_centre = np.array([j.centre for j in self.junctions]).reshape(-1, 2)
         self._junction_radius = np.array([j.radius for j in self.junctions], dtype=float)
@@ -252,15 +240,10 @@ class Road:
         """
         pts = np.asarray(points, float)
         a, d, length = self.seg_a[segs], self.seg_dir[segs], self.seg_len[segs]
-        rx = pts[:, 0, None] - a[None, :, 0]  # (N, K)
-        ry = pts[:, 1, None] - a[None, :, 1]
-        proj = rx * d[None, :, 0] + ry * d[None, :, 1]
-        t = np.clip(proj, 0.0, length[None])
-        if kappa is None:
-            # |rel - t d|^2 = |rel|^2 - 2 t proj + t^2
-            dist2 = np.maximum(rx * rx + ry * ry - t * (2.0 * proj - t), 0.0)
-        else:
-            left = ry * d[None, :, 0] - rx * d[None, :, 1]
+        proj, t, left, _, dist2 = lane_foot_arrays(  # (N, K) each
+            pts[:, 0, None], pts[:, 1, None], a[None, :, 0], a[None, :, 1], d[None, :, 0],
+            d[None, :, 1], length[None])
+        if kappa is not None:
             lat = left + 0.5 * np.asarray(kappa, float)[None] * t * (length[None] - t)
             dist2 = (proj - t) ** 2 + lat * lat
         return np.sqrt(dist2), self.seg_s0[segs][None] + t
@@ -500,8 +483,29 @@ def _spread_bound(points) -> float:
     return float(np.hypot(hi[0] - lo[0], hi[1] - lo[1])) * (1.0 + 1e-9) + 1e-9
 
 
+def _junctions(net) -> list[Junction]:
+    """The junctions of ``net`` with an area: each node's shape (or a 1 m disc around a node
+    without one), prepared for point tests, and the circle around its centre that holds it."""
+    out = []
+    for node in net.getNodes():
+        shape = node.getShape()
+        if len(shape) >= 3:
+            area = shapely.Polygon([p[:2] for p in shape]).buffer(0)
+        else:
+            area = shapely.Point(node.getCoord()[:2]).buffer(1.0)
+        if area.is_empty:
+            continue
+        shapely.prepare(area)
+        c = np.array(node.getCoord()[:2], dtype=float)
+        xy = np.asarray(area.exterior.coords) if area.geom_type == "Polygon" else c[None]
+        radius = float(np.max(np.hypot(*(xy - c).T))) if len(xy) else 1.0
+        out.append(Junction(node.getID(), c, radius, area))
+    return out
+
+
 def _point_segment_distance(points, a, b, d, length):
     rel = points[:, None, :] - a[None]
-    t = np.clip(np.einsum("nkj,kj->nk", rel, d), 0.0, length)
+    t = lane_foot_arrays(points[:, 0, None], points[:, 1, None], a[None, :, 0], a[None, :, 1],
+                         d[None, :, 0], d[None, :, 1], length)[1]
     diff = rel - t[..., None] * d[None]
     return np.hypot(diff[..., 0], diff[..., 1])

@@ -5,19 +5,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from aif_controller.model import anchors as _anchors
 from aif_controller.model import belief as _belief
+from aif_controller.model import collision as _collision
+from aif_controller.model import ego as _ego
 from aif_controller.model import kernels as _kernels
 from aif_controller.model import kinematics as _kinematics
 from aif_controller.model import looming as _looming
 from aif_controller.model import motor as _motor
 from aif_controller.model import norms as _norms
 from aif_controller.model import planner as _planner
+from aif_controller.model import preferences as _preferences
+from aif_controller.model import safety as _safety
 from aif_controller.model.params import resolve_params
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
 
 #: the records the references read and the tests build
-Other, EgoModel, NormContext, MotorState = (_planner.Other, _planner.EgoModel, _norms.NormContext,
+Other, EgoModel, NormContext, MotorState = (_ego.Other, _ego.EgoModel, _norms.NormContext,
                                             _motor.MotorState)
 
 
@@ -80,7 +85,14 @@ def candidates(model, particles, rng):
 
 
 def transition(model, particles, rng):
-    return _belief.transition(model, particles, rng)
+    """One norm-conditioned step (P, 7): the package's one transition, a prediction of one
+    step with the model's walk."""
+    st = _kernels.pcg64_state(rng)
+    out = _kernels.predict(np.ascontiguousarray(particles, dtype=float), st, 1,
+                           _belief._control_args(model), model.params.kernel.norms,
+                           model.vehicle)
+    _kernels.set_pcg64_state(rng, st)
+    return out[:, 0]
 
 
 def predict(particles, road, ctx, cap, horizon, params, rng, length, width):
@@ -100,17 +112,12 @@ def pcg64_draws(rng, n, m, steps, uniforms):
     return z, u
 
 
-def set_one_call(monkeypatch, on: bool) -> None:
-    """Both ways of the belief: the whole prediction in one compiled call, or step by step."""
-    monkeypatch.setattr(_kernels, "ONE_CALL", on)
-
-
 # -- preferences, collision, safety -----------------------------------------------------------
 def ego_model(road, length, width, v_des, route_segs, road_segs, stop=None, off_route=None,
               pedals=None):
     kw = {} if pedals is None else {"pedals": pedals}
-    return _planner.EgoModel(road, length, width, v_des, route_segs, road_segs, stop,
-                             off_route=off_route, **kw)
+    return _ego.EgoModel(road, length, width, v_des, route_segs, road_segs, stop,
+                         off_route=off_route, **kw)
 
 
 def stop_line(point, direction, reason):
@@ -119,35 +126,44 @@ def stop_line(point, direction, reason):
 
 
 def other(name, traj, weights, length, width):
-    return _planner.Other(name, traj, weights, length, width)
+    return _ego.Other(name, traj, weights, length, width)
 
 
 def lane_term(ego, states, params, accel=None):
     """The lane, junction-standing and off-road terms (N,) and the route lane's curvature."""
-    return _planner.lane_term(ego, states, params, accel=accel)
+    return _preferences.lane_term(ego, states, params, accel=accel)
 
 
 def ego_terms(ego, states, actions, params, speed_weight=1.0):
     """The ego terms (...,) and the route lane's curvature (...,)."""
-    return _planner._ego_terms(ego, states, actions, params, speed_weight)
+    return _preferences._ego_terms(ego, states, actions, params, speed_weight)
 
 
 def collision_terms(ego_traj, ego_len, ego_wid, others, params, step_slice=slice(None),
                     already=None):
-    return _planner.collision_terms(ego_traj, ego_len, ego_wid, others, params, step_slice,
-                                    already)
+    return _collision.collision_terms(ego_traj, ego_len, ego_wid, others, params, step_slice,
+                                      already)
 
 
 def safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params, kappa=None):
-    """Deficits and contacts (M, H, P) of every pair."""
-    return _planner._safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params,
-                                    kappa)
+    """Deficits (float32) and contacts (M, H, P) of every pair of ego states (M, H, 5) and
+    particles ``traj`` (P, H, >= 4), scattered from the pairs the planner's test keeps."""
+    mi, hi, j, dv, cv = _safety._safety_pairs(
+        _safety._ego_path(ego_traj, ego_len, params, kappa), ego_len, ego_wid,
+        _safety._particles(traj, len(ego_traj), params), o_len, o_wid, params)
+    m, h, n = ego_traj.shape[0], ego_traj.shape[1], len(traj)
+    deficit = np.zeros((m, h, n), dtype=np.float32)
+    contact = np.zeros((m, h, n), dtype=bool)
+    flat = (mi * h + hi) * n + j
+    deficit.reshape(-1)[flat] = dv
+    contact.reshape(-1)[flat] = cv
+    return deficit, contact
 
 
 def safety_terms(ego_traj, ego_len, ego_wid, v_des, others, params, step_slice=slice(None),
                  collided=None, kappa=None):
-    return _planner.safety_terms(ego_traj, ego_len, ego_wid, v_des, others, params, step_slice,
-                                 collided, kappa)
+    return _safety.safety_terms(ego_traj, ego_len, ego_wid, v_des, others, params, step_slice,
+                                collided, kappa)
 
 
 def evaluate(state, policies, ego, others, g_epist, params):
@@ -159,10 +175,10 @@ def evaluate(state, policies, ego, others, g_epist, params):
 # -- route following, search, looming ---------------------------------------------------------
 def route_following(state, ego, params, specs):
     """Policies (A, H, 2) of specs ``(gain, offset, brake)``."""
-    return _planner.route_following_many(state, ego, params, specs)
+    return _anchors.route_following_many(state, ego, params, specs)
 
 
-ROUTE = dict(speed_gain=_planner.SPEED_GAIN, brake_anchors=_planner.BRAKE_ANCHORS)
+ROUTE = dict(speed_gain=_anchors.SPEED_GAIN, brake_anchors=_anchors.BRAKE_ANCHORS)
 
 
 def knot_policies(reference, knots, z, horizon):
