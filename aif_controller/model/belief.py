@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from .kinematics import LIMITS, wrap_angle
-from .norms import NormContext, stop_gap
+from .kinematics import wrap_angle
+from .norms import NormContext
 from .params import DriverParams
 from .road import Road
 
@@ -136,22 +136,6 @@ def _control_args(model: Transition) -> tuple:
     :func:`.kernels.predict` take them."""
     return (float(model.sigma_accel), float(model.sigma_steer_rate), bool(model.steer_walk),
             float(model.accel_decay), float(model.steer_decay))
-
-
-def norm_action(model: Transition, particles, a) -> None:
-    """Where the vehicle owes a stop line (``ctx.row_segs``), set the first candidate's
-    acceleration ``a[:, 0]`` (P, M) to the norm's own action instead of a draw: the constant
-    deceleration ``v^2 / (2 gap)`` that stops it at the line (docs/model.md, "Transition
-    model"). The walk moves a predicted acceleration by about 0.3 m/s^2 per step, so once the
-    norm asked for braking no drawn candidate could comply, every one scored alike, and the
-    prediction ran the line. The kernels compute it as ``kernels.prediction._norm_action``;
-    this numpy form serves ``tests/slow_reference.py`` until that is replaced."""
-    if not len(model.ctx.row_segs) or not float(model.cap) > model.params.norm_p_gross:
-        return
-    gap = stop_gap(model.road, model.ctx, particles)
-    v = np.maximum(particles[:, 3], 0.0)
-    ahead = gap > 0
-    a[ahead, 0] = np.maximum(-v[ahead] ** 2 / (2.0 * gap[ahead]), -LIMITS.accel)
 
 
 def _pick(weights, rng: np.random.Generator) -> np.ndarray:

@@ -10,16 +10,6 @@ from .ego import Other
 from .params import DriverParams
 
 
-def ego_boxes(traj, length: float, width: float) -> np.ndarray:
-    """Footprint boxes (..., 5) of states (..., 5). (Serves ``tests/slow_reference.py``
-    until that is replaced.)"""
-    box = np.empty(traj.shape[:-1] + (5,))
-    box[..., :3] = traj[..., :3]
-    box[..., 3] = length
-    box[..., 4] = width
-    return box
-
-
 def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other],
                     params: DriverParams, step_slice=slice(None), already=None):
     """Collision part of ``g_prag`` (M, h) and per-vehicle hit masks (M, P).

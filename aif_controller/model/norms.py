@@ -108,63 +108,12 @@ def _ego_approaches(road: Road, j: int, ego_state) -> bool:
     return bool(rel @ heading > 0 or dist < jn.radius + 2.5)
 
 
-def compliance(road: Road, ctx: NormContext, states, params: DriverParams) -> np.ndarray:
-    """``p_n`` of states (N, >=4) of one vehicle: (N,) values in {1, marginal, gross}."""
-    states = np.asarray(states, float)
-    pts = states[:, :2]
-    p_gross, p_marg = params.norm_p_gross, params.norm_p_marginal
-    segs = road.segments_in_box(ctx.segs, pts.min(axis=0), pts.max(axis=0))
-    if len(segs) == 0:
-        return np.full(len(states), p_gross)
-    dist, _ = road.frame(pts, segs)
-    half = road.seg_half_width[segs][None]
-    # sine and cosine of the heading relative to each segment, from unit vectors (no wrapping)
-    c, s = np.cos(states[:, 2, None]), np.sin(states[:, 2, None])
-    dx, dy = road.seg_dir[segs, 0][None], road.seg_dir[segs, 1][None]
-    cos_rel = c * dx + s * dy
-    sin_rel = s * dx - c * dy
-    aligned = cos_rel >= COS_ALIGNED
-    centre_in = aligned & (dist <= half)
-    across = 0.5 * ctx.length * np.abs(sin_rel) + 0.5 * ctx.width * np.abs(cos_rel)
-    foot_in = centre_in & (dist + across <= half)
-    p = np.where(foot_in.any(axis=1), 1.0, np.where(centre_in.any(axis=1), p_marg, p_gross))
-    if len(ctx.row_segs):
-        p = p * right_of_way(road, ctx, states, params)
-    return p
-
-
 def state_compliance(road: Road, ctx: NormContext, state, params: DriverParams) -> float:
-    """:func:`compliance` of one state (>= 4,), computed by :func:`.kernels.state_compliance`
-    (the arithmetic of :func:`compliance` operation for operation)."""
+    """The norm compliance ``p_n`` of one state (>= 4,) of a vehicle in its norm context
+    (docs/model.md, "Transition model"), computed by :func:`.kernels.state_compliance`."""
     seg, row, row_s0 = ctx.arrays(road)
     return float(kernels.state_compliance(
         float(state[0]), float(state[1]), float(state[2]), float(state[3]), seg, row, row_s0,
         float(ctx.stop_s), float(ctx.length), float(ctx.width), COS_ALIGNED,
         float(params.row_comfort_decel), float(params.row_max_decel),
         float(params.norm_p_marginal), float(params.norm_p_gross)))
-
-
-def stop_gap(road: Road, ctx: NormContext, states) -> np.ndarray:
-    """Distance (N,) from the fronts of states (N, >=2) on their approach lane to its stop line
-    (negative past it); ``ctx.row_segs`` must not be empty."""
-    dist, s = road.frame(states[:, :2], ctx.row_segs)
-    k = np.argmin(dist, axis=1)
-    s = s[np.arange(len(states)), k]
-    # a point beyond the lane's end projects onto the end; add the distance beyond it
-    last = ctx.row_segs[-1]
-    end = road.seg_b[last]
-    beyond = np.maximum((states[:, :2] - end) @ road.seg_dir[last], 0.0)
-    s = np.where(s >= road.seg_s0[last] + road.seg_len[last] - 1e-9, s + beyond, s)
-    return ctx.stop_s - (s + 0.5 * ctx.length)
-
-
-def right_of_way(road: Road, ctx: NormContext, states, params: DriverParams) -> np.ndarray:
-    """Right-of-way compliance (N,) of states approaching a stop line they must respect."""
-    gap = stop_gap(road, ctx, states)
-    v = np.maximum(states[:, 3], 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        req = np.where(gap > 0, v * v / (2.0 * np.maximum(gap, 1e-9)), np.inf)
-    stopped = (v < 0.5) & (gap > -STOP_TOLERANCE)
-    p = np.where(req <= params.row_comfort_decel, 1.0,
-                 np.where(req <= params.row_max_decel, params.norm_p_marginal, params.norm_p_gross))
-    return np.where(stopped, 1.0, p)

@@ -24,12 +24,6 @@ from .params import DriverParams
 from .preferences import _ego_terms, _kernel_args, curve_speed, ego_terms, lane_term
 from .safety import _touched, safety_terms
 
-# the names tests/slow_reference.py takes from here, until it is replaced by references of its own
-from .anchors import CURVE_DECEL, STEER_TIME, TRACK_FREQ, _route_samples  # noqa: F401,E402
-from .collision import ego_boxes  # noqa: F401,E402
-from .preferences import (STARTING_ACCEL, _internal, _stop_line_arc, action_terms,  # noqa: F401,E402
-                          comfort_term, segment_arc, segment_curvature, speed_term)
-
 
 #: the standard deviations of a CEM search never fall below this fraction of their start: a full
 #: replan keeps searching (5 %), the one-action extension of the reference may settle (1 %)

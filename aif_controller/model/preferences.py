@@ -62,8 +62,8 @@ def ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight
               ) -> np.ndarray:
     """Ego-only log preferences (...,) of states (..., 5) reached under actions (..., 2).
 
-    Speed (:func:`speed_term`, with the :func:`curve_speed` of the route there), acceleration and steering-rate
-    residuals (:func:`comfort_term`); the triangular lane-position term against
+    Speed (with the :func:`curve_speed` of the route there), acceleration and steering-rate
+    residuals (Huber losses, docs/model.md "Preferences"); the triangular lane-position term against
     the route's lanes (0 on a lane centre, ``g_lane_change`` at its boundary, in an opposite lane or
     off the route); ``g_off_road`` where the centre is on no lane and no junction.
     ``speed_weight`` scales the speed term (a cost-to-go, :func:`relax_reference`).
@@ -73,8 +73,7 @@ def ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight
 
 def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weight: float = 1.0):
     """:func:`ego_terms` (...,) and the route lane's curvature (...,) of :func:`lane_term`,
-    computed by :func:`.kernels.ego_terms` operation for operation as :func:`speed_term`,
-    :func:`curve_speed` and :func:`comfort_term` compute them."""
+    computed by :func:`.kernels.ego_terms`."""
     shape = states.shape[:-1]
     s = np.ascontiguousarray(states.reshape(-1, 5), dtype=float)
     u = np.ascontiguousarray(actions.reshape(-1, 2), dtype=float)
@@ -89,56 +88,12 @@ def _ego_terms(ego: EgoModel, states, actions, params: DriverParams, speed_weigh
     return g.reshape(shape), kappa.reshape(shape)
 
 
-def action_terms(actions, params: DriverParams):
-    """The comfort residuals of the acceleration and of the steering rate (each (...,)) of
-    ``actions`` (..., 2) (:func:`comfort_term`, ``docs/model.md`` Preferences).
-    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
-    ``tests/slow_reference.py`` until that is replaced.
-    """
-    return (comfort_term(actions[..., 0], params.pref_sigma_accel, params.pref_accel_quadratic_max),
-            comfort_term(actions[..., 1], params.pref_sigma_steer_rate,
-                         params.pref_steer_rate_quadratic_max))
-
-
 def curve_speed(kappa, params: DriverParams):
     """The speed (broadcasts, m/s) at which a route curve of curvature ``kappa`` (1/m) needs the
     lateral acceleration ``comfort_lateral_accel``: ``sqrt(a_lat / |kappa|)``, inf on a straight."""
     k = np.abs(np.asarray(kappa, float))
     with np.errstate(divide="ignore"):
         return np.sqrt(params.comfort_lateral_accel / k)
-
-
-def speed_term(v, v_des: float, params: DriverParams, v_curve=np.inf):
-    """The speed residual (broadcasts), :func:`comfort_term` of the speed error with
-    ``pref_sigma_speed`` and ``pref_speed_quadratic_max``: ``-(v - v_des)^2 / (2 sigma_v^2)``
-    where the route is straight enough for ``v_des``. Where a curve allows only
-    ``v_t = v_curve < v_des`` (:func:`curve_speed`), the shortfall from ``v_des`` counts up to
-    ``v_t`` and the excess over ``v_t`` counts beyond, ``-[f(v_des - min(v, v_t)) + f(max(v -
-    v_t, 0))]``: the ego prefers ``v_t`` in the curve, and standing still costs the same
-    everywhere, in a curve too (a lower ``v_des`` there would make a junction a cheap place to
-    stop).
-    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
-    ``tests/slow_reference.py`` until that is replaced.
-    """
-    v = np.asarray(v, float)
-    vt = np.minimum(v_des, v_curve)
-    short = v_des - np.minimum(v, vt)
-    excess = np.maximum(v - vt, 0.0)
-    sd, q = params.pref_sigma_speed, params.pref_speed_quadratic_max
-    return comfort_term(short, sd, q) + comfort_term(excess, sd, q)
-
-
-def comfort_term(x, sigma: float, quadratic_max: float):
-    """A comfort residual (broadcasts): ``-x^2 / (2 sigma^2)`` up to ``|x| = quadratic_max``
-    (``q``), growing linearly beyond with the slope it has there (a Huber loss),
-    ``-(2 q |x| - q^2) / (2 sigma^2)``: hard braking or brisk steering is unpleasant, not
-    unthinkable.
-    The kernels compute it in :mod:`.kernels.preferences`; this numpy form serves
-    ``tests/slow_reference.py`` until that is replaced.
-    """
-    x = np.abs(np.asarray(x))
-    q = quadratic_max
-    return -np.where(x <= q, x * x, 2 * q * x - q * q) / (2 * sigma ** 2)
 
 
 #: a state reached accelerating at this rate or more (m/s^2) is starting up, not standing, however
@@ -200,12 +155,6 @@ def _lane_rows(ego: EgoModel, params: DriverParams) -> np.ndarray:
              _leave_arc(road, ego.off_route)[road.seg_lane[segs]]]).reshape(-1, 13))
         ego.lane_rows[factor] = rows
     return rows
-
-
-def _internal(road: Road) -> np.ndarray:
-    """``road.lane_internal``, under the name ``tests/slow_reference.py`` takes it by, until that
-    is replaced."""
-    return road.lane_internal
 
 
 def _stop_line_arc(road: Road) -> np.ndarray:

@@ -261,8 +261,8 @@ def _safety_pairs(path: EgoPath, ego_len, ego_wid, parts, o_len, o_wid, p: Drive
     stopped: ``gap0 + sign(v_o) v_o^2 / (2a) - v_e t_r - v_e^2 / (2b)``), or, when ``v_o > 0``
     and ``b > a``, where the speeds become equal with both braking,
     ``t2 = (v_e + b t_r - v_o) / (b - a)``. ``contact`` (M, H, P): in the path without the
-    margin and with a gap ≤ 0 (touching). Computed in single precision, each value the one the
-    numpy form over every pair gives (``tests/slow_reference.py``).
+    margin and with a gap ≤ 0 (touching). Computed in single precision (docs/model.md,
+    "Safety preference").
     """
     pts, o_heading, o_speed, groups = parts[:4]
     sizes = _pair_sizes(ego_len, ego_wid, o_len, o_wid, p)
@@ -289,7 +289,7 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
     step tau, the step's speed residual counts as a standstill's with probability ``q``, i.e.
     ``q * (speed_term(0) - speed_term(v))`` is added; a predicted crash does not drive on
     through the other vehicle at ``v_des``. With ``actions`` (M, h, 2), the actions leading to
-    the states, their comfort residuals (:func:`action_terms`) count only in the futures
+    the states, their comfort residuals (:func:`.preferences.ego_terms`) count only in the futures
     without a contact: with ``q_H`` the probability of a contact by the horizon's last step,
     ``q_H * (g_accel + g_steer)`` is subtracted at every step, so that when a crash is
     predicted, braking that lowers the impact speed is not charged for.
@@ -319,7 +319,7 @@ def safety_terms(ego_traj, ego_len: float, ego_wid: float, v_des: float, others:
         if collided is not None or not _finite_weights(o):
             # (with none collided and finite weights, a product of ones)
             free0 = free0 * (1.0 - np.minimum(before @ o.weights, 1.0))[:, None]
-    # the standstill, and the actions' comfort residuals (action_terms) once the trip has ended
+    # the standstill, and the actions' comfort residuals once the trip has ended
     kernels.safety_end(g, free, np.ascontiguousarray(free0, dtype=float),
                        np.ascontiguousarray(ego_traj, dtype=float),
                        np.zeros((0, h, 2)) if actions is None

@@ -13,8 +13,8 @@ def looming_gain(ego, mu, cov, width, threshold, r):
     """``1/2 ln det(J Σ Jᵀ + R) - 1/2 ln det R`` (M, H) for ego states ``ego`` (M, H, 5), a
     vehicle's predicted mean states ``mu`` (H, 4) and covariances ``cov`` (H, 4, 4) of ``(x, y,
     θ, v)``, with ``J`` the Jacobian of the looming observation ``(ψ, φ, φ̇*, θ)`` at the mean
-    (:func:`~aif_controller.model.looming.epistemic_value`; its formulas are those of the plain
-    numpy ``jacobian`` of ``tests/slow_reference.py``) and ``R = diag(r)``."""
+    (:func:`~aif_controller.model.looming.epistemic_value`; its formulas are those of
+    docs/model.md, "Looming perception") and ``R = diag(r)``."""
     m, h = ego.shape[0], ego.shape[1]
     out = np.empty((m, h))
     jac = np.zeros((4, 4))

@@ -49,7 +49,7 @@ TRIG_TOL = 1e-9
 
 @njit(cache=True)
 def _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross):
-    """Lane-keeping compliance of one state, as :func:`norms.compliance` computes it."""
+    """Lane-keeping compliance of one state (docs/model.md, "Transition model")."""
     any_centre = False
     have_heading = False
     c = 0.0
@@ -76,8 +76,8 @@ def _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross):
 
 @njit(cache=True, inline="always")
 def _stop_gap(px, py, row, row_s0, stop_s, length):
-    """The distance of the front of a state at ``(px, py)`` to the stop line, as
-    :func:`norms.stop_gap` computes it (``row`` not empty)."""
+    """The distance of the front of a state at ``(px, py)`` to the stop line (m, negative
+    past it; ``row`` not empty)."""
     best = np.inf
     s_best = 0.0
     for k in range(row.shape[0]):
@@ -173,7 +173,7 @@ def _row_decide(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_ma
 @njit(cache=True)
 def state_compliance(px, py, theta, v, seg, row, row_s0, stop_s, length, width, cos_aligned,
                      comfort, max_decel, p_marg, p_gross):
-    """``norms.compliance`` of one state: :func:`_lane_p`, and with a stop line to respect
+    """The norm compliance ``p_n`` of one state: :func:`_lane_p`, and with a stop line to respect
     (``row`` not empty) its product with :func:`_row_p`."""
     p = _lane_p(px, py, theta, seg, length, width, cos_aligned, p_marg, p_gross)
     if row.shape[0] > 0:
@@ -183,7 +183,7 @@ def state_compliance(px, py, theta, v, seg, row, row_s0, stop_s, length, width, 
 
 @njit(cache=True)
 def _row_p(px, py, v, row, row_s0, stop_s, length, comfort, max_decel, p_marg, p_gross):
-    """Right-of-way compliance of one state, as :func:`norms.right_of_way` computes it."""
+    """Right-of-way compliance of one state (docs/model.md, "Transition model")."""
     gap = _stop_gap(px, py, row, row_s0, stop_s, length)
     v = max(v, 0.0)
     if v < 0.5 and gap > -0.5:

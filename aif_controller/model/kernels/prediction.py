@@ -159,7 +159,7 @@ def candidate_step(p, a, w, d1, beta, dt, la_dt, n_la, length, width, seg, row, 
 
 @njit(cache=True, inline="always")
 def _norm_action(p, a, row, row_s0, stop_s, length, a_max):
-    """``belief.norm_action``: where the front of particle ``i`` of ``p`` (P, 7) is before
+    """The norm's own action (docs/model.md, "Transition model"): where the front of particle ``i`` of ``p`` (P, 7) is before
     the stop line (``row`` not empty), its first candidate's acceleration ``a[i, 0]`` is the
     constant deceleration that stops it there, at most ``a_max``."""
     for i in range(p.shape[0]):

@@ -33,14 +33,17 @@ class Comfort(NamedTuple):
 
 @njit(cache=True, inline="always")
 def _comfort(x, sigma2, q):
-    """``preferences.comfort_term`` of one value; ``sigma2`` = ``2 sigma^2``."""
+    """A comfort residual of one value, ``-x^2 / sigma2`` up to ``|x| = q`` and linear beyond
+    (a Huber loss, docs/model.md "Preferences"); ``sigma2`` = ``2 sigma^2``."""
     x = abs(x)
     return -(x * x if x <= q else 2.0 * q * x - q * q) / sigma2
 
 
 @njit(cache=True, inline="always")
 def _speed(v, v_des, v_curve, sigma2, q):
-    """``preferences.speed_term`` of one speed ``v`` where the route's curve allows ``v_curve``."""
+    """The speed term of one speed ``v`` where the route's curve allows ``v_curve``: the
+    shortfall from ``v_des`` up to ``v_t = min(v_des, v_curve)`` and the excess over ``v_t``,
+    each by :func:`_comfort` (docs/model.md, "Preferences")."""
     vt = v_des if v_des <= v_curve else v_curve
     short = v_des - (v if v <= vt else vt)
     excess = max(v - vt, 0.0)

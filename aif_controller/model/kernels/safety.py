@@ -517,9 +517,9 @@ def safety_path(x0, y0, th, c, sn, kappa, straight, pts, o_heading, o_speed, gro
 
 @njit(cache=True, inline="always")
 def _gap_min(s, cos_rel, vo, ve, half_len, lead, oncoming, crossing, b, tr):
-    """The least gap (float64) of one pair in the path over the braking manoeuvre, as the
-    numpy form computes it (``tests/slow_reference.py``; single precision where its operands
-    are, double where numpy promotes them): ``s``, ``cos_rel``, ``vo`` (the particle's speed
+    """The least gap (float64) of one pair in the path over the braking manoeuvre
+    (docs/model.md, "Safety preference"; single precision where its operands are, double
+    where numpy would promote them): ``s``, ``cos_rel``, ``vo`` (the particle's speed
     along the path), ``ve``, ``half_len`` float32, the rest float64."""
     gap0 = s - half_len
     a = (lead if cos_rel > np.float32(0.5) else
