@@ -156,17 +156,56 @@ class Driver:
 
     # -- the planning step -----------------------------------------------------------------------
     def step(self, step: int, ego_state, percepts: list[Percept], signals=None) -> StepResult:
-        """``signals``: live traffic-light link states, (incoming lane, outgoing lane) -> SUMO
-        signal character (see ``docs/model.md``, Traffic rules).
+        """One planning step, its stages in their order: perception and the rules, the ego's
+        model, the reference and its surprise, the replan, the emotion, and the chosen action.
 
-        Over 80 lines: the planning step's stages in their order (perception, rules, the ego's
-        model, the reference, the replan, the chosen action and the emotion), each a call; it is
-        not yet split into one function per stage."""
+        ``signals``: live traffic-light link states, (incoming lane, outgoing lane) -> SUMO
+        signal character (see ``docs/model.md``, Traffic rules)."""
         p = self.p
         ego_state = np.asarray(ego_state, float)
         others, resets, caps = self._perceive(step, ego_state, percepts, signals or {})
+        ego, v_des = self._ego_model(ego_state, others, signals or {})
+        # (with looming observations each policy has its own, computed in evaluate)
+        g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"
+                   else np.zeros(p.horizon))
+        reference = self._reference(step, ego_state, ego, others)
+        ref = evaluate(ego_state, reference[None], ego, others, g_epist, p)
+        eps = -float(ref.g_prag[0].sum())  # H * max g_prag - sum g_prag, max g_prag = 0
+        self.surprise += p.surprise_rate * eps
+        surprise = self.surprise
+        replanned = self._replans(ref, others, v_des)
+        if replanned:
+            chosen, _ = cem_replan(ego_state, reference, ego, others, g_epist, p, self.rng,
+                                   p.cem_iterations_replan)
+            self.surprise = 0.0
+            ev = evaluate(ego_state, chosen[None], ego, others, g_epist, p)
+        else:
+            chosen, ev = reference, ref
+        # the plan stays a plan of commands (a hold between the pedals is not planned, it is
+        # what the foot does on the way); what is done is the first action as executed
+        done = ev.policies[0]
+        result, focus = self._values(step, ego_state, ego, others, ref, ev, v_des, surprise, eps,
+                                     replanned, resets)
+        self.reference = chosen
+        self.last_action = done[0].copy()
+        self.pedals = motor.after(self.pedals, done[:1, 0], p)
+        other = others[focus] if focus is not None else None
+        return StepResult(
+            accel=float(done[0, 0]), steer_rate=float(done[0, 1]), values=result,
+            ego_plan=ev.ego_traj[0], other_id=other.id if other else None,
+            other_prediction=other.traj[..., :2] if other else None,
+            other_weights=other.weights if other else None,
+            predictions=tuple(OtherPrediction(o.id, o.traj[..., :2], o.weights, c,
+                                              c <= p.norm_p_gross) for o, c in zip(others, caps)),
+        )
+
+    # -- stages of a step ------------------------------------------------------------------------
+    def _ego_model(self, ego_state, others, signals) -> tuple[EgoModel, float]:
+        """The rules' stop line and speed limit for this step, and the ego's model of itself
+        against the lanes within reach of its horizon; its desired speed."""
+        p = self.p
         seen = [Seen(self.tracked[o.id].mean_state(), o.length) for o in others]
-        stop, v_limit = self.rules.update(ego_state, signals or {}, seen, p, self.pedals)
+        stop, v_limit = self.rules.update(ego_state, signals, seen, p, self.pedals)
         v_des = v_limit if self.follow_limit and np.isfinite(v_limit) else self.v_des
         reach = ego_state[3] * p.horizon * p.dt + 30.0
         near = self.road.segments_near(ego_state[:2], reach)
@@ -179,44 +218,39 @@ class Driver:
         ego = EgoModel(self.road, self.length, self.width, v_des, route_segs, near, stop, self.pedals,
                        self.wheelbase, end, self.off_route, line_standing)
         self._ego = ego = share_segment_arrays(ego, self._ego)
+        return ego, v_des
 
-        # (with looming observations each policy has its own, computed in evaluate)
-        g_epist = (epistemic_value(others, p, self.obs_var) if p.observation_model == "gaussian"
-                   else np.zeros(p.horizon))
-
-        # reference policy: the previous chosen policy, shifted, with one new last action
+    def _reference(self, step: int, ego_state, ego: EgoModel, others):
+        """The reference policy: the previous chosen policy, shifted, with one new last action
+        (``reference_extension``)."""
+        p = self.p
         if step == 0:
-            reference = self.reference
-        elif p.reference_extension == "search":
-            reference = extend_reference(ego_state, self.reference, ego, others, p, self.rng)
-        elif p.reference_extension == "relax":
-            reference = relax_reference(ego_state, self.reference, ego, others, p)
-        else:  # "hold": keep speed and steering angle at the end of the horizon
-            reference = np.vstack([self.reference[1:], np.zeros((1, 2))])
-        ref = evaluate(ego_state, reference[None], ego, others, g_epist, p)
-        eps = -float(ref.g_prag[0].sum())  # H * max g_prag - sum g_prag, max g_prag = 0
-        self.surprise += p.surprise_rate * eps
-        surprise = self.surprise
-        # a new speed limit changes the preferences the plan was made for, and a plan
-        # predicted to collide is not kept, however little the surprise, once it has been for
-        # replan_collision_time: plan again
+            return self.reference
+        if p.reference_extension == "search":
+            return extend_reference(ego_state, self.reference, ego, others, p, self.rng)
+        if p.reference_extension == "relax":
+            return relax_reference(ego_state, self.reference, ego, others, p)
+        # "hold": keep speed and steering angle at the end of the horizon
+        return np.vstack([self.reference[1:], np.zeros((1, 2))])
+
+    def _replans(self, ref, others, v_des: float) -> bool:
+        """Whether this step replans: the surprise reached its threshold, a new speed limit
+        changed the preferences the plan was made for, or the plan has been predicted to collide
+        for ``replan_collision_time`` (it is not kept, however little the surprise)."""
+        p = self.p
         colliding = collision_probability(others, ref.hit)[0] >= p.replan_collision_p
         self._colliding = self._colliding + 1 if colliding else 0
         replanned = (self.surprise >= p.surprise_threshold or v_des != self._planned_v_des
                      or (colliding
                          and (self._colliding - 1) * p.dt >= p.replan_collision_time - 1e-9))
         self._planned_v_des = v_des
-        if replanned:
-            chosen, _ = cem_replan(ego_state, reference, ego, others, g_epist, p, self.rng,
-                                   p.cem_iterations_replan)
-            self.surprise = 0.0
-            ev = evaluate(ego_state, chosen[None], ego, others, g_epist, p)
-        else:
-            chosen, ev = reference, ref
-        # the plan stays a plan of commands (a hold between the pedals is not planned, it is
-        # what the foot does on the way); what is done is the first action as executed
-        done = ev.policies[0]
+        return replanned
 
+    def _values(self, step, ego_state, ego, others, ref, ev, v_des, surprise, eps, replanned,
+                resets) -> tuple[StepValues, int | None]:
+        """The step's model quantities (the emotion among them) and the vehicle in focus;
+        BeliefError if one is not finite."""
+        p = self.p
         # g_prag of the present: the ego as it is and the current belief
         g_now = float(ego_terms(ego, ego_state[None], self.last_action[None], p)[0])
         g_now += self._collision_now(ego_state, others)
@@ -231,12 +265,11 @@ class Driver:
         if focus is not None:
             cov = self.tracked[others[focus].id].observation_cov() + 1e-12 * np.eye(4)
             a_kin = float(kinematic_arousal(cov))
-        efe = float(ev.efe[0])
         result = StepValues(
             g_prag=float(ev.g_prag[0].sum()),
             g_prag_collision=float(ev.g_collision[0].sum()),
             g_epist=float(ev.g_epist[0].sum()),
-            efe=efe,
+            efe=float(ev.efe[0]),
             surprise=surprise,
             surprise_increment=p.surprise_rate * eps,
             replanned=bool(replanned),
@@ -259,19 +292,7 @@ class Driver:
                and f.name != "arousal_kinematic" and not np.isfinite(getattr(result, f.name))]
         if bad:
             raise BeliefError(f"non-finite planner values at step {step}: {', '.join(bad)}")
-
-        self.reference = chosen
-        self.last_action = done[0].copy()
-        self.pedals = motor.after(self.pedals, done[:1, 0], p)
-        other = others[focus] if focus is not None else None
-        return StepResult(
-            accel=float(done[0, 0]), steer_rate=float(done[0, 1]), values=result,
-            ego_plan=ev.ego_traj[0], other_id=other.id if other else None,
-            other_prediction=other.traj[..., :2] if other else None,
-            other_weights=other.weights if other else None,
-            predictions=tuple(OtherPrediction(o.id, o.traj[..., :2], o.weights, c,
-                                              c <= p.norm_p_gross) for o, c in zip(others, caps)),
-        )
+        return result, focus
 
     # -- parts -----------------------------------------------------------------------------------
     def _perceive(self, step: int, ego_state, percepts: list[Percept], signals):
