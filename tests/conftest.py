@@ -54,7 +54,7 @@ def scenario_copy(tmp_path):
 
 def netconvert() -> str:
     """Path of netconvert from the eclipse-sumo package (or on PATH)."""
-    from aif_controller.cosim.sumo import sumo_binary
+    from aif_controller.cosim.sumo_home import sumo_binary
 
     found = sumo_binary("netconvert")
     if not found:

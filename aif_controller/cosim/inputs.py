@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import UserError
+from .sumo_home import sumo_binary
 
 #: sumocfg options a run passes to SUMO, by SUMO's canonical name (``sumo --save-template``):
 #: what ordinary scenarios set, none of which writes a file, opens a port or reads a file the
@@ -148,7 +149,6 @@ def sumo_template() -> dict[str, dict[str, str]]:
     import subprocess
     import tempfile
 
-    from .sumo import sumo_binary
 
     binary = sumo_binary("sumo")
     if binary is None:

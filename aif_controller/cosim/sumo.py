@@ -42,7 +42,9 @@ import numpy as np
 
 from ..errors import SimulationError, UserError
 from ..model.kinematics import wrap_angle
+from .inputs import stage
 from .interface import VehicleView
+from .sumo_home import sumo_binary
 
 # docs/architecture.md, "SUMO options": a collision is recorded (not a teleport), only touching
 # counts, on junctions too, and a vehicle standing still is never teleported away. Added when the sumocfg does not set them.
@@ -66,22 +68,6 @@ def _summary(errors: list[str]) -> str:
     shown = " ".join(e if e.endswith((".", "!", ")")) else e + "." for e in errors[:MAX_ERRORS])
     more = len(errors) - MAX_ERRORS
     return shown + (f" (and {more} more SUMO error{'s' if more > 1 else ''})" if more > 0 else "")
-
-
-def sumo_binary(name: str) -> str | None:
-    """Path of one of SUMO's programs (``sumo-gui``, ``netconvert``, ...): the ``eclipse-sumo``
-    wheel's, else the one on PATH, else None."""
-    import shutil
-
-    try:
-        import sumo
-
-        candidate = Path(sumo.SUMO_HOME) / "bin" / name
-        if candidate.is_file():
-            return str(candidate)
-    except ImportError:
-        pass
-    return shutil.which(name)
 
 
 def gui_binary() -> str:
@@ -165,8 +151,6 @@ class SumoAdapter:
 
     def start(self) -> None:
         if self.scenario is not None and self._staging is None:
-            from .inputs import stage
-
             self._staging = tempfile.mkdtemp(prefix="aif-sumo-input-")  # mode 0700
             try:
                 self._load_cfg, self._names = stage(self.scenario, Path(self._staging))
