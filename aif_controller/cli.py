@@ -170,28 +170,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: the signals that arrived during this command: an exception raised while one unwinds is the
+#: signal's, whatever turned it into something else on the way (numba, compiling a kernel when
+#: Ctrl-C arrives, reports it as a RuntimeError or a SystemError)
+_signalled: list[int] = []
+
+
 def _on_sigterm(signum, frame) -> None:
+    _signalled.append(signum)
     # a second SIGTERM must not interrupt the clean-up the first one started
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise Terminated()
 
 
+def _on_sigint(signum, frame) -> None:
+    _signalled.append(signum)
+    raise KeyboardInterrupt
+
+
+def _signal_exit() -> int:
+    """The one line and the exit code of the first signal that arrived: 143 for SIGTERM, 130 for
+    Ctrl-C."""
+    if _signalled[0] == signal.SIGTERM:
+        print(f"{PROG}: terminated (SIGTERM)", file=sys.stderr)
+        return Terminated.exit_code
+    print(f"{PROG}: interrupted", file=sys.stderr)
+    return 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _signalled.clear()
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    # a SIGINT the shell ignores (a background job) stays ignored
+    previous_int = signal.getsignal(signal.SIGINT)
+    if previous_int is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _on_sigint)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        return _signal_exit() if _signalled else code
     except (UserError, SimulationError) as exc:
+        if _signalled:
+            return _signal_exit()
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)
         return exc.exit_code
-    except Terminated:
-        print(f"{PROG}: terminated (SIGTERM)", file=sys.stderr)
-        return Terminated.exit_code
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Terminated too
+        _signalled.append(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
+        return _signal_exit()
     except BrokenPipeError:  # the reader of stdout went away (`aif-sumo params | head`)
         sys.stdout = None
         return 0
@@ -203,8 +230,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"{PROG}: error: {where}cannot write it: {OUTPUT_ERRNOS[exc.errno]}", file=sys.stderr)
         return 2
+    except Exception:
+        if _signalled:
+            return _signal_exit()
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if previous_int is signal.default_int_handler:
+            signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":

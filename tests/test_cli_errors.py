@@ -1,6 +1,9 @@
 """Bad input gives one line on stderr naming the file or parameter, exit code 2, no traceback;
 SUMO failing mid-run gives exit code 3 and keeps the rows so far."""
+import os
 import re
+import signal
+import time
 
 import pytest
 
@@ -236,6 +239,29 @@ def test_keyboard_interrupt_exits_130_quietly(monkeypatch, capsys):
     monkeypatch.setattr(runner, "run_scenario", interrupted)
     assert cli.main(["run", str(LI), "--out", "unused", "--controller", "constant"]) == 130
     assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("signum,code,line", [(signal.SIGINT, 130, "aif-sumo: interrupted"),
+                                               (signal.SIGTERM, 143, "aif-sumo: terminated (SIGTERM)")])
+@pytest.mark.parametrize("turned_into", [RuntimeError, SystemError])
+def test_a_signal_that_a_library_turns_into_another_error_still_exits_by_the_signal(
+        monkeypatch, capsys, signum, code, line, turned_into):
+    # numba, interrupted while it compiles or caches a kernel, reports the KeyboardInterrupt as
+    # a RuntimeError ("no compiled object yet") or a SystemError ("returned a result with an
+    # exception set")
+    from aif_controller import cli
+    from aif_controller.cosim import runner
+
+    def swallowed(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signum)
+            time.sleep(5)  # the handler raises here
+        except KeyboardInterrupt:
+            raise turned_into("no compiled object yet") from None
+
+    monkeypatch.setattr(runner, "run_scenario", swallowed)
+    assert cli.main(["run", str(LI), "--out", "unused", "--controller", "constant"]) == code
+    assert capsys.readouterr().err.strip().splitlines() == [line]
 
 
 def test_usage_errors_are_argparse_exit_2():

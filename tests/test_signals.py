@@ -5,6 +5,7 @@ resume then completes with nothing lost and the aggregates of an uninterrupted r
 Every batch and sweep here uses the ``constant`` controller: the machinery is the point."""
 import fcntl
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -161,3 +162,36 @@ def test_a_sweep_removes_the_scratch_a_killed_one_left(tmp_path):
         assert held.is_dir()
     finally:
         os.close(fd)
+
+
+@pytest.fixture(scope="module")
+def cold_package(tmp_path_factory):
+    """A copy of the package without its compiled kernels: a run of it compiles them first, as
+    the first run after an install does."""
+    root = tmp_path_factory.mktemp("cold")
+    shutil.copytree(ROOT / "aif_controller", root / "aif_controller",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    return root
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("after", [0.5, 2.0, 10.0])
+def test_ctrl_c_while_the_kernels_compile_is_exit_130_with_one_line(cold_package, tmp_path, after):
+    # numba, interrupted in the middle of compiling or caching a kernel, reports the interrupt as
+    # a RuntimeError or a SystemError: the command line must still say one line and exit 130
+    for cache in cold_package.rglob("__pycache__"):
+        shutil.rmtree(cache, ignore_errors=True)
+    e = env(tmp_path)
+    e["PYTHONPATH"] = str(cold_package)
+    proc = subprocess.Popen([sys.executable, "-m", "aif_controller", "run",
+                             str(ROOT / "scenarios" / "lateral_incursion" / "noncompliant.sumocfg"),
+                             "--out", str(tmp_path / "out")],
+                            cwd=cold_package, env=e, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(after)
+    assert proc.poll() is None, "the run ended before the signal: the kernels were not compiling"
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert err.strip().splitlines() == ["aif-sumo: interrupted"], err[-2000:]
