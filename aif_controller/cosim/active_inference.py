@@ -3,12 +3,17 @@ from __future__ import annotations
 
 import io
 import math
+import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SimulationError
 from ..model.driver import BeliefError, Driver
+from ..model.kernels import warmup
 from .interface import Decision, DriverView, Observation, RunContext
 from .outputs import driver_columns, write_atomic
 
@@ -25,6 +30,7 @@ class ActiveInferenceController:
     drives_ego = True
 
     def start(self, context: RunContext) -> None:
+        prepare_kernels()
         road = context.road
         params = context.params
         v_des = params.driver.v_des
@@ -69,3 +75,41 @@ class ActiveInferenceController:
         np.savez(buffer, time=np.array([rec[0] for rec in self.records]),
                  ego_plan=ego_plan, other_pred=other, other_weights=weights)
         write_atomic(Path(out_dir) / "predictions.npz", buffer.getvalue())
+
+
+#: the package's parent directory, so that the compiling helper process imports this package
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
+
+
+def prepare_kernels() -> None:
+    """Load the driver model's compiled kernels, compiling them first if numba's cache does not
+    hold them (the first run after an install, docs/model.md "Implementation and speed").
+
+    The compilation is split in two halves of about equal time, one compiled by a helper
+    process while this one compiles the other, so that it takes about half as long on two cores;
+    on a terminal, stderr says what is happening and how long it took."""
+    if warmup.cached():
+        warmup.warm_up()  # loads them, about a second
+        return
+    tell = sys.stderr.isatty()
+    if tell:
+        print("aif-sumo: compiling the driver model's kernels, once after an install (about half "
+              "a minute on two cores; later runs load them from the cache) ...",
+              file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
+    helper = subprocess.Popen(
+        [sys.executable, "-c", "from aif_controller.model.kernels.warmup import warm_terms; "
+                               "warm_terms()"],
+        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        warmup.warm_prediction()
+        helper.wait()
+    finally:
+        if helper.poll() is None:  # interrupted: the helper goes too
+            helper.kill()
+            helper.wait()
+    warmup.warm_up()  # loads the helper's half, or compiles what it could not
+    if tell:
+        print(f"aif-sumo: compiled in {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)

@@ -3,6 +3,8 @@ step does not pay for it.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
@@ -22,16 +24,28 @@ from .looming import looming_gain
 
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny input."""
+    warm_terms()
+    warm_prediction()
+
+
+def cached() -> bool:
+    """Whether numba's cache holds the kernels (their index files exist), so that
+    :func:`warm_up` loads rather than compiles them. A kernel of each half is looked at."""
+    try:
+        return all(os.path.exists(k._cache._cache_file._index_path) for k in (predict, safety_rows))
+    except AttributeError:  # another numba's cache layout: say nothing is known
+        return True
+
+
+def warm_terms() -> None:
+    """The kernels of the expected free energy's terms, the ego's rollout and the search: about
+    three fifths of the compile time (the other part: :func:`warm_prediction`)."""
     # the records with the types of those the model builds (records.kernel_records)
     sf = Safety(2.0, 4.0, 8.0, 1.0, 8.0, 4.0, 6.0, 0.5, 5.0)
-    norms = Norms(3, 1.2, 0.6, 0.2, 1.0, 2, 0.5, 3.0, 8.0, 1e-3, 1e-5, 8.0)
-    walk = (1.0, 0.1, False, 1.0, 1.0)
     p = np.zeros((2, 7))
     p[:, 3] = 10.0
     z = np.zeros((2, 3))
     seg = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 1.8]])
-    row = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 100.0, 0.0]])
-    u = np.full(2, 0.5)
     g = np.zeros((2, 3))
     collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
                    np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g,
@@ -80,6 +94,17 @@ def warm_up() -> None:
     safety_finish(u_sum, ri, rk, start, ej, need, s, np.cos(rel), z32, f, np.full(2, 0.5), f32,
                   sf)
     cos_tol()
+
+
+def warm_prediction() -> None:
+    """The kernels of the predictions, the belief update, the norms and the route following."""
+    p = np.zeros((2, 7))
+    p[:, 3] = 10.0
+    seg = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 1.8]])
+    row = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 100.0, 0.0]])
+    norms = Norms(3, 1.2, 0.6, 0.2, 1.0, 2, 0.5, 3.0, 8.0, 1e-3, 1e-5, 8.0)
+    walk = (1.0, 0.1, False, 1.0, 1.0)
+    blocks = route_blocks(np.zeros((2, 2)), np.zeros(2), 1)
     st0 = pcg64_state(np.random.default_rng(0))
     draw_pcg64(st0.copy(), 2, 3, 1, True)
     libm_slip(np.zeros(2))
