@@ -195,3 +195,41 @@ def test_ctrl_c_while_the_kernels_compile_is_exit_130_with_one_line(cold_package
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
     assert err.strip().splitlines() == ["aif-sumo: interrupted"], err[-2000:]
+
+
+@pytest.mark.slow
+def test_the_first_run_compiles_in_two_processes_and_says_so_on_a_terminal(cold_package, tmp_path):
+    import pty
+
+    for cache in cold_package.rglob("__pycache__"):
+        shutil.rmtree(cache, ignore_errors=True)
+    e = env(tmp_path)
+    e["PYTHONPATH"] = str(cold_package)
+    master, slave = pty.openpty()
+    code = ("from aif_controller.cosim.active_inference import prepare_kernels\n"
+            "from aif_controller.model.kernels import warmup\n"
+            "assert not warmup.cached()\n"
+            "prepare_kernels()\n"
+            "assert warmup.cached()\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=cold_package, env=e, stderr=slave,
+                          stdout=subprocess.PIPE, timeout=600)
+    os.close(slave)
+    told = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the terminal's other end is closed and drained
+            break
+        if not chunk:
+            break
+        told += chunk
+    os.close(master)
+    lines = told.decode().strip().splitlines()
+    assert proc.returncode == 0, told.decode()
+    assert len(lines) == 2 and "compiling the driver model's kernels" in lines[0], lines
+    assert lines[1].startswith("aif-sumo: compiled in "), lines
+    # both halves are in the cache: the next process loads them
+    loaded = subprocess.run([sys.executable, "-c", "from aif_controller.model.kernels import warmup;"
+                             "import sys; sys.exit(0 if warmup.cached() else 1)"],
+                            cwd=cold_package, env=e, timeout=120)
+    assert loaded.returncode == 0
