@@ -97,6 +97,36 @@ def test_sumos_refusal_of_an_id_is_exit_2_with_its_reason(li, capfd, tmp_path, b
                  ("Invalid vehicle id", "Contains invalid characters", "noncompliant.rou.xml"))
 
 
+def add_vehicle(cfg: Path, attributes: str, vtype: str = "car") -> None:
+    """Add a vehicle 'extra' of ``vtype`` ('fast': maxSpeed 50 m/s) on the westbound lane, away
+    from the ego, to the route file."""
+    routes = routes_of(cfg)
+    routes.write_text(routes.read_text().replace("</routes>", (
+        '    <vType id="fast" length="4.2" width="1.72" sigma="0" maxSpeed="50"/>\n'
+        f'    <vehicle id="extra" type="{vtype}" route="westbound" depart="0" {attributes}/>\n'
+        "</routes>")))
+
+
+@pytest.mark.parametrize("attributes, reason", [
+    ('departPos="9000"', "Invalid departPos 9000.00 given for vehicle 'extra'"),
+    ('departPos="10" arrivalPos="9000"', "Vehicle 'extra' will not be able to arrive"),
+])
+def test_a_warning_that_drops_input_is_exit_2_with_sumos_reason_and_the_file(  # noqa: F811
+        li, capfd, tmp_path, attributes, reason):
+    add_vehicle(li, attributes)
+    line = assert_error(capfd, 2, "run", li, "--out", tmp_path / "o", "--controller", "constant",
+                        (reason, "(vehicle 'extra' is in", "noncompliant.rou.xml"))
+    assert not (tmp_path / "o" / "trace.csv").exists(), line
+    assert reason in (tmp_path / "o" / "sumo.log").read_text()
+
+
+def test_a_harmless_warning_stays_in_sumo_log(li, tmp_path):  # noqa: F811
+    add_vehicle(li, 'departPos="10" departSpeed="30"', vtype="fast")
+    proc = run_cli("run", li, "--out", tmp_path / "o", "--controller", "constant")
+    assert proc.returncode == 0 and "Warning" not in proc.stderr, proc.stderr
+    assert "Choosing new speed factor" in (tmp_path / "o" / "sumo.log").read_text()
+
+
 # -- SUMO options by an allow-list ---------------------------------------------------------------
 def test_the_allow_list_is_of_sumos_canonical_names_and_reads_no_file_unchecked():
     template = inputs.sumo_template()

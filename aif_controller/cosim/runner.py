@@ -493,12 +493,16 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
             trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
             with contextlib.suppress(OutputError):  # the failure itself is what to report
                 write_csv_atomic(out_dir / "trace.incomplete.csv", run.rows, trace_columns)
+        if isinstance(exc, (UserError, SimulationError)):
+            sumo.close()  # SUMO writes its log as it closes: an input it dropped is the cause
+            sumo.check_dropped_input()
         if isinstance(exc, SimulationError):
             raise SimulationError(f"{exc} (rows so far kept in {out_dir / 'trace.incomplete.csv'})"
                                   if run.rows else str(exc)) from None
         raise
     finally:
         sumo.close()
+    sumo.check_dropped_input()
     try:
         run.controller.finish(out_dir)
         trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)

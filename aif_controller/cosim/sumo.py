@@ -33,6 +33,7 @@ import contextlib
 import io
 import math
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -59,6 +60,24 @@ VIEW = "View #0"  # sumo-gui's main view
 #: what libsumo raises with when SUMO fails to load: the reason is in SUMO's own error lines
 UNINFORMATIVE = ("", "Process Error", "unknown SUMO error")
 MAX_ERRORS = 3  # SUMO errors named in one message; the first is the cause, the rest follow from it
+#: docs/architecture.md, "SUMO's warnings that drop input": the starts of the warnings with which
+#: SUMO loads or inserts a vehicle, route, stop or position other than the scenario wrote it
+#: (SUMO's own words; ``.*`` stands for an id or a value)
+DROPPING_WARNINGS = tuple(re.compile(p) for p in (
+    r"Invalid depart\w* .* given for .*instead",  # "Invalid departPos 600.00 given for vehicle 'v', ... Inserting at lane end instead."
+    r"Invalid \w+ .* given for .*\. Using edge end instead",
+    r"Vehicle '.*' will not be able to arrive",
+    r"Vehicle '.*' has no valid route",
+    r"Vehicle '.*' ignores arrivalPos",
+    r"Removing vehicle '.*' which has no valid route",
+    r"No route for vehicle '",
+    r"No connection between edge '",
+    r"Ignoring (unordered )?stop at '",
+    r"Ignoring child element '",
+    r"Ignoring departEdge ",
+    r"Ignoring arrivalPos for ",
+    r"Skipping .* with triggered departure",
+))
 
 
 def _summary(errors: list[str]) -> str:
@@ -66,6 +85,27 @@ def _summary(errors: list[str]) -> str:
     shown = " ".join(e if e.endswith((".", "!", ")")) else e + "." for e in errors[:MAX_ERRORS])
     more = len(errors) - MAX_ERRORS
     return shown + (f" (and {more} more SUMO error{'s' if more > 1 else ''})" if more > 0 else "")
+
+
+def _errors_in(text: str) -> list[str]:
+    """The errors SUMO wrote to stderr, one string each: an ``Error:`` line with the indented
+    lines after it (``In file '...'``, ``At line/column ...``) and an ``Error: (At line/column
+    ...)`` line that only locates the one before."""
+    errors: list[str] = []
+    follows = False  # the line before belongs to an error
+    for ln in text.splitlines():
+        if ln.startswith("Error:"):
+            message = " ".join(ln.split(":", 1)[1].split())
+            if errors and message.startswith("(At "):
+                errors[-1] += " " + message
+            elif message:
+                errors.append(message)
+            follows = True
+        elif follows and errors and ln[:1].isspace() and ln.strip():
+            errors[-1] += " " + " ".join(ln.split())
+        else:
+            follows = False
+    return errors
 
 
 def sumo_binary(name: str) -> str | None:
@@ -147,13 +187,14 @@ class SumoAdapter:
         self.scenario = scenario
         self._load_cfg = self.sumocfg  # what SUMO loads: the staged copy once start() made it
         self._staging: str | None = None
+        self._captured = None  # (temporary file, saved stderr) while SUMO's stderr is captured
         self._names: dict[str, str] = {}  # staged path -> the user's file
 
     # lifecycle -------------------------------------------------------------------------------
     def command(self) -> list[str]:
         binary = "sumo" if self.backend == "libsumo" else gui_binary()
         cmd = [binary, "-c", str(self._load_cfg), "--seed", str(self.seed),
-               "--no-warnings", "true", "--error-log", str(self.log_file),
+               "--no-warnings", "false", "--aggregate-warnings", "-1", "--error-log", str(self.log_file),
                "--no-step-log", "true", "--duration-log.disable", "true"]
         for name, value in self.options.items():
             cmd += [f"--{name}", str(value)]
@@ -174,10 +215,10 @@ class SumoAdapter:
                 self._remove_staging()
                 raise
         # SUMO prints what it finds wrong with its options to the process's stderr before its
-        # error log exists: capture it, so that the error names SUMO's reason in one line
-        captured = tempfile.TemporaryFile()
-        saved = os.dup(2)
-        os.dup2(captured.fileno(), 2)
+        # error log exists, and its warnings as it closes: capture it, so that an error names
+        # SUMO's reason in one line and the warnings stay in sumo.log
+        self._captured = (tempfile.TemporaryFile(), os.dup(2))
+        os.dup2(self._captured[0].fileno(), 2)
         failure = None
         try:
             if self.backend == "traci":
@@ -190,7 +231,12 @@ class SumoAdapter:
         except self._errors as exc:
             failure = exc
         finally:
-            early = self._captured_errors(captured, saved)
+            if failure is not None or self.backend == "traci":
+                early = _errors_in(self._restore_stderr())
+            else:  # libsumo's own stderr stays captured until close()
+                sys.stderr.flush()
+                self._captured[0].seek(0)
+                early = _errors_in(self._captured[0].read().decode(errors="replace"))
         if failure is not None:
             self._running = True  # a half-started simulation must still be closed
             self.close()
@@ -216,32 +262,19 @@ class SumoAdapter:
                             f"{self._blame(self._message(Exception(), dropped))}")
         self.step_length = float(self._api.simulation.getDeltaT())
 
-    @staticmethod
-    def _captured_errors(captured, saved: int) -> list[str]:
-        """Restore stderr and return the errors SUMO wrote to it meanwhile, one string each: an
-        ``Error:`` line with the indented lines after it (``In file '...'``, ``At line/column
-        ...``) and an ``Error: (At line/column ...)`` line that only locates the one before."""
+    def _restore_stderr(self) -> str:
+        """Give the process its stderr back; return what SUMO wrote to it meanwhile."""
+        if getattr(self, "_captured", None) is None:
+            return ""
+        captured, saved = self._captured
+        self._captured = None
         sys.stderr.flush()
         os.dup2(saved, 2)
         os.close(saved)
         captured.seek(0)
         text = captured.read().decode(errors="replace")
         captured.close()
-        errors: list[str] = []
-        follows = False  # the line before belongs to an error
-        for ln in text.splitlines():
-            if ln.startswith("Error:"):
-                message = " ".join(ln.split(":", 1)[1].split())
-                if errors and message.startswith("(At "):
-                    errors[-1] += " " + message
-                elif message:
-                    errors.append(message)
-                follows = True
-            elif follows and errors and ln[:1].isspace() and ln.strip():
-                errors[-1] += " " + " ".join(ln.split())
-            else:
-                follows = False
-        return errors
+        return text
 
     def close(self) -> None:
         if self._running:
@@ -250,6 +283,11 @@ class SumoAdapter:
                 self._api.close()
             except self._errors:
                 pass
+        # SUMO's warnings are in sumo.log; anything else on stderr was not SUMO's to swallow
+        rest = [ln for ln in self._restore_stderr().splitlines(keepends=True)
+                if not ln.startswith(("Warning:", "Error:"))]
+        if rest:
+            sys.stderr.write("".join(rest))
         if getattr(self, "_devnull", None) is not None:
             self._devnull.close()
             self._devnull = None
@@ -268,6 +306,26 @@ class SumoAdapter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def dropped_input(self) -> list[str]:
+        """SUMO's warnings, in its log, that it loaded or inserted part of the scenario other than
+        written (:data:`DROPPING_WARNINGS`), without the prefix, in the user's file names. SUMO
+        writes its log when it closes: complete only after :meth:`close`."""
+        try:
+            lines = [ln.strip() for ln in self.log_file.read_text(errors="replace").splitlines()]
+        except OSError:
+            return []
+        warnings = [" ".join(ln[len("Warning:"):].split()) for ln in lines if ln.startswith("Warning:")]
+        return [self._message(Exception(w)) for w in warnings
+                if any(p.match(w) for p in DROPPING_WARNINGS)]
+
+    def check_dropped_input(self) -> None:
+        """:class:`UserError` naming SUMO's first warning that dropped input (see
+        :meth:`dropped_input`) and the file of the vehicle it names, if there is one."""
+        dropped = self.dropped_input()
+        if dropped:
+            raise UserError(f"{self.sumocfg}: SUMO did not run the scenario as written: "
+                            f"{self._blame(_summary(dropped))}")
 
     def _log_errors(self) -> list[str]:
         """The ``Error:`` lines of SUMO's log, one string each, without the prefix."""
