@@ -24,8 +24,8 @@ from collections.abc import Sequence
 
 from . import __version__
 from .errors import SimulationError, Terminated, UserError
-from .options import (add_controller_option, add_ego_option, add_set_option, check_controller_arg,
-                      overrides_from_args)
+from .options import (add_controller_option, add_ego_option, add_max_sim_time_option, add_set_option,
+                      check_controller_arg, overrides_from_args)
 
 PROG = "aif-sumo"
 _EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("commands", "batch", "plot", "reproduce"))
@@ -74,9 +74,7 @@ def add_run_parser(sub) -> None:
     p.add_argument("--gui-screenshots", metavar="DIR", default=None,
                    help="with the live view, save DIR/step<N>.png at every planning step "
                         "(implies --gui)")
-    p.add_argument("--max-sim-time", type=float, default=None, metavar="S",
-                   help="the simulated time the run may last (default 600 s); a scenario without "
-                        "<end> lasts up to 3600 s")
+    add_max_sim_time_option(p)
     p.set_defaults(func=_cmd_run)
 
 

@@ -23,6 +23,13 @@ def add_ego_option(p) -> None:
                    help="id of the ego vehicle (default: the vehicle with the aif.controller param)")
 
 
+def add_max_sim_time_option(p, every_run: bool = False) -> None:
+    where = " each run" if every_run else " the run"
+    p.add_argument("--max-sim-time", type=float, default=None, metavar="S",
+                   help=f"the simulated time{where} may last (default 600 s); a scenario without "
+                        f"<end> lasts up to 3600 s")
+
+
 def add_set_option(p, every_run: bool = False) -> None:
     where = " in every run" if every_run else ""
     p.add_argument("--set", action="append", metavar="NAME=VALUE",

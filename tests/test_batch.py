@@ -238,3 +238,19 @@ def test_traces_aggregate_is_the_runs_rows_as_text(tmp_path):
         assert path.read_bytes() == csv_bytes(columns, (r for _, rows in parts for r in rows)), name
         header, rows = read_rows(path)
         assert header == columns and len(rows) == 6
+
+
+def test_a_scenario_beyond_the_simulated_time_bound_is_refused_before_any_run(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "compliant")
+    cfg.write_text(cfg.read_text().replace('<end value="12"/>', '<end value="700"/>'))
+    proc = subprocess.run(batch_cmd(tmp_path / "b", 1, scenarios=(cfg,)), capture_output=True,
+                          text=True, env=env(), timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(cfg) in lines[0] and "--max-sim-time 700" in lines[0], lines
+    assert not (tmp_path / "b").exists()
+    # asked for, the bound reaches the runs: the ego arrives long before 700 s
+    proc = subprocess.run(batch_cmd(tmp_path / "b", 1, scenarios=(cfg,)) + ["--max-sim-time", "700"],
+                          capture_output=True, text=True, env=env(), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert read_csv_rows(tmp_path / "b" / "summary.csv")[0]["end_reason"] in ("ego_arrived", "ego_left_net")

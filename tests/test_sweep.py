@@ -264,3 +264,14 @@ def test_a_gzipped_route_file_or_one_named_like_the_variant_sweeps(scenario_copy
     assert proc.returncode == 0, proc.stderr
     found = offsets(out)
     assert found["3"] == pytest.approx(3.0, abs=0.05) and found["4.3"] == pytest.approx(4.3, abs=0.05)
+
+
+def test_a_scenario_beyond_the_simulated_time_bound_is_refused_before_any_run(scenario_copy, tmp_path):
+    cfg = scenario_copy("lateral_incursion", "compliant")
+    edit(cfg, r'<end value="12"/>', '<end value="3"/>')
+    proc = sweep(cfg, tmp_path / "s", "vType:car:accel=2,3", controller="constant",
+                 extra=("--max-sim-time", "2"))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(cfg) in lines[0] and "lasts 3 s" in lines[0], lines
+    assert not (tmp_path / "s").exists()

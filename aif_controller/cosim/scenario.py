@@ -181,7 +181,7 @@ def check_sim_time(scenario: Scenario, max_sim_time: float | None = None) -> Non
                f"{scenario.end:g} s)")
         raise UserError(f"{scenario.sumocfg}: the scenario {why}, more than the {limit:g} s a run "
                         f"may simulate; set <end value=\"...\"/> in the configuration, or ask for "
-                        f"more with run --max-sim-time {duration:g}")
+                        f"more with --max-sim-time {duration:g}")
 
 
 def load_scenario(sumocfg, ego: str | None = None,

@@ -71,7 +71,8 @@ from pathlib import Path
 from ..cosim.outputs import (KIND_FILE, OutputError, claim_directory, claim_kind, make_directory,
                               run_id, write_atomic)
 from ..errors import SimulationError, UserError
-from ..options import add_controller_option, add_ego_option, add_set_option, overrides_from_args
+from ..options import (add_controller_option, add_ego_option, add_max_sim_time_option, add_set_option,
+                       overrides_from_args)
 
 RUNS_DIR = "runs"
 ERROR_FILE = "error.txt"
@@ -100,6 +101,7 @@ class RunSpec:
     controller: str
     ego: str | None
     overrides: tuple[tuple[str, str, str], ...]
+    max_sim_time: float | None = None  # run --max-sim-time; None: the run's default
 
     @property
     def run_id(self) -> str:
@@ -115,7 +117,8 @@ def scenario_key(sumocfg: Path) -> tuple[str, str]:
 
 
 def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: str | None,
-              overrides: Sequence[tuple[str, str, str]]) -> list[RunSpec]:
+              overrides: Sequence[tuple[str, str, str]],
+              max_sim_time: float | None = None) -> list[RunSpec]:
     """Every run of the batch, in order scenario (as given), seed."""
     from ..cosim.runner import MAX_SEED
 
@@ -137,7 +140,7 @@ def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: s
         for seed in range(runs):
             run_dir = Path(out).resolve() / RUNS_DIR / key[0] / key[1] / f"seed{seed}"
             specs.append(RunSpec(str(cfg), key[0], key[1], seed, str(run_dir), controller, ego,
-                                 tuple(tuple(o) for o in overrides)))
+                                 tuple(tuple(o) for o in overrides), max_sim_time))
     return specs
 
 
@@ -175,6 +178,20 @@ def check_overrides(scenarios: Sequence, ego: str | None,
         except UserError:
             continue
         resolve_params(own + list(overrides))
+
+
+def check_sim_times(scenarios: Sequence, ego: str | None, max_sim_time: float | None) -> None:
+    """UserError naming the scenario (exit 2) if its runs may last more simulated time than
+    ``max_sim_time`` allows (``scenario.check_sim_time``, as ``aif-sumo run`` checks it), before
+    any run starts. A scenario that does not load is left to its runs, which record why."""
+    from ..cosim.scenario import check_sim_time, load_scenario
+
+    for cfg in scenarios:
+        try:
+            scenario = load_scenario(Path(cfg), ego)
+        except UserError:
+            continue
+        check_sim_time(scenario, max_sim_time)
 
 
 def is_finished(spec: RunSpec) -> bool:
@@ -305,7 +322,8 @@ def execute_run(spec: RunSpec) -> dict:
         for name in (ERROR_FILE, PREDICTIONS, COMPLETE_FILE):  # the runner clears its own files
             (run_dir / name).unlink(missing_ok=True)
         result = run_scenario(Path(spec.sumocfg), run_dir, seed=spec.seed, ego=spec.ego,
-                              controller=spec.controller, overrides=spec.overrides)
+                              controller=spec.controller, overrides=spec.overrides,
+                              max_sim_time=spec.max_sim_time)
     except (UserError, SimulationError) as exc:
         message = _one_line(exc)
     except Exception as exc:  # a bug or an unexpected SUMO error: keep the batch going
@@ -762,7 +780,7 @@ def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> No
 def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = "active_inference",
               overrides: Sequence[tuple[str, str, str]] = (), executor: str = "local",
               scheduler: str | None = None, client=None, ego: str | None = None,
-              progress: bool = True, kind: str = "batch"):
+              progress: bool = True, kind: str = "batch", max_sim_time: float | None = None):
     """Run seeds ``0 .. runs-1`` of every scenario; return the aggregated summary (DataFrame).
 
     ``scenarios``: paths of ``.sumocfg`` files. ``jobs``: simulations at a time (local executor).
@@ -771,12 +789,15 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     connected to ``scheduler``). Finished runs in ``out`` are skipped (see the module docstring).
     Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted. ``kind``: what
     ``out`` is recorded as holding (:func:`check_state`; ``reproduction`` for a reproduction).
+    ``max_sim_time``: each run's bound on simulated time (s; ``run --max-sim-time``), checked
+    against every scenario before any run starts.
     """
     check_run_settings(controller, jobs, executor, scenarios)
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
-    specs = plan_runs(scenarios, runs, out, controller, ego, overrides)
-    prepare_directory(out, specs, scenarios, controller, ego, overrides, kind)
+    specs = plan_runs(scenarios, runs, out, controller, ego, overrides, max_sim_time)
+    prepare_directory(out, specs, scenarios, controller, ego, overrides, kind,
+                      max_sim_time=max_sim_time)
     return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
                          progress=progress)
 
@@ -799,11 +820,14 @@ def check_run_settings(controller: str, jobs: int, executor: str = "local",
 
 
 def prepare_directory(out: Path, specs: Sequence[RunSpec], scenarios: Sequence, controller: str,
-                      ego: str | None, overrides, kind: str, extra: dict | None = None) -> None:
+                      ego: str | None, overrides, kind: str, extra: dict | None = None,
+                      max_sim_time: float | None = None) -> None:
     """The checks after planning and before the first write, in their order: the ``--set``
-    overrides against every scenario (:func:`check_overrides`), then the output directory
-    created and its layout, kind and settings checked and recorded (:func:`check_state`)."""
+    overrides against every scenario (:func:`check_overrides`) and its simulated time against
+    ``max_sim_time`` (:func:`check_sim_times`), then the output directory created and its
+    layout, kind and settings checked and recorded (:func:`check_state`)."""
     check_overrides(scenarios, ego, overrides)
+    check_sim_times(scenarios, ego, max_sim_time)
     make_directory(out)
     check_state(out, specs, controller, ego, overrides, extra=extra, kind=kind)
 
@@ -900,6 +924,7 @@ def add_run_options(p) -> None:
     add_controller_option(p)
     add_ego_option(p)
     add_set_option(p, every_run=True)
+    add_max_sim_time_option(p, every_run=True)
     p.add_argument("--save-predictions", action="store_true",
                    help="each run also writes predictions.npz (the planned ego path and the "
                         "particle predictions; for the trajectory figures)")
@@ -918,7 +943,8 @@ def _cmd_batch(args) -> int:
         check_scheduler(args.scheduler)
     summary = run_batch(args.scenarios, args.runs, args.jobs, args.out, controller=args.controller,
                         overrides=overrides_from_args(args), executor=args.executor,
-                        scheduler=args.scheduler, ego=args.ego, progress=not args.no_progress)
+                        scheduler=args.scheduler, ego=args.ego, progress=not args.no_progress,
+                        max_sim_time=args.max_sim_time)
     out = Path(args.out)
     print(summary_line(summary))
     print(f"summary: {out / 'summary.csv'}")

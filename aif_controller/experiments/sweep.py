@@ -328,12 +328,14 @@ class GridPoint:
 
 
 def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: str,
-               ego: str | None, overrides) -> tuple[ScenarioFiles, list[GridPoint], list[RunSpec]]:
+               ego: str | None, overrides, max_sim_time: float | None = None
+               ) -> tuple[ScenarioFiles, list[GridPoint], list[RunSpec]]:
     """Every grid point and its runs (point, then seed), each point's copy checked as
     ``aif-sumo run`` would check it, in a scratch directory (:func:`scratch_directory`): nothing
     is written to ``out``. The bounds (``MAX_GRID_POINTS``, ``batch.MAX_RUNS``,
-    ``batch.MAX_PLANNED_RUNS``) are checked first."""
-    from ..cosim.scenario import load_scenario
+    ``batch.MAX_PLANNED_RUNS``) are checked first, the scenario's simulated time against
+    ``max_sim_time`` (``scenario.check_sim_time``, the runs' ``--max-sim-time``) next."""
+    from ..cosim.scenario import check_sim_time, load_scenario
     from ..model.params import resolve_params
 
     check_runs(runs, "grid point")
@@ -354,6 +356,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
         raise UserError(f"--set {clash[0]}: also varied with --vary; drop one")
     base = load_scenario(Path(sumocfg), ego)
     check_ego_marker(base)
+    check_sim_time(base, max_sim_time)  # a varied key is a vType's or vehicle's: never the end
     files = ScenarioFiles(Path(sumocfg), base.ego_id)
     for v in varied:
         if v.kind != "model":
@@ -392,7 +395,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
             for seed in range(runs):
                 specs.append(RunSpec(str(cfg), name, cfg.stem, seed,
                                      str(point_dir / cfg.stem / f"seed{seed}"), controller, ego,
-                                     tuple(tuple(o) for o in overrides) + model))
+                                     tuple(tuple(o) for o in overrides) + model, max_sim_time))
     return files, points, specs
 
 
@@ -454,7 +457,7 @@ def remove_stale_scratch() -> list[Path]:
 
 def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: str = "active_inference",
               overrides=(), executor: str = "local", scheduler: str | None = None, client=None,
-              ego: str | None = None, progress: bool = True):
+              ego: str | None = None, progress: bool = True, max_sim_time: float | None = None):
     """Run the sweep (see the module docstring); return the per-point summary (DataFrame)."""
     from ..model.params import describe_parameters
 
@@ -463,7 +466,8 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
     varied = [parse_vary(text, model_names) for text in vary]
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
-    files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides)
+    files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides,
+                                      max_sim_time)
     grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
                       "vary": [[v.name, list(v.values)] for v in varied]}}
     check_tree(out, [Path(p.sumocfg) for p in points])
@@ -700,7 +704,7 @@ def _cmd_sweep(args) -> int:
     summary = run_sweep(args.scenario, args.vary, args.runs, args.jobs, args.out,
                         controller=args.controller, overrides=overrides_from_args(args),
                         executor=args.executor, scheduler=args.scheduler, ego=args.ego,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, max_sim_time=args.max_sim_time)
     out = Path(args.out)
     cols = ["point", "runs", "errors", "collision_rate", "mean_max_arousal", "mean_min_valence"]
     print(summary[cols].to_string(index=False))
