@@ -446,3 +446,37 @@ def test_only_the_program_confines_itself():
     from aif_controller.cosim.confine import is_program
 
     assert not is_program()  # a test runner importing the package is never confined
+
+
+def test_a_killed_runs_staged_copy_is_removed_by_the_next_run(li, tmp_path):  # noqa: F811
+    import subprocess
+    import sys
+    import time
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    li.write_text(li.read_text().replace('<end value="3"/>', '<end value="60"/>'))
+    env = {**__import__("os").environ, "TMPDIR": str(tmp),
+           "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "aif_controller", "run", str(li), "--out",
+                             str(tmp_path / "k"), "--controller", "constant"], env=env)
+    deadline = time.time() + 120
+    while not list(tmp.glob("aif-sumo-input-*")) and time.time() < deadline:
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    assert list(tmp.glob("aif-sumo-input-*")), "the run was killed before it staged its copy"
+    live = tmp / "aif-sumo-input-live"  # another process's, in use: left alone
+    held = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from aif_controller.cosim.inputs import held_directory; "
+        "p, fd = held_directory('aif-sumo-input-live'); print(p, flush=True); time.sleep(60)")],
+        env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        live = Path(held.stdout.readline().strip())
+        proc = run_cli("run", li, "--out", tmp_path / "o", "--controller", "constant",
+                       env={"TMPDIR": str(tmp)})
+        assert proc.returncode == 0, proc.stderr
+        assert list(tmp.glob("aif-sumo-input-*")) == [live]
+    finally:
+        held.kill()
+        held.wait()

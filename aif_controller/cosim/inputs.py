@@ -25,6 +25,7 @@ import gzip
 import hashlib
 import os
 import re
+import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -354,3 +355,69 @@ def _write_private(path: Path, data: bytes) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
     with os.fdopen(fd, "wb") as fh:
         fh.write(data)
+
+
+# -- private temporary directories -------------------------------------------------------------
+def held_directory(prefix: str) -> tuple[Path, int]:
+    """A new private directory (mode 0700) under the system's temporary directory, and the
+    descriptor of the ``flock`` it holds while in use: :func:`remove_stale_directories` removes
+    one whose process was killed (SIGKILL), and only such. Release with :func:`release_directory`.
+    First removes the stale ones of ``prefix``."""
+    import fcntl
+    import tempfile
+
+    from .outputs import LOCK_FILE
+
+    remove_stale_directories(prefix)
+    path = Path(tempfile.mkdtemp(prefix=prefix))
+    try:
+        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    except BaseException:
+        shutil.rmtree(path, ignore_errors=True)
+        raise
+    return path, fd
+
+
+def release_directory(path: Path, fd: int) -> None:
+    """Remove a :func:`held_directory` and drop its lock."""
+    shutil.rmtree(path, ignore_errors=True)
+    os.close(fd)
+
+
+def remove_stale_directories(prefix: str) -> list[Path]:
+    """Remove this user's :func:`held_directory` directories of ``prefix`` whose lock nobody
+    holds; returns them. One without a lock file is left alone for an hour: its process may be
+    just creating it."""
+    import fcntl
+    import stat
+    import tempfile
+    import time
+
+    from .outputs import LOCK_FILE
+
+    removed = []
+    for path in Path(tempfile.gettempdir()).glob(prefix + "*"):
+        try:
+            st = os.lstat(path)
+            if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+                continue
+            try:
+                fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC)
+            except FileNotFoundError:
+                if time.time() - st.st_mtime < 3600:
+                    continue
+                fd = None
+            try:
+                if fd is not None:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+            except BlockingIOError:
+                pass
+            finally:
+                if fd is not None:
+                    os.close(fd)
+        except OSError:
+            continue
+    return removed

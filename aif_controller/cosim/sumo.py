@@ -54,6 +54,7 @@ COLLISION_OPTIONS: dict[str, str] = {
     "time-to-teleport": "-1",
 }
 FAULT_ENV = "AIF_SUMO_FAULT_AT_STEP"
+STAGING_PREFIX = "aif-sumo-input-"  # the checked copy SUMO loads (inputs.held_directory)
 SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
 BACKENDS = ("libsumo", "traci")
 VIEW = "View #0"  # sumo-gui's main view
@@ -187,6 +188,7 @@ class SumoAdapter:
         self.scenario = scenario
         self._load_cfg = self.sumocfg  # what SUMO loads: the staged copy once start() made it
         self._staging: str | None = None
+        self._staging_lock = -1  # the flock the staging directory holds while SUMO reads it
         self._captured = None  # (temporary file, saved stderr) while SUMO's stderr is captured
         self._names: dict[str, str] = {}  # staged path -> the user's file
 
@@ -206,11 +208,12 @@ class SumoAdapter:
 
     def start(self) -> None:
         if self.scenario is not None and self._staging is None:
-            from .inputs import stage
+            from .inputs import held_directory, stage
 
-            self._staging = tempfile.mkdtemp(prefix="aif-sumo-input-")  # mode 0700
+            staging, self._staging_lock = held_directory(STAGING_PREFIX)
+            self._staging = str(staging)
             try:
-                self._load_cfg, self._names = stage(self.scenario, Path(self._staging))
+                self._load_cfg, self._names = stage(self.scenario, staging)
             except BaseException:
                 self._remove_staging()
                 raise
@@ -295,9 +298,9 @@ class SumoAdapter:
 
     def _remove_staging(self) -> None:
         if getattr(self, "_staging", None) is not None:
-            import shutil
+            from .inputs import release_directory
 
-            shutil.rmtree(self._staging, ignore_errors=True)
+            release_directory(Path(self._staging), self._staging_lock)
             self._staging = None
 
     def __enter__(self) -> "SumoAdapter":

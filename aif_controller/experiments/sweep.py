@@ -64,7 +64,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..cosim.controllers import check_ego_marker
-from ..cosim.outputs import LOCK_FILE, check_tree, write_atomic
+from ..cosim.inputs import held_directory, release_directory, remove_stale_directories
+from ..cosim.outputs import check_tree, write_atomic
 from ..cosim.sumo_xml import DEMAND_TAGS, local_tag
 from ..errors import UserError
 from .batch import (RUNS_DIR, RunSpec, check_planned, check_run_settings, check_runs,
@@ -402,57 +403,18 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
 @contextlib.contextmanager
 def scratch_directory():
     """A private directory under the system's temporary directory, removed when the block ends
-    (also on Ctrl-C and SIGTERM). It holds an ``flock`` while in use, so that a later sweep
-    removes the scratch directories a killed one (SIGKILL) left behind, and only those."""
-    import fcntl
-    import shutil
-    import tempfile
-
-    remove_stale_scratch()
-    path = Path(tempfile.mkdtemp(prefix=SCRATCH_PREFIX))
-    fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    (also on Ctrl-C and SIGTERM); one a killed sweep (SIGKILL) left behind is removed by the
+    next (``inputs.held_directory``)."""
+    path, fd = held_directory(SCRATCH_PREFIX)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
         yield path
     finally:
-        shutil.rmtree(path, ignore_errors=True)
-        os.close(fd)
+        release_directory(path, fd)
 
 
 def remove_stale_scratch() -> list[Path]:
-    """Remove this user's scratch directories (:func:`scratch_directory`) whose lock nobody
-    holds; returns them. One without a lock file is left alone for an hour: it may be a sweep's
-    that is just creating it."""
-    import fcntl
-    import shutil
-    import stat
-    import tempfile
-
-    removed = []
-    for path in Path(tempfile.gettempdir()).glob(SCRATCH_PREFIX + "*"):
-        try:
-            st = os.lstat(path)
-            if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
-                continue
-            try:
-                fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC)
-            except FileNotFoundError:
-                if time.time() - st.st_mtime < 3600:
-                    continue
-                fd = None
-            try:
-                if fd is not None:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                shutil.rmtree(path, ignore_errors=True)
-                removed.append(path)
-            except BlockingIOError:
-                pass
-            finally:
-                if fd is not None:
-                    os.close(fd)
-        except OSError:
-            continue
-    return removed
+    """Remove the scratch directories of killed sweeps; returns them."""
+    return remove_stale_directories(SCRATCH_PREFIX)
 
 
 def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: str = "active_inference",
