@@ -154,6 +154,14 @@ def test_synonyms_one_letter_forms_devices_and_unknown_options_are_refused(li, c
     assert set(li.parent.iterdir()) == cwd_before
 
 
+@pytest.mark.parametrize("name", ["edgedata-files", "alternative-net-file", "selection-file"])
+def test_sumo_guis_unchecked_file_options_are_refused_in_a_gui_run(li, name):  # noqa: F811
+    li.with_name("x.xml").write_text("<data/>")
+    add_option(li, name, "x.xml")
+    with pytest.raises(UserError, match=name):
+        load_scenario(li, allow_options=GUI_OPTIONS)
+
+
 def test_a_synonym_of_an_allowed_option_names_the_canonical_one(li, capfd, tmp_path):  # noqa: F811
     short = next(s for s, c in inputs.sumo_synonyms().items() if c == "begin")  # SUMO's "b"
     li.write_text(li.read_text().replace('<begin value="0"/>', f'<{short} value="0"/>'))

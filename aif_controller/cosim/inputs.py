@@ -79,14 +79,16 @@ SAFE_OPTIONS: frozenset[str] = frozenset((
     "seed",
 ))
 
-#: options of sumo-gui only, allowed in ``aif-sumo run --gui`` (``gui-settings-file`` is read
-#: and checked, :func:`check_gui_settings`; the other file options only read)
+#: options of sumo-gui only, allowed in ``aif-sumo run --gui``; ``gui-settings-file`` is read,
+#: checked (:func:`check_gui_settings`) and handed over as the checked copy. sumo-gui's other
+#: file options (``edgedata-files``, ``alternative-net-file``, ``selection-file``) are not
+#: allowed: SUMO would read files the plugin has not (docs/architecture.md, "SUMO options")
 GUI_OPTIONS: frozenset[str] = frozenset((
     "start", "quit-on-end", "delay", "gui-settings-file", "game", "game.mode", "breakpoints",
     "window-size", "window-pos", "demo", "disable-textures", "registry-viewport",
-    "tracker-interval", "edgedata-files", "alternative-net-file", "selection-file"))
+    "tracker-interval"))
 #: the GUI options that name files to read, resolved against the sumocfg's directory
-GUI_FILE_OPTIONS = ("gui-settings-file", "edgedata-files", "alternative-net-file", "selection-file")
+GUI_FILE_OPTIONS = ("gui-settings-file",)
 #: the file options the plugin reads and hands to SUMO as checked copies
 INPUT_FILE_OPTIONS = ("net-file", "route-files", "additional-files")
 
