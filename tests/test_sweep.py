@@ -275,3 +275,21 @@ def test_a_scenario_beyond_the_simulated_time_bound_is_refused_before_any_run(sc
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(cfg) in lines[0] and "lasts 3 s" in lines[0], lines
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("vary, reason", [
+    ("vehicle:other:departSpeed=17,abc", "departSpeed"),
+    ("vType:car:accel=2,abc", "accel"),
+    ("vehicle:other:departLane=0,7", "departLane"),
+])
+def test_a_value_sumo_refuses_is_exit_2_naming_the_grid_point_before_any_run(scenario_copy, tmp_path,
+                                                                          vary, reason):
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    edit(cfg, r'<end value="12"/>', '<end value="2"/>')
+    proc = sweep(cfg, tmp_path / "s", vary, controller="constant")
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    bad = vary.split("=")[0] + "=" + vary.split(",")[-1]
+    assert len(lines) == 1 and f"--vary grid point {bad}" in lines[0] and reason in lines[0], lines
+    assert "SUMO refuses" in lines[0] and "aif-sweep-" not in lines[0], lines
+    assert not (tmp_path / "s").exists()

@@ -109,6 +109,35 @@ def _errors_in(text: str) -> list[str]:
     return errors
 
 
+def load_errors(sumocfg: Path, begin: float, log_file: Path) -> list[str]:
+    """SUMO's errors on loading ``sumocfg`` and all its routes (``--route-steps -1``) in a run of
+    no length, one string each (:func:`_errors_in`; empty: it loads). In a ``sumo`` process of
+    its own: a libsumo simulation that failed to load leaves this process unusable. For a
+    scenario :func:`~.scenario.load_scenario` has checked (it writes nothing but ``log_file``)."""
+    import subprocess
+
+    binary = sumo_binary("sumo")
+    if binary is None:
+        raise UserError("no sumo binary found (it comes with the eclipse-sumo package: "
+                        "pip install eclipse-sumo)")
+    # no schema validation: a run's libsumo loads the staged copy without it
+    cmd = [binary, "-c", str(sumocfg), "--end", repr(float(begin)), "--route-steps", "-1",
+           "--xml-validation", "never", "--xml-validation.net", "never",
+           "--xml-validation.routes", "never",
+           "--no-warnings", "true", "--no-step-log", "true", "--duration-log.disable", "true",
+           "--error-log", str(log_file)]
+    proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, errors="replace")
+    try:
+        logged = log_file.read_text(errors="replace")
+    except OSError:
+        logged = ""
+    errors = _errors_in(logged) or _errors_in(proc.stderr)
+    if proc.returncode != 0 and not errors:
+        errors = [f"sumo exited with status {proc.returncode}"]
+    return errors
+
+
 def sumo_binary(name: str) -> str | None:
     """Path of one of SUMO's programs (``sumo-gui``, ``netconvert``, ...): the ``eclipse-sumo``
     wheel's, else the one on PATH, else None."""

@@ -84,6 +84,8 @@ MAX_GRID_POINTS = 1000
 MAX_POINT_NAME = 80
 _NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
 SCRATCH_PREFIX = "aif-sweep-"
+#: the kinds of varied key whose values SUMO alone interprets (the plugin checks the others)
+SUMO_KINDS = ("vtype", "vehicle_attr", "vehicle_param")
 MANEUVER_PREFIX = "aif.maneuver"
 # sumocfg options naming input files, resolved against the original sumocfg's directory
 FILE_OPTIONS = ("net-file", "route-files", "additional-files", "weight-files", "gui-settings-file",
@@ -366,6 +368,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
     points, specs = [], []
     out = Path(out).resolve()
     seen: dict[str, str] = {}
+    values: dict[tuple[str, str], tuple[Varied, str]] = {}  # SUMO's values -> the first point
     with scratch_directory() as scratch:
         for k, combo in enumerate(itertools.product(*(v.values for v in varied))):
             assignment = tuple(zip(varied, combo))
@@ -389,6 +392,9 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
                 raise UserError(f"--vary grid points {seen[name]} and {point}: the same directory "
                                 f"name {name}; change one of their values")
             seen[name] = point
+            for v, value in assignment:
+                if v.kind in SUMO_KINDS:
+                    values.setdefault((v.name, value), (v, point))
             point_dir = out / RUNS_DIR / name
             cfg = point_dir / files.sumocfg.name
             points.append(GridPoint(name, tuple((v.name, x) for v, x in assignment), cfg,
@@ -397,7 +403,27 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
                 specs.append(RunSpec(str(cfg), name, cfg.stem, seed,
                                      str(point_dir / cfg.stem / f"seed{seed}"), controller, ego,
                                      tuple(tuple(o) for o in overrides) + model, max_sim_time))
+        check_sumo_values(files, values, base.begin, Path(scratch))
     return files, points, specs
+
+
+def check_sumo_values(files: ScenarioFiles, values: dict, begin: float, scratch: Path) -> None:
+    """UserError naming the grid point and SUMO's reason (exit 2) if SUMO refuses to load a
+    value it alone interprets (:data:`SUMO_KINDS`: ``departSpeed=abc``, a vType's ``accel=-1``),
+    before any run starts. Each distinct value is loaded once, in a copy that varies it alone
+    (``sumo.load_errors``, about 0.05 to 0.1 s each: a load per grid point would take a minute
+    or more for a large grid): a value is refused for what it is; what it does combined with
+    another point's values (a ``departSpeed`` above that point's ``maxSpeed``) a run still finds."""
+    from ..cosim.sumo import load_errors
+
+    copy = scratch / "value"
+    for (name, value), (v, point) in values.items():
+        cfg = files.write_copy(copy, [(v, value)], f"aif-sumo sweep check of {name}={value}",
+                               _write_scratch)
+        errors = load_errors(cfg, begin, scratch / "value.log")
+        if errors:
+            reason = errors[0].replace(f"{copy}{os.sep}", "")  # the first is the cause
+            raise UserError(f"--vary grid point {point}: SUMO refuses {name}={value}: {reason}")
 
 
 @contextlib.contextmanager
