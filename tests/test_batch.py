@@ -253,4 +253,5 @@ def test_a_scenario_beyond_the_simulated_time_bound_is_refused_before_any_run(sc
     proc = subprocess.run(batch_cmd(tmp_path / "b", 1, scenarios=(cfg,)) + ["--max-sim-time", "700"],
                           capture_output=True, text=True, env=env(), timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert read_csv_rows(tmp_path / "b" / "summary.csv")[0]["end_reason"] in ("ego_arrived", "ego_left_net")
+    end_reason = read_csv_rows(tmp_path / "b" / "summary.csv")[0]["end_reason"]
+    assert end_reason in ("ego_arrived", "ego_left_net"), end_reason

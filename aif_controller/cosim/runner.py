@@ -482,8 +482,10 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     else:
         sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
                            scenario=scenario)
+    started = False
     try:
         sumo.start()
+        started = True  # a load error SUMO reported is the cause, before any warning
         run.use_step_length(sumo.step_length)
         run.run(sumo)
         if run.view is not None:
@@ -493,7 +495,7 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
             trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
             with contextlib.suppress(OutputError):  # the failure itself is what to report
                 write_csv_atomic(out_dir / "trace.incomplete.csv", run.rows, trace_columns)
-        if isinstance(exc, (UserError, SimulationError)):
+        if started and isinstance(exc, (UserError, SimulationError)):
             sumo.close()  # SUMO writes its log as it closes: an input it dropped is the cause
             sumo.check_dropped_input()
         if isinstance(exc, SimulationError):

@@ -60,12 +60,14 @@ BACKENDS = ("libsumo", "traci")
 VIEW = "View #0"  # sumo-gui's main view
 #: what libsumo raises with when SUMO fails to load: the reason is in SUMO's own error lines
 UNINFORMATIVE = ("", "Process Error", "unknown SUMO error")
+#: how SUMO's console messages start (an indented line after one continues it)
+SUMO_MESSAGES = ("Warning:", "Error:", "Message:", "Quitting (on error)")
 MAX_ERRORS = 3  # SUMO errors named in one message; the first is the cause, the rest follow from it
 #: docs/architecture.md, "SUMO's warnings that drop input": the starts of the warnings with which
 #: SUMO loads or inserts a vehicle, route, stop or position other than the scenario wrote it
 #: (SUMO's own words; ``.*`` stands for an id or a value)
 DROPPING_WARNINGS = tuple(re.compile(p) for p in (
-    r"Invalid depart\w* .* given for .*instead",  # "Invalid departPos 600.00 given for vehicle 'v', ... Inserting at lane end instead."
+    r"Invalid depart\w* .* given for .*instead",  # "... Inserting at lane end instead."
     r"Invalid \w+ .* given for .*\. Using edge end instead",
     r"Vehicle '.*' will not be able to arrive",
     r"Vehicle '.*' has no valid route",
@@ -225,7 +227,8 @@ class SumoAdapter:
     def command(self) -> list[str]:
         binary = "sumo" if self.backend == "libsumo" else gui_binary()
         cmd = [binary, "-c", str(self._load_cfg), "--seed", str(self.seed),
-               "--no-warnings", "false", "--aggregate-warnings", "-1", "--error-log", str(self.log_file),
+               "--no-warnings", "false", "--aggregate-warnings", "-1",
+               "--error-log", str(self.log_file),
                "--no-step-log", "true", "--duration-log.disable", "true"]
         for name, value in self.options.items():
             cmd += [f"--{name}", str(value)]
@@ -315,9 +318,12 @@ class SumoAdapter:
                 self._api.close()
             except self._errors:
                 pass
-        # SUMO's warnings are in sumo.log; anything else on stderr was not SUMO's to swallow
-        rest = [ln for ln in self._restore_stderr().splitlines(keepends=True)
-                if not ln.startswith(("Warning:", "Error:"))]
+        # SUMO's messages are in sumo.log; anything else on stderr was not SUMO's to swallow
+        rest, sumos = [], False
+        for ln in self._restore_stderr().splitlines(keepends=True):
+            sumos = ln.startswith(SUMO_MESSAGES) or (sumos and ln[:1].isspace())
+            if not sumos:
+                rest.append(ln)
         if rest:
             sys.stderr.write("".join(rest))
         if getattr(self, "_devnull", None) is not None:
