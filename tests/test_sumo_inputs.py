@@ -457,34 +457,34 @@ def test_only_the_program_confines_itself():
 
 
 def test_a_killed_runs_staged_copy_is_removed_by_the_next_run(li, tmp_path):  # noqa: F811
+    """A process killed (SIGKILL) while holding its staging directory leaves it behind; the next
+    run removes it, and leaves alone the one a live process holds."""
+    import os
+    import signal
     import subprocess
     import sys
-    import time
 
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    li.write_text(li.read_text().replace('<end value="3"/>', '<end value="60"/>'))
-    env = {**__import__("os").environ, "TMPDIR": str(tmp),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    proc = subprocess.Popen([sys.executable, "-m", "aif_controller", "run", str(li), "--out",
-                             str(tmp_path / "k"), "--controller", "constant"], env=env)
-    deadline = time.time() + 120
-    while not list(tmp.glob("aif-sumo-input-*")) and time.time() < deadline:
-        time.sleep(0.05)
-    proc.kill()
-    proc.wait()
-    assert list(tmp.glob("aif-sumo-input-*")), "the run was killed before it staged its copy"
-    live = tmp / "aif-sumo-input-live"  # another process's, in use: left alone
-    held = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from aif_controller.cosim.inputs import held_directory; "
-        "p, fd = held_directory('aif-sumo-input-live'); print(p, flush=True); time.sleep(60)")],
-        env=env, stdout=subprocess.PIPE, text=True)
+    env = {**os.environ, "TMPDIR": str(tmp), "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    hold = ("import os, signal, sys, time; from aif_controller.cosim.inputs import held_directory; "
+            "from aif_controller.cosim.sumo import STAGING_PREFIX; "
+            "p, fd = held_directory(STAGING_PREFIX + sys.argv[1]); (p / 'scenario.sumocfg')"
+            ".write_text('<configuration/>'); print(p, flush=True); ")
+    killed = subprocess.run([sys.executable, "-c", hold + "os.kill(os.getpid(), signal.SIGKILL)",
+                             "killed-"], env=env, capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    dead = Path(killed.stdout.strip())
+    assert dead.is_dir()
+    held = subprocess.Popen([sys.executable, "-c", hold + "time.sleep(120)", "live-"], env=env,
+                            stdout=subprocess.PIPE, text=True)
     try:
         live = Path(held.stdout.readline().strip())
+        assert live.is_dir() and dead.is_dir()  # the live one's start left the dead one's alone
         proc = run_cli("run", li, "--out", tmp_path / "o", "--controller", "constant",
                        env={"TMPDIR": str(tmp)})
         assert proc.returncode == 0, proc.stderr
-        assert list(tmp.glob("aif-sumo-input-*")) == [live]
+        assert sorted(tmp.iterdir()) == [live]
     finally:
         held.kill()
         held.wait()
