@@ -118,6 +118,8 @@ def test_a_warning_that_drops_input_is_exit_2_with_sumos_reason_and_the_file(  #
                         (reason, "(vehicle 'extra' is in", "noncompliant.rou.xml"))
     assert not (tmp_path / "o" / "trace.csv").exists(), line
     assert reason in (tmp_path / "o" / "sumo.log").read_text()
+    proc = run_cli("check", li)  # its dry run is a run: the same refusal
+    assert proc.returncode == 2 and reason in proc.stdout, proc.stdout
 
 
 def test_a_harmless_warning_stays_in_sumo_log(li, tmp_path):  # noqa: F811
