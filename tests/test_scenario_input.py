@@ -2,8 +2,6 @@
 by ``run`` and ``check`` alike: a departure SUMO makes non-finite or off the lane, a vehicle size
 that is not a finite positive number, a vehicle id used twice; and a scenario SUMO cannot load
 is refused with SUMO's own reason."""
-import os
-import tempfile
 
 import pytest
 
@@ -144,15 +142,12 @@ def test_additional_file_sumo_refuses_names_sumo_reason(li, tmp_path):
 
 
 def test_captured_sumo_errors_keep_their_location_lines():
-    from aif_controller.cosim.sumo import SumoAdapter, _summary
+    from aif_controller.cosim.sumo import _errors_in, _summary
 
-    with tempfile.TemporaryFile() as captured:
-        captured.write(b"Error:\n continued\n"
-                       b"Error: unexpected end of input\n In file 'a.add.xml'\n"
-                       b" At line/column 2/43.\n\nError: invalid byte\nError:  (At line/column 2/1).\n"
-                       b"Warning: ignored\n indented, not an error\n")
-        captured.flush()
-        errors = SumoAdapter._captured_errors(captured, os.dup(2))
+    errors = _errors_in("Error:\n continued\n"
+                        "Error: unexpected end of input\n In file 'a.add.xml'\n"
+                        " At line/column 2/43.\n\nError: invalid byte\nError:  (At line/column 2/1).\n"
+                        "Warning: ignored\n indented, not an error\n")
     assert errors == ["unexpected end of input In file 'a.add.xml' At line/column 2/43.",
                       "invalid byte (At line/column 2/1)."]
     assert _summary(["a", "b.", "c", "d", "e"]) == "a. b. c. (and 2 more SUMO errors)"
