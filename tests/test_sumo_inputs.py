@@ -490,3 +490,29 @@ def test_a_killed_runs_staged_copy_is_removed_by_the_next_run(li, tmp_path):  # 
     finally:
         held.kill()
         held.wait()
+
+
+def test_a_held_directory_is_visible_to_the_clean_up_only_once_locked(tmp_path, monkeypatch):
+    """Another process's clean-up (parallel runs of a batch) removes a directory whose lock
+    nobody holds: it must never see one between its creation and its lock."""
+    import fcntl
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    flock = fcntl.flock
+    seen = []
+
+    def watching(fd, op):
+        if op == fcntl.LOCK_EX:  # the creator locks: what could a clean-up remove now?
+            seen.extend(p for p in tmp_path.glob("aif-sumo-input-*") if p.is_dir())
+        return flock(fd, op)
+
+    monkeypatch.setattr(fcntl, "flock", watching)
+    path, fd = inputs.held_directory("aif-sumo-input-")
+    try:
+        assert seen == [] and path.is_dir() and path.name.startswith("aif-sumo-input-")
+        monkeypatch.setattr(fcntl, "flock", flock)
+        assert inputs.remove_stale_directories("aif-sumo-input-") == [] and path.is_dir()
+    finally:
+        inputs.release_directory(path, fd)
+    assert list(tmp_path.iterdir()) == []

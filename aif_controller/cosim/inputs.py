@@ -371,12 +371,22 @@ def held_directory(prefix: str) -> tuple[Path, int]:
     from .outputs import LOCK_FILE
 
     remove_stale_directories(prefix)
-    path = Path(tempfile.mkdtemp(prefix=prefix))
+    # made under a hidden name and renamed once locked: another process's clean-up never sees
+    # it between its creation and its lock
+    hidden = Path(tempfile.mkdtemp(prefix="." + prefix))
     try:
-        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        fd = os.open(hidden / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            path = hidden.with_name(hidden.name[1:])
+            os.mkdir(path, 0o700)  # claims the name; the rename then replaces the empty directory
+            os.rename(hidden, path)
+        except BaseException:
+            os.close(fd)
+            raise
     except BaseException:
-        shutil.rmtree(path, ignore_errors=True)
+        shutil.rmtree(hidden, ignore_errors=True)
         raise
     return path, fd
 
@@ -389,8 +399,8 @@ def release_directory(path: Path, fd: int) -> None:
 
 def remove_stale_directories(prefix: str) -> list[Path]:
     """Remove this user's :func:`held_directory` directories of ``prefix`` whose lock nobody
-    holds; returns them. One without a lock file is left alone for an hour: its process may be
-    just creating it."""
+    holds; returns them. One without a lock file, or still under its hidden name, is left alone
+    for an hour: its process may be just creating it."""
     import fcntl
     import stat
     import tempfile
@@ -399,10 +409,13 @@ def remove_stale_directories(prefix: str) -> list[Path]:
     from .outputs import LOCK_FILE
 
     removed = []
-    for path in Path(tempfile.gettempdir()).glob(prefix + "*"):
+    temp = Path(tempfile.gettempdir())
+    for path in [*temp.glob(prefix + "*"), *temp.glob("." + prefix + "*")]:
         try:
             st = os.lstat(path)
             if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+                continue
+            if path.name.startswith(".") and time.time() - st.st_mtime < 3600:
                 continue
             try:
                 fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC)
