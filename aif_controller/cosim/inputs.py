@@ -151,8 +151,6 @@ def sumo_template() -> dict[str, dict[str, str]]:
     import subprocess
     import tempfile
 
-    from .sumo import sumo_binary
-
     binary = sumo_binary("sumo")
     if binary is None:
         return {}
@@ -357,6 +355,20 @@ def _write_private(path: Path, data: bytes) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
     with os.fdopen(fd, "wb") as fh:
         fh.write(data)
+
+
+def sumo_binary(name: str) -> str | None:
+    """Path of one of SUMO's programs (``sumo-gui``, ``netconvert``, ...): the ``eclipse-sumo``
+    wheel's, else the one on PATH, else None."""
+    try:
+        import sumo
+
+        candidate = Path(sumo.SUMO_HOME) / "bin" / name
+        if candidate.is_file():
+            return str(candidate)
+    except ImportError:
+        pass
+    return shutil.which(name)
 
 
 # -- private temporary directories -------------------------------------------------------------

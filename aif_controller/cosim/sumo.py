@@ -43,6 +43,7 @@ import numpy as np
 
 from ..errors import SimulationError, UserError
 from ..model.kinematics import wrap_angle
+from .inputs import held_directory, release_directory, stage, sumo_binary
 from .interface import VehicleView
 
 # docs/architecture.md, "SUMO options": a collision is recorded (not a teleport), only touching
@@ -140,22 +141,6 @@ def load_errors(sumocfg: Path, begin: float, log_file: Path) -> list[str]:
     return errors
 
 
-def sumo_binary(name: str) -> str | None:
-    """Path of one of SUMO's programs (``sumo-gui``, ``netconvert``, ...): the ``eclipse-sumo``
-    wheel's, else the one on PATH, else None."""
-    import shutil
-
-    try:
-        import sumo
-
-        candidate = Path(sumo.SUMO_HOME) / "bin" / name
-        if candidate.is_file():
-            return str(candidate)
-    except ImportError:
-        pass
-    return shutil.which(name)
-
-
 def gui_binary() -> str:
     """The ``sumo-gui`` of :func:`sumo_binary`; UserError if there is none."""
     found = sumo_binary("sumo-gui")
@@ -240,8 +225,6 @@ class SumoAdapter:
 
     def start(self) -> None:
         if self.scenario is not None and self._staging is None:
-            from .inputs import held_directory, stage
-
             staging, self._staging_lock = held_directory(STAGING_PREFIX)
             self._staging = str(staging)
             try:
@@ -333,8 +316,6 @@ class SumoAdapter:
 
     def _remove_staging(self) -> None:
         if getattr(self, "_staging", None) is not None:
-            from .inputs import release_directory
-
             release_directory(Path(self._staging), self._staging_lock)
             self._staging = None
 
