@@ -97,6 +97,38 @@ def test_sumos_refusal_of_an_id_is_exit_2_with_its_reason(li, capfd, tmp_path, b
                  ("Invalid vehicle id", "Contains invalid characters", "noncompliant.rou.xml"))
 
 
+def add_vehicle(cfg: Path, attributes: str, vtype: str = "car") -> None:
+    """Add a vehicle 'extra' of ``vtype`` ('fast': maxSpeed 50 m/s) on the westbound lane, away
+    from the ego, to the route file."""
+    routes = routes_of(cfg)
+    routes.write_text(routes.read_text().replace("</routes>", (
+        '    <vType id="fast" length="4.2" width="1.72" sigma="0" maxSpeed="50"/>\n'
+        f'    <vehicle id="extra" type="{vtype}" route="westbound" depart="0" {attributes}/>\n'
+        "</routes>")))
+
+
+@pytest.mark.parametrize("attributes, reason", [
+    ('departPos="9000"', "Invalid departPos 9000.00 given for vehicle 'extra'"),
+    ('departPos="10" arrivalPos="9000"', "Vehicle 'extra' will not be able to arrive"),
+])
+def test_a_warning_that_drops_input_is_exit_2_with_sumos_reason_and_the_file(  # noqa: F811
+        li, capfd, tmp_path, attributes, reason):
+    add_vehicle(li, attributes)
+    line = assert_error(capfd, 2, "run", li, "--out", tmp_path / "o", "--controller", "constant",
+                        (reason, "(vehicle 'extra' is in", "noncompliant.rou.xml"))
+    assert not (tmp_path / "o" / "trace.csv").exists(), line
+    assert reason in (tmp_path / "o" / "sumo.log").read_text()
+    proc = run_cli("check", li)  # its dry run is a run: the same refusal
+    assert proc.returncode == 2 and reason in proc.stdout, proc.stdout
+
+
+def test_a_harmless_warning_stays_in_sumo_log(li, tmp_path):  # noqa: F811
+    add_vehicle(li, 'departPos="10" departSpeed="30"', vtype="fast")
+    proc = run_cli("run", li, "--out", tmp_path / "o", "--controller", "constant")
+    assert proc.returncode == 0 and "Warning" not in proc.stderr, proc.stderr
+    assert "Choosing new speed factor" in (tmp_path / "o" / "sumo.log").read_text()
+
+
 # -- SUMO options by an allow-list ---------------------------------------------------------------
 def test_the_allow_list_is_of_sumos_canonical_names_and_reads_no_file_unchecked():
     template = inputs.sumo_template()
@@ -122,6 +154,14 @@ def test_synonyms_one_letter_forms_devices_and_unknown_options_are_refused(li, c
     assert_error(capfd, 2, "run", li, "--out", tmp_path / "o", "--controller", "constant",
                  (f"option <{name}>",))
     assert set(li.parent.iterdir()) == cwd_before
+
+
+@pytest.mark.parametrize("name", ["edgedata-files", "alternative-net-file", "selection-file"])
+def test_sumo_guis_unchecked_file_options_are_refused_in_a_gui_run(li, name):  # noqa: F811
+    li.with_name("x.xml").write_text("<data/>")
+    add_option(li, name, "x.xml")
+    with pytest.raises(UserError, match=name):
+        load_scenario(li, allow_options=GUI_OPTIONS)
 
 
 def test_a_synonym_of_an_allowed_option_names_the_canonical_one(li, capfd, tmp_path):  # noqa: F811
@@ -416,3 +456,63 @@ def test_only_the_program_confines_itself():
     from aif_controller.cosim.confine import is_program
 
     assert not is_program()  # a test runner importing the package is never confined
+
+
+def test_a_killed_runs_staged_copy_is_removed_by_the_next_run(li, tmp_path):  # noqa: F811
+    """A process killed (SIGKILL) while holding its staging directory leaves it behind; the next
+    run removes it, and leaves alone the one a live process holds."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp), "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    hold = ("import os, signal, sys, time; from aif_controller.cosim.inputs import held_directory; "
+            "from aif_controller.cosim.sumo import STAGING_PREFIX; "
+            "p, fd = held_directory(STAGING_PREFIX + sys.argv[1]); (p / 'scenario.sumocfg')"
+            ".write_text('<configuration/>'); print(p, flush=True); ")
+    killed = subprocess.run([sys.executable, "-c", hold + "os.kill(os.getpid(), signal.SIGKILL)",
+                             "killed-"], env=env, capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    dead = Path(killed.stdout.strip())
+    assert dead.is_dir()
+    held = subprocess.Popen([sys.executable, "-c", hold + "time.sleep(120)", "live-"], env=env,
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        live = Path(held.stdout.readline().strip())
+        assert live.is_dir() and dead.is_dir()  # the live one's start left the dead one's alone
+        proc = run_cli("run", li, "--out", tmp_path / "o", "--controller", "constant",
+                       env={"TMPDIR": str(tmp)})
+        assert proc.returncode == 0, proc.stderr
+        assert sorted(tmp.iterdir()) == [live]
+    finally:
+        held.kill()
+        held.wait()
+
+
+def test_a_held_directory_is_visible_to_the_clean_up_only_once_locked(tmp_path, monkeypatch):
+    """Another process's clean-up (parallel runs of a batch) removes a directory whose lock
+    nobody holds: it must never see one between its creation and its lock."""
+    import fcntl
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    flock = fcntl.flock
+    seen = []
+
+    def watching(fd, op):
+        if op == fcntl.LOCK_EX:  # the creator locks: what could a clean-up remove now?
+            seen.extend(p for p in tmp_path.glob("aif-sumo-input-*") if p.is_dir())
+        return flock(fd, op)
+
+    monkeypatch.setattr(fcntl, "flock", watching)
+    path, fd = inputs.held_directory("aif-sumo-input-")
+    try:
+        assert seen == [] and path.is_dir() and path.name.startswith("aif-sumo-input-")
+        monkeypatch.setattr(fcntl, "flock", flock)
+        assert inputs.remove_stale_directories("aif-sumo-input-") == [] and path.is_dir()
+    finally:
+        inputs.release_directory(path, fd)
+    assert list(tmp_path.iterdir()) == []

@@ -25,6 +25,7 @@ import gzip
 import hashlib
 import os
 import re
+import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,14 +80,16 @@ SAFE_OPTIONS: frozenset[str] = frozenset((
     "seed",
 ))
 
-#: options of sumo-gui only, allowed in ``aif-sumo run --gui`` (``gui-settings-file`` is read
-#: and checked, :func:`check_gui_settings`; the other file options only read)
+#: options of sumo-gui only, allowed in ``aif-sumo run --gui``; ``gui-settings-file`` is read,
+#: checked (:func:`check_gui_settings`) and handed over as the checked copy. sumo-gui's other
+#: file options (``edgedata-files``, ``alternative-net-file``, ``selection-file``) are not
+#: allowed: SUMO would read files the plugin has not (docs/architecture.md, "SUMO options")
 GUI_OPTIONS: frozenset[str] = frozenset((
     "start", "quit-on-end", "delay", "gui-settings-file", "game", "game.mode", "breakpoints",
     "window-size", "window-pos", "demo", "disable-textures", "registry-viewport",
-    "tracker-interval", "edgedata-files", "alternative-net-file", "selection-file"))
+    "tracker-interval"))
 #: the GUI options that name files to read, resolved against the sumocfg's directory
-GUI_FILE_OPTIONS = ("gui-settings-file", "edgedata-files", "alternative-net-file", "selection-file")
+GUI_FILE_OPTIONS = ("gui-settings-file",)
 #: the file options the plugin reads and hands to SUMO as checked copies
 INPUT_FILE_OPTIONS = ("net-file", "route-files", "additional-files")
 
@@ -148,7 +151,6 @@ def sumo_template() -> dict[str, dict[str, str]]:
     empty if the sumo binary cannot be run. Read on the error path only (a subprocess)."""
     import subprocess
     import tempfile
-
 
     binary = sumo_binary("sumo")
     if binary is None:
@@ -354,3 +356,82 @@ def _write_private(path: Path, data: bytes) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
     with os.fdopen(fd, "wb") as fh:
         fh.write(data)
+
+
+# -- private temporary directories -------------------------------------------------------------
+def held_directory(prefix: str) -> tuple[Path, int]:
+    """A new private directory (mode 0700) under the system's temporary directory, and the
+    descriptor of the ``flock`` it holds while in use: :func:`remove_stale_directories` removes
+    one whose process was killed (SIGKILL), and only such. Release with :func:`release_directory`.
+    First removes the stale ones of ``prefix``."""
+    import fcntl
+    import tempfile
+
+    from .outputs import LOCK_FILE
+
+    remove_stale_directories(prefix)
+    # made under a hidden name and renamed once locked: another process's clean-up never sees
+    # it between its creation and its lock
+    hidden = Path(tempfile.mkdtemp(prefix="." + prefix))
+    try:
+        fd = os.open(hidden / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            path = hidden.with_name(hidden.name[1:])
+            os.mkdir(path, 0o700)  # claims the name; the rename then replaces the empty directory
+            os.rename(hidden, path)
+        except BaseException:
+            os.close(fd)
+            raise
+    except BaseException:
+        shutil.rmtree(hidden, ignore_errors=True)
+        raise
+    return path, fd
+
+
+def release_directory(path: Path, fd: int) -> None:
+    """Remove a :func:`held_directory` and drop its lock."""
+    shutil.rmtree(path, ignore_errors=True)
+    os.close(fd)
+
+
+def remove_stale_directories(prefix: str) -> list[Path]:
+    """Remove this user's :func:`held_directory` directories of ``prefix`` whose lock nobody
+    holds; returns them. One without a lock file, or still under its hidden name, is left alone
+    for an hour: its process may be just creating it."""
+    import fcntl
+    import stat
+    import tempfile
+    import time
+
+    from .outputs import LOCK_FILE
+
+    removed = []
+    temp = Path(tempfile.gettempdir())
+    for path in [*temp.glob(prefix + "*"), *temp.glob("." + prefix + "*")]:
+        try:
+            st = os.lstat(path)
+            if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+                continue
+            if path.name.startswith(".") and time.time() - st.st_mtime < 3600:
+                continue
+            try:
+                fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC)
+            except FileNotFoundError:
+                if time.time() - st.st_mtime < 3600:
+                    continue
+                fd = None
+            try:
+                if fd is not None:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                shutil.rmtree(path, ignore_errors=True)
+                removed.append(path)
+            except BlockingIOError:
+                pass
+            finally:
+                if fd is not None:
+                    os.close(fd)
+        except OSError:
+            continue
+    return removed

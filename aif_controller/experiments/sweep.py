@@ -53,7 +53,6 @@ Outputs, besides the batch's ``DIR/summary.csv`` and ``DIR/traces.csv``:
 from __future__ import annotations
 
 import contextlib
-import csv
 import itertools
 import math
 import os
@@ -64,7 +63,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..cosim.controllers import check_ego_marker
-from ..cosim.outputs import LOCK_FILE, check_tree, write_atomic
+from ..cosim.inputs import held_directory, release_directory, remove_stale_directories
+from ..cosim.outputs import check_tree, write_atomic
 from ..cosim.sumo_xml import DEMAND_TAGS, local_tag
 from ..errors import UserError
 from .batch import (RUNS_DIR, RunSpec, check_planned, check_run_settings, check_runs,
@@ -83,6 +83,8 @@ MAX_GRID_POINTS = 1000
 MAX_POINT_NAME = 80
 _NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
 SCRATCH_PREFIX = "aif-sweep-"
+#: the kinds of varied key whose values SUMO alone interprets (the plugin checks the others)
+SUMO_KINDS = ("vtype", "vehicle_attr", "vehicle_param")
 MANEUVER_PREFIX = "aif.maneuver"
 # sumocfg options naming input files, resolved against the original sumocfg's directory
 FILE_OPTIONS = ("net-file", "route-files", "additional-files", "weight-files", "gui-settings-file",
@@ -328,12 +330,14 @@ class GridPoint:
 
 
 def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: str,
-               ego: str | None, overrides) -> tuple[ScenarioFiles, list[GridPoint], list[RunSpec]]:
+               ego: str | None, overrides, max_sim_time: float | None = None
+               ) -> tuple[ScenarioFiles, list[GridPoint], list[RunSpec]]:
     """Every grid point and its runs (point, then seed), each point's copy checked as
     ``aif-sumo run`` would check it, in a scratch directory (:func:`scratch_directory`): nothing
     is written to ``out``. The bounds (``MAX_GRID_POINTS``, ``batch.MAX_RUNS``,
-    ``batch.MAX_PLANNED_RUNS``) are checked first."""
-    from ..cosim.scenario import load_scenario
+    ``batch.MAX_PLANNED_RUNS``) are checked first, the scenario's simulated time against
+    ``max_sim_time`` (``scenario.check_sim_time``, the runs' ``--max-sim-time``) next."""
+    from ..cosim.scenario import check_sim_time, load_scenario
     from ..model.params import resolve_params
 
     check_runs(runs, "grid point")
@@ -354,6 +358,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
         raise UserError(f"--set {clash[0]}: also varied with --vary; drop one")
     base = load_scenario(Path(sumocfg), ego)
     check_ego_marker(base)
+    check_sim_time(base, max_sim_time)  # a varied key is a vType's or vehicle's: never the end
     files = ScenarioFiles(Path(sumocfg), base.ego_id)
     for v in varied:
         if v.kind != "model":
@@ -362,6 +367,7 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
     points, specs = [], []
     out = Path(out).resolve()
     seen: dict[str, str] = {}
+    values: dict[tuple[str, str], tuple[Varied, str]] = {}  # SUMO's values -> the first point
     with scratch_directory() as scratch:
         for k, combo in enumerate(itertools.product(*(v.values for v in varied))):
             assignment = tuple(zip(varied, combo))
@@ -385,6 +391,9 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
                 raise UserError(f"--vary grid points {seen[name]} and {point}: the same directory "
                                 f"name {name}; change one of their values")
             seen[name] = point
+            for v, value in assignment:
+                if v.kind in SUMO_KINDS:
+                    values.setdefault((v.name, value), (v, point))
             point_dir = out / RUNS_DIR / name
             cfg = point_dir / files.sumocfg.name
             points.append(GridPoint(name, tuple((v.name, x) for v, x in assignment), cfg,
@@ -392,69 +401,50 @@ def plan_sweep(sumocfg, varied: list[Varied], runs: int, out: Path, controller: 
             for seed in range(runs):
                 specs.append(RunSpec(str(cfg), name, cfg.stem, seed,
                                      str(point_dir / cfg.stem / f"seed{seed}"), controller, ego,
-                                     tuple(tuple(o) for o in overrides) + model))
+                                     tuple(tuple(o) for o in overrides) + model, max_sim_time))
+        check_sumo_values(files, values, base.begin, Path(scratch))
     return files, points, specs
+
+
+def check_sumo_values(files: ScenarioFiles, values: dict, begin: float, scratch: Path) -> None:
+    """UserError naming the grid point and SUMO's reason (exit 2) if SUMO refuses to load a
+    value it alone interprets (:data:`SUMO_KINDS`: ``departSpeed=abc``, a vType's ``accel=-1``),
+    before any run starts. Each distinct value is loaded once, in a copy that varies it alone
+    (``sumo.load_errors``, about 0.05 to 0.1 s each: a load per grid point would take a minute
+    or more for a large grid): a value is refused for what it is; what it does combined with
+    another point's values (a ``departSpeed`` above that point's ``maxSpeed``) a run still finds."""
+    from ..cosim.sumo import load_errors
+
+    copy = scratch / "value"
+    for (name, value), (v, point) in values.items():
+        cfg = files.write_copy(copy, [(v, value)], f"aif-sumo sweep check of {name}={value}",
+                               _write_scratch)
+        errors = load_errors(cfg, begin, scratch / "value.log")
+        if errors:
+            reason = errors[0].replace(f"{copy}{os.sep}", "")  # the first is the cause
+            raise UserError(f"--vary grid point {point}: SUMO refuses {name}={value}: {reason}")
 
 
 @contextlib.contextmanager
 def scratch_directory():
     """A private directory under the system's temporary directory, removed when the block ends
-    (also on Ctrl-C and SIGTERM). It holds an ``flock`` while in use, so that a later sweep
-    removes the scratch directories a killed one (SIGKILL) left behind, and only those."""
-    import fcntl
-    import shutil
-    import tempfile
-
-    remove_stale_scratch()
-    path = Path(tempfile.mkdtemp(prefix=SCRATCH_PREFIX))
-    fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    (also on Ctrl-C and SIGTERM); one a killed sweep (SIGKILL) left behind is removed by the
+    next (``inputs.held_directory``)."""
+    path, fd = held_directory(SCRATCH_PREFIX)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
         yield path
     finally:
-        shutil.rmtree(path, ignore_errors=True)
-        os.close(fd)
+        release_directory(path, fd)
 
 
 def remove_stale_scratch() -> list[Path]:
-    """Remove this user's scratch directories (:func:`scratch_directory`) whose lock nobody
-    holds; returns them. One without a lock file is left alone for an hour: it may be a sweep's
-    that is just creating it."""
-    import fcntl
-    import shutil
-    import stat
-    import tempfile
-
-    removed = []
-    for path in Path(tempfile.gettempdir()).glob(SCRATCH_PREFIX + "*"):
-        try:
-            st = os.lstat(path)
-            if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
-                continue
-            try:
-                fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC)
-            except FileNotFoundError:
-                if time.time() - st.st_mtime < 3600:
-                    continue
-                fd = None
-            try:
-                if fd is not None:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                shutil.rmtree(path, ignore_errors=True)
-                removed.append(path)
-            except BlockingIOError:
-                pass
-            finally:
-                if fd is not None:
-                    os.close(fd)
-        except OSError:
-            continue
-    return removed
+    """Remove the scratch directories of killed sweeps; returns them."""
+    return remove_stale_directories(SCRATCH_PREFIX)
 
 
 def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: str = "active_inference",
               overrides=(), executor: str = "local", scheduler: str | None = None, client=None,
-              ego: str | None = None, progress: bool = True):
+              ego: str | None = None, progress: bool = True, max_sim_time: float | None = None):
     """Run the sweep (see the module docstring); return the per-point summary (DataFrame)."""
     from ..model.params import describe_parameters
 
@@ -463,7 +453,8 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
     varied = [parse_vary(text, model_names) for text in vary]
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
-    files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides)
+    files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides,
+                                      max_sim_time)
     grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
                       "vary": [[v.name, list(v.values)] for v in varied]}}
     check_tree(out, [Path(p.sumocfg) for p in points])
@@ -700,7 +691,7 @@ def _cmd_sweep(args) -> int:
     summary = run_sweep(args.scenario, args.vary, args.runs, args.jobs, args.out,
                         controller=args.controller, overrides=overrides_from_args(args),
                         executor=args.executor, scheduler=args.scheduler, ego=args.ego,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, max_sim_time=args.max_sim_time)
     out = Path(args.out)
     cols = ["point", "runs", "errors", "collision_rate", "mean_max_arousal", "mean_min_valence"]
     print(summary[cols].to_string(index=False))
