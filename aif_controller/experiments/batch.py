@@ -1,5 +1,10 @@
 """Seeded batches of runs, in parallel on this machine or on a dask.distributed cluster, resumable.
 
+Over 800 lines because it is the runs layer of ``batch``, ``sweep`` and ``reproduce`` alike: the
+planning of run specs and its bounds, the output directory's layout, kind and settings, the
+verification of finished runs, the two executors and the aggregates share ``RunSpec`` and the
+directory layout; the command tails of batch and sweep are still their own.
+
 A batch is every scenario (``.sumocfg``) crossed with the seeds ``0 .. runs-1``. Each run writes to
 its own directory ``OUT/runs/<scenario>/<variant>/seed<N>/`` (``<scenario>`` is the sumocfg's
 directory name, ``<variant>`` its stem, as in the trace's ``scenario`` and ``variant`` columns):
