@@ -29,8 +29,11 @@ class ActiveInferenceController:
     name = "active_inference"
     drives_ego = True
 
-    def start(self, context: RunContext) -> None:
+    def __init__(self) -> None:
+        # before SUMO starts, which holds this process's stderr while it runs
         prepare_kernels()
+
+    def start(self, context: RunContext) -> None:
         road = context.road
         params = context.params
         v_des = params.driver.v_des
