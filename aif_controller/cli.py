@@ -16,10 +16,12 @@ with 143. Either prints one line on stderr.
 """
 from __future__ import annotations
 
+import _thread
 import argparse
 import importlib
 import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 from . import __version__
@@ -186,6 +188,27 @@ def _on_sigint(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def _on_unraisable(unraisable) -> None:
+    """An interrupt raised where Python cannot propagate it is delivered again, to the main flow,
+    instead of being printed as a traceback and dropped. numba's compiler calls back into Python
+    through ctypes, and a Ctrl-C that lands in such a callback is otherwise lost."""
+    if unraisable.exc_type is None or not issubclass(unraisable.exc_type, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
+        return
+    if not _signalled:
+        _signalled.append(signal.SIGTERM if issubclass(unraisable.exc_type, Terminated)
+                          else signal.SIGINT)
+    try:
+        signal.signal(signal.SIGINT, _on_sigint)
+    except ValueError:  # not the main thread: the first signal's exit code is still reported
+        return
+    # from another thread, a moment later: raised here, it would be dropped again; one that lands in
+    # the next callback comes back here
+    again = threading.Timer(0.01, _thread.interrupt_main, (signal.SIGINT,))
+    again.daemon = True
+    again.start()
+
+
 def _signal_exit() -> int:
     """The one line and the exit code of the first signal that arrived: 143 for SIGTERM, 130 for
     Ctrl-C."""
@@ -205,6 +228,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous_int = signal.getsignal(signal.SIGINT)
     if previous_int is signal.default_int_handler:
         signal.signal(signal.SIGINT, _on_sigint)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _on_unraisable
     try:
         code = int(args.func(args) or 0)
         return _signal_exit() if _signalled else code
@@ -233,9 +257,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _signal_exit()
         raise
     finally:
+        sys.unraisablehook = previous_hook
         signal.signal(signal.SIGTERM, previous)
-        if previous_int is signal.default_int_handler:
-            signal.signal(signal.SIGINT, previous_int)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":

@@ -233,3 +233,29 @@ def test_the_first_run_compiles_in_two_processes_and_says_so_on_a_terminal(cold_
                              "import sys; sys.exit(0 if warmup.cached() else 1)"],
                             cwd=cold_package, env=e, timeout=120)
     assert loaded.returncode == 0
+
+
+@pytest.mark.parametrize("signum, code, line", [(signal.SIGINT, 130, "aif-sumo: interrupted"),
+                                                (signal.SIGTERM, 143, "aif-sumo: terminated (SIGTERM)")])
+def test_a_signal_that_arrives_inside_a_ctypes_callback_is_still_one_line(monkeypatch, capsys,
+                                                                          signum, code, line):
+    # numba's compiler calls back into Python through ctypes; Python prints an exception raised
+    # there as "Exception ignored ..." with a traceback, and drops it
+    import argparse
+    import ctypes
+
+    from aif_controller import cli
+
+    def command(args):
+        callback = ctypes.CFUNCTYPE(None)(lambda: signal.raise_signal(signum))
+        callback()
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:  # the dropped signal must come back to the main flow
+            time.sleep(0.01)
+        return 0
+
+    parser = argparse.ArgumentParser()
+    parser.set_defaults(func=command)
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    assert cli.main([]) == code
+    assert capsys.readouterr().err.strip().splitlines() == [line]
