@@ -57,6 +57,10 @@ def _cmd_run(args) -> int:
         md = s["min_distance"]
         line += f", min distance {md:.2f} m" if md is not None else ", no other vehicle"
         line += f", ended by {s['end_reason']} at t={s['end_time']:.2f} s"
+    unseen = s.get("sumo_ego_collisions_unseen") or 0
+    if unseen:
+        line += (f"; warning: SUMO recorded {unseen} collision{'s' if unseen > 1 else ''} of the "
+                 f"ego that the footprints did not see (sumo_collisions in the summary)")
     print(line)
     return 0
 

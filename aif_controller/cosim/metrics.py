@@ -9,7 +9,11 @@ summary needs.
 - collision: the two footprints overlap (separating axis theorem, :func:`obb_overlap`);
 - conflict: extrapolating both at constant velocity (speed and heading held), their footprints
   would overlap within ``CONFLICT_HORIZON`` = 3.0 s (sampled every ``CONFLICT_SAMPLE`` = 0.1 s);
-- relative speed: the norm of the difference of the two velocity vectors.
+- relative speed: the norm of the difference of the two velocity vectors;
+- an insertion into the ego: SUMO inserted a vehicle whose footprint overlaps the ego's, or in the
+  path of one of the two closer than that one could stop (:func:`inserted_into`);
+- standing unexplained, junction entries on red and against the right of way, SUMO's collision
+  records of the ego and whether the footprints saw them: :class:`Tally` (``docs/outputs.md``).
 """
 from __future__ import annotations
 
@@ -25,6 +29,11 @@ from .interface import VehicleView
 
 CONFLICT_HORIZON = 3.0  # s
 CONFLICT_SAMPLE = 0.1  # s
+#: the ego stands below this speed (m/s)
+STANDING_SPEED = 0.1
+#: a vehicle in the ego's path at most this footprint gap (m) ahead explains its standing: a
+#: queue's standstill gap (SUMO's minGap is 2.5 m) with room for the driver's own margin
+LEADER_GAP = 5.0
 _EPS = 1e-9
 
 
@@ -110,6 +119,44 @@ def relative_speed(a: VehicleView, b: VehicleView) -> float:
     return float(np.hypot(*(va - vb)))
 
 
+def _in_path(a: VehicleView, b: VehicleView) -> bool:
+    """Is ``b``'s centre ahead of ``a``'s along ``a``'s heading, within the sum of their half
+    widths of ``a``'s centre line?"""
+    c, s = math.cos(float(a.state[2])), math.sin(float(a.state[2]))
+    dx, dy = float(b.state[0] - a.state[0]), float(b.state[1] - a.state[1])
+    return dx * c + dy * s > 0.0 and abs(dy * c - dx * s) < 0.5 * (a.width + b.width)
+
+
+def inserted_into(ego: VehicleView, other: VehicleView, clearances) -> bool:
+    """Did SUMO insert ``other`` into the ego (``docs/architecture.md``, Insertions beside the ego)?
+
+    True when their footprints overlap or touch, or when one is in the path of the other
+    (:func:`_in_path`) closer (footprint gap, m) than the follower's secure gap: its ``minGap``
+    plus how much farther it needs to stop than the leader, ``v_f^2 / (2 b_f) - v_l^2 / (2 b_l)``
+    (at least 0) with each one's ``decel`` ``b``; SUMO's own insertion rule, with the ego
+    counted. ``clearances``: ((minGap m, decel m/s^2) of the ego, of ``other``)."""
+    gap = float(gaps(ego, [other])[0])
+    if not gap > 0.0:
+        return True
+
+    def braking(view: VehicleView, decel: float) -> float:
+        v = max(float(view.state[3]), 0.0)
+        return v * v / (2.0 * max(decel, _EPS))
+
+    pairs = ((other, clearances[1], ego, clearances[0]), (ego, clearances[0], other, clearances[1]))
+    for follower, (min_gap, b_f), leader, (_, b_l) in pairs:
+        need = min_gap + max(braking(follower, b_f) - braking(leader, b_l), 0.0)
+        if _in_path(follower, leader) and gap < need:
+            return True
+    return False
+
+
+def leader_near(ego: VehicleView, others: Sequence[VehicleView], gaps_: np.ndarray) -> bool:
+    """Is some other vehicle in the ego's path (:func:`_in_path`) at most ``LEADER_GAP`` m
+    (footprint gap ``gaps_``, (n,)) ahead?"""
+    return any(g <= LEADER_GAP and _in_path(ego, o) for o, g in zip(others, gaps_))
+
+
 @dataclass(frozen=True)
 class Truth:
     """The ground truth at one instant: per other vehicle (n,), in the order of ``others``."""
@@ -129,26 +176,86 @@ def measure(ego: VehicleView, others: Sequence[VehicleView]) -> Truth:
 
 @dataclass
 class Tally:
-    """What the summary needs, accumulated over the run."""
+    """What the summary needs, accumulated over the run (``docs/outputs.md``).
+
+    The runner calls :meth:`sumo_step` and then :meth:`add` once per SUMO step, :meth:`stand`
+    once per planning step, and counts junction entries and insertions taken back itself."""
 
     collision: dict | None = None  # time, with, speed, x, y of the first collision
     first_conflict_time: float | None = None
     min_distance: float = math.inf
+    min_distance_vehicle: str | None = None
     sumo_collisions: list = field(default_factory=list)
     end_reason: str = ""
     end_time: float = math.nan
+    depart_time: float = math.nan  # s, the ego's first state
+    #: SUMO's collisions of the ego with another vehicle, one per episode (records of the same
+    #: pair at consecutive SUMO steps): {"with", "time", "step"} of its first and last record
+    sumo_ego_collisions: list = field(default_factory=list)
+    insertions_deferred: int = 0
+    red_lights_entered: int = 0
+    right_of_way_violations: int = 0
+    #: s standing with nothing to explain it; None while the controller reports no rules
+    standing_unexplained: float | None = None
+    _steps: int = 0
+    _touching: dict = field(default_factory=dict)  # other id -> its episode, recorded last step
+    _standing_since: float | None = None  # time of the last planning step it stood unexplained
+
+    def sumo_step(self, ego_id: str, records: list[dict], taken_back=frozenset()) -> None:
+        """Keep one SUMO step's collision records; those of the ego with a vehicle other than
+        one just ``taken_back`` (an insertion into the ego, counted apart) open or extend an
+        episode of that pair."""
+        self._steps += 1
+        self.sumo_collisions.extend(records)
+        touching = {}
+        for r in records:
+            if ego_id not in (r["collider"], r["victim"]):
+                continue
+            other = r["victim"] if r["collider"] == ego_id else r["collider"]
+            if other in taken_back or other in touching:
+                continue
+            episode = self._touching.get(other)
+            if episode is None:
+                episode = {"with": other, "time": r["time"], "step": self._steps}
+                self.sumo_ego_collisions.append(episode)
+            episode["last_step"] = self._steps
+            touching[other] = episode
+        self._touching = touching
+
+    def unseen(self) -> int:
+        """SUMO's collision episodes of the ego that the footprints did not see: all but one
+        with the vehicle of the footprint collision that lasted to its step or the one before."""
+        c = self.collision
+        return sum(not (c is not None and e["with"] == c["with"] and
+                        e["last_step"] >= c["step"] - 1) for e in self.sumo_ego_collisions)
 
     def add(self, t: float, ego: VehicleView, others: Sequence[VehicleView], truth: Truth) -> bool:
         """Account for the ground truth at ``t``; True on a collision (the first one is kept)."""
         if not others:
             return False
-        self.min_distance = min(self.min_distance, float(truth.gaps.min()))
+        k = int(np.argmin(truth.gaps))
+        if float(truth.gaps[k]) < self.min_distance:
+            self.min_distance, self.min_distance_vehicle = float(truth.gaps[k]), others[k].id
         if self.first_conflict_time is None and truth.conflicts.any():
             self.first_conflict_time = t
         hits = np.nonzero(truth.overlaps)[0]
         if hits.size:
             o = others[int(hits[0])]
             self.collision = {"time": t, "with": o.id, "speed": relative_speed(ego, o),
-                              "x": float(ego.state[0]), "y": float(ego.state[1])}
+                              "x": float(ego.state[0]), "y": float(ego.state[1]),
+                              "step": self._steps}
             return True
         return False
+
+    def stand(self, t: float, ego: VehicleView, rule: str | None, leader: bool) -> None:
+        """Account for the planning step at ``t``: the time since the last one counts as standing
+        unexplained when the ego stood (below ``STANDING_SPEED``) at both, and at the last one
+        had no ``rule`` to wait for (None: the controller reports none) and no leader near."""
+        standing = float(ego.state[3]) < STANDING_SPEED
+        if rule is None:
+            return
+        if self.standing_unexplained is None:
+            self.standing_unexplained = 0.0
+        if standing and self._standing_since is not None:
+            self.standing_unexplained += t - self._standing_since
+        self._standing_since = t if standing and not rule and not leader else None

@@ -63,6 +63,9 @@ FAILED = "error"
 SUMMARY_EXTRA_COLUMNS: tuple[str, ...] = (
     "controller", "ego_id", "end_reason", "end_time", "n_steps", "collision_with",
     "collision_speed", "collision_x", "collision_y", "first_conflict_time", "sumo_collisions",
+    "min_distance_vehicle", "sumo_ego_collisions", "sumo_ego_collisions_unseen",
+    "insertions_deferred", "arrived", "travel_time", "standing_unexplained_s",
+    "red_lights_entered", "right_of_way_violations",
 )
 
 # The driver model's quantities (aif_controller.model.driver.StepValues fields) -> trace columns,
@@ -472,6 +475,7 @@ def summary_row(identity: dict, rows: Sequence[Mapping[str, Any]], tally, contro
                           for c in tally.sumo_collisions[:5])
     if len(tally.sumo_collisions) > 5:
         sumo_coll += f"; ... {len(tally.sumo_collisions)} records in all"
+    arrived = tally.end_reason == "ego_arrived"
     return {
         **identity, "outcome": outcome,
         "collision_time": coll["time"] if coll else None,
@@ -488,4 +492,13 @@ def summary_row(identity: dict, rows: Sequence[Mapping[str, Any]], tally, contro
         "collision_x": coll["x"] if coll else None, "collision_y": coll["y"] if coll else None,
         "first_conflict_time": tally.first_conflict_time,
         "sumo_collisions": sumo_coll,
+        "min_distance_vehicle": tally.min_distance_vehicle,
+        "sumo_ego_collisions": len(tally.sumo_ego_collisions),
+        "sumo_ego_collisions_unseen": tally.unseen(),
+        "insertions_deferred": tally.insertions_deferred,
+        "arrived": arrived,
+        "travel_time": tally.end_time - tally.depart_time if arrived else None,
+        "standing_unexplained_s": tally.standing_unexplained,
+        "red_lights_entered": tally.red_lights_entered,
+        "right_of_way_violations": tally.right_of_way_violations,
     }

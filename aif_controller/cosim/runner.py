@@ -8,14 +8,17 @@ One planning step of ``dt = params.driver.dt`` s spans ``k = dt / step_length`` 
    and write the trace row (:func:`~.outputs.trace_row`);
 3. for each of the ``k`` SUMO steps: integrate the ego with :func:`bicycle_step` under the held
    action and place it with ``moveToXY(keepRoute=2)``; place every vehicle in a scripted
-   manoeuvre; step SUMO; read the vehicles; trigger manoeuvres (or hold and release the vehicles
-   of a ``failure_to_yield``); measure the ground truth
-   (:mod:`.metrics`: gaps, conflicts, collisions, once per SUMO step).
+   manoeuvre; step SUMO; take back the vehicles SUMO inserted into the ego and ask again for
+   those whose place it has left (``docs/architecture.md``, Insertions beside the ego); read the
+   vehicles; trigger manoeuvres (or hold and release the vehicles of a ``failure_to_yield``);
+   measure the ground truth (:mod:`.metrics`: gaps, conflicts, collisions, once per SUMO step);
+   count a junction entry on red or against the right of way (``docs/outputs.md``).
 
 Ground truth of a collision: the true footprints (oriented rectangles) of the ego and another
 vehicle overlap, checked after every SUMO step; the first one ends the run. SUMO's own collision
 records are kept beside it (``sumo_collisions``); an ego off every lane is invisible to SUMO's
-check, so they are information, not the outcome.
+check, so they are information, not the outcome; the summary counts those of the ego the
+footprints did not see (``sumo_ego_collisions_unseen``, ``docs/outputs.md``).
 
 Outcome (summary ``outcome``):
 
@@ -58,13 +61,14 @@ import numpy as np
 from ..errors import SimulationError, UserError
 from ..model.kinematics import EGO_LIMITS, bicycle_step, clip_controls
 from ..model.params import resolve_params
-from ..model.road import RouteEnd
+from ..model.road import SIGNAL_RED, RouteEnd
+from ..model.rules import GIVE_WAY_STATES, STOP_STATES, Rules, Seen, strictest
 from .confine import confine_writes, run_directories
 from .controllers import check_ego_marker, make_controller
 from .gui import LiveView, check_display, gui_options
 from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
-from .metrics import Tally, Truth, measure
+from .metrics import Tally, Truth, inserted_into, leader_near, measure
 from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
                       OutputError, check_encodable, check_kind, claim_directory, column_order,
                       open_for_writing, run_id, summary_row, trace_row, write_csv_atomic)
@@ -208,6 +212,14 @@ class _Run:
         self.held: set[str] = set()  # vehicles whose speed a failure_to_yield holds
         self.checked: set[str] = set()  # vehicles whose size and departure state were checked
         self.ego_id = scenario.ego_id
+        #: insertions into the ego taken back: id -> (its view then, what SUMO needs to insert
+        #: it again); the ego's and each vehicle's (minGap, decel)
+        self.deferred: dict[str, tuple[VehicleView, dict]] = {}
+        self.clearances: dict[str, tuple[float, float]] = {}
+        self.route: tuple[str, ...] = ()
+        self.approach = ""  # the normal lane the ego was last on
+        self.entered_from = ""  # the approach lane of the last junction entry counted
+        self.rules: Rules | None = None  # the driver's rules on the true states, for the referee
         xmin, ymin, xmax, ymax = scenario.net_boundary
         self.bounds = (xmin - LEAVE_MARGIN, ymin - LEAVE_MARGIN, xmax + LEAVE_MARGIN, ymax + LEAVE_MARGIN)
         self.view = None  # the live view (cosim.gui.LiveView) of a --gui run
@@ -348,12 +360,82 @@ class _Run:
 
     # -- checks --------------------------------------------------------------------------------
     def observe(self, sumo: SumoAdapter, t: float, ego: VehicleView, ids) -> tuple[list, Truth, bool]:
-        """Read the others, trigger manoeuvres, measure the ground truth once; True on a collision."""
-        others = self.read_others(sumo, ids)
+        """Take back the insertions into the ego and insert again those whose place it has left,
+        read the others, trigger manoeuvres, measure the ground truth once, count a junction
+        entry; True on a collision."""
+        taken = self.take_back_insertions(sumo, ego, ids)
+        others = self.read_others(sumo, [vid for vid in ids if vid not in taken])
         self.update_maneuvers(sumo, t, ego, others)
-        self.tally.sumo_collisions.extend(sumo.collisions())
+        self.tally.sumo_step(self.ego_id, sumo.collisions(), taken)
         truth = measure(ego, others)
-        return others, truth, self.tally.add(t, ego, others, truth)
+        collided = self.tally.add(t, ego, others, truth)
+        self.junction_entry(sumo, ego, others)
+        return others, truth, collided
+
+    def clearance(self, sumo: SumoAdapter, vid: str) -> tuple[float, float]:
+        if vid not in self.clearances:
+            self.clearances[vid] = sumo.clearance(vid)
+        return self.clearances[vid]
+
+    def take_back_insertions(self, sumo: SumoAdapter, ego: VehicleView, ids) -> set[str]:
+        """Remove the vehicles SUMO inserted into the ego in the last step
+        (:func:`~.metrics.inserted_into`: SUMO does not count an ego it does not drive, or one
+        beside its lane) and ask again for those whose place the ego has left
+        (``docs/architecture.md``, Insertions beside the ego). Returns the ids taken back now."""
+        mine = self.clearance(sumo, self.ego_id)
+        taken = set()
+        for vid in sumo.departed_ids():
+            if vid == self.ego_id or vid not in ids:  # (gone again in the same step)
+                continue
+            view = sumo.read(vid)
+            if inserted_into(ego, view, (mine, self.clearance(sumo, vid))):
+                self.deferred[vid] = (view, sumo.take_back(vid))
+                self.tally.insertions_deferred += 1
+                self.maneuvers.pop(vid, None)  # its manoeuvre starts again when it is back
+                self.held.discard(vid)
+                taken.add(vid)
+        for vid, (view, record) in list(self.deferred.items()):
+            if vid not in taken and not inserted_into(ego, view, (mine, self.clearance(sumo, vid))):
+                sumo.reinsert(vid, record)
+                del self.deferred[vid]
+        return taken
+
+    def junction_entry(self, sumo: SumoAdapter, ego: VehicleView, others: list[VehicleView]) -> None:
+        """Count the ego's entry into a junction (SUMO maps it from a normal lane to an internal
+        one; once per approach lane) on red or red-yellow, and on a yielding or stop link while
+        a vehicle with the right of way was coming (``docs/outputs.md``)."""
+        lane = ego.lane_id or ""
+        if not lane:
+            return
+        if not lane.startswith(":"):
+            if lane != self.approach:
+                self.approach = lane
+                if lane != self.entered_from:
+                    self.entered_from = ""
+            return
+        if not self.approach or self.entered_from == self.approach:
+            return
+        self.entered_from = prev = self.approach
+        links = sumo.lane_links(prev)
+        edge = prev.rsplit("_", 1)[0]
+        after = (self.route[self.route.index(edge) + 1]
+                 if edge in self.route[:-1] else None)
+        taken = ([lk for lk in links if lk[1] == lane]
+                 or [lk for lk in links if lk[0].rsplit("_", 1)[0] == after] or links)
+        state = strictest(lk[2] for lk in taken)
+        if state in SIGNAL_RED:
+            self.tally.red_lights_entered += 1
+        elif state in GIVE_WAY_STATES or state in STOP_STATES:
+            if self.rules is None:
+                self.rules = Rules(load_road(self.scenario.net_file), self.route, ego.length)
+            road = self.rules.road
+            index = road.lane_index(prev)
+            to = {lk[0] for lk in taken}
+            own = [c for c in road.lane_conns[index] if c.to_lane in to] if index >= 0 else []
+            seen = [Seen(o.state, o.length) for o in others]
+            if own and self.rules._foe_coming(own, sumo.signal_states(), seen,
+                                              self.params.driver, ego.state):
+                self.tally.right_of_way_violations += 1
 
     def ego_left(self, ego: VehicleView) -> bool:
         x, y = ego.state[0], ego.state[1]
@@ -380,7 +462,8 @@ class _Run:
         self.check_ego_departure(sumo, first)
         t = sumo.state_time()
         ego = mode.start(first)
-        route = sumo.route(self.ego_id)
+        route = self.route = sumo.route(self.ego_id)
+        self.tally.depart_time = t
         road = load_road(self.scenario.net_file) if ctrl.drives_ego else None
         ctrl.start(RunContext(net_file=self.scenario.net_file, road=road, params=self.params,
                               rng=np.random.default_rng(self.seed), dt=self.dt,
@@ -402,6 +485,8 @@ class _Run:
             ego, accel, steer_rate = mode.action(ego, decision)
             self.rows.append(trace_row(self.identity, step, t, ego, others, truth, steer_rate,
                                        decision.columns, False, mode.delta_known))
+            self.tally.stand(t, ego, decision.columns.get("rule") if "rule" in decision.columns
+                             else None, leader_near(ego, others, truth.gaps))
             if t >= self.end - _EPS:
                 return "end_time", t
             step += 1

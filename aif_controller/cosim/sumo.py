@@ -191,6 +191,7 @@ class SumoAdapter:
         self._steps = 0
         self._fault_at = int(os.environ.get(FAULT_ENV, "0") or 0)
         self._static: dict[str, tuple[float, float, str]] = {}
+        self._reinserted = 0  # routes added for vehicles inserted again (their ids' suffix)
         self._drawn_polygons: dict[str, tuple[int, ...]] = {}  # id -> colour
         self._drawn_pois: set[str] = set()
         self._devnull = None
@@ -416,6 +417,54 @@ class SumoAdapter:
     def arrived_ids(self) -> tuple[str, ...]:
         return tuple(self._api.simulation.getArrivedIDList())
 
+    def departed_ids(self) -> tuple[str, ...]:
+        """Vehicles SUMO inserted in the last step."""
+        return tuple(self._api.simulation.getDepartedIDList())
+
+    # insertions the runner takes back (docs/architecture.md, Insertions beside the ego) --------
+    def clearance(self, vid: str) -> tuple[float, float]:
+        """``vid``'s ``minGap`` (m) and ``decel`` (m/s², > 0), as SUMO has them."""
+        try:
+            return float(self._api.vehicle.getMinGap(vid)), float(self._api.vehicle.getDecel(vid))
+        except self._errors as exc:
+            raise self.fail(exc, f"reading the vType of vehicle '{vid}'") from None
+
+    def take_back(self, vid: str) -> dict:
+        """Remove ``vid``, just inserted, from the net; return what :meth:`reinsert` needs to
+        insert it again as it was: its type, the rest of its route, its departure lane index,
+        position of its front bumper along that lane (m) and speed (m/s), and its stops."""
+        api = self._api.vehicle
+        try:
+            route = api.getRoute(vid)[api.getRouteIndex(vid):]
+            record = {"type": api.getTypeID(vid), "edges": tuple(route),
+                      "lane": int(api.getLaneIndex(vid)), "pos": float(api.getLanePosition(vid)),
+                      "speed": float(api.getSpeed(vid)),
+                      # parking and triggers kept; a stop at a stopping place by its lane position
+                      "stops": [(s.lane, float(s.endPos), float(s.duration), float(s.until),
+                                 float(s.startPos), int(s.stopFlags) & 0b111)
+                                for s in api.getStops(vid)]}
+            api.remove(vid, self._api.constants.REMOVE_VAPORIZED)
+        except self._errors as exc:
+            raise self.fail(exc, f"taking back the insertion of vehicle '{vid}'") from None
+        self._static.pop(vid, None)
+        return record
+
+    def reinsert(self, vid: str, record: dict) -> None:
+        """Ask SUMO to insert ``vid`` again now, as :meth:`take_back` recorded it; SUMO inserts it
+        at the recorded place when its own insertion rules allow, at this step or a later one."""
+        self._reinserted += 1
+        route_id = f"{vid}#reinserted{self._reinserted}"
+        try:
+            self._api.route.add(route_id, list(record["edges"]))
+            self._api.vehicle.add(vid, route_id, typeID=record["type"], depart="now",
+                                  departLane=str(record["lane"]), departPos=repr(record["pos"]),
+                                  departSpeed=repr(max(record["speed"], 0.0)))
+            for lane, end, duration, until, start, flags in record["stops"]:
+                edge, index = lane.rsplit("_", 1)
+                self._api.vehicle.setStop(vid, edge, end, int(index), duration, flags, start, until)
+        except self._errors as exc:
+            raise self.fail(exc, f"inserting vehicle '{vid}' again") from None
+
     # traffic lights --------------------------------------------------------------------------
     def signal_states(self) -> dict[tuple[str, str], str]:
         """The live state of every link a traffic light controls.
@@ -522,6 +571,15 @@ class SumoAdapter:
             self._api.vehicle.setSpeed(vid, max(float(v), 0.0))
         except self._errors as exc:
             raise self.fail(exc, f"placing vehicle '{vid}'") from None
+
+    def lane_links(self, lane_id: str) -> list[tuple[str, str, str]]:
+        """The links out of ``lane_id`` now: (the lane each leads to, its internal lane through
+        the junction, its live state: the SUMO signal or link character)."""
+        try:
+            return [(str(link[0]), str(link[4]), str(link[5]))
+                    for link in self._api.lane.getLinks(lane_id)]
+        except self._errors as exc:
+            raise self.fail(exc, f"reading the links of lane '{lane_id}'") from None
 
     def collisions(self) -> list[dict[str, object]]:
         """SUMO's own collision records of the last step."""
