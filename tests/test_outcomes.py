@@ -185,3 +185,41 @@ def test_standing_at_a_red_light_is_explained(tmp_path):
     assert s["red_lights_entered"] == "0"
     assert float(s["standing_unexplained_s"]) == 0.0
     assert math.isfinite(float(s["min_valence"]))
+
+
+# -- batch and sweep -----------------------------------------------------------------------------
+
+def test_a_sweep_point_counts_arrivals_travel_times_and_sums_the_counts():
+    from aif_controller.experiments.sweep import _traffic_counts
+
+    rows = [{"arrived": "1", "travel_time": "20", "standing_unexplained_s": "0",
+             "red_lights_entered": "1", "right_of_way_violations": "0",
+             "sumo_ego_collisions_unseen": "2", "insertions_deferred": "0"},
+            {"arrived": "0", "travel_time": "", "standing_unexplained_s": "3.5",
+             "red_lights_entered": "1", "right_of_way_violations": "1",
+             "sumo_ego_collisions_unseen": "0", "insertions_deferred": "1"},
+            {"arrived": "1", "travel_time": "30", "standing_unexplained_s": "",
+             "red_lights_entered": "0", "right_of_way_violations": "0",
+             "sumo_ego_collisions_unseen": "0", "insertions_deferred": "0"}]
+    c = _traffic_counts(rows)
+    assert c["arrival_rate"] == pytest.approx(2 / 3)
+    assert c["mean_travel_time"] == pytest.approx(25.0)  # over the runs that arrived
+    assert c["mean_standing_unexplained_s"] == pytest.approx(1.75)  # over the runs that have it
+    assert (c["red_lights_entered"], c["right_of_way_violations"], c["sumo_ego_collisions_unseen"],
+            c["insertions_deferred"]) == (2, 1, 2, 1)
+    old = _traffic_counts([{"outcome": "avoided"}])  # a summary from before these columns
+    assert all(math.isnan(v) for v in old.values())
+
+
+def test_the_batch_line_counts_arrivals_and_warns_of_unseen_sumo_collisions():
+    import pandas as pd
+
+    from aif_controller.experiments.batch import summary_line
+
+    frame = pd.DataFrame({"outcome": ["avoided", "no_conflict", "error"],
+                          "arrived": [1.0, 0.0, math.nan],
+                          "sumo_ego_collisions_unseen": [0.0, 2.0, math.nan]})
+    line = summary_line(frame)
+    assert line.startswith("3 runs: 0 collision, 1 avoided, 1 no_conflict, 1 error; 1 arrived")
+    assert "warning: in 1 run SUMO recorded collisions of the ego" in line
+    assert "warning" not in summary_line(frame.assign(sumo_ego_collisions_unseen=0.0))

@@ -934,10 +934,24 @@ def add_run_options(p) -> None:
 
 
 def summary_line(summary) -> str:
+    """The batch's outcomes in one line, the arrivals, and a warning where SUMO recorded
+    collisions of the ego that the footprints did not see (``docs/outputs.md``)."""
     counts = summary["outcome"].value_counts()
     parts = [f"{counts.get(k, 0)} {k}" for k in ("collision", "avoided", "no_conflict", "error")
              if counts.get(k, 0) or k != "error"]
-    return f"{len(summary)} runs: " + ", ".join(parts)
+    line = f"{len(summary)} runs: " + ", ".join(parts)
+
+    def column(name):
+        return [float(v) for v in summary[name] if v == v] if name in summary else []
+
+    if "arrived" in summary:
+        line += f"; {int(sum(column('arrived')))} arrived"
+    unseen = [v for v in column("sumo_ego_collisions_unseen") if v > 0]
+    if unseen:
+        line += (f"; warning: in {len(unseen)} run{'s' if len(unseen) > 1 else ''} SUMO "
+                 f"recorded collisions of the ego that the footprints did not see "
+                 f"(sumo_ego_collisions_unseen)")
+    return line
 
 
 def _cmd_batch(args) -> int:

@@ -44,8 +44,11 @@ Outputs, besides the batch's ``DIR/summary.csv`` and ``DIR/traces.csv``:
 - ``DIR/sweep_summary.csv``: one row per grid point: ``point``, the NAME columns, ``runs``
   (finished runs), ``errors``, ``collision_rate``, ``mean_max_arousal``, ``mean_min_valence``,
   ``replan_rate`` (share of runs that replanned at all), ``mean_first_replan_time`` (s, over the
-  runs that replanned), and ``visited_<label>`` for each circumplex label: the share of runs whose
-  trace shows that label at least once;
+  runs that replanned), ``arrival_rate``, ``mean_travel_time``, ``mean_standing_unexplained_s``
+  and the sums ``red_lights_entered``, ``right_of_way_violations``, ``sumo_ego_collisions_unseen``
+  and ``insertions_deferred`` (``docs/outputs.md``, What a traffic engineer counts), and
+  ``visited_<label>`` for each circumplex label: the share of runs whose trace shows that label
+  at least once;
 - ``DIR/sweep.png``: collision rate, mean peak arousal and mean minimum valence per grid point,
   as lines over the values for one varied name, as heat maps for two; no figure for more. A grid
   point whose runs all failed is marked "failed".
@@ -507,6 +510,27 @@ def _float(text) -> float | None:
         return None
 
 
+#: the summary columns a grid point sums over its finished runs (docs/outputs.md)
+SUMMED = ("red_lights_entered", "right_of_way_violations", "sumo_ego_collisions_unseen",
+          "insertions_deferred")
+
+
+def _traffic_counts(rows: list[dict]) -> dict[str, float]:
+    """A grid point's share of ``rows`` (finished runs' summary rows) that arrived, their mean
+    travel time and unexplained standing, and the sums of :data:`SUMMED` (NaN where no run has
+    the column: summaries written before it existed)."""
+    arrived = [_float(r.get("arrived")) for r in rows]
+    known = [a for a in arrived if a is not None]
+    out = {"arrival_rate": sum(known) / len(known) if known else math.nan,
+           "mean_travel_time": _mean(_float(r.get("travel_time")) for r in rows),
+           "mean_standing_unexplained_s": _mean(_float(r.get("standing_unexplained_s"))
+                                                for r in rows)}
+    for column in SUMMED:
+        values = [v for v in (_float(r.get(column)) for r in rows) if v is not None]
+        out[column] = float(sum(values)) if values else math.nan
+    return out
+
+
 def write_sweep_tables(out: Path, points: list[GridPoint], specs: list[RunSpec],
                        names: list[str]) -> None:
     """``sweep.csv`` and ``sweep_summary.csv`` from the runs' files (see the module docstring)."""
@@ -546,6 +570,7 @@ def write_sweep_tables(out: Path, points: list[GridPoint], specs: list[RunSpec],
             "replan_rate": (sum(t is not None for t in replans) / len(planned)
                             if planned else math.nan),
             "mean_first_replan_time": _mean(replans),
+            **_traffic_counts([r for r, _ in finished]),
         }
         summary["_visited"] = [v for _, v in finished if v is not None]
         point_rows.append(summary)
