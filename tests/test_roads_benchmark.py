@@ -35,6 +35,9 @@ def test_a_short_highway_run_goes_through_end_to_end(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:3] == ["1", "0"], row  # one run, none failed
     assert (tmp_path / "runs.csv").exists() and (tmp_path / "roads.md").exists()
+    header = (tmp_path / "runs.csv").read_text().splitlines()[0].split(",")
+    assert {"time_gap", "free_straight", "pet_n", "standstill"} <= set(header)
+    assert "accels" not in header and "pets" not in header  # pooled by the table, not per row
     # cars without a departSpeed of their own (those starting inside the net) depart standing:
     # SUMO's own default is "avg"
     assert '<default.departspeed value="0"/>' in (tmp_path / "runs" / "highway" / "seed0" /
@@ -87,3 +90,95 @@ def test_lateral_acceleration_is_speed_times_yaw_rate():
     heading = np.mod(3.0 + v * t / 60.0 + np.pi, 2.0 * np.pi) - np.pi  # R = 60 m, wraps at pi
     np.testing.assert_allclose(roads.lateral_accel(t, heading, v), 15.0 ** 2 / 60.0, rtol=1e-9)
     np.testing.assert_allclose(roads.lateral_accel(t, np.full(len(t), 0.3), v), 0.0)
+
+
+def _bench():
+    import importlib.util
+
+    if "roads_bench" in sys.modules:
+        return sys.modules["roads_bench"]
+    spec = importlib.util.spec_from_file_location("roads_bench", BENCH)
+    roads = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = roads  # (its dataclasses look their module up)
+    spec.loader.exec_module(roads)
+    return roads
+
+
+def test_the_kinked_net_has_the_vertices_and_junctions_it_promises(tmp_path):
+    """Every lane of the kinked net turns by 10-25 degrees at each inner vertex, 50-150 m apart
+    (the lane's first and last segments end at a junction's edge), and the net has two priority
+    junctions and one signalised one, with one or two lanes per edge."""
+    import collections
+
+    import sumolib
+    roads = _bench()
+    net = sumolib.net.readNet(str(roads.build_net("kinked", tmp_path)))
+    kinds = collections.Counter(n.getType() for n in net.getNodes())
+    assert kinds["priority"] == 2 and kinds["traffic_light"] == 1, kinds
+    assert {e.getLaneNumber() for e in net.getEdges()} == {1, 2}
+    n_vertices = 0
+    for edge in net.getEdges():
+        for lane in edge.getLanes():
+            pts = np.array(lane.getShape())
+            seg = np.diff(pts, axis=0)
+            ang = np.degrees(np.arctan2(seg[:, 1], seg[:, 0]))
+            turns = np.abs(np.mod(np.diff(ang) + 180.0, 360.0) - 180.0)
+            assert len(turns) >= 1, lane.getID()
+            assert ((turns > 9.9) & (turns < 25.1)).all(), (lane.getID(), turns)
+            inner = np.hypot(seg[1:-1, 0], seg[1:-1, 1])  # between two inner vertices
+            assert ((inner > 49.0) & (inner < 151.0)).all(), (lane.getID(), inner)
+            n_vertices += len(turns)
+    # the main road's 4 edges of 3 segments (1, 2, 2, 1 lanes), the 5 side arms' 2 segments, each
+    # both ways
+    assert n_vertices == 2 * (2 * (1 + 2 + 2 + 1) + 5)
+
+
+def test_anchor_measures_on_a_synthetic_trace():
+    """Acceleration, leader, steady following and post-encroachment time of traces whose values
+    follow from the kinematics by hand."""
+    roads = _bench()
+    t = np.arange(0.0, 10.0, 0.2)
+    # braking at 1.5 m/s^2 from 20 m/s
+    acc = roads.accelerations(t, 20.0 - 1.5 * t)
+    assert np.isnan(acc[0])
+    np.testing.assert_allclose(acc[1:], -1.5, rtol=1e-9)
+    # a collision instant repeats the time of the row before: no acceleration there
+    acc = roads.accelerations(np.array([0.0, 0.2, 0.2, 0.4]), np.array([10.0, 9.8, 9.8, 9.6]))
+    np.testing.assert_allclose(acc[[1, 3]], -1.0)
+    assert np.isnan(acc[[0, 2]]).all()
+    # a leader 12 m ahead (footprint gap) at the ego's 10 m/s: a time gap of 1.2 s; the same car
+    # in the next lane (3.2 m to the left) or oncoming leads nothing
+    n = len(t)
+    x, y, h, v = 10.0 * t, np.zeros(n), np.zeros(n), np.full(n, 10.0)
+    gap = np.full(n, 12.0)
+    lead = roads.leader_gap(x, y, h, x + 16.6, y, h, gap)
+    np.testing.assert_allclose(lead, 12.0)
+    assert np.isnan(roads.leader_gap(x, y, h, x + 16.6, y + 3.2, h, gap)).all()
+    assert np.isnan(roads.leader_gap(x, y, h, x + 16.6, y, h + np.pi, gap)).all()
+    follow = roads.steady_following(v, np.zeros(n), lead, v)
+    assert follow.all()
+    np.testing.assert_allclose(lead[follow] / v[follow], 1.2)
+    # 60 m ahead at 10 m/s is free flow (beyond 50 m and 4 s is 40 m), 30 m is not
+    clear, ruled = np.ones(n, bool), np.zeros(n, bool)
+    assert roads.free_flow(v, np.full(n, 60.0), ruled, clear).all()
+    assert not roads.free_flow(v, np.full(n, 30.0), ruled, clear).any()
+    # the ego northbound on x = 0 through a junction, its centre at (0, 0) at t = 5 s, 10 m/s; an
+    # eastbound car's centre there at t = 7 s, 10 m/s: the ego's rear leaves the point at
+    # 5 + 2.1 / 10 s, the car's front reaches it at 7 - 2.5 / 10 s: 1.54 s
+    ex, ey = np.zeros(n), 10.0 * (t - 5.0)
+    lanes = np.where(np.abs(ey) < 8.0, ":j_0_0", "a_0")
+    ox, oy = 10.0 * (t - 7.0), np.zeros(n)
+    oid = np.full(n, "car")
+    pets = roads.post_encroachment(t, ex, ey, v, np.char.startswith(lanes, ":"), oid, ox, oy, v)
+    np.testing.assert_allclose(pets, [2.0 - 0.21 - 0.25], atol=1e-9)
+    # the same car a rear-end behind on the ego's path crosses nothing
+    assert roads.post_encroachment(t, ex, ey, v, np.char.startswith(lanes, ":"), oid,
+                                   ex, ey - 15.0, v) == []
+
+
+def test_a_lane_turns_where_its_shape_bends():
+    """``_shape_turn`` sums the vertex turns within a window: an L of 90 degrees at 100 m."""
+    roads = _bench()
+    shape = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 50.0]])
+    assert abs(roads._shape_turn(shape, 80.0, 120.0) - 90.0) < 1e-9
+    assert roads._shape_turn(shape, 0.0, 60.0) == 0.0
