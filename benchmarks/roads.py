@@ -104,8 +104,9 @@ LANE_BAND, LEADER_HEADING = 1.6, 45.0
 #: acceleration within FOLLOW_ACCEL m/s^2 and its speed within FOLLOW_DV m/s of the leader's
 FOLLOW_SPEED, FOLLOW_ACCEL, FOLLOW_DV = 5.0, 0.5, 1.0
 #: post-encroachment time: the other vehicle's path within PET_WINDOW s of the ego's passage
-#: through a junction; SUMO's default passenger car is OTHER_LENGTH m long
-PET_WINDOW, OTHER_LENGTH = 10.0, 5.0
+#: through a junction, crossing the ego's at CROSSING_ANGLE degrees or more; SUMO's default
+#: passenger car is OTHER_LENGTH m long
+PET_WINDOW, CROSSING_ANGLE, OTHER_LENGTH = 10.0, 20.0, 5.0
 #: the ego's route is drawn from this many random trips: the first that fits the duration
 EGO_CANDIDATES = 20
 #: a route fits the duration when ROUTE_SLOWDOWN times its free-flow time (each edge at its
@@ -290,10 +291,14 @@ def route_net(net: Path):
 
 
 def turns_back(sumo_net, edges: list[str]) -> bool:
-    """Whether the route ``edges`` takes a turnaround: an edge followed by its reverse."""
+    """Whether the route ``edges`` takes a turnaround: an edge followed by its reverse, or a
+    connection SUMO's net marks as one (direction ``t``: a turn of about 180 degrees, also
+    between edges that are not each other's reverse)."""
     for a, b in zip(edges[:-1], edges[1:]):
         ea, eb = sumo_net.getEdge(a), sumo_net.getEdge(b)
         if eb.getFromNode() == ea.getToNode() and eb.getToNode() == ea.getFromNode():
+            return True
+        if any(c.getDirection() == "t" for c in ea.getConnections(eb)):
             return True
     return False
 
@@ -333,7 +338,7 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
     if not routes:
         raise SystemExit(f"roads.py: no route for the ego on {net_name} (seed {seed})")
     sumo_net = route_net(net)
-    # the OSM imports keep their turnarounds: a route is not to turn back on itself
+    # the OSM imports keep their turnarounds: the ego's route is not to turn back
     routes = [r for r in routes if not turns_back(sumo_net, r)] or routes
     times = [expected_time(sumo_net, r) for r in routes]
     fits = [k for k, t in enumerate(times) if t <= args.duration]
@@ -464,10 +469,13 @@ def steady_following(v, a, gap, ov) -> np.ndarray:
 
 
 def _crossing(p0, p1, q0, q1):
-    """Where segments p0-p1 and q0-q1 cross: their parameters (u, w) in [0, 1], else None."""
+    """Where segments p0-p1 and q0-q1 cross at CROSSING_ANGLE or more (either way round: a
+    vehicle's path that weaves across another's at a small angle follows it, it does not cross
+    it): their parameters (u, w) in [0, 1], else None."""
     d, e = p1 - p0, q1 - q0
     den = d[0] * e[1] - d[1] * e[0]
-    if abs(den) < 1e-12:
+    # (den is the sine of the angle between them times their lengths)
+    if abs(den) < max(1e-12, math.sin(math.radians(CROSSING_ANGLE)) * np.hypot(*d) * np.hypot(*e)):
         return None
     r = q0 - p0
     u = (r[0] * e[1] - r[1] * e[0]) / den
@@ -479,7 +487,7 @@ def post_encroachment(t, x, y, v, in_junction, oid, ox, oy, ov) -> list[float]:
     """Post-encroachment times (s) of the ego's junction passages with the trace's other
     vehicles: where the ego's centre path through a junction (``in_junction`` rows, with the row
     before and after) crosses the centre path of an other vehicle within PET_WINDOW s of the
-    passage, the time from the first vehicle's rear leaving the crossing point to the second's
+    passage (at CROSSING_ANGLE or more), the time from the first vehicle's rear leaving the crossing point to the second's
     front reaching it (lengths EGO_LENGTH and OTHER_LENGTH, at their speeds there); one, the
     smallest, per passage and other vehicle. Arguments (N,); ``oid`` "" where there is none."""
     out = []

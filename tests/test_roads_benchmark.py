@@ -128,6 +128,9 @@ def test_the_kinked_net_has_the_vertices_and_junctions_it_promises(tmp_path):
             inner = np.hypot(seg[1:-1, 0], seg[1:-1, 1])  # between two inner vertices
             assert ((inner > 49.0) & (inner < 151.0)).all(), (lane.getID(), inner)
             n_vertices += len(turns)
+    # a route back along the road it came on turns back; one on through a junction does not
+    assert roads.turns_back(net, ["w_j1", "j1_w"])
+    assert not roads.turns_back(net, ["w_j1", "j1_j2"])
     # the main road's 4 edges of 3 segments (1, 2, 2, 1 lanes), the 5 side arms' 2 segments, each
     # both ways
     assert n_vertices == 2 * (2 * (1 + 2 + 2 + 1) + 5)
@@ -171,6 +174,11 @@ def test_anchor_measures_on_a_synthetic_trace():
     oid = np.full(n, "car")
     pets = roads.post_encroachment(t, ex, ey, v, np.char.startswith(lanes, ":"), oid, ox, oy, v)
     np.testing.assert_allclose(pets, [2.0 - 0.21 - 0.25], atol=1e-9)
+    # a car whose path meets the ego's at 10 degrees (a lane change beside it) does not cross it
+    ang = np.radians(10.0)
+    pets = roads.post_encroachment(t, ex, ey, v, np.char.startswith(lanes, ":"), oid,
+                                   np.sin(ang) * 10.0 * (t - 7.0), np.cos(ang) * 10.0 * (t - 7.0), v)
+    assert pets == []
     # the same car a rear-end behind on the ego's path crosses nothing
     assert roads.post_encroachment(t, ex, ey, v, np.char.startswith(lanes, ":"), oid,
                                    ex, ey - 15.0, v) == []
