@@ -80,8 +80,9 @@ STUCK_SPEED, STUCK_TIME, AHEAD = 1.0, 10.0, 20.0
 #: the ego's route is at least this long in a straight line between its ends (m)
 EGO_MIN_DISTANCE = {"grid": 300.0, "spider": 300.0, "random": 300.0, "highway": 600.0,
                     "kinked": 400.0, "berlin": 400.0, "a10": 600.0, "ingolstadt": 200.0}
-#: SUMO traffic: one vehicle every PERIOD s (``--period``), or by default every DEFAULT_PERIOD s
-#: and at least INSERTION_DENSITY vehicles per hour per km of passenger lane (docs/roads.md)
+#: SUMO traffic: one vehicle every PERIOD s (``--period``), or by default every DEFAULT_PERIOD s,
+#: on an OpenStreetMap net at least INSERTION_DENSITY vehicles per hour per km of passenger lane
+#: (docs/roads.md, Traffic and the ego)
 DEFAULT_PERIOD, INSERTION_DENSITY = 4.0, 50.0
 #: lateral acceleration (m/s^2) beyond a tyre's grip on dry asphalt (about 0.8 g, the model's
 #: ``EGO_LIMITS.lateral_accel``): a run whose ego turns harder than this did what no car can
@@ -311,11 +312,14 @@ def expected_time(sumo_net, edges: list[str]) -> float:
     return ROUTE_SLOWDOWN * free + TLS_WAIT * lights
 
 
-def traffic_period(net: Path, period: float | None) -> float:
-    """SUMO's insertion period (s) on ``net``: ``period`` if given, else DEFAULT_PERIOD, shorter
-    on a net with more than 3600 / (DEFAULT_PERIOD * INSERTION_DENSITY) km of passenger lane."""
+def traffic_period(net_name: str, net: Path, period: float | None) -> float:
+    """SUMO's insertion period (s) on the net ``net_name`` (file ``net``): ``period`` if given, else DEFAULT_PERIOD, on an
+    OpenStreetMap net shorter where it has more than 3600 / (DEFAULT_PERIOD * INSERTION_DENSITY)
+    km of passenger lane (the generated nets keep the period of their earlier results)."""
     if period is not None:
         return period
+    if net_name not in OSM_NETS:
+        return DEFAULT_PERIOD
     km = sum(lane.getLength() for e in route_net(net).getEdges() for lane in e.getLanes()
              if lane.allows("passenger")) / 1000.0
     return min(DEFAULT_PERIOD, 3600.0 / (INSERTION_DENSITY * km))
@@ -326,7 +330,7 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
     run_dir.mkdir(parents=True, exist_ok=True)
     end = args.warmup + args.duration
     traffic = run_dir / "traffic.rou.xml"
-    random_trips(net, traffic, seed, 0.0, end, traffic_period(net, args.period), "t", 50.0,
+    random_trips(net, traffic, seed, 0.0, end, traffic_period(net_name, net, args.period), "t", 50.0,
                  net_name in FRINGE_ONLY)
     ego_routes = run_dir / "ego_route.rou.xml"
     # EGO_CANDIDATES random trips between two ends at least EGO_MIN_DISTANCE apart, in one call;
@@ -819,7 +823,7 @@ def main(argv=None) -> int:
     setting = (f"{len(args.nets)} nets x {args.seeds} seeds, {args.duration:g} s after a "
                f"{args.warmup:g} s warm-up, one SUMO vehicle every "
                + (f"{args.period:g} s" if args.period is not None else
-                  ", ".join(f"{traffic_period(nets[n], None):.2f} s ({n})" for n in args.nets)))
+                  ", ".join(f"{traffic_period(n, nets[n], None):.2f} s ({n})" for n in args.nets)))
     (args.out / "roads.md").write_text(f"{setting}\n\n{text}\n")
     print(setting)
     print(text)
