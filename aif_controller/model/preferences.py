@@ -179,35 +179,17 @@ def _leave_arc(road: Road, off_route: np.ndarray | None) -> np.ndarray:
 
 
 def segment_curvature(road: Road, segs: np.ndarray) -> np.ndarray:
-    """Curvature (K,) (1/m, + to the left) of the lane at segments ``segs``: the heading change
-    to the lane's next segment over the distance between the segments' midpoints, the mean with
-    the previous segment's where it has one (a polyline's bends are shared by the two segments
-    that meet there); 0 on a one-segment lane."""
-    n = len(road.seg_lane)
-    nxt = np.minimum(segs + 1, n - 1)
-    prv = np.maximum(segs - 1, 0)
-    has_n = (road.seg_lane[nxt] == road.seg_lane[segs]) & (nxt != segs)
-    has_p = (road.seg_lane[prv] == road.seg_lane[segs]) & (prv != segs)
-    k_n = wrap_angle(road.seg_heading[nxt] - road.seg_heading[segs]) / (0.5 * (road.seg_len[segs] + road.seg_len[nxt]))
-    k_p = wrap_angle(road.seg_heading[segs] - road.seg_heading[prv]) / (0.5 * (road.seg_len[segs] + road.seg_len[prv]))
-    total = np.where(has_n, k_n, 0.0) + np.where(has_p, k_p, 0.0)
-    count = has_n.astype(int) + has_p.astype(int)
-    return np.where(count > 0, total / np.maximum(count, 1), 0.0)
+    """Curvature (K,) (1/m, + to the left) of the lane's path at segments ``segs``
+    (:attr:`.Road.seg_kappa`, ``docs/model.md``, The drivable centreline)."""
+    return road.seg_kappa[segs]
 
 
 def segment_arc(road: Road, segs: np.ndarray):
-    """The lane centre along segments ``segs`` (K,) drawn as arcs: the heading (K,) at each
+    """The lane's path along segments ``segs`` (K,) drawn as arcs: the heading (K,) at each
     segment's start and the curvature (K,) (1/m, + to the left) that turns it into the heading at
-    the segment's end. A polyline point's heading is the mean of the two segments meeting there;
-    a lane's first and last points keep their segment's own heading (the lane before or after is
-    another lane). Both are used for the route's points (:func:`_route_samples`) and the lane
-    term's distances (:meth:`Road.frame` with ``kappa``)."""
-    n = len(road.seg_lane)
-    nxt = np.minimum(segs + 1, n - 1)
-    prv = np.maximum(segs - 1, 0)
-    has_n = (road.seg_lane[nxt] == road.seg_lane[segs]) & (nxt != segs)
-    has_p = (road.seg_lane[prv] == road.seg_lane[segs]) & (prv != segs)
-    h = road.seg_heading[segs]
-    start = h - np.where(has_p, 0.5 * wrap_angle(h - road.seg_heading[prv]), 0.0)
-    end = h + np.where(has_n, 0.5 * wrap_angle(road.seg_heading[nxt] - h), 0.0)
-    return start, wrap_angle(end - start) / np.maximum(road.seg_len[segs], 1e-9)
+    the segment's end. A straight keeps its heading; a chord of a rounded corner
+    (:func:`.centreline.smooth`) starts half its turn before the chord's own heading. Both are used
+    for the route's points (:func:`_route_samples`) and the lane term's distances
+    (:meth:`Road.frame` with ``kappa``)."""
+    kappa = road.seg_kappa[segs]
+    return road.seg_heading[segs] - 0.5 * kappa * road.seg_len[segs], kappa

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from . import kernels
+from . import centreline, kernels
 from .kernels.frame import lane_foot_arrays
 from .kinematics import wrap_angle
 
@@ -110,7 +110,7 @@ class Road:
         self.source = source
         self.lane_ids: list[str] = []
         widths, internal, to_junction, links, offsets = [], [], [], [], []
-        seg_a, seg_b, seg_lane, seg_s0 = [], [], [], []
+        seg_a, seg_b, seg_lane, seg_s0, seg_kappa = [], [], [], [], []
         self.junctions = _junctions(net)
         junction_index = {j.id: k for k, j in enumerate(self.junctions)}
         # the junctions' circles as arrays, for the tests of every junction at once
@@ -127,7 +127,8 @@ class Road:
             for lane in edge.getLanes():
                 if not lane.allows("passenger"):
                     continue
-                shape = np.asarray([p[:2] for p in lane.getShape()], dtype=float)
+                shape, kappa = centreline.smooth([p[:2] for p in lane.getShape()],
+                                                 centreline.lane_offset(lane.getWidth()))
                 if len(shape) < 2:
                     continue
                 outgoing = lane.getOutgoing()
@@ -136,9 +137,11 @@ class Road:
                     if not outgoing:
                         d = shape[-1] - shape[-2]
                         shape = np.vstack([shape, shape[-1] + DEAD_END_EXTENSION * d / np.linalg.norm(d)])
+                        kappa = np.append(kappa, 0.0)
                     if not lane.getIncoming():
                         d = shape[1] - shape[0]
                         shape = np.vstack([shape[0] - DEAD_END_EXTENSION * d / np.linalg.norm(d), shape])
+                        kappa = np.insert(kappa, 0, 0.0)
                         offset = DEAD_END_EXTENSION
                 offsets.append(offset)
                 li = len(self.lane_ids)
@@ -156,7 +159,7 @@ class Road:
                          prohibitors.get((lane.getID(), c.getToLane().getID()), ()))
                     for c in outgoing])
                 s = 0.0
-                for a, b in zip(shape[:-1], shape[1:]):
+                for a, b, k in zip(shape[:-1], shape[1:], kappa):
                     length = float(np.linalg.norm(b - a))
                     if length < 1e-6:
                         continue
@@ -164,6 +167,7 @@ class Road:
                     seg_b.append(b)
                     seg_lane.append(li)
                     seg_s0.append(s)
+                    seg_kappa.append(k)
                     s += length
         if not seg_a:
             raise ValueError(f"{source}: the network has no lane a passenger car may use")
@@ -178,6 +182,9 @@ class Road:
         self.seg_b = np.asarray(seg_b, dtype=float)
         self.seg_lane = np.asarray(seg_lane, dtype=int)
         self.seg_s0 = np.asarray(seg_s0, dtype=float)
+        #: the curvature (1/m, + to the left) of the lane's path along each segment
+        #: (:func:`.centreline.smooth`: 0 on a straight, 1/R on the chords of a rounded corner)
+        self.seg_kappa = np.asarray(seg_kappa, dtype=float)
         d = self.seg_b - self.seg_a
         self.seg_len = np.hypot(d[:, 0], d[:, 1])
         self.seg_dir = d / self.seg_len[:, None]

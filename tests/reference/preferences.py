@@ -5,8 +5,8 @@ a junction; Choosing the lane; Traffic rules' stop-line term), one state at a ti
   beyond; the speed term is ``f`` of the shortfall from ``v_des`` below ``v_t`` plus ``f`` of the
   excess over ``v_t``, ``v_t = min(v_des, sqrt(a_lat / |kappa|))`` on a curve.
 - Lane term ``g_LC min(1, d / half)`` against the nearest aligned (within 60 degrees) route
-  segment, ``d`` the distance to the arc through the segment's ends (a polyline point's heading
-  is the mean of its two segments', a lane's ends keep their segment's), ``half`` its half width,
+  segment, ``d`` the distance to the arc the segment stands for (the road's rounded corners: a
+  chord of curvature ``kappa`` starts half its turn before its heading), ``half`` its half width,
   times ``junction_lane_width_factor`` on a junction's lane; plus standing in a junction, the lane
   choice and ``g_LL`` off road.
 """
@@ -41,36 +41,16 @@ def speed_term(v: float, v_des: float, params, v_curve: float = math.inf) -> flo
     return huber(v_des - min(v, vt), sd, q) + huber(max(v - vt, 0.0), sd, q)
 
 
-def _neighbours(road, g: int):
-    """The previous and next segments of segment ``g`` on its lane (None at the lane's ends)."""
-    lane = road.seg_lane[g]
-    prv = g - 1 if g > 0 and road.seg_lane[g - 1] == lane else None
-    nxt = g + 1 if g + 1 < len(road.seg_lane) and road.seg_lane[g + 1] == lane else None
-    return prv, nxt
-
-
 def segment_arc(road, g: int) -> tuple[float, float]:
-    """The heading at segment ``g``'s start and the curvature of the arc that turns it into the
-    heading at its end."""
-    prv, nxt = _neighbours(road, g)
-    h = road.seg_heading[g]
-    start = h if prv is None else h - wrap(h - road.seg_heading[prv]) / 2.0
-    end = h if nxt is None else h + wrap(road.seg_heading[nxt] - h) / 2.0
-    return start, wrap(end - start) / max(road.seg_len[g], 1e-9)
+    """The heading at segment ``g``'s start and the curvature of the arc it stands for: the lane's
+    path curvature there, the chord's heading less half the chord's turn."""
+    k = float(road.seg_kappa[g])
+    return road.seg_heading[g] - 0.5 * k * road.seg_len[g], k
 
 
 def lane_curvature(road, g: int) -> float:
-    """The lane's curvature at segment ``g``: the heading change to the next segment over the
-    distance between their midpoints, averaged with the previous one's."""
-    prv, nxt = _neighbours(road, g)
-    ks = []
-    if nxt is not None:
-        ks.append(wrap(road.seg_heading[nxt] - road.seg_heading[g])
-                  / ((road.seg_len[g] + road.seg_len[nxt]) / 2.0))
-    if prv is not None:
-        ks.append(wrap(road.seg_heading[g] - road.seg_heading[prv])
-                  / ((road.seg_len[g] + road.seg_len[prv]) / 2.0))
-    return sum(ks) / len(ks) if ks else 0.0
+    """The lane's path curvature at segment ``g`` (the road's rounded corners)."""
+    return float(road.seg_kappa[g])
 
 
 def lane_end(road, lane: int) -> float:
