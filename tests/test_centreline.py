@@ -78,13 +78,16 @@ def test_the_heading_is_continuous_and_the_curvature_is_the_arcs():
         turns = np.abs(np.remainder(np.diff(chord_headings(shape)[0]) + math.pi, math.tau) - math.pi)
         if turns.max(initial=0.0) < math.pi - 1e-6 and offset > 0.0:
             assert jumps.max(initial=0.0) < 1e-3, jumps.max()
-        # three consecutive points on one arc lie on a circle of radius 1 / |kappa|
+        # three consecutive points on one arc lie on a circle of radius R, and a chord's
+        # curvature is its turn over its length, 2 asin(L / 2R) / L
         for i in range(len(kappa) - 1):
             if kappa[i] != 0.0 and kappa[i + 1] == kappa[i]:
                 a, b, c = points[i], points[i + 1], points[i + 2]
                 area2 = abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
                 r = (np.hypot(*(b - a)) * np.hypot(*(c - b)) * np.hypot(*(c - a))) / (2.0 * area2)
-                assert r == pytest.approx(1.0 / abs(kappa[i]), rel=1e-6)
+                chord = np.hypot(*(b - a))
+                assert abs(kappa[i]) == pytest.approx(2.0 * math.asin(chord / (2.0 * r)) / chord,
+                                                      rel=1e-6)
                 assert np.sign(kappa[i]) == np.sign((b[0] - a[0]) * (c[1] - a[1])
                                                     - (b[1] - a[1]) * (c[0] - a[0]))
 
@@ -93,10 +96,11 @@ def test_a_lone_corner_is_rounded_as_wide_as_the_offset_allows():
     # a 14 deg corner between 100 m segments, 0.75 m allowed: R (1 / cos 7 deg - 1) = 0.75
     points, kappa = smooth(polyline([14.0], [100.0, 100.0]), 0.75)
     assert 1.0 / np.abs(kappa).max() == pytest.approx(0.75 / (1.0 / math.cos(math.radians(7.0)) - 1.0),
-                                                      rel=1e-9)
+                                                      rel=1e-4)
     # dense vertices: the arcs may use half of each segment, no more
     points, kappa = smooth(polyline([10.0, 10.0, 10.0], [4.0, 4.0, 4.0, 4.0]), 5.0)
-    assert 1.0 / np.abs(kappa[kappa != 0]).min() == pytest.approx(2.0 / math.tan(math.radians(5.0)))
+    assert 1.0 / np.abs(kappa[kappa != 0]).min() == pytest.approx(2.0 / math.tan(math.radians(5.0)),
+                                                                  rel=5e-3)
 
 
 def test_a_lane_offset_keeps_a_car_inside_its_lane():

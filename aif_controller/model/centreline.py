@@ -15,8 +15,8 @@ segments whose radius is the largest such that
 
 The lane's two ends stay where SUMO puts them (a stop line, the start of a junction's internal
 lane), and so do its headings there. Each arc is drawn as chords of at most ``MAX_CHORD_TURN``
-rad and ``MAX_CHORD`` m; every segment carries the curvature of the path it stands for (0 on the
-straights, ``1 / R`` signed on an arc's chords), so that the curvature is piecewise constant
+rad and ``MAX_CHORD`` m, none shorter than ``MIN_CHORD`` m unless the arc is; every segment carries the curvature of the path it stands for (0 on the
+straights, about ``1 / R`` signed on an arc's chords: the chord's turn over its length), so that the curvature is piecewise constant
 along the path, and a speed that follows it (``sqrt(a_lat / |kappa|)``) is known ahead of each
 arc.
 """
@@ -26,9 +26,12 @@ import math
 
 import numpy as np
 
-#: an arc's chords each turn by at most this (rad) and are at most this long (m)
+#: an arc's chords each turn by at most this (rad) and are at most this long (m), but are no
+#: shorter than MIN_CHORD (m) where the arc is long enough: a chord carries its arc's curvature,
+#: and the lane term measures to that arc, so short chords would add segments and nothing else
 MAX_CHORD_TURN = math.radians(3.0)
 MAX_CHORD = 5.0
+MIN_CHORD = 2.0
 #: a vertex turning by less than this (rad) is left as it is
 MIN_TURN = 1e-4
 
@@ -39,7 +42,8 @@ def smooth(shape, offset: float):
 
     Returns ``points`` (M, 2) and ``kappa`` (M - 1,): the path's vertices (the first and last are
     ``shape``'s) and the curvature (1/m, + to the left) of the path each of its segments stands
-    for. Consecutive duplicate points of ``shape`` are dropped first."""
+    for (the turn of a chord of an arc over its length, ``1 / R`` within 1 % for a chord turning
+    by up to 28 deg). Consecutive duplicate points of ``shape`` are dropped first."""
     pts = np.asarray(shape, dtype=float)[:, :2]
     keep = np.ones(len(pts), dtype=bool)
     keep[1:] = np.hypot(*(pts[1:] - pts[:-1]).T) > 1e-6
@@ -75,16 +79,21 @@ def smooth(shape, offset: float):
         # the straight up to the arc
         out_pts.append(start)
         out_kappa.append(0.0)
-        n = max(1, math.ceil(abs(dt) / MAX_CHORD_TURN),
-                math.ceil(radius * abs(dt) / MAX_CHORD))
+        arc = radius * abs(dt)
+        n = max(1, min(math.ceil(abs(dt) / MAX_CHORD_TURN), math.floor(arc / MIN_CHORD)),
+                math.ceil(arc / MAX_CHORD))
         sign = 1.0 if dt > 0.0 else -1.0
         normal = np.array([-u[i, 1], u[i, 0]]) * sign  # towards the arc's centre
         centre = start + radius * normal
         a0 = math.atan2(start[1] - centre[1], start[0] - centre[0])
+        # a chord of the arc turning by phi is 2 R sin(phi / 2) long: its curvature phi / length
+        # turns its heading into the arc's at both ends exactly
+        phi = abs(dt) / n
+        chord_kappa = sign * phi / (2.0 * radius * math.sin(0.5 * phi))
         for k in range(1, n + 1):
             a = a0 + sign * abs(dt) * k / n
             out_pts.append(centre + radius * np.array([math.cos(a), math.sin(a)]))
-            out_kappa.append(sign / radius)
+            out_kappa.append(chord_kappa)
         out_pts[-1] = end  # (the same point, without the rounding of the angles)
     out_pts.append(pts[-1])
     out_kappa.append(0.0)
