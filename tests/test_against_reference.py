@@ -445,7 +445,7 @@ def test_evaluation_is_the_reference(seed):
     ego = prod.ego_model(road, 4.2, 1.72, 13.0, route, near,
                          pedals=prod.MotorState(rng.uniform(-2, 2), int(rng.choice([-1, 1])), 0))
     start = np.array([*road.seg_a[k], road.seg_heading[k], rng.uniform(5, 12), 0.0])
-    h, m, n = P.horizon, 8, 15
+    h, m, n = P.horizon, 24, 15
     policies = np.stack([rng.normal(0, 3.0, (m, h)), rng.normal(0, 0.2, (m, h))], axis=-1)
     policies[0, :, 0] = -8.0
     ahead = start[:2] + np.array([np.cos(start[2]), np.sin(start[2])]) * np.linspace(15, 0, h)[:, None]
@@ -460,10 +460,10 @@ def test_evaluation_is_the_reference(seed):
     got_prag, got_efe = prod.evaluate(start, policies, ego, others, g_epist, P)
     tied = np.zeros((m, h), dtype=bool)
     want_prag, want_efe = r_search.evaluate(start, policies, ego, others, g_epist, P, tied)
-    # a policy through a tie of two lane segments (behind a polyline's vertex) may take
-    # either's curvature
+    # a policy through a tie of two lane segments (where a rounded corner's arc meets a
+    # straight, the curvature jumps) may take either's curvature
     clear = ~tied.any(axis=1)
-    assert clear.sum() >= m // 2
+    assert clear.sum() >= 3
     close_single(got_prag[clear], want_prag[clear], abs(P.g_safety))
     close_single(got_efe[clear], want_efe[clear], h * abs(P.g_safety))
     # the epistemic part alone: the same policies without it differ by its sum

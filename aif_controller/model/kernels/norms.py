@@ -585,6 +585,7 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
     free = np.ones(m, dtype=np.bool_)
     proj = np.empty(row.shape[0] + 1)
     own = seg.copy()
+    near = seg.copy()
     qb = np.empty(m)
     t_la = dt + n_la * la_dt
     heading = np.empty(seg.shape[0])
@@ -606,13 +607,18 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             # the segment nearest the particle first: the one that usually decides (the order
             # of the segments does not change a score)
             kb = _nearest_first(x, y, seg, own)
+        # every judged state lies within the path a candidate can drive (as in _near_segments)
+        # of the particle: segments farther away cannot change a score, and the fast scores
+        # read only the others (where junctions' lanes overlap, a few of hundreds)
+        reach = t_la * (max(v, 0.0) + t_la * a_max) + 1.0
+        n_near = 0
+        for k in range(own.shape[0]):
+            if k == 0 or _seg_dist(x, y, own, k) <= reach + own[k, 5]:
+                near[n_near] = own[k]
+                n_near += 1
+        mine = near[:n_near]
         if bounds:
-            # every judged state lies within the path a candidate can drive (as in
-            # _near_segments) of the particle: segments farther away cannot change a score
-            reach = t_la * (max(v, 0.0) + t_la * a_max) + 1.0
-            single = True
-            for k in range(1, own.shape[0]):
-                single = single and _seg_dist(x, y, own, k) > reach + own[k, 5]
+            single = n_near <= 1
             dx, dy = own[0, 2], own[0, 3]
             s0, _, e0, _, _ = lane_foot(x, y, own[0, 0], own[0, 1], dx, dy, own[0, 4])
             if trig:
@@ -653,11 +659,11 @@ def _scores(p, a, beta, dt, la_dt, n_la, length, width, seg, row, row_s0, stop_s
             b = beta[i, j]
             v1 = max(v + dt * aj, 0.0)
             if has_row and not free[j]:
-                q = _score_fast_row(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own,
+                q = _score_fast_row(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, mine,
                                     row, row_s0, stop_s, cos_aligned, comfort, max_decel, p_marg,
                                     p_gross, floor)
             else:
-                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, own,
+                q = _score_fast(x, y, c, s, v1, b, aj, dt, la_dt, n_la, length, width, mine,
                                 cos_aligned, p_marg, p_gross, floor)
             if q < 0:
                 q = _score_exact(x, y, th, v1, b, aj, dt, la_dt, n_la, length, width, seg, row,
