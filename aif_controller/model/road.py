@@ -41,7 +41,7 @@ class Link:
     ``s``, ``w``, ``=``, ``O``, ``o``...; a traffic light's live state replaces it, see
     ``docs/model.md``, Traffic rules); ``tls``: the id of the traffic light that controls it ("" if
     none); ``prohibitors``: the (incoming lane, outgoing lane) keys of the links of the same
-    junction that have the right of way over this one (SUMO's ``<request>`` ``prohibits``).
+    junction that have the right of way over this one (SUMO's ``<request>`` ``response``).
     """
 
     from_lane: str
@@ -49,6 +49,11 @@ class Link:
     state: str
     tls: str
     prohibitors: tuple[tuple[str, str], ...]
+    #: the (incoming lane, outgoing lane) keys of every link of the junction whose path crosses or
+    #: merges with this one's (``<request>`` ``foes``), the prohibitors among them
+    foes: tuple[tuple[str, str], ...] = ()
+    #: the junction's internal lanes this link drives through, in order
+    via: tuple[str, ...] = ()
 
     @property
     def key(self) -> tuple[str, str]:
@@ -121,7 +126,7 @@ class Road:
         edge_of: list[str] = []
         speeds: list[float] = []
         self.lane_conns: list[list[Link]] = []
-        prohibitors = _prohibitors(net)
+        prohibitors, foes = _requests(net)
         for edge in net.getEdges(withInternal=True):
             is_internal = edge.getFunction() == "internal"
             for lane in edge.getLanes():
@@ -156,7 +161,8 @@ class Road:
                 speeds.append(float(lane.getSpeed()))
                 self.lane_conns.append([] if is_internal else [
                     Link(lane.getID(), c.getToLane().getID(), c.getState() or "", c.getTLSID() or "",
-                         prohibitors.get((lane.getID(), c.getToLane().getID()), ()))
+                         prohibitors.get((lane.getID(), c.getToLane().getID()), ()),
+                         foes.get((lane.getID(), c.getToLane().getID()), ()), _via(net, c))
                     for c in outgoing])
                 s = 0.0
                 for a, b, k in zip(shape[:-1], shape[1:], kappa):
@@ -441,16 +447,20 @@ def load_net(path: str | Path):
     return _read_net(str(Path(path).resolve()))
 
 
-def _prohibitors(net) -> dict[tuple[str, str], tuple[tuple[str, str], ...]]:
-    """(incoming lane, outgoing lane) of each junction link -> the links that prohibit it.
+def _requests(net):
+    """(incoming lane, outgoing lane) of each junction link -> the links that prohibit it, and
+    -> the links that are its foes.
 
-    From the junction's ``<request index="i" prohibits="...">`` rows as sumolib reads them: the
-    character ``-(j + 1)`` of row ``i`` is 1 when link ``j`` has the right of way over link ``i``.
+    From the junction's ``<request index="i" response="..." foes="...">`` rows as sumolib reads
+    them: the character ``-(j + 1)`` of row ``i`` is 1 when link ``j`` has the right of way over
+    link ``i`` (``response``), or when their paths cross or merge (``foes``).
     """
-    out: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
+    prohibitors: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
+    foes: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
     for node in net.getNodes():
         rows = getattr(node, "_prohibits", None) or {}
-        if not rows:
+        foe_rows = getattr(node, "_foes", None) or {}
+        if not rows and not foe_rows:
             continue
         by_index: dict[int, tuple[str, str]] = {}
         for edge in node.getIncoming():
@@ -460,10 +470,23 @@ def _prohibitors(net) -> dict[tuple[str, str], tuple[tuple[str, str], ...]]:
                     if k is not None and k >= 0:
                         by_index[int(k)] = (lane.getID(), c.getToLane().getID())
         for i, key in by_index.items():
-            row = rows.get(i, "")
-            out[key] = tuple(by_index[j] for j in sorted(by_index)
-                             if j < len(row) and row[-(j + 1)] == "1")
-    return out
+            for table, out in ((rows, prohibitors), (foe_rows, foes)):
+                row = table.get(i, "")
+                out[key] = tuple(by_index[j] for j in sorted(by_index)
+                                 if j < len(row) and row[-(j + 1)] == "1")
+    return prohibitors, foes
+
+
+def _via(net, connection) -> tuple[str, ...]:
+    """The internal lanes of a connection, in driving order (a junction with internal junctions
+    chains several)."""
+    out = []
+    via = connection.getViaLaneID()
+    while via and len(out) < 8 and via not in out:
+        out.append(via)
+        nxt = net.getLane(via).getOutgoing()
+        via = nxt[0].getViaLaneID() if nxt else ""
+    return tuple(out)
 
 
 @functools.lru_cache(maxsize=8)

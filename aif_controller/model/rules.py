@@ -48,6 +48,16 @@ EXIT_SLOW = 3.0
 #: a foe on the junction area whose heading differs from the ego's by more than this (rad) is
 #: crossing it
 CROSSING_ANGLE = np.radians(45.0)
+#: a vehicle slower than this (m/s) on the junction's internal lanes the ego's link drives
+#: through, or within OCCUPIED_MARGIN (m) of their half width, stands in the ego's way there
+OCCUPIED_SLOW = 1.0
+OCCUPIED_MARGIN = 1.0
+#: the ego's gap to a foe must cover the time it needs to clear the junction, pulling away at
+#: this acceleration (m/s^2), plus CLEAR_MARGIN (s)
+CLEAR_ACCEL = 1.5
+CLEAR_MARGIN = 1.0
+#: a vehicle faster than this (m/s) on the internal lane of a foe link is crossing the ego's path
+CROSSING_SPEED = 0.5
 
 # most restrictive first: the state the ego obeys when several links lead to its next edge
 _ORDER = "rusywmgo=GMO"
@@ -56,7 +66,8 @@ _ORDER = "rusywmgo=GMO"
 @dataclass(frozen=True)
 class StopLine:
     """A line the ego must not cross: ``point`` (2,) on it, ``direction`` (2,) the unit vector
-    of travel across it, and why (``red``, ``yellow``, ``stop``, ``yield``, ``blocked``)."""
+    of travel across it, and why (``red``, ``yellow``, ``stop``, ``yield``, ``crossing``,
+    ``blocked``)."""
 
     point: np.ndarray
     direction: np.ndarray
@@ -198,9 +209,17 @@ class Rules:
                     self.crossing.discard(key)
                 elif reach > max(gap, 0.0) + LINE_TOLERANCE:
                     self.crossing.add(key)
-                if key not in self.crossing and self._foe_coming(own, signals, others, params, ego_state):
+                if key not in self.crossing and self._foe_coming(own, signals, others, params,
+                                                                 ego_state, gap):
                     reason = "yield"
-        if not reason and self._exit_blocked(own, others):
+        # a careful driver whatever the link: it does not enter while a foe crosses its path
+        # there, nor while its way through the junction is taken (docs/model.md, Junctions)
+        # (where the ego can still stop comfortably: a foe that appears later is the collision
+        # and safety preferences' to brake for)
+        if not reason and key not in self.crossing and need <= params.row_comfort_decel \
+                and gap > 0.0 and self._foe_crossing(own, others):
+            reason = "crossing"
+        if not reason and self._path_blocked(own, others, signals):
             reason = "blocked"
         if not reason:
             return None, self.v_limit
@@ -243,11 +262,31 @@ class Rules:
                     out.append(c)
         return out
 
-    def _foe_coming(self, links: list[Link], signals, others: list[Seen], params: DriverParams,
-                    ego_state) -> bool:
-        """Is a vehicle with the right of way over the ego's link coming (within ``yield_gap`` s
-        of its stop line, and not facing red) or crossing the junction?"""
+    def clear_time(self, links: list[Link], gap: float, v: float, v_limit: float) -> float:
+        """The time (s) the ego needs from its present speed ``v`` (m/s), ``gap`` (m) before the
+        line, to have its rear past the end of the junction's internal lanes of ``links``:
+        pulling away at ``CLEAR_ACCEL`` up to ``v_limit``."""
         road = self.road
+        via = max((sum(road.lane_length[road.lane_index(l)] for l in c.via
+                       if road.lane_index(l) >= 0) for c in links), default=0.0)
+        d = max(gap, 0.0) + float(via) + self.length
+        v = max(v, 0.0)
+        top = max(v_limit if np.isfinite(v_limit) else v, v, 1.0)
+        t_top = (top - v) / CLEAR_ACCEL
+        d_top = v * t_top + 0.5 * CLEAR_ACCEL * t_top * t_top
+        if d <= d_top:
+            return float((-v + np.sqrt(v * v + 2.0 * CLEAR_ACCEL * d)) / CLEAR_ACCEL)
+        return float(t_top + (d - d_top) / top)
+
+    def _foe_coming(self, links: list[Link], signals, others: list[Seen], params: DriverParams,
+                    ego_state, gap: float = 0.0) -> bool:
+        """Is a vehicle with the right of way over the ego's link coming (within ``yield_gap``
+        s of its stop line, or within the time the ego needs to clear the junction
+        (:meth:`clear_time`) plus ``CLEAR_MARGIN``, and not facing red) or crossing the
+        junction?"""
+        road = self.road
+        need = max(params.yield_gap,
+                   self.clear_time(links, gap, float(ego_state[3]), self.v_limit) + CLEAR_MARGIN)
         prohibitors = {}
         for link in links:
             for key in link.prohibitors:
@@ -282,16 +321,55 @@ class Rules:
             gap = float((end - front) @ d)
             if gap < -ENTERED:
                 continue
-            if gap / s[3] <= params.yield_gap:
+            if gap / s[3] <= need:
                 return True
         return False
 
-    def _exit_blocked(self, links: list[Link], others: list[Seen]) -> bool:
-        """Is there no room for the ego beyond the junction: a slow vehicle near the start of the
-        lane its link leads to?"""
+    def _foe_crossing(self, links: list[Link], others: list[Seen]) -> bool:
+        """Is a vehicle moving on the internal lanes of a link whose path crosses or merges with
+        the ego's (``Link.foes``)?"""
+        road = self.road
+        own = {c.key for c in links}
+        foe_keys = {k for c in links for k in c.foes} - own
+        if not foe_keys:
+            return False
+        foe_via = set()
+        for key in foe_keys:
+            li = road.lane_index(key[0])
+            if li < 0:
+                continue
+            for c in road.lane_conns[li]:
+                if c.key == key:
+                    foe_via.update(c.via)
+        if not foe_via:
+            return False
+        for o in others:
+            s = np.asarray(o.state, float)
+            if s[3] < CROSSING_SPEED:
+                continue
+            lane = road.lane_at(s[:2], float(s[2]))
+            if lane >= 0 and road.lane_ids[lane] in foe_via:
+                return True
+        return False
+
+    def _path_blocked(self, links: list[Link], others: list[Seen], signals=None) -> bool:
+        """Is the ego's way through the junction taken: a standing vehicle on (or reaching into)
+        the internal lanes of its link, a slow vehicle near the start of the lane the link
+        leads to, or an exit lane too short for the ego that ends at a red light on its route,
+        leaving the ego no room beyond the junction?"""
         road = self.road
         exits = {road.lane_index(c.to_lane) for c in links} - {-1}
+        vias = {road.lane_index(l) for c in links for l in c.via} - {-1}
         room = self.length + EXIT_MARGIN
+        after = self.route[self.k + 2] if self.k + 2 < len(self.route) else None
+        for li in exits:
+            if road.lane_end(li) - road.lane_offset[li] >= room or after is None:
+                continue
+            onward = [c for c in road.lane_conns[li]
+                      if road.lane_index(c.to_lane) >= 0
+                      and road.lane_edge[road.lane_index(c.to_lane)] == after]
+            if onward and strictest(link_state(c, signals) for c in onward) in SIGNAL_RED:
+                return True
         for o in others:
             s = np.asarray(o.state, float)
             if s[3] >= EXIT_SLOW:
@@ -301,6 +379,13 @@ class Rules:
                 dist, along = road.frame(s[None, :2], segs)
                 k = int(np.argmin(dist[0]))
                 if dist[0, k] <= road.seg_half_width[segs[k]] and along[0, k] - 0.5 * o.length < room:
+                    return True
+            if s[3] >= OCCUPIED_SLOW:
+                continue
+            for li in vias:
+                segs = road.lane_segments(li)
+                dist, _ = road.frame(s[None, :2], segs)
+                if float(dist.min()) <= float(road.seg_half_width[segs].max()) + OCCUPIED_MARGIN:
                     return True
         return False
 
