@@ -386,8 +386,6 @@ def test_ego_terms_are_the_reference(net):
     assert {"lane", "off-road"} <= kinds and (net == "road" or {"curve", "standing"} <= kinds)
 
 
-@pytest.mark.xfail(strict=True, reason="beyond every aligned route lane's half width the "
-                   "package takes the first route segment's curvature (its fractions tie at 1)")
 def test_curvature_beyond_the_half_width_is_the_nearest_aligned_lanes():
     """The route lane's curvature (the safety path's, docs/model.md) is the nearest aligned
     lane's also where the ego is more than half a lane width off it, in a swerve on a bend."""

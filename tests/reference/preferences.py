@@ -5,7 +5,7 @@ a junction; Choosing the lane; Traffic rules' stop-line term), one state at a ti
   beyond; the speed term is ``f`` of the shortfall from ``v_des`` below ``v_t`` plus ``f`` of the
   excess over ``v_t``, ``v_t = min(v_des, sqrt(a_lat / |kappa|))`` on a curve.
 - Lane term ``g_LC min(1, d / half)`` against the nearest aligned (within 60 degrees) route
-  segment, ``d`` the distance to the arc the segment stands for (the road's rounded corners: a
+  segment (by ``d / half``, also beyond 1: its curvature is the route's there), ``d`` the distance to the arc the segment stands for (the road's rounded corners: a
   chord of curvature ``kappa`` starts half its turn before its heading), ``half`` its half width,
   times ``junction_lane_width_factor`` on a junction's lane; plus standing in a junction, the lane
   choice and ``g_LL`` off road.
@@ -98,13 +98,13 @@ def lane_term(ego, states, params, accel=None, tied=None):
                 d, t = segment_distance(x, y, *road.seg_a[q], *road.seg_dir[q], road.seg_len[q],
                                         segment_arc(road, q)[1])
                 aligned = abs(wrap(th - road.seg_heading[q])) <= ALIGNED
-                fracs.append(min(d / half, 1.0) if aligned else 1.0)
+                fracs.append(d / half if aligned else math.inf)
                 feet.append((t, aligned))
-            j = int(np.argmin(fracs))  # the first of the nearest
-            q, frac, t = segs[j], fracs[j], feet[j][0]
+            j = int(np.argmin(fracs))  # the first of the nearest, beyond the half width too
+            q, frac, t = segs[j], min(fracs[j], 1.0), feet[j][0]
             if tied is not None:
-                tied[i] = frac < 1.0 and any(
-                    f <= frac + TIE and lane_curvature(road, r) != lane_curvature(road, q)
+                tied[i] = fracs[j] < math.inf and any(
+                    f <= fracs[j] + TIE and lane_curvature(road, r) != lane_curvature(road, q)
                     for f, r in zip(fracs, segs) if r != q)
             g += params.g_lane_change * frac
             if any(a for _, a in feet):

@@ -112,7 +112,8 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
                standing_speed, start_accel, g_off_road, g_choice, choice_distance, line_distance):
     """``preferences.lane_term`` of states ``s`` (N, >= 4): the lane, junction-standing and
     off-road terms (N,) and the curvature (N,) of the nearest aligned route lane (NaN where
-    none is), operation for operation as the numpy code, and the lane-choice term. ``rows``
+    none is; the nearest by distance over half width, also beyond it), and the lane-choice
+    term. ``rows``
     (K, 13): the route's
     segments (columns ``LANE_*``: start, direction, length, arc length of the start, the arc's
     curvature (:meth:`~aif_controller.model.road.Road.frame`), heading, half width (widened in
@@ -131,7 +132,9 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
         px, py, th, v = s[i, 0], s[i, 1], s[i, 2], s[i, 3]
         g = 0.0
         if k_n > 0:
-            best = 1.0
+            # the nearest aligned segment by its distance over its half width, also beyond the
+            # half width (its curvature is the route's there); the term is that, at most 1
+            near = np.inf
             jb = -1
             tb = 0.0
             any_aligned = False
@@ -143,11 +146,12 @@ def lane_terms(s, accel, rows, on, half_length, stop_none, aligned, g_lane_chang
                     any_aligned = True
                     lat = left + 0.5 * rows[k, LANE_ARC] * t * (ln - t)
                     e = proj - t
-                    frac = min(math.sqrt(e * e + lat * lat) / rows[k, LANE_HALF], 1.0)
+                    frac = math.sqrt(e * e + lat * lat) / rows[k, LANE_HALF]
                 else:
-                    frac = 1.0
-                if jb < 0 or frac < best:  # numpy's argmin: the first smallest
-                    best, jb, tb = frac, k, t
+                    frac = np.inf
+                if jb < 0 or frac < near:  # numpy's argmin: the first smallest
+                    near, jb, tb = frac, k, t
+            best = min(near, 1.0)
             g = g + g_lane_change * best
             kap[i] = rows[jb, LANE_KAPPA] if any_aligned else np.nan
             front_in = (rows[jb, LANE_S0] + tb + half_length > rows[jb, LANE_STOP] - line_distance
