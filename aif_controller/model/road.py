@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from . import kernels
+from . import centreline, kernels
 from .kernels.frame import lane_foot_arrays
 from .kinematics import wrap_angle
 
@@ -41,7 +41,7 @@ class Link:
     ``s``, ``w``, ``=``, ``O``, ``o``...; a traffic light's live state replaces it, see
     ``docs/model.md``, Traffic rules); ``tls``: the id of the traffic light that controls it ("" if
     none); ``prohibitors``: the (incoming lane, outgoing lane) keys of the links of the same
-    junction that have the right of way over this one (SUMO's ``<request>`` ``prohibits``).
+    junction that have the right of way over this one (SUMO's ``<request>`` ``response``).
     """
 
     from_lane: str
@@ -49,6 +49,11 @@ class Link:
     state: str
     tls: str
     prohibitors: tuple[tuple[str, str], ...]
+    #: the (incoming lane, outgoing lane) keys of every link of the junction whose path crosses or
+    #: merges with this one's (``<request>`` ``foes``), the prohibitors among them
+    foes: tuple[tuple[str, str], ...] = ()
+    #: the junction's internal lanes this link drives through, in order
+    via: tuple[str, ...] = ()
 
     @property
     def key(self) -> tuple[str, str]:
@@ -110,7 +115,7 @@ class Road:
         self.source = source
         self.lane_ids: list[str] = []
         widths, internal, to_junction, links, offsets = [], [], [], [], []
-        seg_a, seg_b, seg_lane, seg_s0 = [], [], [], []
+        seg_a, seg_b, seg_lane, seg_s0, seg_kappa = [], [], [], [], []
         self.junctions = _junctions(net)
         junction_index = {j.id: k for k, j in enumerate(self.junctions)}
         # the junctions' circles as arrays, for the tests of every junction at once
@@ -121,13 +126,14 @@ class Road:
         edge_of: list[str] = []
         speeds: list[float] = []
         self.lane_conns: list[list[Link]] = []
-        prohibitors = _prohibitors(net)
+        prohibitors, foes = _requests(net)
         for edge in net.getEdges(withInternal=True):
             is_internal = edge.getFunction() == "internal"
             for lane in edge.getLanes():
                 if not lane.allows("passenger"):
                     continue
-                shape = np.asarray([p[:2] for p in lane.getShape()], dtype=float)
+                shape, kappa = centreline.smooth([p[:2] for p in lane.getShape()],
+                                                 centreline.lane_offset(lane.getWidth()))
                 if len(shape) < 2:
                     continue
                 outgoing = lane.getOutgoing()
@@ -136,9 +142,11 @@ class Road:
                     if not outgoing:
                         d = shape[-1] - shape[-2]
                         shape = np.vstack([shape, shape[-1] + DEAD_END_EXTENSION * d / np.linalg.norm(d)])
+                        kappa = np.append(kappa, 0.0)
                     if not lane.getIncoming():
                         d = shape[1] - shape[0]
                         shape = np.vstack([shape[0] - DEAD_END_EXTENSION * d / np.linalg.norm(d), shape])
+                        kappa = np.insert(kappa, 0, 0.0)
                         offset = DEAD_END_EXTENSION
                 offsets.append(offset)
                 li = len(self.lane_ids)
@@ -153,10 +161,11 @@ class Road:
                 speeds.append(float(lane.getSpeed()))
                 self.lane_conns.append([] if is_internal else [
                     Link(lane.getID(), c.getToLane().getID(), c.getState() or "", c.getTLSID() or "",
-                         prohibitors.get((lane.getID(), c.getToLane().getID()), ()))
+                         prohibitors.get((lane.getID(), c.getToLane().getID()), ()),
+                         foes.get((lane.getID(), c.getToLane().getID()), ()), _via(net, c))
                     for c in outgoing])
                 s = 0.0
-                for a, b in zip(shape[:-1], shape[1:]):
+                for a, b, k in zip(shape[:-1], shape[1:], kappa):
                     length = float(np.linalg.norm(b - a))
                     if length < 1e-6:
                         continue
@@ -164,6 +173,7 @@ class Road:
                     seg_b.append(b)
                     seg_lane.append(li)
                     seg_s0.append(s)
+                    seg_kappa.append(k)
                     s += length
         if not seg_a:
             raise ValueError(f"{source}: the network has no lane a passenger car may use")
@@ -178,6 +188,9 @@ class Road:
         self.seg_b = np.asarray(seg_b, dtype=float)
         self.seg_lane = np.asarray(seg_lane, dtype=int)
         self.seg_s0 = np.asarray(seg_s0, dtype=float)
+        #: the curvature (1/m, + to the left) of the lane's path along each segment
+        #: (:func:`.centreline.smooth`: 0 on a straight, 1/R on the chords of a rounded corner)
+        self.seg_kappa = np.asarray(seg_kappa, dtype=float)
         d = self.seg_b - self.seg_a
         self.seg_len = np.hypot(d[:, 0], d[:, 1])
         self.seg_dir = d / self.seg_len[:, None]
@@ -434,16 +447,20 @@ def load_net(path: str | Path):
     return _read_net(str(Path(path).resolve()))
 
 
-def _prohibitors(net) -> dict[tuple[str, str], tuple[tuple[str, str], ...]]:
-    """(incoming lane, outgoing lane) of each junction link -> the links that prohibit it.
+def _requests(net):
+    """(incoming lane, outgoing lane) of each junction link -> the links that prohibit it, and
+    -> the links that are its foes.
 
-    From the junction's ``<request index="i" prohibits="...">`` rows as sumolib reads them: the
-    character ``-(j + 1)`` of row ``i`` is 1 when link ``j`` has the right of way over link ``i``.
+    From the junction's ``<request index="i" response="..." foes="...">`` rows as sumolib reads
+    them: the character ``-(j + 1)`` of row ``i`` is 1 when link ``j`` has the right of way over
+    link ``i`` (``response``), or when their paths cross or merge (``foes``).
     """
-    out: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
+    prohibitors: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
+    foes: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {}
     for node in net.getNodes():
         rows = getattr(node, "_prohibits", None) or {}
-        if not rows:
+        foe_rows = getattr(node, "_foes", None) or {}
+        if not rows and not foe_rows:
             continue
         by_index: dict[int, tuple[str, str]] = {}
         for edge in node.getIncoming():
@@ -453,10 +470,23 @@ def _prohibitors(net) -> dict[tuple[str, str], tuple[tuple[str, str], ...]]:
                     if k is not None and k >= 0:
                         by_index[int(k)] = (lane.getID(), c.getToLane().getID())
         for i, key in by_index.items():
-            row = rows.get(i, "")
-            out[key] = tuple(by_index[j] for j in sorted(by_index)
-                             if j < len(row) and row[-(j + 1)] == "1")
-    return out
+            for table, out in ((rows, prohibitors), (foe_rows, foes)):
+                row = table.get(i, "")
+                out[key] = tuple(by_index[j] for j in sorted(by_index)
+                                 if j < len(row) and row[-(j + 1)] == "1")
+    return prohibitors, foes
+
+
+def _via(net, connection) -> tuple[str, ...]:
+    """The internal lanes of a connection, in driving order (a junction with internal junctions
+    chains several)."""
+    out = []
+    via = connection.getViaLaneID()
+    while via and len(out) < 8 and via not in out:
+        out.append(via)
+        nxt = net.getLane(via).getOutgoing()
+        via = nxt[0].getViaLaneID() if nxt else ""
+    return tuple(out)
 
 
 @functools.lru_cache(maxsize=8)
