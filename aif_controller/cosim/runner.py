@@ -435,8 +435,8 @@ class _Run:
             seen = [Seen(o.state, o.length) for o in others]
             # the driver's own yield test (docs/model.md, Yielding), on the true states: one
             # definition of "a vehicle with the right of way is coming", not a second one here
-            if own and self.rules._foe_coming(own, sumo.signal_states(), seen,
-                                              self.params.driver, ego.state):
+            if own and self.rules.foe_coming(own, sumo.signal_states(), seen,
+                                             self.params.driver, ego.state):
                 self.tally.right_of_way_violations += 1
 
     def ego_left(self, ego: VehicleView) -> bool:

@@ -209,8 +209,8 @@ class Rules:
                     self.crossing.discard(key)
                 elif reach > max(gap, 0.0) + LINE_TOLERANCE:
                     self.crossing.add(key)
-                if key not in self.crossing and self._foe_coming(own, signals, others, params,
-                                                                 ego_state, gap):
+                if key not in self.crossing and self.foe_coming(own, signals, others, params,
+                                                                ego_state, gap):
                     reason = "yield"
         # a careful driver whatever the link: it does not enter while a foe crosses its path
         # there, nor while its way through the junction is taken (docs/model.md, Junctions)
@@ -278,7 +278,7 @@ class Rules:
             return float((-v + np.sqrt(v * v + 2.0 * CLEAR_ACCEL * d)) / CLEAR_ACCEL)
         return float(t_top + (d - d_top) / top)
 
-    def _foe_coming(self, links: list[Link], signals, others: list[Seen], params: DriverParams,
+    def foe_coming(self, links: list[Link], signals, others: list[Seen], params: DriverParams,
                     ego_state, gap: float = 0.0) -> bool:
         """Is a vehicle with the right of way over the ego's link coming (within ``yield_gap``
         s of its stop line, or within the time the ego needs to clear the junction
