@@ -40,7 +40,8 @@ TRACE_COLUMNS: tuple[str, ...] = (
 )
 
 # Columns the runner adds after the contract columns of the trace.
-TRACE_EXTRA_COLUMNS: tuple[str, ...] = ("ego_delta", "ego_lane", "other_gap", "conflict")
+TRACE_EXTRA_COLUMNS: tuple[str, ...] = ("ego_delta", "ego_lane", "other_gap", "conflict",
+                                        "leader_id", "leader_gap")
 
 # trace columns the runner owns; a controller's Decision.columns cannot overwrite them
 RUNNER_COLUMNS = frozenset(
@@ -411,13 +412,16 @@ def run_id(scenario: str, variant: str, seed: int) -> str:
 
 
 def trace_row(identity: dict, step: int, t: float, ego, others, truth, steer_rate: float,
-              columns: dict, collision: bool, delta_known: bool) -> dict:
+              columns: dict, collision: bool, delta_known: bool,
+              leader: tuple[str, float] | None = None) -> dict:
     """One trace row (column -> value) of a planning step, or of the collision instant.
 
     ``identity``: run_id, scenario, variant, seed; ``ego``, ``others``: true states
     (:class:`~.interface.VehicleView`); ``truth``: their :class:`~.metrics.Truth`; ``columns``: the
     controller's own columns (its choice of ``other_id`` among them; the runner's columns cannot be
-    overwritten); ``delta_known``: the ego's steering angle is the runner's (else left empty).
+    overwritten); ``delta_known``: the ego's steering angle is the runner's (else left empty);
+    ``leader``: SUMO's leader of the ego and its bumper-to-bumper gap (m,
+    :meth:`~.sumo.SumoAdapter.leader`), None where it has none (both columns empty).
     """
     row: dict = {
         **identity, "step": step, "time": t,
@@ -444,6 +448,7 @@ def trace_row(identity: dict, step: int, t: float, ego, others, truth, steer_rat
     row["ego_lane"] = ego.lane_id
     row["other_gap"] = float(truth.gaps[chosen]) if chosen is not None else None
     row["conflict"] = bool(truth.conflicts.any())
+    row["leader_id"], row["leader_gap"] = leader if leader is not None else (None, None)
     return row
 
 

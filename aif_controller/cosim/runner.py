@@ -76,6 +76,9 @@ from .scenario import DEFAULT_END, GUI_OPTIONS, MAX_SIM_TIME, Scenario, load_roa
 from .sumo import COLLISION_OPTIONS, SumoAdapter
 
 LEAVE_MARGIN = 10.0  # m
+#: how far ahead (m, bumper to bumper) the trace's ``leader_id``, ``leader_gap`` look
+#: (docs/outputs.md): beyond 7 s at a motorway's 27.8 m/s, far past any following
+LEADER_LOOKAHEAD = 200.0
 MAX_SEED = 2 ** 31 - 1  # SUMO's --seed is a 32-bit signed integer
 _EPS = 1e-9
 #: the ego's footprint (m) the driver model is built for, from a motorcycle to a bus with a
@@ -486,7 +489,8 @@ class _Run:
                 self.view.update(step, ego.state, decision)
             ego, accel, steer_rate = mode.action(ego, decision)
             self.rows.append(trace_row(self.identity, step, t, ego, others, truth, steer_rate,
-                                       decision.columns, False, mode.delta_known))
+                                       decision.columns, False, mode.delta_known,
+                                       sumo.leader(self.ego_id, LEADER_LOOKAHEAD)))
             self.tally.stand(t, ego, decision.columns.get("rule") if "rule" in decision.columns
                              else None, leader_near(ego, others, truth.gaps))
             if t >= self.end - _EPS:
@@ -509,7 +513,7 @@ class _Run:
                 if self.ego_left(ego):
                     return "ego_left_net", t
         self.rows.append(trace_row(self.identity, step, t, ego, others, truth, math.nan, {}, True,
-                                   mode.delta_known))
+                                   mode.delta_known, sumo.leader(self.ego_id, LEADER_LOOKAHEAD)))
         return "collision", t
 
     # -- summary -------------------------------------------------------------------------------

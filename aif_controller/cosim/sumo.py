@@ -528,6 +528,26 @@ class SumoAdapter:
         except self._errors as exc:
             raise self.fail(exc, f"reading the lane position of vehicle '{vid}'") from None
 
+    def leader(self, vid: str, lookahead: float) -> tuple[str, float] | None:
+        """SUMO's leader of ``vid`` and the gap (m) from ``vid``'s front bumper to the leader's
+        rear bumper, or None where SUMO sees none within ``lookahead`` m of that gap.
+
+        ``getLeader`` searches the lane SUMO maps ``vid`` to and the lanes it expects ``vid`` to
+        drive next (its best lanes along the route SUMO holds), through junctions' internal lanes,
+        and returns the gap less ``vid``'s own ``minGap``; the ``minGap`` is added back here, so
+        the gap is the bumpers' distance along the lanes (negative where they overlap). SUMO may
+        return a leader somewhat beyond ``lookahead`` (it finishes the lane it is searching):
+        that one is dropped, so that the look-ahead is the same everywhere.
+        """
+        try:
+            found = self._api.vehicle.getLeader(vid, float(lookahead))
+            if not found or not found[0]:  # None, or ("", -1) from older SUMO
+                return None
+            gap = float(found[1]) + float(self._api.vehicle.getMinGap(vid))
+        except self._errors as exc:
+            raise self.fail(exc, f"reading the leader of vehicle '{vid}'") from None
+        return (found[0], gap) if gap <= lookahead else None
+
     def route(self, vid: str) -> tuple[str, ...]:
         """The edge ids of ``vid``'s route."""
         try:
