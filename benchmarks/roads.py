@@ -101,8 +101,9 @@ CURVE_TURN, CURVE_WINDOW = 5.0, 25.0
 #: the trace's other vehicle leads when its centre is ahead, within LANE_BAND m of the ego's
 #: heading line and heading within LEADER_HEADING degrees of the ego's
 LANE_BAND, LEADER_HEADING = 1.6, 45.0
-#: steady following: a leader within FREE_HEADWAY s, the ego faster than FOLLOW_SPEED m/s, its
-#: acceleration within FOLLOW_ACCEL m/s^2 and its speed within FOLLOW_DV m/s of the leader's
+#: steady following of SUMO's leader (the trace's leader_id, leader_gap): within FREE_HEADWAY s,
+#: the same leader as at the row before, the ego faster than FOLLOW_SPEED m/s, its acceleration
+#: within FOLLOW_ACCEL m/s^2 and its speed within FOLLOW_DV m/s of the leader's
 FOLLOW_SPEED, FOLLOW_ACCEL, FOLLOW_DV = 5.0, 0.5, 1.0
 #: post-encroachment time: the other vehicle's path within PET_WINDOW s of the ego's passage
 #: through a junction, crossing the ego's at CROSSING_ANGLE degrees or more; SUMO's default
@@ -432,7 +433,7 @@ def spells(flag: np.ndarray) -> list[tuple[int, int]]:
     return out
 
 
-def leader_gap(x, y, h, ox, oy, oh, gap) -> np.ndarray:
+def focus_leader_gap(x, y, h, ox, oy, oh, gap) -> np.ndarray:
     """The gap (m) to the trace's other vehicle where it leads the ego (LANE_BAND,
     LEADER_HEADING), else NaN; all arguments (N,), the other's NaN where the trace has none."""
     rx, ry = ox - x, oy - y
@@ -464,12 +465,28 @@ def free_flow(v, gap, ruled, clear) -> np.ndarray:
     return ~near & ~ruled & clear
 
 
-def steady_following(v, a, gap, ov) -> np.ndarray:
-    """Rows (N,) bool in steady following (FOLLOW_SPEED, FOLLOW_ACCEL, FOLLOW_DV) of a leader
-    within FREE_HEADWAY s; ``a`` the ego's acceleration at the row (m/s^2)."""
+def closing_speed(t, gap, ids) -> np.ndarray:
+    """The leader's speed less the ego's (m/s) into each row from the row before, the gap's
+    change over the time, as a radar would measure it; ``gap`` (N,) m, NaN where no leader,
+    ``ids`` (N,) the leader's id. NaN at the first row, where either row has no leader or
+    another one, and at a row at the same time as the one before."""
+    out = np.full(len(t), np.nan)
+    if len(t) > 1:
+        dt = np.diff(t)
+        same = (ids[1:] == ids[:-1]) & (ids[1:] != "")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[1:] = np.where(same & (dt > 1e-9), np.diff(gap) / dt, np.nan)
+    return out
+
+
+def steady_following(v, a, gap, dv) -> np.ndarray:
+    """Rows (N,) bool in steady following (FOLLOW_SPEED, FOLLOW_ACCEL, FOLLOW_DV) of SUMO's
+    leader within FREE_HEADWAY s: ``v`` the ego's speed (m/s), ``a`` its acceleration into the row
+    (m/s^2, :func:`accelerations`), ``gap`` the leader's (m, NaN where none), ``dv`` the leader's
+    speed less the ego's (:func:`closing_speed`)."""
     with np.errstate(invalid="ignore"):
         return ((gap < FREE_HEADWAY * v) & (v > FOLLOW_SPEED) & (np.abs(a) < FOLLOW_ACCEL)
-                & (np.abs(v - ov) < FOLLOW_DV))
+                & (np.abs(dv) < FOLLOW_DV))
 
 
 def _crossing(p0, p1, q0, q1):
@@ -653,7 +670,9 @@ def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) 
     oid = np.array([r.get("other_id", "") for r in rows])
     ruled = np.array([r.get("rule", "") != "" or r.get("link_state", "") in ("r", "u", "y")
                       for r in rows])
-    lead = leader_gap(x, y, h, ox, oy, oh, ogap)
+    # SUMO's leader on the ego's lanes, and the focus where it leads from beside them
+    sumo_gap, sumo_id = col("leader_gap"), np.array([r.get("leader_id", "") for r in rows])
+    lead = np.fmin(focus_leader_gap(x, y, h, ox, oy, oh, ogap), sumo_gap)
     a_row = accelerations(t, v)
     res.accels = tuple(a_row[~np.isnan(a_row)])
     if res.accels:
@@ -668,10 +687,10 @@ def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) 
         if sel.any():
             setattr(res, f"free_{name}", float(np.average(v[sel] / limit[sel], weights=dt[sel]
                                                           if dt[sel].sum() > 0 else None)))
-    follow = steady_following(v, a_row, lead, ov)
+    follow = steady_following(v, a_row, sumo_gap, closing_speed(t, sumo_gap, sumo_id))
     res.follow_s = float(dt[follow].sum())
     if follow.any():
-        res.time_gap = float(np.mean(lead[follow] / v[follow]))
+        res.time_gap = float(np.mean(sumo_gap[follow] / v[follow]))
     standing = v < STAND_SPEED
     in_junction = np.array([lane.startswith(":") for lane in lanes])
     for first, last in spells(standing & ~ruled & free_ahead):

@@ -149,18 +149,39 @@ def test_anchor_measures_on_a_synthetic_trace():
     acc = roads.accelerations(np.array([0.0, 0.2, 0.2, 0.4]), np.array([10.0, 9.8, 9.8, 9.6]))
     np.testing.assert_allclose(acc[[1, 3]], -1.0)
     assert np.isnan(acc[[0, 2]]).all()
-    # a leader 12 m ahead (footprint gap) at the ego's 10 m/s: a time gap of 1.2 s; the same car
-    # in the next lane (3.2 m to the left) or oncoming leads nothing
+    # the focus 12 m ahead (footprint gap) leads the ego; the same car in the next lane (3.2 m to
+    # the left) or oncoming leads nothing
     n = len(t)
     x, y, h, v = 10.0 * t, np.zeros(n), np.zeros(n), np.full(n, 10.0)
     gap = np.full(n, 12.0)
-    lead = roads.leader_gap(x, y, h, x + 16.6, y, h, gap)
-    np.testing.assert_allclose(lead, 12.0)
-    assert np.isnan(roads.leader_gap(x, y, h, x + 16.6, y + 3.2, h, gap)).all()
-    assert np.isnan(roads.leader_gap(x, y, h, x + 16.6, y, h + np.pi, gap)).all()
-    follow = roads.steady_following(v, np.zeros(n), lead, v)
-    assert follow.all()
-    np.testing.assert_allclose(lead[follow] / v[follow], 1.2)
+    np.testing.assert_allclose(roads.focus_leader_gap(x, y, h, x + 16.6, y, h, gap), 12.0)
+    assert np.isnan(roads.focus_leader_gap(x, y, h, x + 16.6, y + 3.2, h, gap)).all()
+    assert np.isnan(roads.focus_leader_gap(x, y, h, x + 16.6, y, h + np.pi, gap)).all()
+    # SUMO's leader "a" 12 m ahead at t = 0, pulling away at 0.5 m/s from the ego's steady
+    # 10 m/s, until t = 6 s, then "b" at 20 m, closing at 2 m/s from t = 8 s: the ego follows
+    # "a" steadily from the second row to 6 s (no closing speed at the first row), "b" from its
+    # second row to 8 s; then "b" closes faster than 1 m/s
+    ids = np.where(t < 6.0 - 1e-9, "a", "b")
+    sumo_gap = np.where(ids == "a", 12.0 + 0.5 * t, 20.0 - 2.0 * np.clip(t - 8.0, 0.0, None))
+    dv = roads.closing_speed(t, sumo_gap, ids)
+    assert np.isnan(dv[0]) and np.isnan(dv[ids.tolist().index("b")])
+    np.testing.assert_allclose(dv[(t > 0.1) & (t < 5.9)], 0.5, rtol=1e-9)
+    np.testing.assert_allclose(dv[t > 8.1], -2.0, rtol=1e-9)
+    follow = roads.steady_following(v, np.zeros(n), sumo_gap, dv)
+    on_a = (t > 0.1) & (t < 5.9)
+    on_b = (t > 6.1) & (t < 8.1)
+    np.testing.assert_array_equal(follow, on_a | on_b)
+    # the time gaps: (12 + 0.5 t) / 10 at rows 0.2 ... 5.8 s, 2.0 s at rows 6.2 ... 8.0 s
+    rows_a = [0.2 * k for k in range(1, 30)]
+    rows_b = [0.2 * k for k in range(31, 41)]
+    expected = (sum((12.0 + 0.5 * tk) / 10.0 for tk in rows_a) + 2.0 * len(rows_b)) / (
+        len(rows_a) + len(rows_b))
+    assert abs(np.mean(sumo_gap[follow] / v[follow]) - expected) < 1e-9
+    # no leader, or one beyond 4 s (50 m at 10 m/s), or the ego at 4 m/s: no following
+    assert not roads.steady_following(v, np.zeros(n), np.full(n, np.nan), np.zeros(n)).any()
+    assert not roads.steady_following(v, np.zeros(n), np.full(n, 50.0), np.zeros(n)).any()
+    assert not roads.steady_following(np.full(n, 4.0), np.zeros(n), sumo_gap, dv).any()
+    assert not roads.steady_following(v, np.full(n, 0.6), sumo_gap, dv).any()
     # 60 m ahead at 10 m/s is free flow (beyond 50 m and 4 s is 40 m), 30 m is not
     clear, ruled = np.ones(n, bool), np.zeros(n, bool)
     assert roads.free_flow(v, np.full(n, 60.0), ruled, clear).all()
