@@ -535,8 +535,8 @@ class SumoAdapter:
         ``getLeader`` searches the lane SUMO maps ``vid`` to and the lanes it expects ``vid`` to
         drive next (its best lanes along the route SUMO holds), through junctions' internal lanes,
         and returns the gap less ``vid``'s own ``minGap``; the ``minGap`` is added back here, so
-        the gap is the bumpers' distance along the lanes (negative where they overlap). SUMO may
-        return a leader somewhat beyond ``lookahead`` (it finishes the lane it is searching):
+        the gap is the bumpers' distance along the lanes (negative where they overlap). SUMO also
+        returns a leader beyond ``lookahead`` (it searches at least the rest of ``vid``'s lane):
         that one is dropped, so that the look-ahead is the same everywhere.
         """
         try:
