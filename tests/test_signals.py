@@ -21,6 +21,8 @@ from aif_controller.experiments.sweep import SCRATCH_PREFIX
 
 ROOT = Path(__file__).resolve().parents[1]
 LATERAL = ROOT / "scenarios" / "lateral_incursion" / "compliant.sumocfg"
+#: runs of a batch or a sweep: a batch of RUNS seeds, a sweep of two points of RUNS // 2 seeds each
+#: (as many runs to interrupt as in the batch; more seeds per point exercise nothing new)
 RUNS = 6
 
 
@@ -32,11 +34,10 @@ def env(tmp):
 
 
 def command(kind, out):
-    tail = ["--runs", str(RUNS), "--jobs", "2", "--out", str(out), "--controller", "constant",
-            "--no-progress"]
+    tail = ["--jobs", "2", "--out", str(out), "--controller", "constant", "--no-progress"]
     if kind == "batch":
-        return ["batch", str(LATERAL), *tail]
-    return ["sweep", str(LATERAL), "--vary", "v_des=10,12", *tail]
+        return ["batch", str(LATERAL), "--runs", str(RUNS), *tail]
+    return ["sweep", str(LATERAL), "--vary", "v_des=10,12", "--runs", str(RUNS // 2), *tail]
 
 
 def start(kind, out, tmp):
@@ -99,7 +100,7 @@ def test_sigterm_stops_cleanly_and_a_resume_loses_nothing(kind, moment, tmp_path
     wait_for(proc, MOMENTS[moment](out, tmp_path), moment)
     os.kill(proc.pid, signal.SIGTERM)  # the batch process alone, as a service manager would
     _, err = proc.communicate(timeout=60)
-    total = RUNS * (2 if kind == "sweep" else 1)
+    total = RUNS
     done = finished(out)
     if proc.returncode == 0:
         pytest.skip("the batch ended before the signal arrived")
