@@ -37,6 +37,24 @@ def run_ok(cfg, out, *extra, controller="constant", seed=0) -> tuple[list[dict],
     return read_csv(Path(out) / "trace.csv"), read_csv(Path(out) / "summary.csv")[0]
 
 
+def pytest_sessionstart(session):
+    """With parallel workers (pytest-xdist's ``-n``), compile the driver model's kernels once,
+    before the workers start.
+
+    numba's cache is a set of files per kernel, an index and the compiled code, written without
+    a lock: workers compiling the same kernels at once in a fresh clone would race on each index.
+    This hook runs in the controlling process before xdist's own (``trylast``) starts the workers;
+    a warm cache makes it a load of about a second. A failure is left to the tests to report."""
+    config = session.config
+    if hasattr(config, "workerinput") or not config.pluginmanager.has_plugin("dsession"):
+        return
+    code = "from aif_controller.cosim.active_inference import prepare_kernels; prepare_kernels()"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p))
+    subprocess.run([sys.executable, "-c", code], env=env, stdin=subprocess.DEVNULL,
+                   capture_output=True)
+
+
 @pytest.fixture
 def scenario_copy(tmp_path):
     """A function copying a shipped scenario (and its net) into tmp_path, for editing in a test.
