@@ -190,6 +190,11 @@ def test_ctrl_c_while_the_kernels_compile_is_exit_130_with_one_line(cold_package
                             cwd=cold_package, env=e, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # counted from the first kernel numba has cached, not from the start: on a busy machine (or
+    # beside another test worker) the import alone can take longer than half a second, and an
+    # interrupt there reaches Python before the command line handles it
+    kernels = cold_package / "aif_controller" / "model" / "kernels" / "__pycache__"
+    wait_for(proc, lambda: any(kernels.glob("*.nbi")), "the kernels started compiling", timeout=120)
     time.sleep(after)
     assert proc.poll() is None, "the run ended before the signal: the kernels were not compiling"
     os.killpg(proc.pid, signal.SIGINT)
