@@ -21,6 +21,8 @@ from aif_controller.experiments.sweep import SCRATCH_PREFIX
 
 ROOT = Path(__file__).resolve().parents[1]
 LATERAL = ROOT / "scenarios" / "lateral_incursion" / "compliant.sumocfg"
+#: runs of a batch or a sweep: a batch of RUNS seeds, a sweep of two points of RUNS // 2 seeds each
+#: (as many runs to interrupt as in the batch; more seeds per point exercise nothing new)
 RUNS = 6
 
 
@@ -32,11 +34,10 @@ def env(tmp):
 
 
 def command(kind, out):
-    tail = ["--runs", str(RUNS), "--jobs", "2", "--out", str(out), "--controller", "constant",
-            "--no-progress"]
+    tail = ["--jobs", "2", "--out", str(out), "--controller", "constant", "--no-progress"]
     if kind == "batch":
-        return ["batch", str(LATERAL), *tail]
-    return ["sweep", str(LATERAL), "--vary", "v_des=10,12", *tail]
+        return ["batch", str(LATERAL), "--runs", str(RUNS), *tail]
+    return ["sweep", str(LATERAL), "--vary", "v_des=10,12", "--runs", str(RUNS // 2), *tail]
 
 
 def start(kind, out, tmp):
@@ -99,7 +100,7 @@ def test_sigterm_stops_cleanly_and_a_resume_loses_nothing(kind, moment, tmp_path
     wait_for(proc, MOMENTS[moment](out, tmp_path), moment)
     os.kill(proc.pid, signal.SIGTERM)  # the batch process alone, as a service manager would
     _, err = proc.communicate(timeout=60)
-    total = RUNS * (2 if kind == "sweep" else 1)
+    total = RUNS
     done = finished(out)
     if proc.returncode == 0:
         pytest.skip("the batch ended before the signal arrived")
@@ -189,6 +190,11 @@ def test_ctrl_c_while_the_kernels_compile_is_exit_130_with_one_line(cold_package
                             cwd=cold_package, env=e, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # counted from the first kernel numba has cached, not from the start: on a busy machine (or
+    # beside another test worker) the import alone can take longer than half a second, and an
+    # interrupt there reaches Python before the command line handles it
+    kernels = cold_package / "aif_controller" / "model" / "kernels" / "__pycache__"
+    wait_for(proc, lambda: any(kernels.glob("*.nbi")), "the kernels started compiling", timeout=120)
     time.sleep(after)
     assert proc.poll() is None, "the run ended before the signal: the kernels were not compiling"
     os.killpg(proc.pid, signal.SIGINT)
