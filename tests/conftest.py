@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -93,3 +94,15 @@ def build_net(directory: Path, nodes: str, edges: str, connections: str | None =
     subprocess.run([netconvert(), *args, "--no-turnarounds", *options, "-o", net.name],
                    cwd=directory, check=True, capture_output=True)
     return net
+
+
+@pytest.fixture
+def python_sigint():
+    """SIGINT handled as a command line's Python process handles it (``KeyboardInterrupt``),
+    for a test that calls ``cli.main`` in-process: pytest-xdist's workers ignore SIGINT, and
+    ``cli.main`` leaves an ignored SIGINT ignored, as a shell's background job expects."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

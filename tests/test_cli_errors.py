@@ -245,7 +245,7 @@ def test_keyboard_interrupt_exits_130_quietly(monkeypatch, capsys):
                                                (signal.SIGTERM, 143, "aif-sumo: terminated (SIGTERM)")])
 @pytest.mark.parametrize("turned_into", [RuntimeError, SystemError])
 def test_a_signal_that_a_library_turns_into_another_error_still_exits_by_the_signal(
-        monkeypatch, capsys, signum, code, line, turned_into):
+        monkeypatch, capsys, python_sigint, signum, code, line, turned_into):
     # numba, interrupted while it compiles or caches a kernel, reports the KeyboardInterrupt as
     # a RuntimeError ("no compiled object yet") or a SystemError ("returned a result with an
     # exception set")

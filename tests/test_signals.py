@@ -244,7 +244,8 @@ def test_the_first_run_compiles_in_two_processes_and_says_so_on_a_terminal(cold_
 @pytest.mark.parametrize("signum, code, line", [(signal.SIGINT, 130, "aif-sumo: interrupted"),
                                                 (signal.SIGTERM, 143, "aif-sumo: terminated (SIGTERM)")])
 def test_a_signal_that_arrives_inside_a_ctypes_callback_is_still_one_line(monkeypatch, capsys,
-                                                                          signum, code, line):
+                                                                          python_sigint, signum,
+                                                                          code, line):
     # numba's compiler calls back into Python through ctypes; Python prints an exception raised
     # there as "Exception ignored ..." with a traceback, and drops it
     import argparse

@@ -373,19 +373,24 @@ def held_directory(prefix: str) -> tuple[Path, int]:
     # made under a hidden name and renamed once locked: another process's clean-up never sees
     # it between its creation and its lock
     hidden = Path(tempfile.mkdtemp(prefix="." + prefix))
+    path = hidden.with_name(hidden.name[1:])
+    claimed = False
     try:
         fd = os.open(hidden / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC,
                      0o600)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-            path = hidden.with_name(hidden.name[1:])
             os.mkdir(path, 0o700)  # claims the name; the rename then replaces the empty directory
+            claimed = True
             os.rename(hidden, path)
         except BaseException:
             os.close(fd)
             raise
     except BaseException:
+        # (a signal between the claim and the rename leaves the claimed name: it goes too)
         shutil.rmtree(hidden, ignore_errors=True)
+        if claimed:
+            shutil.rmtree(path, ignore_errors=True)
         raise
     return path, fd
 

@@ -433,11 +433,13 @@ def scratch_directory():
     """A private directory under the system's temporary directory, removed when the block ends
     (also on Ctrl-C and SIGTERM); one a killed sweep (SIGKILL) left behind is removed by the
     next (``inputs.held_directory``)."""
-    path, fd = held_directory(SCRATCH_PREFIX)
-    try:
-        yield path
+    held = None
+    try:  # (entered before the directory exists: a signal as it is made still removes it)
+        held = held_directory(SCRATCH_PREFIX)
+        yield held[0]
     finally:
-        release_directory(path, fd)
+        if held is not None:
+            release_directory(*held)
 
 
 def remove_stale_scratch() -> list[Path]:
