@@ -253,16 +253,22 @@ def test_a_signal_that_arrives_inside_a_ctypes_callback_is_still_one_line(monkey
 
     from aif_controller import cli
 
+    finished = []
+
     def command(args):
         callback = ctypes.CFUNCTYPE(None)(lambda: signal.raise_signal(signum))
         callback()
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline:  # the dropped signal must come back to the main flow
             time.sleep(0.01)
+        finished.append(True)
         return 0
 
     parser = argparse.ArgumentParser()
     parser.set_defaults(func=command)
     monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    # Python's own hook, which prints to stderr (pytest's turns the print into a warning)
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)
     assert cli.main([]) == code
+    assert not finished, "the interrupt was dropped: the command ran on to its end"
     assert capsys.readouterr().err.strip().splitlines() == [line]
