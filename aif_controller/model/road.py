@@ -373,13 +373,7 @@ class Road:
             lanes += [self.lane_index(l.getID()) for l in edge.getLanes()]
             if k + 1 < len(edges) and net.hasEdge(edges[k + 1]):
                 for conn in edge.getConnections(net.getEdge(edges[k + 1])):
-                    via = conn.getViaLaneID()
-                    for _ in range(4):
-                        if not via:
-                            break
-                        lanes.append(self.lane_index(via))
-                        nxt = [c for c in net.getLane(via).getOutgoing()]
-                        via = nxt[0].getViaLaneID() if nxt else ""
+                    lanes += [self.lane_index(via) for via in _via(net, conn)]
         return np.asarray(sorted({l for l in lanes if l >= 0}), dtype=int)
 
     def lanes_off_route(self, edges: tuple[str, ...]) -> np.ndarray:
