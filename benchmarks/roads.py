@@ -40,7 +40,7 @@ per traffic light on it, is at most the duration; if none is, the quickest of th
 (``docs/roads.md``, Traffic and the ego).
 
     python benchmarks/roads.py [--nets grid,...,ingolstadt] [--seeds 10] [--duration 60]
-                               [--warmup 20] [--period S] [--jobs 2] [--out DIR]
+                               [--warmup 20] [--period S] [--jobs 2] [--out DIR] [--resume]
 """
 from __future__ import annotations
 
@@ -718,6 +718,10 @@ def one_run(net_name: str, net: Path, seed: int, args) -> Result:
         cfg = prepare_run(net_name, net, seed, args, run_dir)
     except subprocess.CalledProcessError as exc:
         return Result(net_name, seed, False, f"preparing: {exc.stderr.decode(errors='replace')[-200:]}")
+    if args.resume and (run_dir / "summary.csv").is_file():
+        # a finished run of an earlier, interrupted benchmark: its prepared inputs are the same
+        # (prepare_run is a function of the net and the seed), so its results are too
+        return evaluate(net_name, net, seed, run_dir, args.warmup)
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     proc = subprocess.run([sys.executable, "-m", "aif_controller", "run", str(cfg), "--out",
@@ -805,6 +809,8 @@ def parse_args(argv=None):
                          f"{INSERTION_DENSITY:g} vehicles per hour per km of passenger lane")
     ap.add_argument("--jobs", type=int, default=2, help="runs at a time (1-2 on a shared machine; 1-64)")
     ap.add_argument("--out", type=Path, default=Path("roads_out"), help="output directory")
+    ap.add_argument("--resume", action="store_true",
+                    help="evaluate the runs an earlier benchmark into --out finished, rerun the rest")
     args = ap.parse_args(argv)
     nets = [n.strip() for n in args.nets.split(",") if n.strip()]
     bad = [n for n in nets if n not in NETS]
