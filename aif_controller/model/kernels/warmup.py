@@ -16,7 +16,7 @@ from .collision import collision_step
 from .kinematics import executed_rollout, motor_filter, rollout
 from .safety import (Safety, cos_tol, ego_box, ego_path, gap_deficits, near_box, near_steps,
                      particle_groups, safety_finish, safety_path, safety_rows, safety_sums)
-from .preferences import Comfort, safety_add, safety_end, standstill
+from .preferences import Comfort, ego_terms, lane_terms, safety_add, safety_end, standstill
 from .search import cem_refit, evaluation_sums, knot_policies
 from .route import nearest_blocks, route_blocks, route_following, route_lookup
 from .looming import looming_gain
@@ -37,6 +37,12 @@ def cached() -> bool:
         return True
 
 
+def _read_only(shape) -> np.ndarray:
+    a = np.zeros(shape)
+    a.setflags(write=False)
+    return a
+
+
 def warm_terms() -> None:
     """The kernels of the expected free energy's terms, the ego's rollout and the search: about
     three fifths of the compile time (the other part: :func:`warm_prediction`)."""
@@ -53,7 +59,9 @@ def warm_terms() -> None:
     motor_filter(z, 0.0, 0, 0, -0.1, 1, 2.4)
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
                  np.ones(4))
-    rollout(np.zeros((2, 5)), z, z, 0.2, 8.0, 1.22, 0.6, 1.3, 8.0)
+    # a read-only or strided array is a specialisation of its own: those the planner passes too
+    for x in (np.zeros((2, 5)), _read_only((2, 5))):
+        rollout(x, z, z, 0.2, 8.0, 1.22, 0.6, 1.3, 8.0)
     executed_rollout(np.zeros(5), np.zeros((2, 3, 2)), 0.0, 0, 0, -0.1, 1, 2.4, 0.2, 8.0, 1.22,
                      0.6, 1.3, 8.0)
     nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
@@ -72,11 +80,21 @@ def warm_terms() -> None:
     lo, hi, _ = ego_box(np.zeros((2, 3, 5)))
     ego_path(np.zeros((2, 3, 5)), np.zeros((2, 3)))
     for reached in (np.zeros((0, 3), dtype=np.bool_), np.zeros((2, 3), dtype=np.bool_)):
-        for ge in (np.zeros((2, 3)), np.broadcast_to(np.zeros(3), (2, 3))):
+        for ge in (np.zeros((2, 3)), np.broadcast_to(np.zeros(3), (2, 3)), _read_only((2, 3))):
             evaluation_sums(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), reached, ge,
                             1.0)
-    cem_refit(np.zeros((3, 4)), np.zeros(3), 2, np.zeros(4))
-    near_box(lo, hi, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
+    for sd in (np.zeros(4), _read_only(4)):
+        cem_refit(np.zeros((3, 4)), np.zeros(3), 2, sd)
+    # a straight lane of 200 m (columns preferences.LANE_*), no stop line, nothing to leave
+    lane = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 0.0, 0.0, 0.0, 1.8, 0.0, 0.0, np.inf,
+                      np.inf]])
+    g_lane, kappa = lane_terms(np.zeros((2, 5)), np.zeros(2), lane, np.ones(2, dtype=np.bool_),
+                               2.1, True, 0.5, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 50.0, 1.0)
+    ego_terms(np.zeros((2, 5)), np.zeros((2, 2)), g_lane, kappa, 10.0, 1.0, 2.0,
+              Comfort(0.5, 1.0, 0.02, 4.0, 0.02, 1.0))
+    for c in (np.zeros(3), np.zeros((3, 2))[:, 0]):
+        near_box(lo, hi, c, c, c, c, 1.0)
+        near_steps(np.zeros((3, 2)), np.ones((3, 2)), c, c, c, c, 1.0)
     f = np.zeros((2, 3), dtype=np.float32)
     f32 = np.float32(1.0)
     pts, z32 = np.zeros((3, 2, 2), dtype=np.float32), np.zeros((3, 2), dtype=np.float32)
