@@ -32,9 +32,39 @@ def cached() -> bool:
     """Whether numba's cache holds the kernels (their index files exist), so that
     :func:`warm_up` loads rather than compiles them. A kernel of each half is looked at."""
     try:
-        return all(os.path.exists(k._cache._cache_file._index_path) for k in (predict, safety_rows))
+        return all(os.path.exists(_index(k)) for k in (predict, safety_rows))
     except AttributeError:  # another numba's cache layout: say nothing is known
         return True
+
+
+def cached_count() -> tuple[int, int]:
+    """How many of the kernels :func:`warm_up` compiles numba's cache holds, of how many: the
+    progress of a compile, whichever process compiles them. (0, 0) with another numba's cache
+    layout. The inlined kernels are compiled into their callers and are not counted."""
+    try:
+        paths = [_index(k) for k in _kernels()]
+    except AttributeError:
+        return 0, 0
+    return sum(map(os.path.exists, paths)), len(paths)
+
+
+def _index(kernel) -> str:
+    """The path of the index of ``kernel`` in numba's cache, there once it is cached."""
+    return kernel._cache._cache_file._index_path
+
+
+def _kernels() -> list:
+    """The kernels of this package compiled on their own (the ufuncs of :mod:`.libm`, compiled
+    on import, aside)."""
+    from numba.core.registry import CPUDispatcher
+
+    from . import (collision, frame, kinematics, libm, looming, norms, prediction, preferences,
+                   rng, route, safety, search)
+    return [k for m in (collision, frame, kinematics, libm, looming, norms, prediction,
+                        preferences, rng, route, safety, search)
+            for k in vars(m).values()
+            if isinstance(k, CPUDispatcher) and k.py_func.__module__ == m.__name__
+            and k.targetoptions.get("inline") != "always"]
 
 
 def _read_only(shape) -> np.ndarray:
@@ -44,14 +74,11 @@ def _read_only(shape) -> np.ndarray:
 
 
 def warm_terms() -> None:
-    """The kernels of the expected free energy's terms, the ego's rollout and the search: about
-    three fifths of the compile time (the other part: :func:`warm_prediction`)."""
+    """The kernels of the expected free energy's terms but the lane's, the ego's rollout and the
+    search: about half of the compile time (the other half: :func:`warm_prediction`)."""
     # the records with the types of those the model builds (records.kernel_records)
     sf = Safety(2.0, 4.0, 8.0, 1.0, 8.0, 4.0, 6.0, 0.5, 5.0)
-    p = np.zeros((2, 7))
-    p[:, 3] = 10.0
     z = np.zeros((2, 3))
-    seg = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 1.8]])
     g = np.zeros((2, 3))
     collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
                    np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g,
@@ -64,13 +91,6 @@ def warm_terms() -> None:
         rollout(x, z, z, 0.2, 8.0, 1.22, 0.6, 1.3, 8.0)
     executed_rollout(np.zeros(5), np.zeros((2, 3, 2)), 0.0, 0, 0, -0.1, 1, 2.4, 0.2, 8.0, 1.22,
                      0.6, 1.3, 8.0)
-    nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
-    blocks = route_blocks(np.zeros((2, 2)), np.zeros(2), 1)
-    nearest_blocks(np.zeros((2, 2)), np.ones((2, 2)), blocks, 1, 0.0, 0.0, 1.0, 0.0, 0.5)
-    route_lookup(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), blocks, 1, np.zeros((2, 5)),
-                 np.ones(2), np.zeros(2), np.zeros(2), np.zeros(2), 0.5, 2.0)
-    on_lanes(np.zeros((2, 2)), seg)
-    points_box(np.zeros((2, 2)))
     knot_policies(np.zeros((3, 2)), np.ones((3, 2)), np.zeros((2, 2, 2)), 8.0, 1.22)
     standstill(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), 10.0, 0.5, 1.0)
     safety_add(np.zeros((2, 3)), np.ones((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), -1.0)
@@ -85,13 +105,6 @@ def warm_terms() -> None:
                             1.0)
     for sd in (np.zeros(4), _read_only(4)):
         cem_refit(np.zeros((3, 4)), np.zeros(3), 2, sd)
-    # a straight lane of 200 m (columns preferences.LANE_*), no stop line, nothing to leave
-    lane = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 0.0, 0.0, 0.0, 1.8, 0.0, 0.0, np.inf,
-                      np.inf]])
-    g_lane, kappa = lane_terms(np.zeros((2, 5)), np.zeros(2), lane, np.ones(2, dtype=np.bool_),
-                               2.1, True, 0.5, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 50.0, 1.0)
-    ego_terms(np.zeros((2, 5)), np.zeros((2, 2)), g_lane, kappa, 10.0, 1.0, 2.0,
-              Comfort(0.5, 1.0, 0.02, 4.0, 0.02, 1.0))
     for c in (np.zeros(3), np.zeros((3, 2))[:, 0]):
         near_box(lo, hi, c, c, c, c, 1.0)
         near_steps(np.zeros((3, 2)), np.ones((3, 2)), c, c, c, c, 1.0)
@@ -115,7 +128,8 @@ def warm_terms() -> None:
 
 
 def warm_prediction() -> None:
-    """The kernels of the predictions, the belief update, the norms and the route following."""
+    """The kernels of the predictions, the belief update, the norms, the lane frame, the route
+    and the lane's terms of the expected free energy."""
     p = np.zeros((2, 7))
     p[:, 3] = 10.0
     seg = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 1.8]])
@@ -123,6 +137,19 @@ def warm_prediction() -> None:
     norms = Norms(3, 1.2, 0.6, 0.2, 1.0, 2, 0.5, 3.0, 8.0, 1e-3, 1e-5, 8.0)
     walk = (1.0, 0.1, False, 1.0, 1.0)
     blocks = route_blocks(np.zeros((2, 2)), np.zeros(2), 1)
+    nearest_blocks(np.zeros((2, 2)), np.ones((2, 2)), blocks, 1, 0.0, 0.0, 1.0, 0.0, 0.5)
+    route_lookup(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), blocks, 1, np.zeros((2, 5)),
+                 np.ones(2), np.zeros(2), np.zeros(2), np.zeros(2), 0.5, 2.0)
+    on_lanes(np.zeros((2, 2)), seg)
+    points_box(np.zeros((2, 2)))
+    nearest_aligned(np.zeros((2, 2)), np.ones((2, 2)), 0.0, 0.0, 1.0, 0.0, 0.5)
+    # a straight lane of 200 m (columns preferences.LANE_*), no stop line, nothing to leave
+    lane = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 0.0, 0.0, 0.0, 1.8, 0.0, 0.0, np.inf,
+                      np.inf]])
+    g_lane, kappa = lane_terms(np.zeros((2, 5)), np.zeros(2), lane, np.ones(2, dtype=np.bool_),
+                               2.1, True, 0.5, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 50.0, 1.0)
+    ego_terms(np.zeros((2, 5)), np.zeros((2, 2)), g_lane, kappa, 10.0, 1.0, 2.0,
+              Comfort(0.5, 1.0, 0.02, 4.0, 0.02, 1.0))
     st0 = pcg64_state(np.random.default_rng(0))
     draw_pcg64(st0.copy(), 2, 3, 1, True)
     libm_slip(np.zeros(2))
