@@ -5,10 +5,12 @@ resume then completes with nothing lost and the aggregates of an uninterrupted r
 Every batch and sweep here uses the ``constant`` controller: the machinery is the point."""
 import fcntl
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -217,22 +219,44 @@ def test_the_first_run_compiles_in_two_processes_and_says_so_on_a_terminal(cold_
             "assert not warmup.cached()\n"
             "prepare_kernels()\n"
             "assert warmup.cached()\n")
-    proc = subprocess.run([sys.executable, "-c", code], cwd=cold_package, env=e, stderr=slave,
-                          stdout=subprocess.PIPE, timeout=600)
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=cold_package, env=e, stderr=slave,
+                            stdout=subprocess.DEVNULL)
     os.close(slave)
-    told = b""
-    while True:
-        try:
-            chunk = os.read(master, 4096)
-        except OSError:  # the terminal's other end is closed and drained
-            break
-        if not chunk:
-            break
-        told += chunk
+    chunks = []
+
+    def read():  # as a terminal does while the run writes: a full pty blocks its writer
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the terminal's other end is closed and drained
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        proc.wait(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(timeout=60)
     os.close(master)
-    lines = told.decode().strip().splitlines()
+    told = b"".join(chunks)
     assert proc.returncode == 0, told.decode()
-    assert len(lines) == 2 and "compiling the driver model's kernels" in lines[0], lines
+    # a terminal's line ends in "\r\n"; the progress rewrites the first in place with "\r"
+    lines = told.decode().replace("\r\n", "\n").strip().split("\n")
+    assert len(lines) == 2, lines
+    frames = lines[0].split("\r")
+    assert all(f.startswith("aif-sumo: compiling the driver's kernels (first run only, about ")
+               for f in frames), frames
+    counts = [tuple(map(int, re.search(r"(\d+)/(\d+) kernels, (\d+) s$", f).groups()))
+              for f in frames]
+    assert len(counts) >= 3, frames  # said at the start, at least once a second, at the end
+    done = [c[0] for c in counts]
+    assert done == sorted(done) and done[0] < done[-1] == counts[-1][1] > 0, frames
     assert lines[1].startswith("aif-sumo: compiled in "), lines
     # both halves are in the cache: the next process loads them
     loaded = subprocess.run([sys.executable, "-c", "from aif_controller.model.kernels import warmup;"

@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -83,6 +84,10 @@ class ActiveInferenceController:
 #: the package's parent directory, so that the compiling helper process imports this package
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[2])
 
+#: the seconds a compile takes on two cores or more (its two halves at once) and on one, said
+#: before it starts (measured, docs/architecture.md "The first run")
+COMPILE_SECONDS = {2: 30, 1: 60}
+
 
 def prepare_kernels() -> None:
     """Load the driver model's compiled kernels, compiling them first if numba's cache does not
@@ -90,29 +95,72 @@ def prepare_kernels() -> None:
 
     The compilation is split in two halves of about equal time, one compiled by a helper
     process while this one compiles the other, so that it takes about half as long on two cores;
-    on a terminal, stderr says what is happening and how long it took."""
+    on a terminal, stderr says what is happening, how far it is, and how long it took."""
     if warmup.cached():
         warmup.warm_up()  # loads them, about a second
         return
-    tell = sys.stderr.isatty()
-    if tell:
-        print("aif-sumo: compiling the driver model's kernels, once after an install (about half "
-              "a minute on two cores; later runs load them from the cache) ...",
-              file=sys.stderr, flush=True)
-    t0 = time.monotonic()
+    progress = _Progress() if sys.stderr.isatty() else None
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (_PACKAGE_ROOT, os.environ.get("PYTHONPATH")) if p))
-    helper = subprocess.Popen(
-        [sys.executable, "-c", "from aif_controller.model.kernels.warmup import warm_terms; "
-                               "warm_terms()"],
-        env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    compiled = False
     try:
-        warmup.warm_prediction()
-        helper.wait()
-    finally:
-        if helper.poll() is None:  # interrupted: the helper goes too
-            helper.kill()
+        helper = subprocess.Popen(
+            [sys.executable, "-c", "from aif_controller.model.kernels.warmup import warm_terms; "
+                                   "warm_terms()"],
+            env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL)
+        try:
+            warmup.warm_prediction()
             helper.wait()
-    warmup.warm_up()  # loads the helper's half, or compiles what it could not
-    if tell:
-        print(f"aif-sumo: compiled in {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+        finally:
+            if helper.poll() is None:  # interrupted: the helper goes too
+                helper.kill()
+                helper.wait()
+        warmup.warm_up()  # loads the helper's half, or compiles what it could not
+        compiled = True
+    finally:
+        if progress is not None:
+            progress.stop(compiled)
+
+
+class _Progress:
+    """The first run's line on stderr (a terminal): what it compiles and about how long that
+    takes, rewritten in place once a second with how many kernels numba's cache holds of how
+    many (either process's) and the seconds so far; then how long it took. Stopped after the
+    compile, interrupted or not, so that the line is ended before anything else is said."""
+
+    def __init__(self) -> None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
+        self.t0 = time.monotonic()
+        self.head = (f"aif-sumo: compiling the driver's kernels (first run only, about "
+                     f"{COMPILE_SECONDS[min(cores, 2)]} s)...")
+        self.done = threading.Event()
+        self._say(self._line())
+        self.thread = threading.Thread(target=self._tick, daemon=True)
+        self.thread.start()
+
+    def _line(self) -> str:
+        n, total = warmup.cached_count()
+        of = f" {n}/{total} kernels," if total else ""
+        return f"{self.head}{of} {time.monotonic() - self.t0:.0f} s"
+
+    def _tick(self) -> None:
+        while not self.done.wait(1.0):
+            self._say(f"\r{self._line()}")
+
+    def stop(self, compiled: bool) -> None:
+        """End the line and say how long it took; ``compiled`` False (interrupted): erase it, so
+        that the command line's one line is all that is left."""
+        self.done.set()
+        self.thread.join()
+        if compiled:
+            self._say(f"\r{self._line()}\n"
+                      f"aif-sumo: compiled in {time.monotonic() - self.t0:.0f} s\n")
+        else:
+            self._say("\r\x1b[K")
+
+    @staticmethod
+    def _say(text: str) -> None:
+        sys.stderr.write(text)
+        sys.stderr.flush()
