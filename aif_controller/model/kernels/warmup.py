@@ -6,7 +6,10 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from numba.core.registry import CPUDispatcher
 
+from . import (collision, frame, kinematics, libm, looming, norms, prediction, preferences, rng,
+               route, safety, search)
 from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
 from .frame import nearest_aligned, on_lanes, points_box
 from .rng import draw_pcg64, pcg64_state
@@ -56,10 +59,6 @@ def _index(kernel) -> str:
 def _kernels() -> list:
     """The kernels of this package compiled on their own (the ufuncs of :mod:`.libm`, compiled
     on import, aside)."""
-    from numba.core.registry import CPUDispatcher
-
-    from . import (collision, frame, kinematics, libm, looming, norms, prediction, preferences,
-                   rng, route, safety, search)
     return [k for m in (collision, frame, kinematics, libm, looming, norms, prediction,
                         preferences, rng, route, safety, search)
             for k in vars(m).values()
