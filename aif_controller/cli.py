@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import _thread
 import argparse
+import difflib
 import importlib
 import signal
 import sys
@@ -149,17 +150,76 @@ def _add_experiment_commands(sub) -> None:
             raise
 
 
+def did_you_mean(name: str, known) -> str:
+    """``"; did you mean X?"`` for the known name closest to a mistyped one, else ``""``."""
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f"; did you mean {close[0]}?" if close else ""
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse's parser with its usage errors on one line, as every other error (exit 2):
     ``aif-sumo: error: COMMAND: ...; see `aif-sumo COMMAND --help```, instead of the usage text
     and then the error. The subcommands' parsers are of this class too (argparse makes them of
-    their parent's class)."""
+    their parent's class).
 
-    def error(self, message):
+    A mistyped option or subcommand is named with the closest known one instead
+    (``run: unrecognized option --outt; did you mean --out?``), and before anything else argparse
+    would say of the same line: ``--outt DIR`` in place of ``--out DIR`` is first of all not
+    ``--out``, then a missing one. Each subcommand's parser refuses what it does not know itself,
+    so the error names that subcommand and its options."""
+
+    _commands = None  # the subcommands' action, on the parser that has them
+
+    def add_subparsers(self, **kwargs):
+        self._commands = super().add_subparsers(**kwargs)
+        return self._commands
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else list(args)
+        self._refuse_unknown(args)
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+    def _refuse_unknown(self, args: list[str]) -> None:
+        """Exit 2 on the first option-like word no option of this parser starts with, or on a
+        subcommand that is none of them. An option-like word is what argparse reads as an option:
+        a dash and more, no space, not a negative number, before ``--``."""
+        options = [o for o in self._option_string_actions if o.startswith("--")]
+        for word in args:
+            if word == "--":
+                return
+            if not word.startswith("-") or word == "-" or " " in word or _is_number(word):
+                if self._commands is not None:  # the subcommand; what follows is its own
+                    commands = self._commands.choices
+                    if word not in commands:
+                        self._fail(f"unknown command {word!r} (choose from {', '.join(commands)})",
+                                   did_you_mean(word, commands))
+                    return
+                continue
+            name = word.split("=", 1)[0]
+            if name in self._option_string_actions or any(o.startswith(name) for o in options
+                                                          if name.startswith("--")):
+                continue  # known, or a prefix argparse resolves (or calls ambiguous)
+            self._fail(f"unrecognized option {name}", did_you_mean(name, options))
+
+    def _fail(self, message: str, hint: str = "") -> None:
         command = self.prog[len(PROG):].strip()
         where = f"{command}: " if command else ""
-        message = " ".join(message.split())
-        self.exit(2, f"{PROG}: error: {where}{message}; see `{self.prog} --help`\n")
+        tail = hint or f"; see `{self.prog} --help`"
+        self.exit(2, f"{PROG}: error: {where}{message}{tail}\n")
+
+    def error(self, message):
+        self._fail(" ".join(message.split()))
+
+
+def _is_number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,6 +1,7 @@
 """Usage errors and parameter values take the one-line error form of every other bad input."""
 import pytest
 
+from aif_controller.cli import main
 from aif_controller.errors import UserError
 from aif_controller.model.params import resolve_params
 from conftest import SCENARIOS, run_cli
@@ -13,6 +14,8 @@ LI = SCENARIOS / "lateral_incursion" / "noncompliant.sumocfg"
     (("run",), ("run", "required", "--out")),
     (("batch", str(LI), "--out", "unused", "--runs", "two"), ("batch", "--runs", "two")),
     (("nosuch",), ("nosuch", "choose from")),
+    (("run", str(LI), "--out", "unused", "--zzz"), ("run", "unrecognized option --zzz")),
+    (("run", str(LI), "extra", "--out", "unused"), ("run", "unrecognized arguments: extra")),
 ])
 def test_a_usage_error_is_one_line_exit_2(args, names):
     proc = run_cli(*args)
@@ -20,6 +23,38 @@ def test_a_usage_error_is_one_line_exit_2(args, names):
     assert proc.returncode == 2
     assert len(lines) == 1 and lines[0].startswith("aif-sumo: error: "), proc.stderr
     assert all(n in lines[0] for n in names) and "--help" in lines[0]
+
+
+@pytest.mark.parametrize("args, line", [
+    # the mistyped option is named before the missing --out it stands for
+    (("run", "x.sumocfg", "--outt", "d"), "run: unrecognized option --outt; did you mean --out?"),
+    (("run", "x.sumocfg", "--out", "d", "--sed=3"), "run: unrecognized option --sed; did you mean --seed?"),
+    (("check", "x.sumocfg", "--controller", "sumo"),
+     "check: unrecognized option --controller; see `aif-sumo check --help`"),
+    (("batch", "x.sumocfg", "--out", "d", "--runz", "3"), "batch: unrecognized option --runz; did you mean --runs?"),
+    (("sweep", "x.sumocfg", "--out", "d", "--vray", "a=1,2"), "sweep: unrecognized option --vray; did you mean --vary?"),
+    (("--verison",), "unrecognized option --verison; did you mean --version?"),
+    (("rnu", "x.sumocfg"), "unknown command 'rnu' (choose from run, check, batch, sweep, plot, "
+                           "reproduce, params); did you mean run?"),
+])
+def test_a_mistyped_option_or_command_names_the_closest_one(args, line, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(list(args))
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and lines == [f"aif-sumo: error: {line}"]
+
+
+@pytest.mark.parametrize("args", [
+    ("run", "x.sumocfg", "--ou", "d", "--seed", "-1"),  # a prefix and a negative number are argparse's
+    ("run", "x.sumocfg", "--out", "d", "--set", "horizon=-3"),
+    ("run", "x.sumocfg", "--out", "d", "--", "--outt"),  # after --, a word is an argument
+])
+def test_what_argparse_reads_is_not_called_a_mistyped_option(args, capsys):
+    try:
+        main(list(args))
+    except SystemExit:
+        pass
+    assert "unrecognized option" not in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name, text", [("horizon", "1_0"), ("dt", "0.2_0"),
