@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import _thread
 import argparse
-import difflib
 import importlib
 import signal
 import sys
@@ -26,7 +25,7 @@ import threading
 from collections.abc import Sequence
 
 from . import __version__
-from .errors import SimulationError, Terminated, UserError
+from .errors import SimulationError, Terminated, UserError, closest
 from .options import (add_controller_option, add_ego_option, add_max_sim_time_option, add_set_option,
                       check_controller_arg, overrides_from_args)
 
@@ -152,8 +151,8 @@ def _add_experiment_commands(sub) -> None:
 
 def did_you_mean(name: str, known) -> str:
     """``"; did you mean X?"`` for the known name closest to a mistyped one, else ``""``."""
-    close = difflib.get_close_matches(name, list(known), n=1)
-    return f"; did you mean {close[0]}?" if close else ""
+    close = closest(name, known)
+    return f"; did you mean {close}?" if close else ""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,4 +1,5 @@
 """Errors the command line turns into one clear line and an exit code, never a traceback."""
+import difflib
 
 
 class UserError(Exception):
@@ -22,3 +23,10 @@ class Terminated(KeyboardInterrupt):
     (128 + SIGTERM)."""
 
     exit_code = 143
+
+
+def closest(name: str, known) -> str | None:
+    """The known name closest to a mistyped one (difflib's ratio at least 0.6), else None: what
+    an error's ``did you mean ...?`` names."""
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return close[0] if close else None

@@ -101,7 +101,39 @@ def test_two_egos(scenario_copy, tmp_path):
 
 
 def test_unknown_ego_id(tmp_path):
-    assert_user_error(run(LI, tmp_path / "o", "--ego", "ghost"), "--ego ghost", "noncompliant.rou.xml")
+    line = assert_user_error(run(LI, tmp_path / "o", "--ego", "ghost"), "--ego ghost",
+                             "noncompliant.rou.xml", "marked with aif.controller: 'ego'")
+    assert "did you mean" not in line and "'other'" not in line
+
+
+def test_unknown_ego_id_lists_the_marked_vehicles_and_the_closest_id(scenario_copy):
+    from aif_controller.cosim.scenario import load_scenario
+    from aif_controller.errors import UserError
+
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    edit(cfg.with_name("noncompliant.rou.xml"), r'(<vehicle id="other"[^>]*>)',
+         r'\1<param key="aif.controller" value="sumo"/>')
+    with pytest.raises(UserError) as err:
+        load_scenario(cfg, ego="othr")
+    assert str(err.value).endswith("did you mean 'other'? marked with aif.controller: 'ego', 'other'")
+
+
+def test_unknown_ego_id_without_a_marked_one_lists_the_ids_in_file_order(scenario_copy):
+    from aif_controller.cosim.scenario import EGO_IDS_SHOWN, load_scenario
+    from aif_controller.errors import UserError
+
+    cfg = scenario_copy("lateral_incursion", "noncompliant")
+    routes = cfg.with_name("noncompliant.rou.xml")
+    edit(routes, r'<param key="aif.controller"[^>]*/>', "")
+    ids = [f"car{k}" for k in (9, 3, 12, 1, 7, 10, 2, 11, 5, 4)]  # not in sorted order, as text or number
+    edit(routes, r"</routes>", "".join(f'<vehicle id="{v}" type="car" route="eastbound" '
+                                       f'depart="{k}"/>' for k, v in enumerate(ids)) + "</routes>")
+    with pytest.raises(UserError) as err:
+        load_scenario(cfg, ego="nobody")
+    every = ["ego", "other", *ids]
+    shown = ", ".join(repr(v) for v in every[:EGO_IDS_SHOWN])
+    assert str(err.value).endswith(f"none is marked with aif.controller; vehicles in file order: "
+                                   f"{shown}, ... ({len(every)} in all)")
 
 
 def test_ego_departing_after_the_end(scenario_copy, tmp_path):

@@ -22,7 +22,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import UserError
+from ..errors import UserError, closest
 from .inputs import (GUI_OPTIONS, XmlInput, check_gui_settings, check_no_files,  # noqa: F401
                      check_sumo_options, parse_bytes, read_bytes, read_input)
 from .maneuvers import ManeuverSpec, is_maneuver_key, parse_maneuver
@@ -326,14 +326,13 @@ def _read_demand(route_files: list[Path], additional: list[Path]) -> _Demand:
 def _find_ego(ego: str | None, demand: _Demand, files: list[Path]) -> str:
     """The ego's id: ``--ego``'s, else the one vehicle or trip carrying ``aif.controller``."""
     vehicles, flows = demand.vehicles, demand.flows
+    marked = [vid for vid, (_, elem) in vehicles.items() if EGO_KEY in params_of(elem)]
     if ego is not None:
         if ego not in vehicles:
             where = ", ".join(str(p) for p in files)
-            known = ", ".join(sorted(vehicles)[:10]) or "none"
-            raise UserError(f"--ego {ego}: no <vehicle> or <trip> with that id in {where} "
-                            f"(vehicles: {known})")
+            raise UserError(f"--ego {ego}: no <vehicle> or <trip> with that id in {where}; "
+                            f"{_ego_candidates(ego, list(vehicles), marked)}")
         return ego
-    marked = [vid for vid, (_, elem) in vehicles.items() if EGO_KEY in params_of(elem)]
     names = ", ".join(str(p) for p in files)
     if not marked:
         marked_flows = [fid for fid, (_, elem) in flows.items() if EGO_KEY in params_of(elem)]
@@ -345,6 +344,25 @@ def _find_ego(ego: str | None, demand: _Demand, files: list[Path]) -> str:
         raise UserError(f"{names}: {len(marked)} vehicles carry {EGO_KEY} "
                         f"({', '.join(marked)}); mark exactly one, or choose one with --ego ID")
     return marked[0]
+
+
+#: how many vehicle ids an unknown ``--ego`` lists when none is marked
+EGO_IDS_SHOWN = 8
+
+
+def _ego_candidates(ego: str, vehicles: list[str], marked: list[str]) -> str:
+    """What an unknown ``--ego`` could have meant: the vehicles marked with ``aif.controller``,
+    else the first vehicle ids in file order with their count; and the closest id to the one
+    given (``vehicles`` in file order)."""
+    close = closest(ego, vehicles)
+    hint = f"did you mean '{close}'? " if close else ""
+    if marked:
+        return hint + f"marked with {EGO_KEY}: {', '.join(map(repr, marked))}"
+    if not vehicles:
+        return hint + "the route files have no <vehicle> or <trip>"
+    shown = ", ".join(map(repr, vehicles[:EGO_IDS_SHOWN]))
+    more = f", ... ({len(vehicles)} in all)" if len(vehicles) > EGO_IDS_SHOWN else ""
+    return hint + f"none is marked with {EGO_KEY}; vehicles in file order: {shown}{more}"
 
 
 def _ego_overrides(demand: _Demand, ego_id: str) -> list[tuple[str, str, str]]:
