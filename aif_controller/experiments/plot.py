@@ -3,13 +3,17 @@
 Per scenario (the trace's ``scenario`` column) and per *group*, a variant and an outcome
 (``noncompliant · avoided``), four figures:
 
-- ``<scenario>_trajectories.png``: top-down x–y paths of the ego and the other vehicle (equal
-  aspect, the road drawn from the net when ``DIR/batch.json`` names the scenario), one panel per
-  group; where the group's first run has ``predictions.npz`` (``--save-predictions``), its
+- ``<scenario>_trajectories.png``: top-down x–y paths of the ego and of each other vehicle the
+  driver watched (``other_id``: a line of its own per vehicle, broken where the driver watched
+  another; equal aspect, the road drawn from the net when ``DIR/batch.json`` names the
+  scenario), one panel per group; where the group's first run has ``predictions.npz`` (``--save-predictions``), its
   planned ego path and the particle predictions of the other vehicle at up to three key moments
   (first replans, peak arousal), particles shaded by weight.
-- ``<scenario>_kinematics.png``: the ego's speed and lateral position (m, left of its starting
-  pose positive) over time.
+- ``<scenario>_kinematics.png``: the ego's speed and lateral position over time: its signed
+  offset (m, left positive) from the centreline of the lane SUMO maps it to (``ego_lane``, the
+  lane's shape from the net), empty where it is on no lane; where the net cannot be read (a
+  moved scenario) or the trace has no ``ego_lane``, its offset from its starting pose instead,
+  and the axis says so.
 - ``<scenario>_emotion.png``: valence, arousal (``arousal_norm``, in [0, 1]) and
   ``g_prag_collision`` over time.
 - ``<scenario>_circumplex.png``: (``emotion_x``, ``emotion_y``) trajectories over the circumplex
@@ -103,38 +107,118 @@ def _mean_series(traces, column: str):
     return mean.index.to_numpy(), mean.to_numpy()
 
 
-def _lateral(trace) -> np.ndarray:
+def _start_offset(trace) -> np.ndarray:
     """Ego's lateral position (m) relative to its first pose, left positive."""
     x0, y0, th0 = trace.ego_x.iloc[0], trace.ego_y.iloc[0], trace.ego_heading.iloc[0]
     return (-(trace.ego_x - x0) * math.sin(th0) + (trace.ego_y - y0) * math.cos(th0)).to_numpy()
 
 
-def _road_patches(out: Path, scenario: str):
-    """Lane polygons and junction shapes ``[(x, y)]`` of the scenario's net, or [] if unknown."""
+def lane_offsets(x, y, lanes, shapes: dict) -> np.ndarray:
+    """Signed distance (m, left of the lane's direction positive) of the points ``x``, ``y`` (N,)
+    from the centreline of their lane ``lanes`` (N,) ids, whose polylines are ``shapes``
+    (id -> (K, 2)); NaN where the lane is not in ``shapes`` (an empty ``ego_lane``). The distance
+    is shapely's, to the nearest point of the polyline; the side is that of the polyline's
+    direction there (shapely, not the model's lane frame: the figures do not load its kernels)."""
+    import shapely
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    lanes = np.asarray(lanes, dtype=object)
+    out = np.full(len(x), np.nan)
+    for lane in dict.fromkeys(lanes):
+        shape = shapes.get(lane)
+        if shape is None or len(shape) < 2:
+            continue
+        rows = np.nonzero(lanes == lane)[0]
+        line = shapely.LineString(shape)
+        points = shapely.points(x[rows], y[rows])
+        s = shapely.line_locate_point(line, points)
+        step = min(0.05, line.length / 2)  # m: the direction of the polyline at the foot
+        ahead = shapely.get_coordinates(shapely.line_interpolate_point(line, np.minimum(s + step, line.length)))
+        behind = shapely.get_coordinates(shapely.line_interpolate_point(line, np.maximum(s - step, 0.0)))
+        foot = shapely.get_coordinates(shapely.line_interpolate_point(line, s))
+        d = ahead - behind
+        side = d[:, 0] * (y[rows] - foot[:, 1]) - d[:, 1] * (x[rows] - foot[:, 0])
+        out[rows] = np.copysign(shapely.distance(line, points), side)
+    return out
+
+
+def ego_lateral(traces, net) -> tuple[object, str]:
+    """``(lateral, label)``: the ego's lateral position (m) at each row of ``traces`` (a Series on
+    its index) and the axis label saying what it is measured from: its lane's centreline
+    (:func:`lane_offsets`, lanes from ``net``, a sumolib net) where ``net`` and the trace's
+    ``ego_lane`` are there, else its starting pose, run by run."""
+    import pandas as pd
+
+    if net is not None and "ego_lane" in traces.columns:
+        lanes = traces.ego_lane.astype(object).where(traces.ego_lane.notna(), "").astype(str)
+        shapes = {}
+        for lane in dict.fromkeys(lanes):
+            try:
+                shapes[lane] = np.asarray(net.getLane(lane).getShape(), float)
+            except (KeyError, ValueError, IndexError):  # "" (no lane), or a lane of another net
+                pass
+        return (pd.Series(lane_offsets(traces.ego_x, traces.ego_y, lanes, shapes),
+                          index=traces.index),
+                "ego offset from its lane's\ncentreline (m), left +")
+    return (pd.concat([pd.Series(_start_offset(g), index=g.index)
+                       for _, g in traces.groupby("run_id", sort=False)]),
+            "ego lateral position from its\nstarting pose (m), left +")
+
+
+def other_paths(trace) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(x, y)`` of each other vehicle in one run's ``trace``, one per ``other_id`` in the order
+    the driver first watched them: its positions where it was the driver's focus, NaN in the
+    rows between where the driver watched another (a line of its own, broken there, not one
+    line jumping from car to car). A trace without ``other_id`` gives one path of them all."""
+    x, y = trace.other_x.to_numpy(float), trace.other_y.to_numpy(float)
+    if "other_id" not in trace.columns:
+        return [(x, y)]
+    ids = trace.other_id.to_numpy(dtype=object)
+    seen = trace.other_id.notna().to_numpy() & np.isfinite(x) & np.isfinite(y)
+    paths = []
+    for vid in dict.fromkeys(ids[seen]):
+        rows = np.nonzero(seen & (ids == vid))[0]
+        span = slice(rows[0], rows[-1] + 1)
+        mine = seen[span] & (ids[span] == vid)
+        paths.append((np.where(mine, x[span], np.nan), np.where(mine, y[span], np.nan)))
+    return paths
+
+
+def scenario_net(out: Path, scenario: str):
+    """The sumolib net of the scenario (``DIR/batch.json`` names its sumocfg), or None where it
+    cannot be read (a moved or changed scenario): the net only adds the road and the lanes to
+    figures that are drawn without it too."""
     cfgs = [cfg for key, cfg in load_state(out).get("scenarios", {}).items()
             if key.split("/")[0] == scenario]
     for cfg in cfgs:
         try:
             import sumolib
-            from shapely.geometry import LineString
 
             # the net as the model reads it (model.road.load_net), without importing the model
-            net = sumolib.net.readNet(str(Path(load_scenario(Path(cfg)).net_file).resolve()),
-                                      withInternal=True)
-        except Exception:  # the road is decoration: a moved or changed scenario just loses it
+            return sumolib.net.readNet(str(Path(load_scenario(Path(cfg)).net_file).resolve()),
+                                       withInternal=True)
+        except Exception:
             continue
-        shapes = []
-        for edge in net.getEdges(withInternal=False):
-            for lane in edge.getLanes():
-                poly = LineString(lane.getShape()).buffer(lane.getWidth() / 2, cap_style="flat")
-                if poly.geom_type == "Polygon":
-                    shapes.append(np.asarray(poly.exterior.coords))
-        for node in net.getNodes():
-            shape = node.getShape()
-            if len(shape) >= 3:
-                shapes.append(np.asarray(shape))
-        return shapes
-    return []
+    return None
+
+
+def _road_patches(net):
+    """Lane polygons and junction shapes ``[(x, y)]`` of a sumolib net, or [] without one."""
+    if net is None:
+        return []
+    from shapely.geometry import LineString
+
+    shapes = []
+    for edge in net.getEdges(withInternal=False):
+        for lane in edge.getLanes():
+            poly = LineString(lane.getShape()).buffer(lane.getWidth() / 2, cap_style="flat")
+            if poly.geom_type == "Polygon":
+                shapes.append(np.asarray(poly.exterior.coords))
+    for node in net.getNodes():
+        shape = node.getShape()
+        if len(shape) >= 3:
+            shapes.append(np.asarray(shape))
+    return shapes
 
 
 def _span(lo: float, hi: float, pad: float, least: float) -> tuple[float, float]:
@@ -212,7 +296,7 @@ def key_moments(trace, limit: int = 3) -> list[float]:
 
 # ------------------------------------------------------------------------------------- figures
 
-def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Path | None:
+def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path, net=None) -> Path | None:
     groups = _groups(runs)
     if not groups:
         return None
@@ -230,16 +314,17 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
     panel_h = min(6.0, panel_w * aspect) + 0.9  # + title and axis labels
     fig = _figure(max(6.5, panel_w * ncols), panel_h * nrows + 0.6)
     axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False).ravel())
-    road = _road_patches(out, scenario)
+    road = _road_patches(net)
     for ax, (label, colour, ids) in zip(axes, groups):
         for shape in road:
             ax.fill(shape[:, 0], shape[:, 1], color="#e4e4e4", lw=0.4, ec="#b8b8b8", zorder=0)
         alpha = max(0.15, min(0.8, 3.0 / len(ids)))
-        paths = []
+        paths, colours = [], []
         for rid in ids:
-            tr = by_run[rid]
-            paths += [(tr.ego_x, tr.ego_y), (tr.other_x, tr.other_y)]
-        _lines(ax, paths, [EGO_COLOUR, OTHER_COLOUR] * len(ids), 0.8, alpha)
+            others = other_paths(by_run[rid])
+            paths += [(by_run[rid].ego_x, by_run[rid].ego_y), *others]
+            colours += [EGO_COLOUR] + [OTHER_COLOUR] * len(others)
+        _lines(ax, paths, colours, 0.8, alpha)
         for rid in ids:
             tr = by_run[rid]
             hit = tr[tr.collision.fillna(0).astype(float) > 0]
@@ -247,9 +332,9 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
                 ax.plot(hit.ego_x.iloc[-1], hit.ego_y.iloc[-1], "kx", ms=7, mew=1.5, zorder=5)
         first = by_run[ids[0]]
         ax.plot(first.ego_x.iloc[0], first.ego_y.iloc[0], "o", color=EGO_COLOUR, ms=5)
-        if first.other_x.notna().any():
-            o = first[first.other_x.notna()].iloc[0]
-            ax.plot(o.other_x, o.other_y, "o", color=OTHER_COLOUR, ms=5)
+        starts = [(x[0], y[0]) for x, y in other_paths(first)]  # where each was first watched
+        if starts:
+            ax.plot(*np.array(starts).T, "o", ls="", color=OTHER_COLOUR, ms=5)
         title = label
         pred = _load_predictions(out / "runs" / ids[0])
         if pred is not None:
@@ -267,7 +352,7 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path) -> Pat
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=EGO_COLOUR, label="ego"),
-               Line2D([], [], color=OTHER_COLOUR, label="other vehicle"),
+               Line2D([], [], color=OTHER_COLOUR, label="other vehicles, where watched"),
                Line2D([], [], color="k", marker="x", ls="", label="collision")]
     if any((out / "runs" / ids[0] / "predictions.npz").is_file() for _, _, ids in groups):
         handles += [Line2D([], [], color=EGO_COLOUR, ls="--", label="planned ego path"),
@@ -300,7 +385,7 @@ def _draw_predictions(ax, pred, trace) -> None:
 
 def _time_series_figure(scenario: str, traces, runs, panels, title: str, path: Path) -> Path | None:
     """One row per ``(column, label, transform)`` panel that has data."""
-    panels = [p for p in panels if p[0] == "lateral" or _has(traces, p[0])]
+    panels = [p for p in panels if _has(traces, p[0])]
     groups = _groups(runs)
     if not panels or not groups:
         return None
@@ -308,12 +393,7 @@ def _time_series_figure(scenario: str, traces, runs, panels, title: str, path: P
     axes = np.atleast_1d(fig.subplots(len(panels), 1, sharex=True, squeeze=False).ravel())
     for ax, (column, ylabel, scale) in zip(axes, panels):
         for label, colour, ids in groups:
-            sub = traces[traces.run_id.isin(ids)].copy()
-            if column == "lateral":
-                import pandas as pd
-
-                sub["lateral"] = pd.concat([pd.Series(_lateral(g), index=g.index)
-                                            for _, g in sub.groupby("run_id", sort=False)])
+            sub = traces[traces.run_id.isin(ids)]
             if not sub[column].notna().any():
                 continue
             alpha = max(0.08, min(0.5, 2.0 / len(ids)))
@@ -340,8 +420,10 @@ def _time_series_figure(scenario: str, traces, runs, panels, title: str, path: P
     return _save(fig, path)
 
 
-def plot_kinematics(scenario, traces, runs, path):
-    panels = [("ego_speed", "ego speed (m/s)", None), ("lateral", "ego lateral position (m)\nleft +", None)]
+def plot_kinematics(scenario, traces, runs, path, net=None):
+    lateral, label = ego_lateral(traces, net)
+    traces = traces.assign(lateral=lateral)
+    panels = [("ego_speed", "ego speed (m/s)", None), ("lateral", label, None)]
     return _time_series_figure(scenario, traces, runs, panels, "ego speed and lateral position", path)
 
 
@@ -723,8 +805,9 @@ def plot_scenario(out, scenario: str, traces, runs, fig_dir: Path) -> list[Path]
     """Draw one scenario's trajectories, kinematics, emotion and circumplex figures of ``runs``
     (summary rows) and their ``traces`` into ``fig_dir``; returns the files written."""
     written = []
-    for kind, draw in (("trajectories", lambda p: plot_trajectories(out, scenario, traces, runs, p)),
-                       ("kinematics", lambda p: plot_kinematics(scenario, traces, runs, p)),
+    net = scenario_net(out, scenario)
+    for kind, draw in (("trajectories", lambda p: plot_trajectories(out, scenario, traces, runs, p, net)),
+                       ("kinematics", lambda p: plot_kinematics(scenario, traces, runs, p, net)),
                        ("emotion", lambda p: plot_emotion(scenario, traces, runs, p)),
                        ("circumplex", lambda p: plot_circumplex(scenario, traces, runs, p))):
         path = draw(fig_dir / f"{figure_stem(scenario)}_{kind}.png")
