@@ -11,7 +11,7 @@ import pytest
 
 from aif_controller.cosim.interface import Decision, DriverView
 from aif_controller.cosim.gui import (COMPLIANCE_COLOURS, HORIZON_STRIDE, LABEL_COLOURS,
-                                      PARTICLES_SHOWN, LiveView, thin_particles)
+                                      PARTICLES_SHOWN, VIEW_WIDTH, LiveView, thin_particles)
 from aif_controller.model.driver import OtherPrediction
 from conftest import REPO, SCENARIOS, read_csv, run_cli
 
@@ -21,8 +21,10 @@ LI = SCENARIOS / "lateral_incursion" / "noncompliant.sumocfg"
 class RecordingSumo:
     """The drawing part of SumoAdapter's API, recording what is drawn."""
 
-    def __init__(self):
+    def __init__(self, fitted_width=600.0):
         self.polygons, self.pois, self.colours, self.calls = {}, {}, {}, []
+        self.fitted_width = fitted_width  # m across at zoom 100 %: the net fitted by its tighter side
+        self.zoom = 100.0
 
     def set_color(self, vid, rgba):
         self.colours[vid] = rgba
@@ -47,6 +49,12 @@ class RecordingSumo:
 
     def track(self, vid, zoom=None):
         self.calls.append(("track", vid, zoom))
+        if zoom is not None:
+            self.zoom = zoom
+
+    def view_boundary(self):
+        half = 0.5 * self.fitted_width * 100.0 / self.zoom  # the width shown ∝ 1 / zoom
+        return (-half, -0.4 * half, half, 0.4 * half)
 
     def screenshot(self, path):
         self.calls.append(("screenshot", path))
@@ -91,6 +99,47 @@ def test_live_view_draws_and_removes_everything():
     assert sumo.drawn() == (set(), set())
 
 
+@pytest.mark.parametrize("net_boundary, fitted_width", [
+    ((-100, -5, 500, 5), 612.0),     # a long road: fitted by its length
+    ((-200, -200, 200, 200), 985.0),  # a crossing: fitted by its height, the view wider than it
+])
+def test_the_view_follows_the_ego_about_100_m_across(net_boundary, fitted_width):
+    sumo = RecordingSumo(fitted_width)
+    LiveView(sumo, "ego", follow=True, net_boundary=net_boundary).start()
+    x0, _, x1, _ = sumo.view_boundary()
+    assert x1 - x0 == pytest.approx(VIEW_WIDTH) and 80.0 <= VIEW_WIDTH <= 120.0
+    assert sumo.calls[-1][:2] == ("track", "ego")
+
+
+_VIEW_PROBE = """
+import json, sys
+from aif_controller.cosim import gui
+update = gui.LiveView.update
+def probe(self, step, ego_state, decision):
+    update(self, step, ego_state, decision)
+    print(json.dumps([step, *map(float, ego_state[:2]), *self.sumo.view_boundary()]), file=sys.stderr)
+gui.LiveView.update = probe
+from aif_controller.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_the_gui_shows_100_m_around_the_ego_on_a_crossing(tmp_path):
+    """sumo-gui fits sumo_nets/priority_crossing (as tall as it is wide) by its height: a zoom
+    from the net's span alone showed 266 m across."""
+    import json
+
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = _gui_run(["run", SCENARIOS / "intersection" / "compliant.sumocfg", "--out", tmp_path / "o",
+                     "--controller", "constant", "--gui"], env, program=("-c", _VIEW_PROBE))
+    assert proc.returncode == 0, proc.stderr
+    views = [json.loads(line) for line in proc.stderr.splitlines() if line.startswith("[")]
+    assert len(views) > 10
+    for step, x, y, x0, y0, x1, y1 in views[1:]:  # tracking centres the view from the next frame
+        assert x1 - x0 == pytest.approx(VIEW_WIDTH, rel=0.02), step
+        assert abs(x - 0.5 * (x0 + x1)) < 10.0 and abs(y - 0.5 * (y0 + y1)) < 10.0, step
+
+
 def test_gui_without_display_is_one_line(tmp_path):
     proc = run_cli("run", LI, "--out", tmp_path / "o", "--gui", env={"DISPLAY": "", "WAYLAND_DISPLAY": ""})
     assert proc.returncode == 2, proc.stderr
@@ -98,8 +147,8 @@ def test_gui_without_display_is_one_line(tmp_path):
     assert len(lines) == 1 and "--gui" in lines[0] and "DISPLAY" in lines[0], proc.stderr
 
 
-def _gui_run(args, env):
-    cmd = [sys.executable, "-m", "aif_controller", *map(str, args)]
+def _gui_run(args, env, program=("-m", "aif_controller")):
+    cmd = [sys.executable, *program, *map(str, args)]
     if not os.environ.get("DISPLAY"):
         if not shutil.which("xvfb-run"):
             pytest.skip("no display and no xvfb-run (.ci/run installs xvfb)")

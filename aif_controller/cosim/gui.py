@@ -13,9 +13,9 @@ and vehicle colours, and updated once per planning step from the controller's
   compliant (``c_t = 1``), marginal, or trust lost (``c_t <= norm_p_gross``);
 - a text POI beside the ego with valence, normalised arousal and the label.
 
-Every polygon and POI is removed when the run ends. The view follows the ego (zoomed to about
-:data:`VIEW_WIDTH` m across) with the scheme of :func:`write_view_settings`, unless the sumocfg
-names its own ``gui-settings-file``: then its view settings are left alone.
+Every polygon and POI is removed when the run ends. The view follows the ego, :data:`VIEW_WIDTH`
+m across (:meth:`LiveView.start`), with the scheme of :func:`write_view_settings`, unless the
+sumocfg names its own ``gui-settings-file``: then its view settings are left alone.
 
 Screenshots. With ``screenshots`` set, each planning step asks sumo-gui for
 ``DIR/step<NNNNN>.png`` (``<NNNNN>``: the trace's ``step``). sumo-gui renders a requested
@@ -57,7 +57,7 @@ HORIZON_STRIDE = 5  # steps: one square per second of the 0.2 s horizon
 PARTICLE_SIZE = 0.35  # m, side of a particle's square
 PATH_WIDTH = 0.25  # m
 TEXT_OFFSET = 4.0  # m to the ego's left
-VIEW_WIDTH = 110.0  # m across the view when it follows the ego
+VIEW_WIDTH = 100.0  # m across the view when it follows the ego: a car is some 40 px long
 LAYER = 110  # above roads and vehicles
 SCHEME = "aif-sumo"
 WINDOW_SIZE = "1000,640"
@@ -147,11 +147,24 @@ class LiveView:
         self._particles: dict[str, int] = {}  # vehicle id -> squares drawn
 
     def start(self) -> None:
+        """Choose the scheme and follow the ego, :data:`VIEW_WIDTH` m across.
+
+        sumo-gui's zoom 100 % fits the net into the view by whichever side is tighter, and the
+        view's shape (the window less its bars) decides which: a net as tall as it is wide is
+        fitted by its height, and a zoom set from the net's span alone shows some 2.7 times
+        VIEW_WIDTH across (266 m on ``sumo_nets/priority_crossing``). So the width the zoom
+        shows is read back and the zoom scaled by it once: the width shown is inversely
+        proportional to the zoom."""
         if self.screenshots is not None:
             self.screenshots.mkdir(parents=True, exist_ok=True)
         if self.follow:
             self.sumo.set_schema(SCHEME)
             self.sumo.track(self.ego_id, self.zoom)
+            if self.zoom is not None:
+                x0, _, x1, _ = self.sumo.view_boundary()
+                if math.isfinite(x1 - x0) and x1 > x0:
+                    self.zoom *= (x1 - x0) / VIEW_WIDTH
+                    self.sumo.track(self.ego_id, self.zoom)
 
     def update(self, step: int, ego_state, decision) -> None:
         """Redraw for one planning step (``ego_state``: (5,) the ego, model conventions)."""
