@@ -79,3 +79,19 @@ def test_a_bad_grid_point_is_named_by_its_values_not_by_a_scratch_copy(tmp_path)
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert "--vary grid point vehicle:ego:param:aif.horizon=9999: noncompliant.rou.xml" in lines[0]
     assert "aif-sweep-" not in lines[0] and not out.exists()
+
+
+def test_params_lists_a_unit_and_a_meaning_for_every_parameter(capsys):
+    """`aif-sumo params` prints each parameter's unit ("1" for a plain number, "count", "choice",
+    ...) and its one-line meaning: none is blank."""
+    from aif_controller.model.params import describe_parameters
+
+    assert main(["params"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = lines[0]
+    unit_at, default_at, meaning_at = (header.index(c) for c in ("unit", "default", "meaning"))
+    rows = {line.split()[0]: line for line in lines[1:] if line.strip() and not line.startswith(("Also", "Set"))}
+    assert sorted(rows) == sorted(name for name, _, _ in describe_parameters())
+    for name, line in rows.items():
+        assert line[unit_at:default_at].strip() and " " not in line[unit_at:default_at].strip(), name
+        assert line[meaning_at - 2:meaning_at] == "  " and line[meaning_at:].strip(), name

@@ -45,11 +45,12 @@ class EmotionParams:
     going counter-clockwise in 45 deg steps.
     """
 
-    emotion_window: int = param(5, span(1, 149), "",
+    emotion_window: int = param(5, span(1, 149), "policies",
                                 "N, the past chosen policies whose predictions form V^E")
     valence_scale: float = param(500.0, span(0, 1e12, True), "1/s",
                                  "V_scale in the valence x = tanh(V / V_scale)")
-    labels: tuple[str, ...] = param(LABELS, None, "", "the eight octants' names, from 0 deg on")
+    labels: tuple[str, ...] = param(LABELS, None, "names",
+                                    "the eight octants' names, from 0 deg on")
 
     def __post_init__(self):
         if int(self.emotion_window) != self.emotion_window or self.emotion_window < 1:

@@ -34,42 +34,42 @@ class DriverParams:
     """
 
     # the ego's body
-    wheelbase_ratio: float = param(0.6, span(0.3, 1.0), "",
+    wheelbase_ratio: float = param(0.6, span(0.3, 1.0), "1",
                                    "the ego's wheelbase over its length (docs/model.md, "
                                    "Kinematics)")
     # planning
     dt: float = param(0.2, span(0, 1, True), "s", "planning step; SUMO's step length must divide it")
-    horizon: int = param(30, span(1, 150), "", "H, actions per policy (6 s at dt = 0.2 s)")
-    cem_samples: int = param(100, span(1, 1000), "", "policies sampled per CEM iteration")
-    cem_elites: int = param(10, span(1, 1000), "", "elites refitting the CEM Gaussian")
-    cem_iterations: int = param(10, span(1, 100), "",
+    horizon: int = param(30, span(1, 150), "steps", "H, actions per policy (6 s at dt = 0.2 s)")
+    cem_samples: int = param(100, span(1, 1000), "count", "policies sampled per CEM iteration")
+    cem_elites: int = param(10, span(1, 1000), "count", "elites refitting the CEM Gaussian")
+    cem_iterations: int = param(10, span(1, 100), "count",
                                 "CEM iterations of the per-step search of the appended action")
-    cem_iterations_replan: int = param(20, span(1, 200), "", "CEM iterations of a full replan")
+    cem_iterations_replan: int = param(20, span(1, 200), "count", "CEM iterations of a full replan")
     cem_std_accel: float = param(2.0, span(0, 16, True), "m/s^2",
                                  "initial CEM std of the acceleration")
     cem_std_steer_rate: float = param(0.09, span(0, 2.44, True), "rad/s",
                                       "initial CEM std of the steering rate (docs/model.md, "
                                       "Policy search)")
-    cem_knots: int = param(6, span(1, 150), "",
+    cem_knots: int = param(6, span(1, 150), "count",
                            "CEM samples a policy as this many piecewise-linear knots over H")
-    reference_extension: str = param("relax", None, "",
+    reference_extension: str = param("relax", None, "choice",
                                      "the reference's new last action: \"relax\" the speed error, "
                                      'zero ("hold") or CEM "search"')
-    surprise_rate: float = param(10 ** -4.72, span(0, 1e6, True), "",
+    surprise_rate: float = param(10 ** -4.72, span(0, 1e6, True), "1/nat",
                                  "lambda, E_t = E_{t-1} + lambda * eps_t (calibrated: "
                                  "docs/model.md)")
-    surprise_threshold: float = param(1.0, span(0, 1e12, True), "",
+    surprise_threshold: float = param(1.0, span(0, 1e12, True), "1",
                                       "replan fully when E_t reaches it")
-    replan_collision_p: float = param(0.5, span(0, 1e12, True), "",
+    replan_collision_p: float = param(0.5, span(0, 1e12, True), "1",
                                       "replan fully also when the plan's predicted collision "
                                       "probability reaches this (above 1: never)")
     replan_collision_time: float = param(0.5, span(0, 10), "s",
                                          "... on steps in a row this long after the first (0: "
                                          "at once)")
-    epistemic_weight: float = param(1.0, span(0, 1e3), "",
+    epistemic_weight: float = param(1.0, span(0, 1e3), "1",
                                     "alpha in G = -sum(g_prag + alpha * g_epist)")
     # belief
-    particles: int = param(75, span(1, 1000), "", "N_p, particles per other vehicle")
+    particles: int = param(75, span(1, 1000), "count", "N_p, particles per other vehicle")
     perception_range: float = param(250.0, span(0, 1e4, True), "m",
                                     "other vehicles farther than this are not perceived")
     obs_sigma_pos: float = param(0.1, span(0, 100, True), "m", "observation noise of x and y")
@@ -77,7 +77,7 @@ class DriverParams:
                                      "observation noise of the heading")
     obs_sigma_speed: float = param(0.1, span(0, 50, True), "m/s", "observation noise of the speed")
     # looming perception (docs/model.md, "Looming perception"): what the driver observes of others
-    observation_model: str = param("gaussian", None, "",
+    observation_model: str = param("gaussian", None, "choice",
                                    '"gaussian": (x, y, theta, v); "looming": bearing, visual '
                                    "angle, its rate, heading")
     looming_threshold: float = param(0.00215, span(0, 1), "rad/s",
@@ -98,7 +98,7 @@ class DriverParams:
     steer_walk_time: float = param(25.0, span(0, 1e4, True), "s",
                                    "the steering rate's walk reaches belief_sigma_steer_rate "
                                    "after this time")
-    prediction_noise_scale: float = param(0.2, span(0, 10), "",
+    prediction_noise_scale: float = param(0.2, span(0, 10), "1",
                                           "the random walk's scale over the horizon")
     prediction_accel_decay_time: float = param(2.0, span(0, 1e4), "s",
                                                "predicted accelerations decay with this time "
@@ -107,7 +107,7 @@ class DriverParams:
                                                "of a vehicle no longer trusted, the predicted "
                                                "steering angle decays with this time constant; 0: "
                                                "held")
-    prediction_steering: str = param("hold", None, "",
+    prediction_steering: str = param("hold", None, "choice",
                                      'predictions hold the steering angle ("hold") or walk its '
                                      'rate ("walk")')
     jitter_pos: float = param(0.1, span(0, 100), "m",
@@ -118,11 +118,13 @@ class DriverParams:
     jitter_accel: float = param(0.3, span(0, 16), "m/s^2", "jitter of the acceleration")
     jitter_steer_rate: float = param(0.03, span(0, 2.44), "rad/s", "jitter of the steering rate")
     # norms
-    norm_candidates: int = param(32, span(1, 256), "", "M_n control candidates per particle and step")
+    norm_candidates: int = param(32, span(1, 256), "count",
+                                 "M_n control candidates per particle and step")
     norm_lookahead: float = param(2.0, span(0, 10), "s",
                                   "a candidate's compliance is also judged this far ahead; 0: off")
-    norm_p_marginal: float = param(1e-3, span(0, 1, True), "", "compliance of a marginal violation")
-    norm_p_gross: float = param(1e-5, span(0, 1, True), "", "compliance of a gross violation")
+    norm_p_marginal: float = param(1e-3, span(0, 1, True), "1",
+                                   "compliance of a marginal violation")
+    norm_p_gross: float = param(1e-5, span(0, 1, True), "1", "compliance of a gross violation")
     row_comfort_decel: float = param(3.0, span(0, 50, True), "m/s^2",
                                      "stopping before the stop line at most this hard is "
                                      "compliant")
@@ -130,7 +132,7 @@ class DriverParams:
                                  "beyond this, giving way is a gross violation")
     # traffic rules of the ego (docs/model.md, Traffic rules); the same two decelerations decide
     # whether it stops at yellow (row_comfort_decel) and at red (row_max_decel)
-    g_stop_line: float = param(-5000.0, span(-1e9, 0), "",
+    g_stop_line: float = param(-5000.0, span(-1e9, 0), "nats",
                                "per predicted step with the front past a line the ego must stop "
                                "at")
     yield_gap: float = param(6.0, span(0, 60, True), "s",
@@ -155,9 +157,9 @@ class DriverParams:
     pref_steer_rate_quadratic_max: float = param(0.05, span(0, 2.44, True), "rad/s",
                                                  "the steering-rate term is quadratic up to this, "
                                                  "linear beyond")
-    g_lane_change: float = param(-1000.0, span(-1e9, 0), "",
+    g_lane_change: float = param(-1000.0, span(-1e9, 0), "nats",
                                  "g_LC, at the lane boundary and in an opposite lane")
-    g_junction_standing: float = param(-1000.0, span(-1e9, 0), "",
+    g_junction_standing: float = param(-1000.0, span(-1e9, 0), "nats",
                                        "per predicted step standing inside a junction (<= 0)")
     junction_standing_speed: float = param(1.0, span(0, 10), "m/s",
                                            "slower than this inside a junction is standing")
@@ -165,22 +167,22 @@ class DriverParams:
                                           "with no rule to wait and no vehicle ahead, the front "
                                           "this close to a junction's stop line stands in the "
                                           "junction")
-    g_off_road: float = param(-15000.0, span(-1e9, 0), "", "g_LL")
-    g_lane_choice: float = param(-500.0, span(-1e9, 0), "",
+    g_off_road: float = param(-15000.0, span(-1e9, 0), "nats", "g_LL")
+    g_lane_choice: float = param(-500.0, span(-1e9, 0), "nats",
                                  "per predicted step on a lane that does not lead to the route's "
                                  "next edge, within lane_choice_distance of its end (<= 0)")
     lane_choice_distance: float = param(100.0, span(1, 10000), "m",
                                         "farther from the lane's end the lane-choice term falls "
                                         "as this over the distance")
-    junction_lane_width_factor: float = param(3.0, span(1, 10), "",
+    junction_lane_width_factor: float = param(3.0, span(1, 10), "1",
                                               "inside a junction the lane term's half width is "
                                               "this many times the lane's (>= 1)")
-    g_collision: float = param(-10000.0, span(-1e9, 0), "", "g_C, times the severity")
-    severity_speed: float = param(10.0, span(0, 1e3, True), "",
+    g_collision: float = param(-10000.0, span(-1e9, 0), "nats", "g_C, times the severity")
+    severity_speed: float = param(10.0, span(0, 1e3, True), "m/s",
                                   "severity = max(dv / severity_speed, severity_min)")
-    severity_min: float = param(0.2, span(0, 1e3), "", "the least severity of a collision")
+    severity_min: float = param(0.2, span(0, 1e3), "1", "the least severity of a collision")
     # safety preference (docs/model.md, "Safety preference")
-    g_safety: float = param(-1000.0, span(-1e9, 0), "",
+    g_safety: float = param(-1000.0, span(-1e9, 0), "nats",
                             "per step at a full deficit, times the particle's weight (<= 0)")
     safety_response_time: float = param(1.0, span(0, 5), "s",
                                         "the ego's response time before it brakes")
@@ -205,7 +207,7 @@ class DriverParams:
     jerk_max: float = param(12.0, span(0, 1e3, True), "m/s^3",
                             "|da/dt| of the executed acceleration; 1000: no limit")
     # outputs
-    save_predictions: bool = param(False, None, "",
+    save_predictions: bool = param(False, None, "bool",
                                    "write the predicted trajectories to predictions.npz")
 
     @functools.cached_property
