@@ -161,11 +161,12 @@ class _Parser(argparse.ArgumentParser):
     and then the error. The subcommands' parsers are of this class too (argparse makes them of
     their parent's class).
 
-    A mistyped option or subcommand is named with the closest known one instead
-    (``run: unrecognized option --outt; did you mean --out?``), and before anything else argparse
-    would say of the same line: ``--outt DIR`` in place of ``--out DIR`` is first of all not
-    ``--out``, then a missing one. Each subcommand's parser refuses what it does not know itself,
-    so the error names that subcommand and its options."""
+    A mistyped option or subcommand ends with the closest known one instead
+    (``run: unrecognized option --outt; did you mean --out?``), and is named before any other
+    usage error of the line: ``--outt DIR`` in place of ``--out DIR`` is a mistyped ``--out``
+    before it is a missing one. Each subcommand's parser refuses what it does not know itself
+    (``parse_known_args`` leaves nothing over), so the error names that subcommand and its
+    options."""
 
     _commands = None  # the subcommands' action, on the parser that has them
 
