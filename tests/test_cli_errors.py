@@ -255,7 +255,7 @@ def test_params_lists_every_parameter():
     for name, _, value in describe_parameters():
         assert re.search(rf"^{name}\s", proc.stdout, re.M), name
     # name, group, valid range, unit, default and meaning, from the field's declaration
-    assert re.search(r"^horizon\s+driver\s+\[1, 150\]\s+30\s+H, actions per policy", proc.stdout,
+    assert re.search(r"^horizon\s+driver\s+\[1, 150\]\s+steps\s+30\s+H, actions per policy", proc.stdout,
                      re.M)
     assert re.search(r"^v_des\s+driver\s+\[0, 70\] or nan\s+m/s\s+nan\s+desired speed",
                      proc.stdout, re.M)
