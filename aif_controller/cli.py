@@ -1,7 +1,7 @@
 """The ``aif-sumo`` command.
 
     aif-sumo run SCENARIO.sumocfg --out DIR [--seed N] [--ego ID] [--controller NAME] [--set k=v ...]
-                 [--gui] [--gui-screenshots DIR]
+                 [--gui] [--gui-screenshots DIR] [--format csv|parquet] [--sumo-output fcd,ssm,tripinfo]
     aif-sumo check SCENARIO.sumocfg [--ego ID] [--set k=v ...]
     aif-sumo params
     aif-sumo batch | sweep | plot | reproduce   (aif_controller.experiments.commands)
@@ -26,8 +26,8 @@ from collections.abc import Sequence
 
 from . import __version__
 from .errors import SimulationError, Terminated, UserError
-from .options import (add_controller_option, add_ego_option, add_max_sim_time_option, add_set_option,
-                      check_controller_arg, overrides_from_args)
+from .options import (add_controller_option, add_ego_option, add_max_sim_time_option,
+                      add_output_options, add_set_option, check_controller_arg, overrides_from_args)
 
 PROG = "aif-sumo"
 _EXPERIMENT_MODULES = tuple(f"aif_controller.experiments.{m}" for m in ("commands", "batch", "plot", "reproduce"))
@@ -45,7 +45,8 @@ def _cmd_run(args) -> int:
     result = run_scenario(args.scenario, args.out, seed=args.seed, ego=args.ego,
                           controller=args.controller, overrides=overrides, gui=gui,
                           screenshots=args.gui_screenshots, max_sim_time=args.max_sim_time,
-                          confine=is_program() and not gui)
+                          confine=is_program() and not gui, fmt=args.table_format,
+                          sumo_outputs=args.sumo_output)
     s = result.summary
     print(f"trace:   {result.trace_path}")
     print(f"summary: {result.summary_path}")
@@ -81,6 +82,7 @@ def add_run_parser(sub) -> None:
                    help="with the live view, save DIR/step<N>.png at every planning step "
                         "(implies --gui)")
     add_max_sim_time_option(p)
+    add_output_options(p)
     p.set_defaults(func=_cmd_run)
 
 

@@ -1,7 +1,8 @@
 """Command-line options shared by the subcommands of ``aif-sumo``, defined once.
 
 ``--controller``, ``--ego`` and ``--set`` choose how a run is configured (``run``, ``batch``,
-``reproduce``); :func:`overrides_from_args` turns ``--set name=value`` into the
+``reproduce``), ``--format`` and ``--sumo-output`` what files it writes (``run``, ``batch``,
+``sweep``); :func:`overrides_from_args` turns ``--set name=value`` into the
 ``(name, value, source)`` overrides that :func:`~aif_controller.model.params.resolve_params`
 validates, and :func:`check_controller_arg` checks the controller name before anything runs.
 """
@@ -28,6 +29,19 @@ def add_max_sim_time_option(p, every_run: bool = False) -> None:
     p.add_argument("--max-sim-time", type=float, default=None, metavar="S",
                    help=f"the simulated time{where} may last (default 600 s); a scenario without "
                         f"<end> lasts up to 3600 s")
+
+
+def add_output_options(p, every_run: bool = False) -> None:
+    """``--format`` and ``--sumo-output``: the files a run writes (``docs/outputs.md``)."""
+    from .cosim.outputs import SUMO_OUTPUTS, TABLE_FORMATS
+
+    where = " of every run" if every_run else ""
+    p.add_argument("--format", choices=TABLE_FORMATS, default="csv", dest="table_format",
+                   help=f"file type of the trace and summary{where}: csv (default) or parquet")
+    p.add_argument("--sumo-output", metavar="NAMES", default=None,
+                   help=f"also have SUMO write its own outputs{where} into the run directory, a "
+                        f"comma list of {', '.join(SUMO_OUTPUTS)} "
+                        f"({', '.join(SUMO_OUTPUTS.values())})")
 
 
 def add_set_option(p, every_run: bool = False) -> None:

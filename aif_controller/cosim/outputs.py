@@ -125,20 +125,178 @@ def write_csv_atomic(path, rows_or_df, columns: Sequence[str] | None = None) -> 
     order of first appearance. The text goes to a temporary file in the same directory, which then
     replaces ``path`` (:func:`write_atomic`). Returns ``path``.
     """
-    path = Path(path)
+    rows, columns = _rows_and_columns(rows_or_df, columns)
+    return write_atomic(Path(path), csv_bytes(rows, columns))
+
+
+def _rows_and_columns(rows_or_df, columns) -> tuple[list, list[str]]:
     if hasattr(rows_or_df, "to_dict") and hasattr(rows_or_df, "columns"):
         frame = rows_or_df
         columns = list(columns) if columns is not None else [str(c) for c in frame.columns]
-        rows = frame.to_dict(orient="records")
-    else:
-        rows = list(rows_or_df)
-        columns = list(columns) if columns is not None else column_order(rows, ())
+        return frame.to_dict(orient="records"), columns
+    rows = list(rows_or_df)
+    return rows, list(columns) if columns is not None else column_order(rows, ())
+
+
+def csv_bytes(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> bytes:
+    """The CSV text (UTF-8) of ``rows`` under the header ``columns``, every value
+    :func:`format_value`'s text of it."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(columns)
     for row in rows:
         writer.writerow([format_value(row.get(c)) for c in columns])
-    return write_atomic(path, buffer.getvalue().encode("utf-8"))
+    return buffer.getvalue().encode("utf-8")
+
+
+#: ``--format``: the file type of a run's trace and summary (``docs/outputs.md``, Parquet)
+TABLE_FORMATS: tuple[str, ...] = ("csv", "parquet")
+
+
+def check_format(fmt: str, option: str = "--format") -> str:
+    """``fmt`` if it is one of :data:`TABLE_FORMATS`, else a UserError naming ``option``."""
+    if fmt not in TABLE_FORMATS:
+        raise UserError(f"{option} {fmt}: choose one of {', '.join(TABLE_FORMATS)}")
+    return fmt
+
+
+def table_name(stem: str, fmt: str) -> str:
+    """The file name of the table ``stem`` (``trace``, ``summary``) in the format ``fmt``."""
+    return f"{stem}.{check_format(fmt)}"
+
+
+def write_table_atomic(path, rows_or_df, columns: Sequence[str] | None = None,
+                       fmt: str = "csv") -> Path:
+    """Write a table as :func:`write_csv_atomic` does, as CSV or as Parquet (``fmt``); ``path``
+    has no suffix, the format's is added (``trace`` -> ``trace.parquet``). Returns the path
+    written."""
+    path = Path(path)
+    path = path.parent / table_name(path.name, fmt)
+    rows, columns = _rows_and_columns(rows_or_df, columns)
+    data = csv_bytes(rows, columns) if fmt == "csv" else parquet_bytes(rows, columns)
+    return write_atomic(path, data)
+
+
+def _cell(value: Any) -> tuple[str, Any]:
+    """``(kind, value)`` of one table value: kind ``null`` (an empty CSV field), ``bool``,
+    ``int``, ``float`` (rounded as the CSV writes it) or ``str`` (the CSV text)."""
+    text = format_value(value)
+    if text == "":
+        return "null", None
+    if isinstance(value, (bool, np.bool_)):
+        return "bool", bool(value)
+    if isinstance(value, (int, np.integer)):
+        return "int", int(value)
+    if isinstance(value, (float, np.floating)):
+        return "float", float(text)
+    return "str", text
+
+
+def parquet_bytes(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> bytes:
+    """The Parquet file of ``rows`` under ``columns``: the CSV's values, typed.
+
+    A column's type is the narrowest of its values': bool, int64, float64, else string (the CSV
+    text); an empty CSV field (None, NaN, '') is a null; a column without any value is float64
+    (as pandas reads an empty CSV column). Floats are rounded as the CSV writes them
+    (:data:`FLOAT_FORMAT`), so that :func:`table_csv_bytes` gives back the CSV's bytes. No
+    timestamp is written: the same rows give the same bytes with the same pyarrow.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrays = []
+    for column in columns:
+        cells = [_cell(row.get(column)) for row in rows]
+        kinds = {kind for kind, _ in cells} - {"null"}
+        if not kinds or kinds <= {"bool", "int", "float"} and "float" in kinds:
+            arrays.append(pa.array([None if v is None else float(v) for _, v in cells], pa.float64()))
+        elif kinds == {"bool"}:
+            arrays.append(pa.array([v for _, v in cells], pa.bool_()))
+        elif kinds <= {"bool", "int"}:
+            arrays.append(pa.array([None if v is None else int(v) for _, v in cells], pa.int64()))
+        else:
+            arrays.append(pa.array([None if k == "null" else format_value(v) for k, v in cells],
+                                   pa.string()))
+    table = pa.Table.from_arrays(arrays, names=[str(c) for c in columns])
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return sink.getvalue().to_pybytes()
+
+
+def table_csv_bytes(path, data: bytes | None = None) -> bytes:
+    """The CSV text of the table file ``path`` (``.csv`` or ``.parquet``; its bytes ``data`` if
+    the caller has read them): the one way a result table is read, whichever its format. A
+    Parquet file gives the bytes the CSV of the same rows holds. OSError if it cannot be read,
+    ValueError naming the path if it is not a whole Parquet file."""
+    path = Path(path)
+    data = path.read_bytes() if data is None else data
+    if path.suffix != ".parquet":
+        return data
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(pa.BufferReader(data))
+    except (pa.ArrowException, OSError) as exc:
+        raise ValueError(f"{path}: not a readable Parquet file ({type(exc).__name__})") from None
+    return csv_bytes(table.to_pylist(), table.column_names)
+
+
+#: ``--sumo-output``: the SUMO outputs a run may ask for -> the file in the run directory
+#: (``docs/outputs.md``, SUMO's own outputs; the options are ``sumo.SUMO_OUTPUT_OPTIONS``)
+SUMO_OUTPUTS: dict[str, str] = {
+    "fcd": "sumo-fcd.xml",
+    "ssm": "sumo-ssm.xml",
+    "tripinfo": "sumo-tripinfo.xml",
+}
+
+
+def parse_sumo_outputs(text: str | Sequence[str] | None, option: str = "--sumo-output"
+                       ) -> tuple[str, ...]:
+    """The SUMO outputs of a comma list such as ``fcd,ssm`` (or of a sequence of names), in the
+    order of :data:`SUMO_OUTPUTS`, each once; a UserError naming ``option`` and the valid names
+    for an unknown or empty name."""
+    if text is None:
+        return ()
+    names = [n.strip() for n in text.split(",")] if isinstance(text, str) else list(text)
+    valid = ", ".join(SUMO_OUTPUTS)
+    for name in names:
+        if name not in SUMO_OUTPUTS:
+            what = f"unknown output {name!r}" if name else "an empty name"
+            raise UserError(f"{option} {text if isinstance(text, str) else ','.join(names)}: "
+                            f"{what}; give a comma list of {valid}")
+    return tuple(n for n in SUMO_OUTPUTS if n in names)
+
+
+def temporary_path(path) -> Path:
+    """Where a file bound for ``path`` is written until it is whole: ``.<name>.<random>.tmp``
+    in the same directory (what a batch removes when a killed run left it)."""
+    path = Path(path)
+    return path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+
+
+def publish(tmp, path) -> Path:
+    """Flush the finished file ``tmp`` (another program wrote it, by its path) to disk and rename
+    it over ``path`` in the same directory, atomically; returns ``path``. Neither is followed if
+    a symbolic link; a failure is an :class:`OutputError` naming ``path``, and ``tmp`` is then
+    removed."""
+    tmp, path = Path(tmp), Path(path)
+    dir_fd = open_directory(path.parent)
+    try:
+        refuse_link(path, dir_fd)
+        fd = os.open(tmp.name, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC, dir_fd=dir_fd)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp.name, path.name, src_dir_fd=dir_fd, dst_dir_fd=dir_fd)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp.name, dir_fd=dir_fd)
+        raise output_error(path, exc) from None
+    finally:
+        os.close(dir_fd)
+    return path
 
 
 def write_atomic(path, data: bytes) -> Path:
@@ -159,7 +317,7 @@ def write_atomic(path, data: bytes) -> Path:
     path = Path(path)
     parent = path.parent
     dir_fd = open_directory(parent)
-    tmp = f".{path.name}.{secrets.token_hex(4)}.tmp"
+    tmp = temporary_path(path).name
     created = False
     try:
         refuse_link(path, dir_fd)

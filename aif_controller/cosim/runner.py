@@ -45,7 +45,11 @@ and :class:`SimulationError` is raised. A run deletes these files of an earlier 
 directory once SUMO has loaded the scenario and the ego has departed and been handed to its
 controller, just before the first trace row: a run refused before then (bad input, an
 interruption) leaves the earlier run's results as they were, and a run that gets further leaves
-only its own. ``sumo.log`` is always the last run's.
+only its own. ``sumo.log`` is always the last run's. With ``fmt="parquet"`` the trace and
+summary are ``.parquet`` files of the same rows. SUMO's own outputs a run asks for
+(``sumo_outputs``) are written by SUMO under temporary names and renamed to theirs
+(``sumo-fcd.xml``, ...) once SUMO has closed them, before the trace is written; a run that fails
+or is interrupted removes them (``docs/outputs.md``, SUMO's own outputs).
 """
 from __future__ import annotations
 
@@ -69,11 +73,13 @@ from .gui import LiveView, check_display, gui_options
 from .interface import Controller, Decision, Observation, RunContext, VehicleView
 from .maneuvers import ScriptedManeuver
 from .metrics import Tally, Truth, inserted_into, leader_near, measure
-from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, TRACE_COLUMNS, TRACE_EXTRA_COLUMNS,
-                      OutputError, check_encodable, check_kind, claim_directory, column_order,
-                      open_for_writing, run_id, summary_row, trace_row, write_csv_atomic)
+from .outputs import (SUMMARY_COLUMNS, SUMMARY_EXTRA_COLUMNS, SUMO_OUTPUTS, TABLE_FORMATS,
+                      TRACE_COLUMNS, TRACE_EXTRA_COLUMNS, OutputError, check_encodable, check_format,
+                      check_kind, claim_directory, column_order, open_for_writing,
+                      parse_sumo_outputs, publish, run_id, summary_row, table_name,
+                      temporary_path, trace_row, write_table_atomic)
 from .scenario import DEFAULT_END, GUI_OPTIONS, MAX_SIM_TIME, Scenario, load_road, load_scenario
-from .sumo import COLLISION_OPTIONS, SumoAdapter
+from .sumo import COLLISION_OPTIONS, SumoAdapter, output_options
 
 LEAVE_MARGIN = 10.0  # m
 #: how far ahead (m, bumper to bumper) the trace's ``leader_id``, ``leader_gap`` look
@@ -85,7 +91,9 @@ _EPS = 1e-9
 #: trailer: its wheelbase, motor limits and preferences are a road vehicle's (docs/authoring.md)
 EGO_LENGTH_RANGE = (1.0, 25.0)
 EGO_WIDTH_RANGE = (0.5, 3.0)
-_OUTPUT_FILES = ("trace.csv", "trace.incomplete.csv", "summary.csv")
+# a run's result files in every format, and SUMO's outputs it may have asked for
+_OUTPUT_FILES = tuple(table_name(stem, fmt) for stem in ("trace", "trace.incomplete", "summary")
+                      for fmt in TABLE_FORMATS) + tuple(SUMO_OUTPUTS.values())
 
 
 @dataclass
@@ -526,7 +534,8 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
                  controller: str = "active_inference",
                  overrides: Sequence[tuple[str, str, str]] = (), gui: bool = False,
                  screenshots: Path | None = None, max_sim_time: float | None = None,
-                 confine: bool = False) -> RunResult:
+                 confine: bool = False, fmt: str = "csv",
+                 sumo_outputs: Sequence[str] = ()) -> RunResult:
     """Run one scenario with one seed and write ``out_dir/trace.csv`` and ``out_dir/summary.csv``.
 
     ``overrides``: ``(name, value, source)`` parameter overrides (``--set``), applied after the
@@ -534,7 +543,9 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     trace), saving a PNG per planning step into ``screenshots`` if given. ``max_sim_time``: the
     simulated time (s) the run may last (``scenario.check_sim_time``). ``confine``: restrict this
     process's writes to the run directory and the caches (``cosim.confine``; irrevocable: for a
-    process that exists for this run only). Raises
+    process that exists for this run only). ``fmt``: ``csv`` or ``parquet``, the format of the
+    trace and summary (:data:`~.outputs.TABLE_FORMATS`). ``sumo_outputs``: SUMO's own outputs to
+    write into ``out_dir`` (names of :data:`~.outputs.SUMO_OUTPUTS`; ``docs/outputs.md``). Raises
     :class:`UserError` for bad input (before SUMO starts wherever it can) and
     :class:`SimulationError` if SUMO fails mid-run. See the module docstring.
     """
@@ -542,6 +553,8 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
         raise UserError(f"--seed {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
     # sumo-gui's own options are fine in a GUI run; ports and outputs never are
+    check_format(fmt)
+    sumo_outputs = parse_sumo_outputs(sumo_outputs)
     check_encodable(out_dir, "--out")
     check_encodable(Path(sumocfg).absolute(), "SCENARIO")
     scenario = load_scenario(Path(sumocfg), ego, allow_options=GUI_OPTIONS if gui else frozenset(),
@@ -551,11 +564,18 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     with claim_directory(out_dir) as out_dir:
         if confine:
             confine_writes(run_directories(out_dir))
-        return _run_claimed(run, scenario, out_dir, seed, wall0, gui, screenshots)
+        partial = {name: temporary_path(out_dir / SUMO_OUTPUTS[name]) for name in sumo_outputs}
+        try:
+            return _run_claimed(run, scenario, out_dir, seed, wall0, gui, screenshots, fmt, partial)
+        finally:  # SUMO's outputs of a run that did not end are never left looking whole
+            for tmp in partial.values():
+                with contextlib.suppress(OSError):
+                    tmp.unlink(missing_ok=True)
 
 
 def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0: float,
-                 gui: bool, screenshots: Path | None) -> RunResult:
+                 gui: bool, screenshots: Path | None, fmt: str,
+                 partial: dict[str, Path]) -> RunResult:
     for name in _OUTPUT_FILES + ("sumo.log", "predictions.npz"):
         check_kind(out_dir / name, True, "the run", "remove it, or choose another --out")
     run.out_dir = out_dir
@@ -563,15 +583,20 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     # directory it holds, so that SUMO finds a regular file of the run's own there
     with open_for_writing(out_dir / "sumo.log"):
         pass
+    # SUMO's own outputs likewise, under temporary names until SUMO has closed them whole
+    for tmp in partial.values():
+        with open_for_writing(tmp):
+            pass
+    options = {**run.sumo_options, **output_options(partial)}
     trace_columns = None
     if gui:
         check_display()
         options, follow = gui_options(scenario, out_dir)
-        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", options,
                            backend="traci", gui_options=options, scenario=scenario)
         run.view = LiveView(sumo, run.ego_id, follow, scenario.net_boundary, screenshots)
     else:
-        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", options,
                            scenario=scenario)
     started = False
     try:
@@ -585,25 +610,29 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
         if run.rows and not isinstance(exc, UserError):
             trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
             with contextlib.suppress(OutputError):  # the failure itself is what to report
-                write_csv_atomic(out_dir / "trace.incomplete.csv", run.rows, trace_columns)
+                write_table_atomic(out_dir / "trace.incomplete", run.rows, trace_columns, fmt)
         if started and isinstance(exc, (UserError, SimulationError)):
             sumo.close()  # SUMO writes its log as it closes: an input it dropped is the cause
             sumo.check_dropped_input()
         if isinstance(exc, SimulationError):
-            raise SimulationError(f"{exc} (rows so far kept in {out_dir / 'trace.incomplete.csv'})"
+            raise SimulationError(f"{exc} (rows so far kept in "
+                                  f"{out_dir / table_name('trace.incomplete', fmt)})"
                                   if run.rows else str(exc)) from None
         raise
     finally:
         sumo.close()
     sumo.check_dropped_input()
     try:
+        for name, tmp in partial.items():  # SUMO closed them whole
+            publish(tmp, out_dir / SUMO_OUTPUTS[name])
         run.controller.finish(out_dir)
         trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
-        trace_path = write_csv_atomic(out_dir / "trace.csv", run.rows, trace_columns)
+        trace_path = write_table_atomic(out_dir / "trace", run.rows, trace_columns, fmt)
         summary = run.summary(_time.perf_counter() - wall0)
-        summary_path = write_csv_atomic(out_dir / "summary.csv", [summary],
-                                        SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
+        summary_path = write_table_atomic(out_dir / "summary", [summary],
+                                          SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS, fmt)
     except OutputError as exc:  # the simulation ran: its results could not be kept (exit 3)
-        raise SimulationError(f"{exc} (the run finished, but no summary.csv was written)") from None
+        raise SimulationError(f"{exc} (the run finished, but no {table_name('summary', fmt)} "
+                              f"was written)") from None
     return RunResult(summary=summary, trace_path=trace_path, summary_path=summary_path,
                      scenario=scenario)

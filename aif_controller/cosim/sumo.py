@@ -55,6 +55,16 @@ COLLISION_OPTIONS: dict[str, str] = {
     "collision.check-junctions": "true",
     "time-to-teleport": "-1",
 }
+#: ``--sumo-output``: SUMO's own outputs a run may ask for (docs/outputs.md, SUMO's own outputs)
+#: -> the options that make SUMO write one into the path given. SSM: a device on every vehicle,
+#: the ego included, logging the conflicts by time to collision, deceleration rate to avoid a
+#: crash and post-encroachment time at SUMO's default thresholds (3 s, 3 m/s², 2 s)
+SUMO_OUTPUT_OPTIONS: dict[str, tuple[tuple[str, str | None], ...]] = {
+    "fcd": (("fcd-output", None),),
+    "ssm": (("device.ssm.probability", "1"), ("device.ssm.measures", "TTC DRAC PET"),
+            ("device.ssm.file", None)),
+    "tripinfo": (("tripinfo-output", None),),
+}
 FAULT_ENV = "AIF_SUMO_FAULT_AT_STEP"
 STAGING_PREFIX = "aif-sumo-input-"  # the checked copy SUMO loads (inputs.held_directory)
 SUMO_ERRORS = (libsumo.TraCIException, libsumo.FatalTraCIError)
@@ -155,6 +165,16 @@ def front_to_centre(x, y, angle_deg, length):
     """SUMO front bumper (m) and navigational angle (deg) -> footprint centre (m), heading (rad)."""
     theta = float(wrap_angle(math.radians(90.0 - angle_deg)))
     return x - 0.5 * length * math.cos(theta), y - 0.5 * length * math.sin(theta), theta
+
+
+def output_options(paths: dict[str, Path]) -> dict[str, str]:
+    """The SUMO options that make SUMO write each of its outputs ``name -> path``
+    (:data:`SUMO_OUTPUT_OPTIONS`)."""
+    options: dict[str, str] = {}
+    for name, path in paths.items():
+        for option, value in SUMO_OUTPUT_OPTIONS[name]:
+            options[option] = str(path) if value is None else value
+    return options
 
 
 def centre_to_front(x, y, theta, length):
