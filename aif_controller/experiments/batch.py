@@ -73,11 +73,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..cosim.outputs import (KIND_FILE, OutputError, claim_directory, claim_kind, make_directory,
-                              run_id, write_atomic)
+from ..cosim.outputs import (KIND_FILE, SUMO_OUTPUTS, OutputError, check_format, claim_directory,
+                              claim_kind, make_directory, parse_sumo_outputs, run_id,
+                              table_csv_bytes, table_name, write_atomic)
 from ..errors import SimulationError, UserError
-from ..options import (add_controller_option, add_ego_option, add_max_sim_time_option, add_set_option,
-                       overrides_from_args)
+from ..options import (add_controller_option, add_ego_option, add_max_sim_time_option,
+                       add_output_options, add_set_option, overrides_from_args)
 
 RUNS_DIR = "runs"
 ERROR_FILE = "error.txt"
@@ -90,8 +91,8 @@ EXECUTORS = ("local", "dask")
 #: ``--runs 1000000000`` is refused at once instead of planning for minutes (README, "Bounds")
 MAX_RUNS = 10_000
 MAX_PLANNED_RUNS = 100_000
-# files of a run directory the dask path copies back from the worker; summary.csv goes last
-_RUN_FILES = ("trace.csv", "trace.incomplete.csv", "sumo.log", "predictions.npz")
+#: the settings of a batch's outputs where ``batch.json`` has none (written before they existed)
+OUTPUT_DEFAULTS = {"format": "csv", "sumo_output": []}
 
 
 @dataclass(frozen=True)
@@ -107,10 +108,26 @@ class RunSpec:
     ego: str | None
     overrides: tuple[tuple[str, str, str], ...]
     max_sim_time: float | None = None  # run --max-sim-time; None: the run's default
+    fmt: str = "csv"  # run --format
+    sumo_outputs: tuple[str, ...] = ()  # run --sumo-output
 
     @property
     def run_id(self) -> str:
         return run_id(self.scenario, self.variant, self.seed)
+
+    @property
+    def trace_file(self) -> str:
+        return table_name("trace", self.fmt)
+
+    @property
+    def summary_file(self) -> str:
+        return table_name("summary", self.fmt)
+
+    @property
+    def run_files(self) -> tuple[str, ...]:
+        """The files of the run directory but its summary (which the dask path copies last)."""
+        return ((self.trace_file, table_name("trace.incomplete", self.fmt), "sumo.log", PREDICTIONS)
+                + tuple(SUMO_OUTPUTS[n] for n in self.sumo_outputs))
 
 
 # ---------------------------------------------------------------------------------------- runs
@@ -123,9 +140,13 @@ def scenario_key(sumocfg: Path) -> tuple[str, str]:
 
 def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: str | None,
               overrides: Sequence[tuple[str, str, str]],
-              max_sim_time: float | None = None) -> list[RunSpec]:
-    """Every run of the batch, in order scenario (as given), seed."""
+              max_sim_time: float | None = None, fmt: str = "csv",
+              sumo_outputs: Sequence[str] = ()) -> list[RunSpec]:
+    """Every run of the batch, in order scenario (as given), seed; ``fmt``, ``sumo_outputs``:
+    the files each run writes (``run --format``, ``--sumo-output``)."""
     check_runs(runs, "scenario")
+    check_format(fmt)
+    sumo_outputs = parse_sumo_outputs(sumo_outputs)
     if not scenarios:
         raise UserError("batch: name at least one SCENARIO.sumocfg")
     check_planned(len(scenarios) * runs, f"{len(scenarios)} scenarios x --runs {runs}")
@@ -143,7 +164,8 @@ def plan_runs(scenarios: Sequence, runs: int, out: Path, controller: str, ego: s
         for seed in range(runs):
             run_dir = Path(out).resolve() / RUNS_DIR / key[0] / key[1] / f"seed{seed}"
             specs.append(RunSpec(str(cfg), key[0], key[1], seed, str(run_dir), controller, ego,
-                                 tuple(tuple(o) for o in overrides), max_sim_time))
+                                 tuple(tuple(o) for o in overrides), max_sim_time, fmt,
+                                 sumo_outputs))
     return specs
 
 
@@ -210,30 +232,32 @@ def _check_files(spec: RunSpec, files: dict[str, bytes] | None = None) -> tuple[
     """``(reason, record)``: why the run's trace and summary cannot be trusted (None: they can),
     and what :func:`record_completion` writes: their checksums and the number of trace rows.
 
-    ``files``: the bytes of ``summary.csv`` and ``trace.csv`` if the caller has read them; each
-    file missing from it is read here (and added to it)."""
+    ``files``: the bytes of the summary and trace files (``spec.summary_file``,
+    ``spec.trace_file``) if the caller has read them; each file missing from it is read here (and
+    added to it). A Parquet file is checked as the CSV of its rows (:func:`_table_text`)."""
     from ..cosim.outputs import SUMMARY_COLUMNS, TRACE_COLUMNS
 
     run_dir = Path(spec.run_dir)
     files = {} if files is None else files
+    summary_file, trace_file = spec.summary_file, spec.trace_file
     try:
-        header, rows = _parse_rows(_file_bytes(run_dir, "summary.csv", files))
+        header, rows = _parse_rows(_table_text(run_dir, summary_file, files))
         missing = [c for c in SUMMARY_COLUMNS if c not in header]
         if missing or len(rows) != 1:
-            return f"summary.csv has {len(rows)} rows, missing columns {missing}", {}
+            return f"{summary_file} has {len(rows)} rows, missing columns {missing}", {}
         if rows[0].get("run_id") != spec.run_id or any(rows[0].get(c) in (None, "") for c in
                                                          ("outcome", "n_steps", "end_reason")):
-            return "summary.csv is incomplete", {}
+            return f"{summary_file} is incomplete", {}
         n_steps = int(rows[0]["n_steps"])
-        t_header, t_rows = _parse_rows(_file_bytes(run_dir, "trace.csv", files))
+        t_header, t_rows = _parse_rows(_table_text(run_dir, trace_file, files))
         if [c for c in TRACE_COLUMNS if c not in t_header] or len(t_rows) != n_steps:
-            return f"trace.csv has {len(t_rows)} rows for n_steps {n_steps} or lacks columns", {}
+            return f"{trace_file} has {len(t_rows)} rows for n_steps {n_steps} or lacks columns", {}
         if any(len(r) != len(t_header) or None in r.values() for r in t_rows):
-            return "trace.csv has rows of the wrong length", {}
+            return f"{trace_file} has rows of the wrong length", {}
     except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
         return f"unreadable files ({type(exc).__name__})", {}
-    record = {"trace.csv": _sha256(files["trace.csv"]),
-              "summary.csv": _sha256(files["summary.csv"]), "n_steps": n_steps}
+    record = {trace_file: _sha256(files[trace_file]),
+              summary_file: _sha256(files[summary_file]), "n_steps": n_steps}
     try:
         record[PREDICTIONS] = _sha256(_file_bytes(run_dir, PREDICTIONS, files))
     except FileNotFoundError:
@@ -249,6 +273,12 @@ def _file_bytes(run_dir: Path, name: str, files: dict[str, bytes]) -> bytes:
     return files[name]
 
 
+def _table_text(run_dir: Path, name: str, files: dict[str, bytes]) -> bytes:
+    """The CSV text of the run's table file ``name``, whichever its format
+    (:func:`~aif_controller.cosim.outputs.table_csv_bytes`); its bytes as read kept in ``files``."""
+    return table_csv_bytes(run_dir / name, _file_bytes(run_dir, name, files))
+
+
 def record_completion(spec: RunSpec) -> str | None:
     """Check the files of a run that just ended and record their checksums in ``complete.json``.
 
@@ -261,8 +291,9 @@ def record_completion(spec: RunSpec) -> str | None:
 
 
 def verify_run(spec: RunSpec, files: dict[str, bytes] | None = None) -> str | None:
-    """Why the run's files cannot be trusted, or None: ``summary.csv`` with the summary columns,
-    one row of this run; ``trace.csv`` with the trace columns and ``n_steps`` rows; both with the
+    """Why the run's files cannot be trusted, or None: its summary (``summary.csv`` or
+    ``summary.parquet``, ``spec.fmt``) with the summary columns, one row of this run; its trace
+    with the trace columns and ``n_steps`` rows; both with the
     SHA-256 checksums recorded in ``complete.json`` when the run ended, and ``predictions.npz``
     with its checksum where the run wrote one.
 
@@ -270,11 +301,11 @@ def verify_run(spec: RunSpec, files: dict[str, bytes] | None = None) -> str | No
     that goes on to use them."""
     run_dir = Path(spec.run_dir)
     files = {} if files is None else files
-    if not (run_dir / "summary.csv").is_file():
+    if not (run_dir / spec.summary_file).is_file():
         return "not finished"
     try:
         recorded = json.loads((run_dir / COMPLETE_FILE).read_text(encoding="utf-8"))
-        for name in ("trace.csv", "summary.csv", PREDICTIONS):
+        for name in (spec.trace_file, spec.summary_file, PREDICTIONS):
             if name not in recorded and name == PREDICTIONS:
                 if (run_dir / name).exists():
                     return f"{name} is not the run's"
@@ -291,9 +322,9 @@ def verify_run(spec: RunSpec, files: dict[str, bytes] | None = None) -> str | No
 def discard_damaged(spec: RunSpec) -> bool:
     """Remove the result files of a run whose files fail :func:`verify_run` (it then runs again)."""
     run_dir = Path(spec.run_dir)
-    if not (run_dir / "summary.csv").exists() or verify_run(spec) is None:
+    if not (run_dir / spec.summary_file).exists() or verify_run(spec) is None:
         return False
-    for name in ("summary.csv", COMPLETE_FILE):
+    for name in (spec.summary_file, COMPLETE_FILE):
         (run_dir / name).unlink(missing_ok=True)
     return True
 
@@ -326,7 +357,8 @@ def execute_run(spec: RunSpec) -> dict:
             (run_dir / name).unlink(missing_ok=True)
         result = run_scenario(Path(spec.sumocfg), run_dir, seed=spec.seed, ego=spec.ego,
                               controller=spec.controller, overrides=spec.overrides,
-                              max_sim_time=spec.max_sim_time)
+                              max_sim_time=spec.max_sim_time, fmt=spec.fmt,
+                              sumo_outputs=spec.sumo_outputs)
     except (UserError, SimulationError) as exc:
         message = _one_line(exc)
     except Exception as exc:  # a bug or an unexpected SUMO error: keep the batch going
@@ -340,7 +372,7 @@ def execute_run(spec: RunSpec) -> dict:
             return {"run_id": spec.run_id, "ok": True, "error": None,
                     "outcome": result.summary.get("outcome")}
         try:
-            (run_dir / "summary.csv").unlink(missing_ok=True)
+            (run_dir / spec.summary_file).unlink(missing_ok=True)
         except OSError:
             pass
         message = f"the run's files fail their check: {damaged}"
@@ -364,17 +396,20 @@ def run_cli_subprocess(spec: RunSpec) -> dict:
         cmd += ["--ego", spec.ego]
     for name, value, _source in spec.overrides:
         cmd += ["--set", f"{name}={value}"]
+    cmd += ["--format", spec.fmt]
+    if spec.sumo_outputs:
+        cmd += ["--sumo-output", ",".join(spec.sumo_outputs)]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(_package_root()), env.get("PYTHONPATH")) if p)
     with tempfile.TemporaryDirectory(prefix="aif-run-") as tmp:
         proc = subprocess.run(cmd + ["--out", tmp], capture_output=True, text=True, env=env)
         files = {}
-        for name in _RUN_FILES + ("summary.csv",):
+        for name in spec.run_files + (spec.summary_file,):
             path = Path(tmp) / name
             if path.is_file():
                 files[name] = path.read_bytes()
     error = None
-    if proc.returncode != 0 or "summary.csv" not in files:
+    if proc.returncode != 0 or spec.summary_file not in files:
         lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
         errors = [ln for ln in lines if ln.startswith("aif-sumo: error: ")]
         if errors:
@@ -387,28 +422,28 @@ def run_cli_subprocess(spec: RunSpec) -> dict:
             error = f"the run's process exited with code {proc.returncode}"
             if lines:
                 error += f": {lines[-1]}"
-        files.pop("summary.csv", None)
+        files.pop(spec.summary_file, None)
     return {"run_id": spec.run_id, "ok": error is None, "error": error, "files": files}
 
 
 def store_files(spec: RunSpec, result: dict) -> dict:
-    """Write the files a dask task returned into the run directory (summary.csv last)."""
+    """Write the files a dask task returned into the run directory (the summary last)."""
     run_dir = Path(spec.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("summary.csv", ERROR_FILE, COMPLETE_FILE) + _RUN_FILES:
+    for name in (spec.summary_file, ERROR_FILE, COMPLETE_FILE) + spec.run_files:
         (run_dir / name).unlink(missing_ok=True)
     files = result.get("files", {})
-    for name in _RUN_FILES:
+    for name in spec.run_files:
         if name in files:
             write_atomic(run_dir / name, files[name])
     error = result["error"]
     if result["ok"]:
-        write_atomic(run_dir / "summary.csv", files["summary.csv"])
+        write_atomic(run_dir / spec.summary_file, files[spec.summary_file])
         damaged = record_completion(spec)
         if damaged is None:
-            outcome = read_rows(run_dir / "summary.csv")[1][0].get("outcome")
+            outcome = read_rows(run_dir / spec.summary_file)[1][0].get("outcome")
         else:
-            (run_dir / "summary.csv").unlink(missing_ok=True)
+            (run_dir / spec.summary_file).unlink(missing_ok=True)
             error = f"the run's files fail their check: {damaged}"
     if error is not None:
         _record_error(spec, error)
@@ -419,8 +454,8 @@ def store_files(spec: RunSpec, result: dict) -> dict:
 # ---------------------------------------------------------------------------------- aggregates
 
 def read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
-    """Header and rows of a CSV file, every value kept as its text."""
-    return _parse_rows(Path(path).read_bytes())
+    """Header and rows of a CSV or Parquet file, every value kept as its CSV text."""
+    return _parse_rows(table_csv_bytes(path))
 
 
 def _parse_rows(data: bytes) -> tuple[list[str], list[dict[str, str]]]:
@@ -440,12 +475,12 @@ def csv_bytes(columns: Sequence[str], rows: Iterable[dict[str, str]]) -> bytes:
 
 
 def summary_row(spec: RunSpec) -> dict[str, str] | None:
-    """The aggregate summary row of a run: its summary.csv, an error row, or None (not run yet)."""
+    """The aggregate summary row of a run: its summary, an error row, or None (not run yet)."""
     run_dir = Path(spec.run_dir)
-    path = run_dir / "summary.csv"
+    path = run_dir / spec.summary_file
     files: dict[str, bytes] = {}
     if path.is_file() and verify_run(spec, files) is None:
-        header, rows = _parse_rows(files["summary.csv"])
+        header, rows = _parse_rows(_table_text(run_dir, spec.summary_file, files))
         if rows:
             return {**rows[0], "error": ""}
     error = run_dir / ERROR_FILE
@@ -477,7 +512,7 @@ def write_traces(out: Path, specs: Sequence[RunSpec]) -> Path:
     for spec in specs:
         files: dict[str, bytes] = {}
         if verify_run(spec, files) is None:
-            data = files["trace.csv"]
+            data = _table_text(Path(spec.run_dir), spec.trace_file, files)
             headers.append(next(csv.reader(io.StringIO(data.decode("utf-8"), newline="")), []))
             parts.append(data)
     columns = column_order(headers, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
@@ -520,7 +555,7 @@ def check_layout(out: Path, specs: Sequence[RunSpec]) -> None:
                 checked.add(d)
                 check_kind(d, False, "the batch", fix)
         if run_dir.is_dir():
-            for name in _RUN_FILES + ("summary.csv", ERROR_FILE, COMPLETE_FILE, LOCK_FILE):
+            for name in spec.run_files + (spec.summary_file, ERROR_FILE, COMPLETE_FILE, LOCK_FILE):
                 check_kind(run_dir / name, True, "the batch", fix)
 
 
@@ -538,6 +573,9 @@ def check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str |
     claim_kind(out, kind or ("reproduction" if "paper" in (extra or {}) else "batch"))
     state = {"controller": controller, "ego": ego,
              "overrides": [[name, value] for name, value, _ in overrides], **(extra or {})}
+    if specs:  # the files the runs write; recorded where they differ from the defaults
+        outputs = {"format": specs[0].fmt, "sumo_output": list(specs[0].sumo_outputs)}
+        state.update({k: v for k, v in outputs.items() if v != OUTPUT_DEFAULTS[k]})
     path = Path(out) / STATE_FILE
     old_scenarios: dict[str, str] = {}
     if path.is_file():
@@ -546,10 +584,13 @@ def check_state(out: Path, specs: Sequence[RunSpec], controller: str, ego: str |
         except (OSError, ValueError):
             old = {}
         old_scenarios = old.get("scenarios", {})
-        previous = {k: old.get(k) for k in state}
-        if old and previous != state:
-            raise UserError(f"{out}: holds runs made with {previous}, not {state}; resuming would mix "
-                            f"them. Use another --out directory, or delete {out} to start again")
+        wanted = {**OUTPUT_DEFAULTS, **state} if specs else state
+        previous = {k: old.get(k, OUTPUT_DEFAULTS.get(k)) for k in wanted}
+        if old and previous != wanted:
+            shown = [k for k in wanted if k in state or previous[k] != wanted[k]]
+            raise UserError(f"{out}: holds runs made with {({k: previous[k] for k in shown})}, not "
+                            f"{({k: wanted[k] for k in shown})}; resuming would mix them. Use "
+                            f"another --out directory, or delete {out} to start again")
     scenarios = dict(old_scenarios)
     scenarios.update({f"{s.scenario}/{s.variant}": s.sumocfg for s in specs})
     state["scenarios"] = scenarios
@@ -783,7 +824,8 @@ def _run_dask(todo: list[RunSpec], scheduler: str | None, client, on_done) -> No
 def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = "active_inference",
               overrides: Sequence[tuple[str, str, str]] = (), executor: str = "local",
               scheduler: str | None = None, client=None, ego: str | None = None,
-              progress: bool = True, kind: str = "batch", max_sim_time: float | None = None):
+              progress: bool = True, kind: str = "batch", max_sim_time: float | None = None,
+              fmt: str = "csv", sumo_outputs: Sequence[str] = ()):
     """Run seeds ``0 .. runs-1`` of every scenario; return the aggregated summary (DataFrame).
 
     ``scenarios``: paths of ``.sumocfg`` files. ``jobs``: simulations at a time (local executor).
@@ -793,12 +835,14 @@ def run_batch(scenarios: Sequence, runs: int, jobs: int, out, controller: str = 
     Writes ``out/summary.csv`` and ``out/traces.csv``, also when interrupted. ``kind``: what
     ``out`` is recorded as holding (:func:`check_state`; ``reproduction`` for a reproduction).
     ``max_sim_time``: each run's bound on simulated time (s; ``run --max-sim-time``), checked
-    against every scenario before any run starts.
+    against every scenario before any run starts. ``fmt``, ``sumo_outputs``: the files each run
+    writes (``run --format``, ``--sumo-output``); the aggregates are CSV whatever ``fmt``.
     """
     check_run_settings(controller, jobs, executor, scenarios)
     out = Path(out)
     overrides = tuple(tuple(o) for o in overrides)
-    specs = plan_runs(scenarios, runs, out, controller, ego, overrides, max_sim_time)
+    specs = plan_runs(scenarios, runs, out, controller, ego, overrides, max_sim_time, fmt,
+                      sumo_outputs)
     prepare_directory(out, specs, scenarios, controller, ego, overrides, kind,
                       max_sim_time=max_sim_time)
     return execute_specs(specs, out, jobs, executor=executor, scheduler=scheduler, client=client,
@@ -928,6 +972,7 @@ def add_run_options(p) -> None:
     add_ego_option(p)
     add_set_option(p, every_run=True)
     add_max_sim_time_option(p, every_run=True)
+    add_output_options(p, every_run=True)
     p.add_argument("--save-predictions", action="store_true",
                    help="each run also writes predictions.npz (the planned ego path and the "
                         "particle predictions; for the trajectory figures)")
@@ -961,7 +1006,8 @@ def _cmd_batch(args) -> int:
     summary = run_batch(args.scenarios, args.runs, args.jobs, args.out, controller=args.controller,
                         overrides=overrides_from_args(args), executor=args.executor,
                         scheduler=args.scheduler, ego=args.ego, progress=not args.no_progress,
-                        max_sim_time=args.max_sim_time)
+                        max_sim_time=args.max_sim_time, fmt=args.table_format,
+                        sumo_outputs=args.sumo_output)
     out = Path(args.out)
     print(summary_line(summary))
     print(f"summary: {out / 'summary.csv'}")

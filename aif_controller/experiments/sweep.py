@@ -449,10 +449,17 @@ def remove_stale_scratch() -> list[Path]:
 
 def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: str = "active_inference",
               overrides=(), executor: str = "local", scheduler: str | None = None, client=None,
-              ego: str | None = None, progress: bool = True, max_sim_time: float | None = None):
-    """Run the sweep (see the module docstring); return the per-point summary (DataFrame)."""
+              ego: str | None = None, progress: bool = True, max_sim_time: float | None = None,
+              fmt: str = "csv", sumo_outputs=()):
+    """Run the sweep (see the module docstring); return the per-point summary (DataFrame).
+    ``fmt``, ``sumo_outputs``: the files each run writes (``run --format``, ``--sumo-output``)."""
+    from dataclasses import replace
+
+    from ..cosim.outputs import check_format, parse_sumo_outputs
     from ..model.params import describe_parameters
 
+    check_format(fmt)
+    sumo_outputs = parse_sumo_outputs(sumo_outputs)
     check_run_settings(controller, jobs, executor, [sumocfg])
     model_names = {name for name, _, _ in describe_parameters()}
     varied = [parse_vary(text, model_names) for text in vary]
@@ -460,6 +467,7 @@ def run_sweep(sumocfg, vary: list[str], runs: int, jobs: int, out, controller: s
     overrides = tuple(tuple(o) for o in overrides)
     files, points, specs = plan_sweep(sumocfg, varied, runs, out, controller, ego, overrides,
                                       max_sim_time)
+    specs = [replace(s, fmt=fmt, sumo_outputs=sumo_outputs) for s in specs]
     grid = {"sweep": {"scenario": str(Path(sumocfg).resolve()), "runs": runs,
                       "vary": [[v.name, list(v.values)] for v in varied]}}
     check_tree(out, [Path(p.sumocfg) for p in points])
@@ -554,7 +562,7 @@ def write_sweep_tables(out: Path, points: list[GridPoint], specs: list[RunSpec],
                 continue
             rows.append({"point": point.name, **values, **row})
             if is_finished(spec):
-                visited = _labels_visited(Path(spec.run_dir) / "trace.csv")
+                visited = _labels_visited(Path(spec.run_dir) / spec.trace_file)
                 labels += sorted((visited or set()) - set(labels))
                 finished.append((row, visited))
             else:
@@ -718,7 +726,8 @@ def _cmd_sweep(args) -> int:
     summary = run_sweep(args.scenario, args.vary, args.runs, args.jobs, args.out,
                         controller=args.controller, overrides=overrides_from_args(args),
                         executor=args.executor, scheduler=args.scheduler, ego=args.ego,
-                        progress=not args.no_progress, max_sim_time=args.max_sim_time)
+                        progress=not args.no_progress, max_sim_time=args.max_sim_time,
+                        fmt=args.table_format, sumo_outputs=args.sumo_output)
     out = Path(args.out)
     cols = ["point", "runs", "errors", "collision_rate", "mean_max_arousal", "mean_min_valence"]
     print(summary[cols].to_string(index=False))
