@@ -8,7 +8,11 @@ directory layout; the command tails of batch and sweep are still their own.
 A batch is every scenario (``.sumocfg``) crossed with the seeds ``0 .. runs-1``. Each run writes to
 its own directory ``OUT/runs/<scenario>/<variant>/seed<N>/`` (``<scenario>`` is the sumocfg's
 directory name, ``<variant>`` its stem, as in the trace's ``scenario`` and ``variant`` columns):
-``trace.csv``, ``summary.csv``, ``sumo.log`` and, with ``save_predictions``, ``predictions.npz``.
+``trace.csv``, ``summary.csv``, ``sumo.log`` and, with ``save_predictions``, ``predictions.npz``
+(``trace.parquet`` and ``summary.parquet`` with ``fmt="parquet"``, and SUMO's outputs the runs
+ask for: ``docs/outputs.md``, Parquet and SUMO's own outputs). Below, ``trace.csv`` and
+``summary.csv`` stand for the run's files in either format (``RunSpec.trace_file``,
+``RunSpec.summary_file``); the aggregates are CSV.
 
 Finished, failed, resumed
     A run is *finished* when its files pass :func:`verify_run`: ``summary.csv`` with the summary
