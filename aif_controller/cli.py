@@ -1,7 +1,8 @@
 """The ``aif-sumo`` command.
 
     aif-sumo run SCENARIO.sumocfg --out DIR [--seed N] [--ego ID] [--controller NAME] [--set k=v ...]
-                 [--gui] [--gui-screenshots DIR] [--format csv|parquet] [--sumo-output fcd,ssm,tripinfo]
+                 [--gui] [--gui-screenshots DIR] [--format csv|parquet]
+                 [--sumo-output fcd,ssm,tripinfo]
     aif-sumo check SCENARIO.sumocfg [--ego ID] [--set k=v ...]
     aif-sumo params
     aif-sumo batch | sweep | plot | reproduce   (aif_controller.experiments.commands)
