@@ -62,6 +62,11 @@ def test_parquet_of_rows_reads_back_as_their_csv_bytes():
     assert table.column("maybe").null_count == sum(k % 3 != 2 for k in range(len(rows)))
     assert table.column("text").null_count == sum(k % 6 in (3, 4) for k in range(len(rows)))
     assert table.column("empty").null_count == len(rows)
+    # the numbers are the CSV's, not closer ones: pandas reads the same floats from both
+    text = pd.read_csv(io.BytesIO(csv_bytes(rows, columns)), float_precision="round_trip")
+    for column in ("time", "maybe", "int_or_float"):
+        pd.testing.assert_series_equal(table.column(column).to_pandas(), text[column],
+                                       check_names=False, check_exact=True)
 
 
 def test_a_csv_file_is_read_as_its_bytes(tmp_path):
@@ -74,7 +79,8 @@ def compare_frames(parquet: Path, csv: Path):
     """The Parquet file read by pandas equals the CSV file read by pandas, dtype for dtype; a
     bool column (the CSV writes 1 and 0) equals the CSV's integers, and a float column that
     pandas took for integers (every value whole) its values."""
-    got, want = pd.read_parquet(parquet), pd.read_csv(csv, low_memory=False)
+    got = pd.read_parquet(parquet)
+    want = pd.read_csv(csv, low_memory=False, float_precision="round_trip")
     assert list(got.columns) == list(want.columns)
     types = {f.name: f.type for f in pq.read_schema(parquet)}
     for column in want.columns:
@@ -86,7 +92,7 @@ def compare_frames(parquet: Path, csv: Path):
             assert pd.api.types.is_string_dtype(g), column
         elif types[column] == pa.float64() and w.dtype == np.int64:
             w = w.astype(np.float64)  # whole numbers only (a heading of 0): pandas guesses ints
-        pd.testing.assert_series_equal(g, w, obj=column)
+        pd.testing.assert_series_equal(g, w, obj=column, check_exact=True)
 
 
 @pytest.mark.parametrize("controller", ["active_inference", "constant"])
