@@ -63,7 +63,7 @@ def test_parquet_of_rows_reads_back_as_their_csv_bytes():
     assert table.column("text").null_count == sum(k % 6 in (3, 4) for k in range(len(rows)))
     assert table.column("empty").null_count == len(rows)
     # the numbers are the CSV's, not closer ones: pandas reads the same floats from both
-    text = pd.read_csv(io.BytesIO(csv_bytes(rows, columns)), float_precision="round_trip")
+    text = pd.read_csv(io.BytesIO(csv_bytes(rows, columns)))
     for column in ("time", "maybe", "int_or_float"):
         pd.testing.assert_series_equal(table.column(column).to_pandas(), text[column],
                                        check_names=False, check_exact=True)
@@ -80,7 +80,7 @@ def compare_frames(parquet: Path, csv: Path):
     bool column (the CSV writes 1 and 0) equals the CSV's integers, and a float column that
     pandas took for integers (every value whole) its values."""
     got = pd.read_parquet(parquet)
-    want = pd.read_csv(csv, low_memory=False, float_precision="round_trip")
+    want = pd.read_csv(csv, low_memory=False)
     assert list(got.columns) == list(want.columns)
     types = {f.name: f.type for f in pq.read_schema(parquet)}
     for column in want.columns:
