@@ -587,16 +587,16 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     for tmp in partial.values():
         with open_for_writing(tmp):
             pass
-    options = {**run.sumo_options, **output_options(partial)}
+    sumo_options = {**run.sumo_options, **output_options(partial)}
     trace_columns = None
     if gui:
         check_display()
         options, follow = gui_options(scenario, out_dir)
-        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", options,
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", sumo_options,
                            backend="traci", gui_options=options, scenario=scenario)
         run.view = LiveView(sumo, run.ego_id, follow, scenario.net_boundary, screenshots)
     else:
-        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", options,
+        sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", sumo_options,
                            scenario=scenario)
     started = False
     try:
