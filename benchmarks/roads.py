@@ -32,7 +32,9 @@ outside its route's lanes; whether the ego reached its route's end, among all ru
 those whose route fits; real-time factor. Against human drivers (``docs/roads.md``, Human
 anchors): the free-flow speed over the speed limit on straight and curved stretches, the time
 gap in steady following, the longitudinal acceleration's percentiles, and the post-encroachment
-time of the ego's junction crossings with the trace's other vehicle.
+time of the ego's junction crossings with the trace's other vehicle. The emotion's label
+stability (``docs/emotion.md``, Label stability): the median over runs of the label's changes
+per simulated minute, and the commonest label of the steps the ego stands at a red light.
 
 The ego's route is one a driver can finish within ``--duration``: the first of 20 random trips
 whose expected driving time, twice its free-flow time (every edge at its speed limit) plus 30 s
@@ -60,6 +62,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from aif_controller.experiments.findings import label_changes  # noqa: E402
 from aif_controller.model.kinematics import EGO_LIMITS  # noqa: E402
 from aif_controller.model.road import Road  # noqa: E402
 
@@ -411,12 +414,15 @@ class Result:
     accel_p95: float = math.nan
     pet_n: int = 0  # junction crossings with a post-encroachment time
     pet_min: float = math.nan  # the smallest (s)
+    label_changes: float = math.nan  # changes of the circumplex label (docs/emotion.md)
+    label_changes_per_min: float = math.nan  # the same per simulated minute
     accels: tuple = ()  # (not in runs.csv) the accelerations, pooled by the table
     pets: tuple = ()  # (not in runs.csv) the post-encroachment times (s)
+    red_labels: tuple = ()  # (not in runs.csv) the label at each step standing at a red light
 
 
 #: Result fields kept out of runs.csv (arrays, pooled over a net's runs by the table)
-POOLED = ("accels", "pets")
+POOLED = ("accels", "pets", "red_labels")
 
 
 def spells(flag: np.ndarray) -> list[tuple[int, int]]:
@@ -697,6 +703,12 @@ def evaluate(net_name: str, net: Path, seed: int, run_dir: Path, depart: float) 
         if t[last] - t[first] > STAND_TIME:
             res.standstill = True
     res.junction_stops = len(spells(standing & in_junction))
+    # the label's stability: its changes over the run, and what it is while the ego waits at a red
+    if planned:
+        res.label_changes, res.label_changes_per_min = label_changes(
+            [r.get("emotion", "") for r in planned], [float(r["time"]) for r in planned])
+    res.red_labels = tuple(r["emotion"] for k, r in enumerate(rows)
+                           if standing[k] and r.get("rule", "") == "red" and r.get("emotion", ""))
     res.pets = tuple(float(p) for p in post_encroachment(t, x, y, v, in_junction, oid, ox, oy, ov))
     res.pet_n = len(res.pets)
     res.pet_min = float(min(res.pets)) if res.pets else math.nan
@@ -733,7 +745,7 @@ COLUMNS = ("net", "runs", "failed", "collisions", "ego at fault", "hit by others
            "arrived / fits", "off-road (s)", "outside its lanes (s)", "mean v / v_des",
            f"over {TYRE_GRIP:g} m/s² lateral", "max lateral (m/s²)", "free v / limit, straight", "free v / limit, curved",
            "time gap (s)", "accel p5 / p50 / p95 (m/s²)", "PET n", "PET min / median (s)",
-           "real-time factor")
+           "label changes / min", "label at a red light", "real-time factor")
 
 
 def _weighted(pairs) -> str:
@@ -741,6 +753,19 @@ def _weighted(pairs) -> str:
     pairs = [(val, w) for val, w in pairs if w > 0 and not math.isnan(val)]
     total = sum(w for _, w in pairs)
     return f"{sum(val * w for val, w in pairs) / total:.2f} ({total:.0f} s)" if total else ""
+
+
+def _median_of(values) -> str:
+    values = [v for v in values if not math.isnan(v)]
+    return f"{np.median(values):.1f}" if values else ""
+
+
+def _commonest(labels) -> str:
+    """'label share (steps)': the most common of ``labels``; '' without any."""
+    if not labels:
+        return ""
+    names, counts = np.unique(np.asarray(labels), return_counts=True)
+    return f"{names[counts.argmax()]} {counts.max() / len(labels):.0%} ({len(labels)} steps)"
 
 
 def table(results: list[Result]) -> list[dict]:
@@ -777,6 +802,8 @@ def table(results: list[Result]) -> list[dict]:
                                            if len(accels) else "",
             "PET n": len(pets),
             "PET min / median (s)": f"{pets.min():.1f} / {np.median(pets):.1f}" if len(pets) else "",
+            "label changes / min": _median_of(r.label_changes_per_min for r in ok),
+            "label at a red light": _commonest([lab for r in ok for lab in r.red_labels]),
             "real-time factor": f"{rtf:.2f}" if ok else "",
         })
     return out

@@ -2,8 +2,8 @@
 
 A paper's report is the same pipeline whichever paper it checks: the batch's finished runs
 (:func:`load_finished`), one row of measures per run (:func:`per_run`, built from the planning
-rows of its trace with :func:`plan_rows`, :func:`first`, :func:`brakes` and
-:func:`label_sequence`), the paper's findings as a table of :class:`Check` rows evaluated on
+rows of its trace with :func:`plan_rows`, :func:`first`, :func:`brakes`, :func:`label_sequence`
+and :func:`label_changes`), the paper's findings as a table of :class:`Check` rows evaluated on
 those measures (:func:`evaluate`, one :class:`Finding` each), and ``report.md`` assembled from
 the same blocks: :func:`header`, :func:`findings_section`, :func:`outcome_table`,
 :func:`label_cells`, :func:`figure_section`, written by :func:`write_markdown`.
@@ -34,6 +34,10 @@ BRAKE_ACCEL = -1.0  # m/s^2: the ego brakes at an ego_accel at or below (or belo
 MAJORITY = 0.5  # "most of" in a paper's sense: more than (or at least) half the runs
 #: the columns of the label cells (:func:`label_cells`)
 LABEL_COLUMNS = list(LABELS) + ["most common sequence"]
+#: a run's label is stable with at most this many changes (docs/emotion.md, Label stability)
+STABLE_CHANGES = 2
+#: the columns of :func:`stability_cells`
+STABILITY_COLUMNS = ["label changes", "changes / min", f"≤ {STABLE_CHANGES} changes"]
 
 
 # ------------------------------------------------------------------------------- per-run measures
@@ -72,15 +76,39 @@ def has(df, *columns: str) -> bool:
     return all(c in df.columns and df[c].notna().any() for c in columns)
 
 
-def label_sequence(rows) -> tuple[str, ...]:
-    """The circumplex labels of ``rows`` in order, consecutive repeats merged; () without any."""
-    if not has(rows, "emotion"):
-        return ()
+def merge_repeats(labels) -> tuple[str, ...]:
+    """``labels`` (an iterable of circumplex labels in time order) with consecutive repeats
+    merged; a missing label (None, NaN, "") is skipped, so a change across it counts once."""
     seq = []
-    for label in rows.emotion.dropna():
+    for label in labels:
+        if label is None or label != label or label == "":
+            continue
         if not seq or seq[-1] != label:
             seq.append(str(label))
     return tuple(seq)
+
+
+def label_sequence(rows) -> tuple[str, ...]:
+    """The circumplex labels of ``rows`` in order, consecutive repeats merged; () without any."""
+    return merge_repeats(rows.emotion) if has(rows, "emotion") else ()
+
+
+def label_changes(labels, times) -> tuple[float, float]:
+    """``(changes, changes per simulated minute)`` of one run's circumplex label
+    (``docs/emotion.md``, Label stability).
+
+    ``labels`` and ``times`` (s): the planning steps' labels and times, in time order. A change
+    is a planning step whose label differs from the last label before it (:func:`merge_repeats`);
+    the minutes are those from the first labelled step to the last. ``(NaN, NaN)`` without a
+    label; the rate is NaN for a run labelled at a single instant.
+    """
+    labels, times = list(labels), np.asarray(times, dtype=float)
+    present = np.array([not (lab is None or lab != lab or lab == "") for lab in labels], dtype=bool)
+    if not present.any():
+        return math.nan, math.nan
+    changes = len(merge_repeats(labels)) - 1
+    minutes = (times[present][-1] - times[present][0]) / 60.0
+    return float(changes), changes / minutes if minutes > 0 else math.nan
 
 
 def per_run(traces, summary, measure: Callable[..., dict]):
@@ -196,7 +224,12 @@ class Finding:
 
     @property
     def verdict(self) -> str:
-        return "n/a" if self.holds is None else ("yes" if self.holds else "**no**")
+        return verdict(self.holds)
+
+
+def verdict(holds: bool | None) -> str:
+    """A holds cell of a report: yes, **no**, or n/a where it cannot be measured (None)."""
+    return "n/a" if holds is None else ("yes" if holds else "**no**")
 
 
 def evaluate(checks: Iterable[Check], m) -> list[Finding]:
@@ -312,6 +345,17 @@ def label_cells(labels) -> list[str]:
     visits = [pct(float(labels.map(lambda seq, lab=lab: lab in seq).mean())) for lab in LABELS]
     common, count = Counter(sequence_text(seq) for seq in labels).most_common(1)[0]
     return visits + [f"{common} ({count}/{len(labels)})"]
+
+
+def stability_cells(runs) -> list[str]:
+    """The cells of :data:`STABILITY_COLUMNS` for a group of runs (measures with
+    ``label_changes`` and ``label_changes_per_min``, :func:`label_changes`): the medians over the
+    runs with a label, and the share of those with at most ``STABLE_CHANGES`` changes."""
+    if "label_changes" not in runs or not runs.label_changes.notna().any():
+        return ["", "", ""]
+    changes = runs.label_changes.dropna()
+    return [fmt(median(changes), 1), fmt(median(runs.label_changes_per_min), 1),
+            pct(float((changes <= STABLE_CHANGES).mean()))]
 
 
 def figure_section(out: Path) -> list[str]:

@@ -39,10 +39,11 @@ import numpy as np
 from ...errors import UserError
 from ...model.params import DriverParams
 from ..batch import is_finished, load_state, plan_runs, run_batch
-from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, Check, Finding, brakes, evaluate,
-                        figure_section, findings_section, first, fmt, has, header, label_cells,
-                        label_sequence, load_finished, median_n, outcome_table, pct, per_run,
-                        plan_rows, scenarios_root, share, subsequence, table,
+from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, STABILITY_COLUMNS, STABLE_CHANGES,
+                        Check, Finding, brakes, evaluate, figure_section, findings_section, first,
+                        fmt, has, header, label_cells, label_changes, label_sequence,
+                        load_finished, median_n, outcome_table, pct, per_run, plan_rows,
+                        scenarios_root, share, stability_cells, subsequence, table,
                         write_markdown)
 from ..plot import load_batch, start_plots
 
@@ -150,6 +151,8 @@ def trace_measures(tr) -> dict:
     if has(plan, "emotion"):
         m["calm_rows"] = float((plan.emotion.dropna() == "calm").mean())
     m["labels"] = label_sequence(plan)
+    if has(plan, "emotion"):
+        m["label_changes"], m["label_changes_per_min"] = label_changes(plan.emotion, plan.time)
     return m
 
 
@@ -462,7 +465,8 @@ def write_report(out, wall_seconds: float | None = None, command: str | None = N
     lines += ["", "## Outcomes", "", outcome_table(summary), "",
               "`avoided`: a conflict (constant-velocity extrapolation overlapping within 3 s) "
               "without a collision; `no_conflict`: neither.", ""]
-    lines += _replan_section(finished) + _times_section(m) + _labels_section(m)
+    lines += (_replan_section(finished) + _times_section(m) + _labels_section(m)
+              + _stability_section(m))
     found = [f for f in (findings(m) if len(m) else []) if f.scenario in set(finished.scenario)]
     lines += findings_section(found, "None of the paper's scenarios (lateral_incursion, "
                                      "intersection) is in this batch.")
@@ -503,6 +507,20 @@ def _labels_section(m) -> list[str]:
     return lines + ["Fraction of runs that visit each label at least once, and the most common "
                     "sequence of labels (consecutive repeats merged).", "",
                     table(["scenario", "runs", "n"] + LABEL_COLUMNS, rows), ""]
+
+
+def _stability_section(m) -> list[str]:
+    """How often each scenario and variant's label changes (``docs/emotion.md``, Label
+    stability): in the compliant runs, where nothing happens that calls for a new emotion, few
+    changes are the target."""
+    lines = ["## Label stability", ""]
+    if not (len(m) and "label_changes" in m and m.label_changes.notna().any()):
+        return lines + ["No emotion labels in the traces (the controller does not compute them).", ""]
+    rows = [[s, v, str(int(g.label_changes.notna().sum()))] + stability_cells(g)
+            for (s, v), g in m.groupby(["scenario", "variant"], sort=False)]
+    return lines + ["Changes of the circumplex label per run and per simulated minute (medians "
+                    f"over runs) and the share of runs with at most {STABLE_CHANGES} changes.", "",
+                    table(["scenario", "variant", "n"] + STABILITY_COLUMNS, rows), ""]
 
 
 # -------------------------------------------------------------------------------- experiment
