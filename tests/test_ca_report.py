@@ -150,3 +150,111 @@ def test_checks_cut_both_ways():
     assert _verdict(_runs(order), "all", earlier) is True
     assert _verdict(_runs([dict(o, steer_rt=5 - o["steer_rt"]) for o in order]),
                     "all", earlier) is False
+
+
+# ------------------------------------------------------------ against the published model's runs
+
+DEPOSIT_CONDITIONS = ["lead_vehicle_braking/v15_thw1.5", "lead_vehicle_braking/v25_thw1.0"]
+
+
+@pytest.fixture(scope="module")
+def driver_dir(tmp_path_factory):
+    """Two lead-braking conditions, two seeds each, driven by the active inference driver."""
+    return _reproduce(tmp_path_factory.mktemp("ca_driver"), "active_inference", DEPOSIT_CONDITIONS,
+                      runs=2)
+
+
+def _plain_strategy(rows):
+    """The strategy of one trace (rows of trace.csv), by its own route: the docs' definitions in
+    plain Python, the lane frame rotated by hand and the footprint's four corners."""
+    num = lambda r, c: float(r[c]) if r[c] != "" else math.nan  # noqa: E731
+    if any(r["collision"] not in ("", "0", "0.0") for r in rows):
+        return "collision"
+    x0, y0, h0 = num(rows[0], "ego_x"), num(rows[0], "ego_y"), num(rows[0], "ego_heading")
+    def frame(x, y):  # noqa: E306
+        dx, dy = x - x0, y - y0
+        return dx * math.cos(h0) + dy * math.sin(h0), dy * math.cos(h0) - dx * math.sin(h0)
+    onset = next(float(a["time"]) for a, b in zip(rows, rows[1:])
+                 if abs(num(b, "other_speed") - num(rows[0], "other_speed")) > 1e-6)
+    off_road = crossed = passed = braked = steered = False
+    for r in rows:
+        x, y, h = num(r, "ego_x"), num(r, "ego_y"), num(r, "ego_heading")
+        for sl, sw in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            cx = x + sl * 2.1 * math.cos(h) - sw * 0.86 * math.sin(h)
+            cy = y + sl * 2.1 * math.sin(h) + sw * 0.86 * math.cos(h)
+            if not -1.825 <= frame(cx, cy)[1] <= 5.475:
+                off_road = True
+        along, lateral = frame(x, y)
+        crossed = crossed or lateral > 1.825
+        if crossed and r["other_x"] != "" and along > frame(num(r, "other_x"), num(r, "other_y"))[0]:
+            passed = True
+        if float(r["time"]) > onset + 1e-9 and r["ego_accel"] != "":
+            braked = braked or float(r["ego_accel"]) < -1.0
+            steered = steered or abs(float(r["ego_delta"])) >= 0.0077
+    if off_road:
+        return "left the road"
+    if passed:
+        return "lane change"
+    if braked:
+        return "brake + steer" if steered or crossed else "brake only"
+    return "steer only" if steered or crossed else "neither"
+
+
+def _plain_brake_rt(rows):
+    onset = next(float(a["time"]) for a, b in zip(rows, rows[1:])
+                 if abs(float(b["other_speed"]) - float(rows[0]["other_speed"])) > 1e-6)
+    return next((float(r["time"]) - onset for r in rows if float(r["time"]) > onset + 1e-9
+                 and r["ego_accel"] != "" and float(r["ego_accel"]) < -1.0), math.nan)
+
+
+def _plain_label_changes(rows):
+    labels = [r["emotion"] for r in rows if r["emotion"] != ""]
+    return sum(a != b for a, b in zip(labels, labels[1:]))
+
+
+@pytest.mark.slow
+def test_comparison_with_the_deposit_on_a_real_batch(driver_dir):
+    text = (driver_dir / "report.md").read_text()
+    assert "## The paper's findings" in text and "## Against the published model's own runs" in text
+    rows = {(r["v0 (m/s)"], r["gap (s)"]): r for r in first_table(text, "### Lead-vehicle braking")}
+    assert set(rows) == {("15", "1.5"), ("25", "1")}
+    for (speed, gap), row in rows.items():
+        cond = f"v{speed}_thw{float(gap):.1f}"
+        traces = [read_csv(driver_dir / "runs" / "lead_vehicle_braking" / cond / f"seed{s}" / "trace.csv")
+                  for s in (0, 1)]
+        kinds = [_plain_strategy(tr) for tr in traces]
+        deposit = ca.ca_deposit.LEAD_BRAKING[(float(speed), float(gap))]
+        assert row["runs"] == "2"
+        for name in ("collision", "left the road", "lane change", "brake only", "brake + steer"):
+            ours = kinds.count(name) / 2
+            dep, cell = row[name].split(" / ")
+            assert float(cell.split()[0]) == pytest.approx(ours, abs=0.005), (cond, name, kinds)
+            lo, hi = deposit[name]
+            holds = (ours <= ca.ROAD_DEPARTURE_LIMIT if name == "left the road"
+                     else lo - ca.RATE_TOLERANCE <= ours <= hi + ca.RATE_TOLERANCE)
+            assert cell.endswith("**no**") != holds, (cond, name, row[name])
+        assert float(row["other (ours)"]) == pytest.approx(
+            sum(k in ("steer only", "neither") for k in kinds) / 2, abs=0.005)
+        rts = [rt for rt in map(_plain_brake_rt, traces) if not math.isnan(rt)]
+        cell = row["brake response (s)"]
+        if (float(speed), float(gap)) in ca.ca_deposit.BRAKE_RESPONSE:
+            dep = ca.ca_deposit.BRAKE_RESPONSE[(float(speed), float(gap))]
+            assert cell.startswith(f"{dep:g} / ")
+            med = sorted(rts)[len(rts) // 2] if len(rts) % 2 else sum(rts) / 2 if rts else math.nan
+            if rts:
+                assert float(cell.split(" / ")[1].split()[0]) == pytest.approx(med, abs=0.005)
+                assert cell.endswith("**no**") == (abs(med - dep) > ca.DEPOSIT_RT_TOLERANCE)
+            else:
+                assert cell.startswith(f"{dep:g} / none") and cell.endswith("**no**")
+        else:
+            assert cell.startswith("– / ")  # the deposit gives none at this gap
+    # one condition of the two has a deposit brake response: the count line says of how many
+    line = next(ln for ln in text.splitlines() if ln.startswith("- brake response (s): "))
+    assert line.endswith("of 1 conditions within ± 0.4 s")
+    # the label's stability, per run, from the traces: the 1.5 s gap's two runs
+    emotions = {r["runs"]: r for r in first_table(text, "## Emotions")}
+    changes = [_plain_label_changes(read_csv(driver_dir / "runs" / "lead_vehicle_braking" / "v15_thw1.5"
+                                             / f"seed{s}" / "trace.csv")) for s in (0, 1)]
+    row = emotions["time gap 1.5 s"]
+    assert float(row["label changes"]) == pytest.approx(sum(changes) / 2, abs=0.05)
+    assert row["≤ 2 changes"] == f"{100 * sum(c <= 2 for c in changes) / 2:.0f} %"

@@ -22,9 +22,15 @@ Responses, per run, as the paper extracts them (constants below):
 - a response *time* is the response's time minus the stimulus onset (at least one planning
   step); the **response** is the earlier of the two.
 
+Each lead-braking run also gets its :func:`strategy` (collision, left the road, lane change,
+brake + steer, brake only, or neither of the last three), and each right-turn conflict run its
+set-up (:func:`release_measures`), to set them beside the published model's own runs
+(:mod:`.ca_deposit`, :func:`deposit_comparison`).
+
 :func:`write_ca_report` writes ``report.md``: the outcomes, the response times per condition, each
 finding the paper states as a row of :func:`ca_checks` (the paper's statement and number, the
-criterion, the measured value, whether it holds), the emotions each scenario produces, figures.
+criterion, the measured value, whether it holds), the comparison with the published model's own
+runs, the emotions each scenario produces and their labels' stability, figures.
 """
 from __future__ import annotations
 
@@ -32,6 +38,8 @@ import fnmatch
 import math
 import re
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +48,13 @@ from ...cosim.controllers import check_controller
 from ...cosim.outputs import FAILED, make_directory
 from ...errors import UserError
 from ..batch import EXECUTORS, check_overrides, check_state, execute_specs, is_finished, plan_runs
-from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, Check, Finding, brakes, evaluate,
-                        figure_section, findings_section, first, fmt, header, label_cells,
-                        label_sequence, load_finished, median, outcome_table, pct, per_run,
-                        plan_rows, scenarios_root, table, write_markdown)
+from ..findings import (BRAKE_ACCEL, LABEL_COLUMNS, MAJORITY, STABILITY_COLUMNS, STABLE_CHANGES,
+                        Check, Finding, brakes, evaluate, figure_section, findings_section, first,
+                        fmt, has, header, label_cells, label_changes, label_sequence,
+                        load_finished, median, outcome_table, pct, per_run, plan_rows,
+                        scenarios_root, stability_cells, table, verdict, write_markdown)
 from ..plot import FIGURES_DIR, _figure, _save, load_batch, plot_scenario
+from . import ca_deposit
 
 PAPER = "collision-avoidance"
 LVB, LI, RT = "lead_vehicle_braking", "lateral_incursion", "right_turn_conflict"
@@ -56,9 +66,25 @@ VARIANT_LABELS = {(LI, "noncompliant"): "steep"}
 INCURSION_ORDER = ("shallow", "medium", "steep")
 
 STEER_RESPONSE = 0.0077  # rad: a steer response is a steering angle of at least this
+#: the lead-braking net's lane width (m) and the cars' footprint (m), docs/scenarios.md
+LANE_WIDTH, CAR_LENGTH, CAR_WIDTH = 3.65, 4.2, 1.72
+#: the strategies of a lead-braking run (:func:`strategy`): the deposit's, then ours beyond them
+OTHER_STRATEGIES = ("steer only", "neither")
+STRATEGIES = ca_deposit.SHARES + OTHER_STRATEGIES
 RT_TOLERANCE = 0.3  # s: "about 1 s" is a median within this of 1 s
 RATE_TOLERANCE = 0.15  # a collision rate "as the paper's" is within 15 percentage points of it
 SAME_ONSET = 0.5  # s: medians "about the same" lie within this of each other
+#: against the deposit (ca_deposit): a median brake response within DEPOSIT_RT_TOLERANCE (s) of
+#: the deposit's, a share within RATE_TOLERANCE of its value or range; our road departures at
+#: most ROAD_DEPARTURE_LIMIT whatever the deposit's (its 25 m/s departures are that model's fault)
+DEPOSIT_RT_TOLERANCE = 0.4
+ROAD_DEPARTURE_LIMIT = 0.05
+#: the right-turn conflict's set-up against the deposit's: (column, what, unit, tolerance beyond
+#: the deposit's value or range)
+RELEASE_COLUMNS = (("start_speed", "ego's speed at the start", "m/s", 0.5),
+                   ("start_distance", "ego's distance at the start", "m", 2.0),
+                   ("release_tta", "ego's time to arrival at the release", "s", 0.3),
+                   ("release_other_speed", "other car's speed at the release", "m/s", 1.0))
 _CONDITION = re.compile(r"v(?P<v>\d+(?:\.\d+)?)_thw(?P<g>\d+(?:\.\d+)?)$")
 
 
@@ -175,7 +201,96 @@ def response_measures(tr) -> dict:
     if "arousal_norm" in plan and plan.arousal_norm.notna().any():
         m["peak_arousal"] = float(plan.arousal_norm.max())
     m["labels"] = label_sequence(plan)
+    if has(plan, "emotion"):
+        m["label_changes"], m["label_changes_per_min"] = label_changes(plan.emotion, plan.time)
     return m
+
+
+def run_measures(tr) -> dict:
+    """:func:`response_measures` of one run, the :func:`strategy` of a lead-braking run and the
+    :func:`release_measures` of a right-turn conflict."""
+    m = response_measures(tr)
+    if len(tr) and tr.scenario.iloc[0] == LVB:
+        m["strategy"] = strategy(tr, m)
+    elif len(tr) and tr.scenario.iloc[0] == RT:
+        m.update(release_measures(tr, m["onset"]))
+    return m
+
+
+def _distance_ahead(row) -> float:
+    """Metres from the ego's front bumper to the other vehicle's centre, along the ego's heading
+    (the right-turner's centre line as it crosses the ego's path)."""
+    h = float(row.ego_heading)
+    return ((float(row.other_x) - float(row.ego_x)) * math.cos(h)
+            + (float(row.other_y) - float(row.ego_y)) * math.sin(h) - 0.5 * CAR_LENGTH)
+
+
+def release_measures(tr, onset: float) -> dict:
+    """The set-up of one right-turn conflict run, as the deposit gives it: the ego's speed (m/s)
+    and :func:`_distance_ahead` (m) at its first row, and at the other car's release (the
+    stimulus ``onset``, s) the ego's time to arrival there (distance over speed, s) and the other
+    car's speed (m/s); NaN where the trace has no other vehicle then."""
+    first_row = tr.iloc[0]
+    out = {"start_speed": float(first_row.ego_speed),
+           "start_distance": _distance_ahead(first_row) if first_row.other_x == first_row.other_x
+           else math.nan, "release_tta": math.nan, "release_other_speed": math.nan}
+    at = tr[np.isclose(tr.time.to_numpy(float), onset)] if not math.isnan(onset) else tr.iloc[0:0]
+    if len(at) and at.other_x.iloc[0] == at.other_x.iloc[0]:
+        row = at.iloc[0]
+        out["release_tta"] = (_distance_ahead(row) / float(row.ego_speed)
+                              if float(row.ego_speed) > 0 else math.nan)
+        out["release_other_speed"] = float(row.other_speed)
+    return out
+
+
+def _road_frame(tr):
+    """Along (m, forward) and lateral (m, + left) offsets of the ego's centre, the other
+    vehicle's along offset, and the ego's heading relative to the road (rad), all in the frame of
+    the ego's first row: its lane's centre line (the ego starts on it, ``docs/scenarios.md``)."""
+    x0, y0, h0 = (float(tr[c].iloc[0]) for c in ("ego_x", "ego_y", "ego_heading"))
+    c, s = math.cos(h0), math.sin(h0)
+    ex, ey = tr.ego_x.to_numpy(float) - x0, tr.ego_y.to_numpy(float) - y0
+    ox, oy = tr.other_x.to_numpy(float) - x0, tr.other_y.to_numpy(float) - y0
+    return ex * c + ey * s, -ex * s + ey * c, ox * c + oy * s, tr.ego_heading.to_numpy(float) - h0
+
+
+def strategy(tr, m: dict | None = None) -> str:
+    """What the ego of one lead-braking run did (:data:`STRATEGIES`, ``docs/reproduction-
+    collision-avoidance.md``, Strategies); ``tr``: its trace rows in time order, ``m`` its
+    :func:`response_measures` (computed if None).
+
+    In the lane frame of :func:`_road_frame` the ego's lane spans lateral offsets
+    ``[-LANE_WIDTH/2, LANE_WIDTH/2]`` and the adjacent lane, on its left, up to
+    ``3 LANE_WIDTH/2``: the road's edges. The first that applies, in this order:
+
+    - ``collision``: the trace has its collision row;
+    - ``left the road``: at some row a corner of the footprint (``CAR_LENGTH`` × ``CAR_WIDTH``
+      at ``ego_heading``) lies beyond an edge;
+    - ``lane change``: the centre crosses into the adjacent lane (lateral > LANE_WIDTH/2) and,
+      at that row or later, is ahead of the lead's centre along the lane;
+    - ``brake + steer``: a brake response and either a steer response or the centre in the
+      adjacent lane at some row (a lane change that does not pass the lead);
+    - ``brake only``: a brake response and neither;
+    - ``steer only``: a steer response or the centre across the lane line, without braking;
+    - ``neither``.
+    """
+    m = response_measures(tr) if m is None else m
+    if "collision" in tr and (tr.collision.fillna(0).astype(float) > 0).any():
+        return "collision"
+    along, lateral, other_along, dh = _road_frame(tr)
+    half_across = 0.5 * CAR_LENGTH * np.abs(np.sin(dh)) + 0.5 * CAR_WIDTH * np.abs(np.cos(dh))
+    beyond = (lateral - half_across < -0.5 * LANE_WIDTH) | (lateral + half_across > 1.5 * LANE_WIDTH)
+    if beyond.any():
+        return "left the road"
+    crossed = np.flatnonzero(lateral > 0.5 * LANE_WIDTH)
+    ahead = along > other_along  # False where the trace has no other vehicle (NaN)
+    if crossed.size and ahead[crossed[0]:].any():
+        return "lane change"
+    braked = not math.isnan(m["brake_time"])
+    steered = bool(crossed.size) or not math.isnan(m["steer_time"])
+    if braked:
+        return "brake + steer" if steered else "brake only"
+    return "steer only" if steered else "neither"
 
 
 def labelled(runs):
@@ -187,8 +302,8 @@ def labelled(runs):
 
 def ca_measures(traces, summary):
     """One row per finished run: the summary's columns, the condition (``speed``, ``thw`` of a
-    lead-braking run), the report's ``label`` of its variant and :func:`response_measures`."""
-    m = per_run(traces, summary, response_measures)
+    lead-braking run), the report's ``label`` of its variant and :func:`run_measures`."""
+    m = per_run(traces, summary, run_measures)
     if not len(traces):
         return m
     cond = m.variant.astype(str).str.extract(_CONDITION)
@@ -455,8 +570,168 @@ def write_ca_report(out, wall_seconds: float | None = None, command: str | None 
               "changes (one planning step of resolution).", ""]
     lines += findings_section(ca_findings(m) if len(m) else [], "No finished runs.", with_paper=True)
     lines += ["## Outcomes", "", outcome_table(labelled(summary)), ""]
-    lines += _braking_section(m) + _responses_section(m) + _emotion_section(m)
+    lines += (_braking_section(m) + _deposit_section(m) + _responses_section(m)
+              + _emotion_section(m))
     return write_markdown(out, lines + figure_section(out))
+
+
+def _within(value: float, span: tuple[float, float], tolerance: float) -> bool:
+    return span[0] - tolerance <= value <= span[1] + tolerance
+
+
+def _span(span: tuple[float, float], digits: int = 3) -> str:
+    lo, hi = span
+    return f"{lo:.{digits}g}" if lo == hi else f"{lo:.{digits}g}–{hi:.{digits}g}"
+
+
+@dataclass(frozen=True)
+class DepositColumn:
+    """A column of the lead-braking comparison with the deposit: ``deposit(speed, gap)`` is the
+    deposit's ``(lo, hi)`` or None, ``ours(runs)`` our value over a condition's runs, and
+    ``holds(ours, deposit)`` whether ours is within ``tolerance`` (its text, "within ± 0.15";
+    ``note`` says why where the tolerance is not the column's usual one)."""
+
+    name: str
+    deposit: Callable
+    ours: Callable
+    holds: Callable
+    tolerance: str
+    note: str = ""
+
+
+def deposit_columns() -> list[DepositColumn]:
+    """The columns of :func:`deposit_comparison`, in the report's order."""
+    def share(name):
+        return lambda g: float((g.strategy == name).mean())
+
+    def deposit_share(name):
+        return lambda v, gap: ca_deposit.LEAD_BRAKING[(v, gap)][name]
+
+    def rate(name):
+        return DepositColumn(name, deposit_share(name), share(name),
+                             lambda ours, dep: _within(ours, dep, RATE_TOLERANCE),
+                             f"within ± {RATE_TOLERANCE:g}")
+    rt = ca_deposit.BRAKE_RESPONSE
+    return [rate("collision"),
+            DepositColumn("left the road", deposit_share("left the road"), share("left the road"),
+                          lambda ours, dep: ours <= ROAD_DEPARTURE_LIMIT,
+                          f"at most {ROAD_DEPARTURE_LIMIT:g}",
+                          "whatever the deposit's: its departures at 25 m/s are that model's "
+                          "fault, not a target"),
+            rate("lane change"), rate("brake only"), rate("brake + steer"),
+            DepositColumn("brake response (s)",
+                          lambda v, gap: (rt[(v, gap)],) * 2 if (v, gap) in rt else None,
+                          lambda g: median(g.brake_rt),
+                          lambda ours, dep: not math.isnan(ours)
+                          and _within(ours, dep, DEPOSIT_RT_TOLERANCE),
+                          f"within ± {DEPOSIT_RT_TOLERANCE:g} s",
+                          "the deposit gives it at gaps 0.5, 1.5, 2.5 and 3.5 s only")]
+
+
+def deposit_comparison(m) -> list[dict]:
+    """One dict per lead-braking condition of the deposit (``ca_deposit.LEAD_BRAKING``, by speed
+    and gap): ``speed``, ``thw``, ``runs`` (ours), ``other`` (our share of the strategies the
+    deposit has not) and per :func:`deposit_columns` name ``(deposit, ours, holds)``, ``holds``
+    None where the deposit gives no value or we have no runs."""
+    lvb = m[m.scenario == LVB] if len(m) else m
+    rows = []
+    for v, gap in sorted(ca_deposit.LEAD_BRAKING):
+        g = lvb[np.isclose(lvb.speed, v) & np.isclose(lvb.thw, gap)] if len(lvb) else lvb
+        row = {"speed": v, "thw": gap, "runs": len(g),
+               "other": float(g.strategy.isin(OTHER_STRATEGIES).mean()) if len(g) else math.nan}
+        for col in deposit_columns():
+            dep = col.deposit(v, gap)
+            value = col.ours(g) if len(g) else math.nan
+            row[col.name] = (dep, value, None if dep is None or not len(g)
+                             else bool(col.holds(value, dep)))
+        rows.append(row)
+    return rows
+
+
+def _deposit_cell(dep, value, holds, digits=2) -> str:
+    if dep is None:
+        return "– / " + fmt(value, digits)
+    ours = "none" if math.isnan(value) else fmt(value, digits)
+    return f"{_span(dep)} / {ours}" + (" **no**" if holds is False else "")
+
+
+def _deposit_section(m) -> list[str]:
+    """"Against the published model's own runs": the lead-braking conditions, the incursion and
+    the right-turn conflict beside the deposit's figures (``ca_deposit``)."""
+    lines = ["## Against the published model's own runs", "",
+             "The deposit: the authors' simulation runs (OSF project gs4bu, 32 seeds per "
+             "lead-braking condition) as re-analysed by a public replication "
+             "(`docs/reproduction-collision-avoidance.md`). They are that model's outputs, not "
+             "human data. Each cell is the deposit's value (a range where it gives one for "
+             "several gaps) / ours; **no** where ours is outside the tolerance.", ""]
+    lvb = m[m.scenario == LVB] if len(m) else m
+    if len(lvb) and "strategy" in lvb:
+        columns = deposit_columns()
+        compared = deposit_comparison(m)
+        lines += ["### Lead-vehicle braking", "",
+                  "Shares of the runs by strategy (`docs/reproduction-collision-avoidance.md`, "
+                  "Strategies), each run one; `other`: our runs that neither changed lanes nor "
+                  "braked (steer only, or no response), a strategy the deposit has not. Brake "
+                  f"response: the median over the runs with one (ego_accel < {BRAKE_ACCEL:g} "
+                  "m/s² after the lead's brake onset).", "",
+                  "Tolerances: " + "; ".join(f"{c.name} {c.tolerance}" + (f" ({c.note})" if c.note
+                                                                          else "")
+                                             for c in columns) + ".", ""]
+        rows = [[f"{r['speed']:g}", f"{r['thw']:g}", str(r["runs"])]
+                + [_deposit_cell(*r[c.name]) for c in columns] + [fmt(r["other"])]
+                for r in compared if r["runs"]]
+        lines += [table(["v0 (m/s)", "gap (s)", "runs"] + [c.name for c in columns]
+                        + ["other (ours)"], rows), ""]
+        for c in columns:
+            judged = [r[c.name][2] for r in compared if r[c.name][2] is not None]
+            lines.append(f"- {c.name}: {sum(judged)} of {len(judged)} conditions {c.tolerance}")
+        lines.append("")
+    lines += _incursion_rows(m) + _release_rows(m)
+    return lines
+
+
+def _incursion_rows(m) -> list[str]:
+    li = m[m.scenario == LI] if len(m) else m
+    if not len(li):
+        return []
+    rows = []
+    for label in INCURSION_ORDER:
+        dep = ca_deposit.INCURSION[label]
+        if dep["collision"] is not None:
+            text, holds = _rate(label, dep["collision"])(li)
+            rows.append([label, "collision rate", f"{100 * dep['collision']:.1f} % (1,000 CEM "
+                         f"samples: {100 * dep['collision_1000']:.1f} %)",
+                         f"± {100 * RATE_TOLERANCE:g} points", text,
+                         verdict(holds)])
+        if dep["swerve"] is not None:
+            text, holds = _swerve(label, dep["swerve"])(li)
+            rows.append([label, "side of the swerves", dep["swerve"],
+                         f"more than {MAJORITY:.0%} of the steer responses", text,
+                         verdict(holds)])
+    return ["### Lateral incursion", "",
+            table(["variant", "measure", "deposit", "tolerance", "ours", "holds"], rows), ""]
+
+
+def _release_rows(m) -> list[str]:
+    rt = m[m.scenario == RT] if len(m) else m
+    if not len(rt) or "release_tta" not in rt:
+        return []
+    rows = []
+    for label, dep in ca_deposit.INTERSECTION.items():
+        g = _by(rt, label)
+        if not len(g):
+            continue
+        for column, what, unit, tol in RELEASE_COLUMNS:
+            med = median(g[column])
+            holds = None if math.isnan(med) else _within(med, dep[column], tol)
+            rows.append([label, f"{what} ({unit})", _span(dep[column]), f"± {tol:g}",
+                         f"median {fmt(med)} ({int(g[column].notna().sum())} runs)",
+                         verdict(holds)])
+    return ["### Right-turn conflict", "",
+            "The scenario's set-up beside the deposit's (the choices of `docs/scenarios.md` set "
+            "ours). The deposit's model has median reaction times within 0.2 s of the humans' "
+            "(not given here), its spread smaller than theirs.", "",
+            table(["variant", "measure", "deposit", "tolerance", "ours", "holds"], rows), ""]
 
 
 def _braking_section(m) -> list[str]:
@@ -497,16 +772,21 @@ def _responses_section(m) -> list[str]:
 
 def _emotion_section(m) -> list[str]:
     """The emotions of each group of runs (:func:`_emotion_rows`): peak arousal, minimum
-    valence and the labels (:func:`~..findings.label_cells`)."""
+    valence, the labels' stability (:func:`~..findings.stability_cells`) and the labels
+    (:func:`~..findings.label_cells`)."""
     lines = ["## Emotions", "",
              "No published paper reports these: the emotion model of `docs/emotion.md` run on the "
              "collision-avoidance scenarios. Median over runs of the run's peak `arousal_norm` and "
-             "minimum valence (`min_valence` of the summary), the share of runs that visit each circumplex label, and the most "
-             "common label sequence (consecutive repeats merged).", ""]
+             "minimum valence (`min_valence` of the summary), the label's stability (its changes "
+             "per run and per simulated minute, medians over runs, and the share of runs with at "
+             f"most {STABLE_CHANGES} changes: `docs/emotion.md`, Label stability), the share of "
+             "runs that visit each circumplex label, and the most common label sequence "
+             "(consecutive repeats merged).", ""]
     if not (len(m) and "peak_arousal" in m and m.labels.map(len).any()):
         return lines + ["No emotion in the traces (the controller does not compute it).", ""]
     rows = [[scenario, group, str(len(g)), fmt(median(g.peak_arousal)),
-             fmt(median(g.min_valence) if "min_valence" in g else math.nan, 1)] + label_cells(g.labels)
+             fmt(median(g.min_valence) if "min_valence" in g else math.nan, 1)]
+            + stability_cells(g) + label_cells(g.labels)
             for scenario, group, g in _emotion_rows(m)]
-    return lines + [table(["scenario", "runs", "n", "peak arousal", "min valence"] + LABEL_COLUMNS,
-                          rows), ""]
+    return lines + [table(["scenario", "runs", "n", "peak arousal", "min valence"]
+                          + STABILITY_COLUMNS + LABEL_COLUMNS, rows), ""]
