@@ -12,6 +12,7 @@ from aif_controller import cli
 from aif_controller.experiments.findings import label_changes
 
 from conftest import REPO, read_csv
+from test_ca_report import first_table
 from test_report import table_after
 
 
@@ -28,7 +29,7 @@ def test_the_emotion_report_counts_each_runs_label_changes(tmp_path):
     assert cli.main(["reproduce", "--out", str(tmp_path), "--runs", "2", "--jobs", "2",
                      "--no-progress", "--no-predictions"]) == 0
     rows = {(r["scenario"], r["variant"]): r
-            for r in table_after((tmp_path / "report.md").read_text(), "## Label stability")}
+            for r in first_table((tmp_path / "report.md").read_text(), "## Label stability")}
     for scenario in ("lateral_incursion", "intersection"):
         for variant in ("compliant", "noncompliant"):
             trace = read_csv(tmp_path / "runs" / scenario / variant / "seed0" / "trace.csv")
