@@ -49,6 +49,10 @@ BRAKE_RESPONSE = {(float(v), gap): rt for v, rts in (
     (20, (0.6, 0.8, 1.2, 2.0)), (25, (0.9, 1.4, 1.8, 2.4)))
     for gap, rt in zip((0.5, 1.5, 2.5, 3.5), rts)}
 
+#: over all 896 lead-braking runs: the brake response time's median and quartiles (s), and the
+#: share of runs that collided
+ALL_LEAD_BRAKING = {"brake_rt": (1.20, 0.80, 1.80), "collision": 0.073}
+
 #: lateral incursion, per variant: the collision rate with the paper's 100 CEM samples and with
 #: 1,000 (the latter for information), and the side of the swerves (None: not given)
 INCURSION = {"shallow": {"collision": 0.063, "collision_1000": 0.031, "swerve": "right"},

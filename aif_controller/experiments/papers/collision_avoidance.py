@@ -685,9 +685,23 @@ def _deposit_section(m) -> list[str]:
         for c in columns:
             judged = [r[c.name][2] for r in compared if r[c.name][2] is not None]
             lines.append(f"- {c.name}: {sum(judged)} of {len(judged)} conditions {c.tolerance}")
-        lines.append("")
+        lines += ["", _all_runs_line(lvb), ""]
     lines += _incursion_rows(m) + _release_rows(m)
     return lines
+
+
+def _all_runs_line(lvb) -> str:
+    """The brake response and the collisions over all the lead-braking runs, beside the
+    deposit's over its 896 (no tolerance: a batch of some conditions is not its mix)."""
+    med, q25, q75 = ca_deposit.ALL_LEAD_BRAKING["brake_rt"]
+    rts = lvb.brake_rt.dropna()
+    ours = (f"median {rts.median():.2f} s (quartiles {rts.quantile(0.25):.2f}–"
+            f"{rts.quantile(0.75):.2f} s, {len(rts)} of {len(lvb)} runs)" if len(rts) else
+            f"none in {len(lvb)} runs")
+    return (f"Over all lead-braking runs, the brake response: deposit median {med:.2f} s "
+            f"(quartiles {q25:.2f}–{q75:.2f} s), ours {ours}; collisions: deposit "
+            f"{100 * ca_deposit.ALL_LEAD_BRAKING['collision']:.1f} %, ours "
+            f"{100 * float((lvb.strategy == 'collision').mean()):.1f} %.")
 
 
 def _incursion_rows(m) -> list[str]:
