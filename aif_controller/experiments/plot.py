@@ -737,7 +737,7 @@ def add_plot_parser(sub) -> None:
     p = sub.add_parser("plot", help="draw the figures of a batch into DIR/figures/",
                        description="Draw PNG figures of a batch directory (traces.csv, summary.csv) "
                                    "into DIR/figures/.")
-    p.add_argument("out", metavar="DIR", help="a batch output directory")
+    p.add_argument("out", metavar="DIR", nargs="?", help="a batch output directory")
     p.set_defaults(func=_cmd_plot)
 
 
