@@ -265,24 +265,30 @@ def collision_case(rng, m=12, h=12, n=20, vehicles=2):
     return ego, others
 
 
+@pytest.mark.parametrize("cost", ["first", "running_min"])
 @pytest.mark.parametrize("seed", range(3))
-def test_collision_terms_are_the_reference(seed):
+def test_collision_terms_are_the_reference(seed, cost):
     """First overlaps, their severity and the hit masks, whole horizons and slices, with
-    particles hit before the first step."""
+    particles hit before the first step; counted once or as a running minimum."""
     rng = seeded("collision", seed)
+    params = replace(P, collision_cost=cost)
     ego, others = collision_case(rng)
     h, n = ego.shape[1], len(others[0].weights)
     for step_slice, already in ((slice(None), None),
                                 (slice(h - 1, h), [rng.random((1, n)) < 0.3 for _ in others]),
                                 (slice(0, h - 1), [rng.random((len(ego), n)) < 0.2 for _ in others])):
         e = ego[:, : len(range(h)[step_slice])]
-        g_ref, hits_ref = r_collision.collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
-        g, hits = prod.collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
+        g_ref, hits_ref = r_collision.collision_terms(e, 4.2, 1.72, others, params, step_slice,
+                                                      already)
+        g, hits = prod.collision_terms(e, 4.2, 1.72, others, params, step_slice, already)
         np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-9)
         for a, b in zip(hits, hits_ref):
             np.testing.assert_array_equal(a, b)
         if step_slice == slice(None):
             assert (g_ref < 0).any() and (g_ref == 0).any()
+            if cost == "running_min":  # a hit costs on, and a later overlap is more severe
+                assert (np.diff(g_ref, axis=1) < 0).any() and (np.diff(g_ref, axis=1) == 0).any()
+                assert ((g_ref < 0).sum(axis=1) > 1).any()
 
 
 def safety_case(rng, m=12, h=8, n=25, far=80.0):

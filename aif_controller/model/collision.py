@@ -1,5 +1,6 @@
 """The collision term of ``g_prag`` (docs/model.md, "Preferences"): each particle of another
-vehicle's prediction that the ego's footprint overlaps, counted once at its first overlap.
+vehicle's prediction that the ego's footprint overlaps, counted once at its first overlap, or
+(``collision_cost = "running_min"``) at every step from it on.
 """
 from __future__ import annotations
 
@@ -18,15 +19,19 @@ def collision_terms(ego_traj, ego_len: float, ego_wid: float, others: list[Other
     predictions. A particle counts once per trajectory, at its first overlap (footprints as
     :func:`~.geometry.obb_overlap` tests them), with weight ``w_i * g_C * severity``,
     ``severity = max(dv / severity_speed, severity_min)`` and ``dv`` the relative speed at
-    impact. ``already``: per vehicle (M, P) or (1, P) masks of particles that collided at
-    earlier steps (they are not counted again). The pairs are tested by
+    impact. With ``collision_cost = "running_min"`` a particle costs from its first overlap to
+    the horizon's end, at each step the most severe of its overlaps so far (a crash ends the
+    trip; docs/model.md, Preferences). ``already``: per vehicle (M, P) or (1, P) masks of
+    particles that collided at earlier steps (they are not counted again: over the candidates
+    of one prefix what they cost is the same). The pairs are tested by
     :func:`.kernels.collision_step`.
     """
     m, h = ego_traj.shape[:2]
     g = np.zeros((m, h))
     hits = []
     ego = np.ascontiguousarray(ego_traj, dtype=float)
-    consts = (params.g_collision, params.severity_speed, params.severity_min)
+    consts = (params.g_collision, params.severity_speed, params.severity_min,
+              params.collision_cost == "running_min")
     for j, o in enumerate(others):
         traj, size, weights, none, trig = _collision_inputs(o, step_slice)
         before = none if already is None else np.ascontiguousarray(already[j], dtype=bool)

@@ -179,6 +179,9 @@ class DriverParams:
     severity_speed: float = param(10.0, span(0, 1e3, True), "",
                                   "severity = max(dv / severity_speed, severity_min)")
     severity_min: float = param(0.2, span(0, 1e3), "", "the least severity of a collision")
+    collision_cost: str = param("first", None, "",
+                                'a particle\'s collision costs at its first overlap ("first") or '
+                                'at every step from it on, its worst so far ("running_min")')
     # safety preference (docs/model.md, "Safety preference")
     g_safety: float = param(-1000.0, span(-1e9, 0), "",
                             "per step at a full deficit, times the particle's weight (<= 0)")
@@ -244,6 +247,8 @@ class DriverParams:
                                   "reference_extension must be 'relax', 'hold' or 'search'")
         if self.observation_model not in ("gaussian", "looming"):
             raise ParamRangeError("observation_model", "observation_model must be 'gaussian' or 'looming'")
+        if self.collision_cost not in ("first", "running_min"):
+            raise ParamRangeError("collision_cost", "collision_cost must be 'first' or 'running_min'")
         if self.prediction_steering not in ("hold", "walk"):
             raise ParamRangeError("prediction_steering", "prediction_steering must be 'hold' or 'walk'")
 

@@ -11,10 +11,14 @@ from numba import njit
 
 @njit(cache=True)
 def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c, sev_speed,
-                   sev_min, g, trig):
+                   sev_min, running, g, trig):
     """The collision part of ``g_prag`` of one other vehicle, added to ``g`` (M, h); returns
     the hit mask (M, P). As :func:`~aif_controller.model.collision.collision_terms` computes it,
     with the separating-axis test of :func:`~aif_controller.model.geometry.obb_overlap`.
+
+    ``running`` False: a particle counts once, at its first overlap; True: at every step from
+    its first overlap on, with the most severe of its overlaps so far (``collision_cost =
+    "running_min"``), kept per particle in ``worst`` and summed over the particles in ``total``.
 
     ``ego`` (M, h, 5): the ego's states; ``traj`` (P, h, >= 4): the particles' predictions at the
     same steps; ``before`` (M or 1, P): particles that collided at earlier steps. Pairs whose
@@ -51,6 +55,7 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
     hlb, hwb = 0.5 * length, 0.5 * width
     hits = np.zeros((m, n), dtype=np.bool_)
     seen = np.zeros(n, dtype=np.bool_)
+    worst = np.zeros(n)
     one = before.shape[0] == 1
     # beyond this across the ego's heading, the second axis separates the boxes: across its
     # axis the other's half extent is at most its circumradius (with the rounding's margin)
@@ -59,7 +64,11 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
         bi = 0 if one else mi
         for i in range(n):
             seen[i] = False
+            worst[i] = 0.0
+        total = 0.0
         for k in range(h):
+            if running:  # the running minimum of the steps before holds, near or not
+                g[mi, k] += total
             ex, ey = ego[mi, k, 0], ego[mi, k, 1]
             if ex < lo_x[k] or ex > hi_x[k] or ey < lo_y[k] or ey > hi_y[k]:
                 continue
@@ -88,12 +97,18 @@ def collision_step(ego, e_len, e_wid, traj, length, width, weights, before, g_c,
                         or abs(dx * cb + dy * sb) > hlb + hla * c + hwa * s
                         or abs(-dx * sb + dy * cb) > hwb + hla * s + hwa * c):
                     continue
-                if not seen[i] and not before[bi, i]:
+                if (running or not seen[i]) and not before[bi, i]:
                     ve = ego[mi, k, 3]
                     vp = traj[i, k, 3]
                     dv = math.hypot(ve * ca - vp * cb, ve * sa - vp * sb)
                     sev = max(dv / sev_speed, sev_min)
-                    g[mi, k] += g_c * sev * weights[i]
+                    if not running:
+                        g[mi, k] += g_c * sev * weights[i]
+                    elif g_c * sev * weights[i] < worst[i]:
+                        more = g_c * sev * weights[i] - worst[i]
+                        worst[i] += more
+                        total += more
+                        g[mi, k] += more
                 seen[i] = True
         for i in range(n):
             hits[mi, i] = seen[i] or before[bi, i]

@@ -48,7 +48,7 @@ def warm_terms() -> None:
     seg = np.array([[-100.0, 0.0, 1.0, 0.0, 200.0, 1.8]])
     g = np.zeros((2, 3))
     collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
-                   np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, g,
+                   np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, False, g,
                    np.full((2, 3, 2), np.nan))
     motor_filter(z, 0.0, 0, 0, -0.1, 1, 2.4)
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
