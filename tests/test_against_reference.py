@@ -22,6 +22,7 @@ from reference import preferences as r_pref
 from reference import route as r_route
 from reference import safety as r_safety
 from reference import search as r_search
+from reference import ttc as r_ttc
 from reference import production as prod
 from reference.compare import close_single
 
@@ -289,6 +290,40 @@ def test_collision_terms_are_the_reference(seed, cost):
             if cost == "running_min":  # a hit costs on, and a later overlap is more severe
                 assert (np.diff(g_ref, axis=1) < 0).any() and (np.diff(g_ref, axis=1) == 0).any()
                 assert ((g_ref < 0).sum(axis=1) > 1).any()
+
+
+def lead_case(rng, m=10, h=10, n=30):
+    """Ego states along x and one vehicle's particles ahead, beside, behind, level with it and
+    coming the other way, some slower and some faster than the ego."""
+    ego = np.zeros((m, h, 5))
+    ego[..., 0] = np.linspace(0, 30, h)[None] + rng.normal(0, 1.0, (m, 1))
+    ego[..., 1] = rng.normal(0, 0.5, (m, h))
+    ego[..., 2] = rng.normal(0, 0.2, (m, h))
+    ego[..., 3] = rng.uniform(5, 25, (m, h))
+    traj = np.zeros((n, h, 7))
+    traj[..., 0] = ego[:1, :, 0] + rng.uniform(-10, 60, (n, 1)) + rng.normal(0, 1.0, (n, h))
+    traj[..., 1] = rng.choice([0.0, 0.0, 1.5, 3.2, -2.8], (n, 1)) + rng.normal(0, 0.3, (n, h))
+    traj[..., 2] = rng.choice([0.0, 0.0, 0.0, 0.9, 1.2, np.pi], (n, 1)) + rng.normal(0, 0.1, (n, h))
+    traj[..., 3] = rng.uniform(0, 20, (n, h))
+    return ego, prod.other("lead", traj, rng.dirichlet(np.ones(n)), 4.5, 1.8)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_inverse_ttc_terms_are_the_reference(seed):
+    """The one-sided inverse-TTC preference of particles ahead, whole horizons and a slice;
+    off at its default."""
+    rng = seeded("inverse ttc", seed)
+    ego, lead = lead_case(rng)
+    params = replace(P, g_inverse_ttc=-rng.uniform(1, 100), pref_inverse_ttc=rng.uniform(0.1, 0.4))
+    h = ego.shape[1]
+    for step_slice in (slice(None), slice(h - 1, h)):
+        e = ego[:, : len(range(h)[step_slice])]
+        want = r_ttc.inverse_ttc_terms(e, 4.2, 1.72, [lead], params, step_slice)
+        got = prod.inverse_ttc_terms(e, 4.2, 1.72, [lead], params, step_slice)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        if step_slice == slice(None):
+            assert (want < 0).any() and (want == 0).any()
+    assert not prod.inverse_ttc_terms(ego, 4.2, 1.72, [lead], P).any()
 
 
 def safety_case(rng, m=12, h=8, n=25, far=80.0):

@@ -27,6 +27,7 @@ from .ego import EgoModel, Other, share_segment_arrays
 from .planner import cem_replan, epistemic_value, evaluate, extend_reference, relax_reference
 from .preferences import ego_terms
 from .safety import safety_terms
+from .ttc import inverse_ttc_terms
 from .road import Road
 from .rules import Rules, Seen
 
@@ -341,6 +342,9 @@ class Driver:
             gs = safety_terms(ego_state[None, None], self.length, self.width, self.v_des, [now], self.p,
                               wheelbase=self.wheelbase)
             g += float(gc.sum() + gs.sum())
+            if self.p.g_inverse_ttc:
+                g += float(inverse_ttc_terms(ego_state[None, None], self.length, self.width, [now],
+                                             self.p).sum())
         return g
 
     def _focus(self, ego_state, others: list[Other], p_each: list[float]) -> int | None:

@@ -182,6 +182,15 @@ class DriverParams:
     collision_cost: str = param("first", None, "",
                                 'a particle\'s collision costs at its first overlap ("first") or '
                                 'at every step from it on, its worst so far ("running_min")')
+    # inverse-TTC preference (docs/model.md, "Inverse time to collision")
+    g_inverse_ttc: float = param(0.0, span(-1e9, 0), "",
+                                 "per step, times sum_i w_i max(0, 1/TTC - pref_inverse_ttc)^2 / "
+                                 "(2 pref_sigma_inverse_ttc^2) of a vehicle ahead; 0: off (the "
+                                 "model's log density: -1)")
+    pref_inverse_ttc: float = param(0.2, span(0, 100), "1/s",
+                                    "closing on a vehicle ahead faster than this costs")
+    pref_sigma_inverse_ttc: float = param(0.125, span(0, 100, True), "1/s",
+                                          "sigma of the inverse-TTC term")
     # safety preference (docs/model.md, "Safety preference")
     g_safety: float = param(-1000.0, span(-1e9, 0), "",
                             "per step at a full deficit, times the particle's weight (<= 0)")

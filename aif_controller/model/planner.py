@@ -23,6 +23,7 @@ from .kinematics import EGO_LIMITS, LIMITS, bicycle_step, rollout, wrap_angle
 from .params import DriverParams
 from .preferences import _ego_terms, _kernel_args, curve_speed, ego_terms, lane_term
 from .safety import _touched, safety_terms
+from .ttc import inverse_ttc_terms
 
 
 #: the standard deviations of a CEM search never fall below this fraction of their start: a full
@@ -33,7 +34,8 @@ EXTEND_STD_FLOOR = 0.01
 
 @dataclass
 class Evaluation:
-    """Per-step values of M policies: ``g_prag``, ``g_collision``, ``g_safety`` (M, H); ``efe`` (M,).
+    """Per-step values of M policies: ``g_prag``, ``g_collision``, ``g_safety`` (M, H, the
+    inverse-TTC preference included); ``efe`` (M,).
 
     ``hit`` (per other vehicle, (M, P) bool): the particle's predicted footprint overlaps the
     ego's at some step; ``ego_traj`` (M, H, 5); ``policies`` (M, H, 2): the controls as
@@ -85,6 +87,8 @@ def evaluate(ego_state, policies, ego: EgoModel, others: list[Other], g_epist, p
     kappa = kappa if others else None
     g_safe = safety_terms(traj, ego.length, ego.width, ego.v_des, others, params, kappa=kappa,
                           wheelbase=ego.wheelbase, actions=policies, box=box)
+    if params.g_inverse_ttc:  # the inverse-TTC preference counts with the safety term
+        g_safe = g_safe + inverse_ttc_terms(traj, ego.length, ego.width, others, params)
     g_epist = policy_epistemic_value(traj, others, g_epist, params)
     # g_prag = g_ego + g_coll + g_safe, each 0 once arrived(), and the efe, compiled
     reached = (_NO_STEPS if ego.route_end is None
@@ -291,6 +295,9 @@ def _tail(ego_state, previous, ego: EgoModel, others: list[Other], params: Drive
         gs = safety_terms(s[:, None], ego.length, ego.width, ego.v_des, others, params,
                           step_slice=slice(h - 1, h), collided=touched, wheelbase=ego.wheelbase,
                           actions=act[:, None])
+        if params.g_inverse_ttc:
+            gs = gs + inverse_ttc_terms(s[:, None], ego.length, ego.width, others, params,
+                                        step_slice=slice(h - 1, h))
         ge = policy_epistemic_value(s[:, None], [_last_step(o, h) for o in others], np.zeros(1), params)
         g_prag = g + gc[:, 0] + gs[:, 0]
         if ego.route_end is not None:

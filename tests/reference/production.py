@@ -17,6 +17,7 @@ from aif_controller.model import norms as _norms
 from aif_controller.model import planner as _planner
 from aif_controller.model import preferences as _preferences
 from aif_controller.model import safety as _safety
+from aif_controller.model import ttc as _ttc
 from aif_controller.model.params import resolve_params
 from aif_controller.model.road import Road
 from aif_controller.model.rules import StopLine
@@ -143,6 +144,10 @@ def collision_terms(ego_traj, ego_len, ego_wid, others, params, step_slice=slice
                     already=None):
     return _collision.collision_terms(ego_traj, ego_len, ego_wid, others, params, step_slice,
                                       already)
+
+
+def inverse_ttc_terms(ego_traj, ego_len, ego_wid, others, params, step_slice=slice(None)):
+    return _ttc.inverse_ttc_terms(ego_traj, ego_len, ego_wid, others, params, step_slice)
 
 
 def safety_deficit(ego_traj, ego_len, ego_wid, traj, o_len, o_wid, params, kappa=None):

@@ -10,7 +10,8 @@ that the results are the same to the last bit on every CPU (:mod:`.libm`):
 - :mod:`.norms`: the norm compliance of a state and of every control candidate;
 - :mod:`.prediction`: the transition model, the predictions and the observation likelihood;
 - :mod:`.kinematics`: the bicycle model over a rollout, and the motor filter;
-- :mod:`.collision`, :mod:`.safety`, :mod:`.preferences`: the terms of the expected free energy;
+- :mod:`.collision`, :mod:`.safety`, :mod:`.preferences`, :mod:`.ttc`: the terms of the
+  expected free energy;
 - :mod:`.route`: route following and the anchors of a replan;
 - :mod:`.search`: the policy search's sums and its cross-entropy refit;
 - :mod:`.looming`: the looming observation's gain;
@@ -27,6 +28,7 @@ from .norms import state_compliance
 from .prediction import (candidate_step, candidates, controls, log_likelihood, predict,
                          transition_step)
 from .collision import collision_step
+from .ttc import inverse_ttc_step
 from .kinematics import executed_rollout, grip_steer, motor_filter, rollout
 from .safety import (GRP_RAD, GRP_REACH, GRP_X, GRP_Y, SAFETY_GROUP, cos_tol, cos_tol_holds,
                      ego_box, ego_path, gap_deficits, near_box, near_steps, particle_groups,

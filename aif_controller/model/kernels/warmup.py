@@ -13,6 +13,7 @@ from .rng import draw_pcg64, pcg64_state
 from .norms import state_compliance
 from .prediction import Norms, Vehicle, candidates, log_likelihood, predict
 from .collision import collision_step
+from .ttc import inverse_ttc_step
 from .kinematics import executed_rollout, motor_filter, rollout
 from .safety import (Safety, cos_tol, ego_box, ego_path, gap_deficits, near_box, near_steps,
                      particle_groups, safety_finish, safety_path, safety_rows, safety_sums)
@@ -50,6 +51,8 @@ def warm_terms() -> None:
     collision_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
                    np.zeros((1, 2), dtype=np.bool_), -1.0, 10.0, 0.2, False, g,
                    np.full((2, 3, 2), np.nan))
+    inverse_ttc_step(np.zeros((2, 3, 5)), 4.2, 1.7, np.zeros((2, 3, 7)), 4.2, 1.7, np.full(2, 0.5),
+                     0.5, 0.2, 0.125, -1.0, g)
     motor_filter(z, 0.0, 0, 0, -0.1, 1, 2.4)
     looming_gain(np.zeros((2, 3, 5)), np.ones((3, 4)), np.tile(np.eye(4), (3, 1, 1)), 1.8, 0.002,
                  np.ones(4))
