@@ -471,12 +471,16 @@ def test_route_following_is_the_reference(net):
 
 
 # -- search and looming -----------------------------------------------------------------------
+@pytest.mark.parametrize("published", [False, True])
 @pytest.mark.parametrize("seed", range(2))
-def test_evaluation_is_the_reference(seed):
+def test_evaluation_is_the_reference(seed, published):
     """A policy evaluation: the motor limits, the ego's steps, the ego, collision and safety
     terms (on the route lane's curvature, the comfort only without a contact) and the EFE with
-    its epistemic part, for policies from braking hard to accelerating past two vehicles."""
+    its epistemic part, for policies from braking hard to accelerating past two vehicles; at the
+    defaults, and with the collision's running minimum and the inverse-TTC preference."""
     rng = seeded("evaluate", seed)
+    params = (replace(P, collision_cost="running_min", g_inverse_ttc=-50.0) if published
+              else P)
     road = road_of("crossing")
     k = int(rng.integers(len(road.seg_a)))
     near = np.nonzero(np.hypot(*(road.seg_a - road.seg_a[k]).T) < 80.0)[0]
@@ -484,7 +488,7 @@ def test_evaluation_is_the_reference(seed):
     ego = prod.ego_model(road, 4.2, 1.72, 13.0, route, near,
                          pedals=prod.MotorState(rng.uniform(-2, 2), int(rng.choice([-1, 1])), 0))
     start = np.array([*road.seg_a[k], road.seg_heading[k], rng.uniform(5, 12), 0.0])
-    h, m, n = P.horizon, 24, 15
+    h, m, n = params.horizon, 24, 15
     policies = np.stack([rng.normal(0, 3.0, (m, h)), rng.normal(0, 0.2, (m, h))], axis=-1)
     policies[0, :, 0] = -8.0
     ahead = start[:2] + np.array([np.cos(start[2]), np.sin(start[2])]) * np.linspace(15, 0, h)[:, None]
@@ -496,18 +500,18 @@ def test_evaluation_is_the_reference(seed):
         traj[..., 3] = rng.uniform(0, 8, (n, h))
         others.append(prod.other(f"v{j}", traj, rng.dirichlet(np.ones(n)), 4.5, 1.8))
     g_epist = rng.uniform(0, 3, h)
-    got_prag, got_efe = prod.evaluate(start, policies, ego, others, g_epist, P)
+    got_prag, got_efe = prod.evaluate(start, policies, ego, others, g_epist, params)
     tied = np.zeros((m, h), dtype=bool)
-    want_prag, want_efe = r_search.evaluate(start, policies, ego, others, g_epist, P, tied)
+    want_prag, want_efe = r_search.evaluate(start, policies, ego, others, g_epist, params, tied)
     # a policy through a tie of two lane segments (where a rounded corner's arc meets a
     # straight, the curvature jumps) may take either's curvature
     clear = ~tied.any(axis=1)
     assert clear.sum() >= 3
-    close_single(got_prag[clear], want_prag[clear], abs(P.g_safety))
-    close_single(got_efe[clear], want_efe[clear], h * abs(P.g_safety))
+    close_single(got_prag[clear], want_prag[clear], abs(params.g_safety))
+    close_single(got_efe[clear], want_efe[clear], h * abs(params.g_safety))
     # the epistemic part alone: the same policies without it differ by its sum
-    _, plain = prod.evaluate(start, policies, ego, others, np.zeros(h), P)
-    np.testing.assert_allclose(got_efe - plain, -P.epistemic_weight * g_epist.sum(), rtol=1e-9)
+    _, plain = prod.evaluate(start, policies, ego, others, np.zeros(h), params)
+    np.testing.assert_allclose(got_efe - plain, -params.epistemic_weight * g_epist.sum(), rtol=1e-9)
     assert (want_prag.min(axis=1) < -1000).any()  # the vehicles weigh on some policies
 
 

@@ -6,15 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import collision, kinematics, motor, preferences, safety
+from . import collision, kinematics, motor, preferences, safety, ttc
 from .kinematics import ACCEL, STEER_RATE
 
 
 def evaluate(state, policies, ego, others, g_epist, params, tied=None):
     """``g_prag`` (M, H) and ``G`` (M,) of policies (M, H, 2) from the ego's state (5,): the
     accelerations executed through the motor limits from ``ego.pedals``, the ego's steps with
-    its grip, and the ego, collision and safety terms (the safety path on the route lane's
-    curvature) of the states; ``g_epist`` (H,) the epistemic value of each step; ``tied``
+    its grip, and the ego, collision, safety and inverse-TTC terms (the safety path on the
+    route lane's curvature) of the states; ``g_epist`` (H,) the epistemic value of each step; ``tied``
     (M, H), if given, as :func:`.preferences.lane_term`'s. (A route end within reach is not
     modelled here.)"""
     if ego.route_end is not None:
@@ -30,7 +30,8 @@ def evaluate(state, policies, ego, others, g_epist, params, tied=None):
     g_coll, _ = collision.collision_terms(traj, ego.length, ego.width, others, params)
     g_safe = safety.safety_terms(traj, ego.length, ego.width, ego.v_des, others, params,
                                  kappa=kappa, actions=done)
-    g_prag = g_ego + g_coll + g_safe
+    g_ttc = ttc.inverse_ttc_terms(traj, ego.length, ego.width, others, params)
+    g_prag = g_ego + g_coll + g_safe + g_ttc
     efe = -(g_prag + params.epistemic_weight * np.asarray(g_epist)[None]).sum(axis=1)
     return g_prag, efe
 
