@@ -22,6 +22,7 @@ from reference import preferences as r_pref
 from reference import route as r_route
 from reference import safety as r_safety
 from reference import search as r_search
+from reference import ttc as r_ttc
 from reference import production as prod
 from reference.compare import close_single
 
@@ -265,24 +266,64 @@ def collision_case(rng, m=12, h=12, n=20, vehicles=2):
     return ego, others
 
 
+@pytest.mark.parametrize("cost", ["first", "running_min"])
 @pytest.mark.parametrize("seed", range(3))
-def test_collision_terms_are_the_reference(seed):
+def test_collision_terms_are_the_reference(seed, cost):
     """First overlaps, their severity and the hit masks, whole horizons and slices, with
-    particles hit before the first step."""
+    particles hit before the first step; counted once or as a running minimum."""
     rng = seeded("collision", seed)
+    params = replace(P, collision_cost=cost)
     ego, others = collision_case(rng)
     h, n = ego.shape[1], len(others[0].weights)
     for step_slice, already in ((slice(None), None),
                                 (slice(h - 1, h), [rng.random((1, n)) < 0.3 for _ in others]),
                                 (slice(0, h - 1), [rng.random((len(ego), n)) < 0.2 for _ in others])):
         e = ego[:, : len(range(h)[step_slice])]
-        g_ref, hits_ref = r_collision.collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
-        g, hits = prod.collision_terms(e, 4.2, 1.72, others, P, step_slice, already)
+        g_ref, hits_ref = r_collision.collision_terms(e, 4.2, 1.72, others, params, step_slice,
+                                                      already)
+        g, hits = prod.collision_terms(e, 4.2, 1.72, others, params, step_slice, already)
         np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-9)
         for a, b in zip(hits, hits_ref):
             np.testing.assert_array_equal(a, b)
         if step_slice == slice(None):
             assert (g_ref < 0).any() and (g_ref == 0).any()
+            if cost == "running_min":  # a hit costs on, and a later overlap is more severe
+                assert (np.diff(g_ref, axis=1) < 0).any() and (np.diff(g_ref, axis=1) == 0).any()
+                assert ((g_ref < 0).sum(axis=1) > 1).any()
+
+
+def lead_case(rng, m=10, h=10, n=30):
+    """Ego states along x and one vehicle's particles ahead, beside, behind, level with it and
+    coming the other way, some slower and some faster than the ego."""
+    ego = np.zeros((m, h, 5))
+    ego[..., 0] = np.linspace(0, 30, h)[None] + rng.normal(0, 1.0, (m, 1))
+    ego[..., 1] = rng.normal(0, 0.5, (m, h))
+    ego[..., 2] = rng.normal(0, 0.2, (m, h))
+    ego[..., 3] = rng.uniform(5, 25, (m, h))
+    traj = np.zeros((n, h, 7))
+    traj[..., 0] = ego[:1, :, 0] + rng.uniform(-10, 60, (n, 1)) + rng.normal(0, 1.0, (n, h))
+    traj[..., 1] = rng.choice([0.0, 0.0, 1.5, 3.2, -2.8], (n, 1)) + rng.normal(0, 0.3, (n, h))
+    traj[..., 2] = rng.choice([0.0, 0.0, 0.0, 0.9, 1.2, np.pi], (n, 1)) + rng.normal(0, 0.1, (n, h))
+    traj[..., 3] = rng.uniform(0, 20, (n, h))
+    return ego, prod.other("lead", traj, rng.dirichlet(np.ones(n)), 4.5, 1.8)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_inverse_ttc_terms_are_the_reference(seed):
+    """The one-sided inverse-TTC preference of particles ahead, whole horizons and a slice;
+    off at its default."""
+    rng = seeded("inverse ttc", seed)
+    ego, lead = lead_case(rng)
+    params = replace(P, g_inverse_ttc=-rng.uniform(1, 100), pref_inverse_ttc=rng.uniform(0.1, 0.4))
+    h = ego.shape[1]
+    for step_slice in (slice(None), slice(h - 1, h)):
+        e = ego[:, : len(range(h)[step_slice])]
+        want = r_ttc.inverse_ttc_terms(e, 4.2, 1.72, [lead], params, step_slice)
+        got = prod.inverse_ttc_terms(e, 4.2, 1.72, [lead], params, step_slice)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        if step_slice == slice(None):
+            assert (want < 0).any() and (want == 0).any()
+    assert not prod.inverse_ttc_terms(ego, 4.2, 1.72, [lead], P).any()
 
 
 def safety_case(rng, m=12, h=8, n=25, far=80.0):
@@ -430,12 +471,16 @@ def test_route_following_is_the_reference(net):
 
 
 # -- search and looming -----------------------------------------------------------------------
+@pytest.mark.parametrize("published", [False, True])
 @pytest.mark.parametrize("seed", range(2))
-def test_evaluation_is_the_reference(seed):
+def test_evaluation_is_the_reference(seed, published):
     """A policy evaluation: the motor limits, the ego's steps, the ego, collision and safety
     terms (on the route lane's curvature, the comfort only without a contact) and the EFE with
-    its epistemic part, for policies from braking hard to accelerating past two vehicles."""
+    its epistemic part, for policies from braking hard to accelerating past two vehicles; at the
+    defaults, and with the collision's running minimum and the inverse-TTC preference."""
     rng = seeded("evaluate", seed)
+    params = (replace(P, collision_cost="running_min", g_inverse_ttc=-50.0) if published
+              else P)
     road = road_of("crossing")
     k = int(rng.integers(len(road.seg_a)))
     near = np.nonzero(np.hypot(*(road.seg_a - road.seg_a[k]).T) < 80.0)[0]
@@ -443,7 +488,7 @@ def test_evaluation_is_the_reference(seed):
     ego = prod.ego_model(road, 4.2, 1.72, 13.0, route, near,
                          pedals=prod.MotorState(rng.uniform(-2, 2), int(rng.choice([-1, 1])), 0))
     start = np.array([*road.seg_a[k], road.seg_heading[k], rng.uniform(5, 12), 0.0])
-    h, m, n = P.horizon, 24, 15
+    h, m, n = params.horizon, 24, 15
     policies = np.stack([rng.normal(0, 3.0, (m, h)), rng.normal(0, 0.2, (m, h))], axis=-1)
     policies[0, :, 0] = -8.0
     ahead = start[:2] + np.array([np.cos(start[2]), np.sin(start[2])]) * np.linspace(15, 0, h)[:, None]
@@ -455,18 +500,18 @@ def test_evaluation_is_the_reference(seed):
         traj[..., 3] = rng.uniform(0, 8, (n, h))
         others.append(prod.other(f"v{j}", traj, rng.dirichlet(np.ones(n)), 4.5, 1.8))
     g_epist = rng.uniform(0, 3, h)
-    got_prag, got_efe = prod.evaluate(start, policies, ego, others, g_epist, P)
+    got_prag, got_efe = prod.evaluate(start, policies, ego, others, g_epist, params)
     tied = np.zeros((m, h), dtype=bool)
-    want_prag, want_efe = r_search.evaluate(start, policies, ego, others, g_epist, P, tied)
+    want_prag, want_efe = r_search.evaluate(start, policies, ego, others, g_epist, params, tied)
     # a policy through a tie of two lane segments (where a rounded corner's arc meets a
     # straight, the curvature jumps) may take either's curvature
     clear = ~tied.any(axis=1)
     assert clear.sum() >= 3
-    close_single(got_prag[clear], want_prag[clear], abs(P.g_safety))
-    close_single(got_efe[clear], want_efe[clear], h * abs(P.g_safety))
+    close_single(got_prag[clear], want_prag[clear], abs(params.g_safety))
+    close_single(got_efe[clear], want_efe[clear], h * abs(params.g_safety))
     # the epistemic part alone: the same policies without it differ by its sum
-    _, plain = prod.evaluate(start, policies, ego, others, np.zeros(h), P)
-    np.testing.assert_allclose(got_efe - plain, -P.epistemic_weight * g_epist.sum(), rtol=1e-9)
+    _, plain = prod.evaluate(start, policies, ego, others, np.zeros(h), params)
+    np.testing.assert_allclose(got_efe - plain, -params.epistemic_weight * g_epist.sum(), rtol=1e-9)
     assert (want_prag.min(axis=1) < -1000).any()  # the vehicles weigh on some policies
 
 

@@ -181,6 +181,18 @@ class DriverParams:
     severity_speed: float = param(10.0, span(0, 1e3, True), "m/s",
                                   "severity = max(dv / severity_speed, severity_min)")
     severity_min: float = param(0.2, span(0, 1e3), "1", "the least severity of a collision")
+    collision_cost: str = param("first", None, "choice",
+                                'a particle\'s collision costs at its first overlap ("first") or '
+                                'at every step from it on, its worst so far ("running_min")')
+    # inverse-TTC preference (docs/model.md, "Inverse time to collision")
+    g_inverse_ttc: float = param(0.0, span(-1e9, 0), "nats",
+                                 "per step, times sum_i w_i max(0, 1/TTC - pref_inverse_ttc)^2 / "
+                                 "(2 pref_sigma_inverse_ttc^2) of a vehicle ahead; 0: off (the "
+                                 "model's log density: -1)")
+    pref_inverse_ttc: float = param(0.2, span(0, 100), "1/s",
+                                    "closing on a vehicle ahead faster than this costs")
+    pref_sigma_inverse_ttc: float = param(0.125, span(0, 100, True), "1/s",
+                                          "sigma of the inverse-TTC term")
     # safety preference (docs/model.md, "Safety preference")
     g_safety: float = param(-1000.0, span(-1e9, 0), "nats",
                             "per step at a full deficit, times the particle's weight (<= 0)")
@@ -246,6 +258,8 @@ class DriverParams:
                                   "reference_extension must be 'relax', 'hold' or 'search'")
         if self.observation_model not in ("gaussian", "looming"):
             raise ParamRangeError("observation_model", "observation_model must be 'gaussian' or 'looming'")
+        if self.collision_cost not in ("first", "running_min"):
+            raise ParamRangeError("collision_cost", "collision_cost must be 'first' or 'running_min'")
         if self.prediction_steering not in ("hold", "walk"):
             raise ParamRangeError("prediction_steering", "prediction_steering must be 'hold' or 'walk'")
 
