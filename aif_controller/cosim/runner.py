@@ -1,18 +1,28 @@
-"""The co-simulation loop of one run: SUMO drives the world, a controller drives the ego.
+"""The co-simulation of driven vehicles: SUMO drives the world, a controller drives each one.
 
-One planning step of ``dt = params.driver.dt`` s spans ``k = dt / step_length`` SUMO steps:
+There is one loop body, :class:`ActiveInferenceDriver`, a SUMO step listener (``docs/api.md``):
+``aif-sumo run`` (:func:`run_scenario`) starts SUMO, steps it and calls the listener after each
+step, as a user's own loop does with ``traci.addStepListener``. Each driven vehicle is one
+:class:`_Run`, here called the ego. One planning step of ``dt = params.driver.dt`` s spans
+``k = dt / step_length`` SUMO steps, and every SUMO step the listener, for each ego:
 
-1. read every vehicle; the ego's state is the runner's own integrated state (SUMO would snap it
-   to a lane), except under the ``sumo`` controller, where SUMO drives it and is read;
-2. hand the controller an :class:`~.interface.Observation`, get a :class:`~.interface.Decision`
-   and write the trace row (:func:`~.outputs.trace_row`);
-3. for each of the ``k`` SUMO steps: integrate the ego with :func:`bicycle_step` under the held
-   action and place it with ``moveToXY(keepRoute=2)``; place every vehicle in a scripted
-   manoeuvre; step SUMO; take back the vehicles SUMO inserted into the ego and ask again for
-   those whose place it has left (``docs/architecture.md``, Insertions beside the ego); read the
-   vehicles; trigger manoeuvres (or hold and release the vehicles of a ``failure_to_yield``);
-   measure the ground truth (:mod:`.metrics`: gaps, conflicts, collisions, once per SUMO step);
-   count a junction entry on red or against the right of way (``docs/outputs.md``).
+1. reads every vehicle; the ego's state is the runner's own integrated state (SUMO would snap it
+   to a lane), except under the ``sumo`` controller, where SUMO drives it and is read; takes back
+   the vehicles SUMO inserted into the ego and asks again for those whose place it has left
+   (``docs/architecture.md``, Insertions beside the ego); triggers manoeuvres (or holds and
+   releases the vehicles of a ``failure_to_yield``); measures the ground truth (:mod:`.metrics`:
+   gaps, conflicts, collisions, once per SUMO step); counts a junction entry on red or against
+   the right of way (``docs/outputs.md``);
+2. at the end of a planning step (and in the step the ego departs): hands the controller an
+   :class:`~.interface.Observation`, gets a :class:`~.interface.Decision` and writes the trace
+   row (:func:`~.outputs.trace_row`);
+3. integrates the ego with :func:`bicycle_step` under the held action and places it with
+   ``moveToXY(keepRoute=2)`` for the next SUMO step, and places every vehicle in a scripted
+   manoeuvre.
+
+The listener runs after ``simulationStep``, so it ends with the placing that a loop written the
+other way round would do before the next step: SUMO sees the same calls in the same order, and
+``trace.csv`` is the same byte for byte whoever owns the loop.
 
 Ground truth of a collision: the true footprints (oriented rectangles) of the ego and another
 vehicle overlap, checked after every SUMO step; the first one ends the run. SUMO's own collision
@@ -57,6 +67,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from traci.step import StepListener  # libsumo's step listeners are of traci's class too
 
 from ..errors import SimulationError, UserError
 from ..model.kinematics import EGO_LIMITS, bicycle_step, clip_controls
@@ -226,6 +237,19 @@ class _Run:
         xmin, ymin, xmax, ymax = scenario.net_boundary
         self.bounds = (xmin - LEAVE_MARGIN, ymin - LEAVE_MARGIN, xmax + LEAVE_MARGIN, ymax + LEAVE_MARGIN)
         self.view = None  # the live view (cosim.gui.LiveView) of a --gui run
+        #: does this drive trigger and place the scenario's scripted manoeuvres? (one drive of
+        #: a simulation does: the first vehicle an ActiveInferenceDriver is given)
+        self.lead = True
+        self.driven: frozenset[str] = frozenset()  # the vehicles the listener drives: no manoeuvres
+        self.phase = "waiting"  # then "driving" (begin), then "ended" (_stop)
+        # the drive between SUMO steps: the state time (s), the ego, the others and their
+        # ground truth as last read, the planning step's index and its SUMO steps placed so far
+        self.t = math.nan
+        self.ego: VehicleView | None = None
+        self.others: list[VehicleView] = []
+        self.truth: Truth | None = None
+        self.mode: _IntegratedEgo | _SumoEgo | None = None
+        self.step = self.sub = 0
 
     def use_step_length(self, actual: float) -> None:
         """Run at the step length SUMO actually uses (it keeps whole milliseconds): it must divide
@@ -246,33 +270,6 @@ class _Run:
                 self.check_other(o)
                 self.checked.add(o.id)
         return others
-
-    def wait_for_ego(self, sumo: SumoAdapter) -> VehicleView:
-        sc = self.scenario
-        while True:
-            try:
-                sumo.step()
-            except SimulationError as exc:
-                # SUMO reads routes as it inserts vehicles: before the ego is on the road, a
-                # failure is a route or departure that cannot be, i.e. bad input
-                files = ", ".join(str(p) for p in sc.route_files) or str(sc.sumocfg)
-                raise UserError(f"{files}: SUMO refused a route or departure before the ego "
-                                f"'{self.ego_id}' departed: {getattr(exc, 'reason', exc)}") from None
-            t = sumo.state_time()
-            ids = sumo.vehicle_ids()
-            if self.ego_id in ids:
-                return sumo.read(self.ego_id)
-            late = sc.ego_depart is not None and t > sc.ego_depart + self.step_length + _EPS
-            if late and self.ego_id not in sumo.pending_ids():
-                raise UserError(f"{sc.route_files[0] if sc.route_files else sc.sumocfg}: the ego "
-                                f"'{self.ego_id}' never departed (depart {sc.ego_depart:g} s): SUMO "
-                                f"dropped it; check its route, departLane and departPos in sumo.log")
-            if t >= self.end - _EPS:
-                when = f"{sc.ego_depart:g} s" if sc.ego_depart is not None else "not a fixed time"
-                raise UserError(f"{sc.sumocfg}: the ego '{self.ego_id}' never departed before the "
-                                f"end at {self.end:g} s (its depart: {when}); SUMO could not insert "
-                                f"it: check departPos/departLane and whether another vehicle "
-                                f"blocks its start")
 
     def check_ego_size(self, ego: VehicleView) -> None:
         """:class:`UserError` where the ego's length or width, as SUMO has it (its vType's, or
@@ -339,6 +336,8 @@ class _Run:
     def update_maneuvers(self, sumo: SumoAdapter, t: float, ego: VehicleView,
                          others: list[VehicleView]):
         for o in others:
+            if o.id in self.driven:
+                continue
             if o.id not in self.maneuvers:
                 spec = self.scenario.maneuver_for(o.id, o.type_id)
                 self.maneuvers[o.id] = ScriptedManeuver(o.id, spec) if spec else None
@@ -368,7 +367,8 @@ class _Run:
         entry; True on a collision."""
         taken = self.take_back_insertions(sumo, ego, ids)
         others = self.read_others(sumo, [vid for vid in ids if vid not in taken])
-        self.update_maneuvers(sumo, t, ego, others)
+        if self.lead:
+            self.update_maneuvers(sumo, t, ego, others)
         self.tally.sumo_step(self.ego_id, sumo.collisions(), taken)
         truth = measure(ego, others)
         collided = self.tally.add(t, ego, others, truth)
@@ -453,73 +453,301 @@ class _Run:
         for name in _OUTPUT_FILES:
             (self.out_dir / name).unlink(missing_ok=True)
 
-    # -- the loop ------------------------------------------------------------------------------
-    def run(self, sumo: SumoAdapter) -> None:
-        """Run the loop and record why and when it ended in the tally."""
-        self.tally.end_reason, self.tally.end_time = self._loop(sumo)
-
-    def _loop(self, sumo: SumoAdapter) -> tuple[str, float]:
+    # -- the loop, one SUMO step at a time -------------------------------------------------------
+    # Each method below runs after a SUMO step and ends by placing the ego (and the scripted
+    # vehicles) for the next one, so that a step listener, called after simulationStep, makes
+    # the same SUMO calls in the same order as a loop that places before it steps.
+    def begin(self, sumo: SumoAdapter, first: VehicleView) -> None:
+        """The ego has just departed (``first``: its state as SUMO inserted it): check it, hand
+        it to its controller, measure, decide the first planning step and place the ego."""
         ctrl = self.controller
-        mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(sumo, self.ego_id, self.dt, self.k,
-                                                                 self.params.driver.wheelbase_ratio)
-        first = self.wait_for_ego(sumo)
+        self.mode = (_IntegratedEgo if ctrl.drives_ego else _SumoEgo)(
+            sumo, self.ego_id, self.dt, self.k, self.params.driver.wheelbase_ratio)
         self.check_ego_size(first)
         self.check_ego_departure(sumo, first)
-        t = sumo.state_time()
-        ego = mode.start(first)
+        self.t = t = sumo.state_time()
+        self.ego = self.mode.start(first)
         route = self.route = sumo.route(self.ego_id)
         self.tally.depart_time = t
         road = load_road(self.scenario.net_file) if ctrl.drives_ego else None
         ctrl.start(RunContext(net_file=self.scenario.net_file, road=road, params=self.params,
                               rng=np.random.default_rng(self.seed), dt=self.dt,
-                              ego_length=ego.length, ego_width=ego.width,
+                              ego_length=self.ego.length, ego_width=self.ego.width,
                               ego_departure_speed=float(first.state[3]), out_dir=self.out_dir,
                               ego_route=route, ego_arrival_pos=self.scenario.ego_arrival_pos))
         if road is not None:
-            mode.arrive_at(road.route_end(route, self.scenario.ego_arrival_pos))
+            self.mode.arrive_at(road.route_end(route, self.scenario.ego_arrival_pos))
         self.clear_earlier_outputs()
-        step = 0
-        others, truth, collided = self.observe(sumo, t, ego, sumo.vehicle_ids())
+        self.phase = "driving"
+        self.step = 0
+        self.others, self.truth, collided = self.observe(sumo, t, self.ego, sumo.vehicle_ids())
         if self.view is not None:
             self.view.start()
-        while not collided:
-            decision = ctrl.act(Observation(step=step, time=t, ego=ego, others=tuple(others),
-                                            signals=sumo.signal_states()))
-            if self.view is not None:
-                self.view.update(step, ego.state, decision)
-            ego, accel, steer_rate = mode.action(ego, decision)
-            self.rows.append(trace_row(self.identity, step, t, ego, others, truth, steer_rate,
-                                       decision.columns, False, mode.delta_known,
-                                       sumo.leader(self.ego_id, LEADER_LOOKAHEAD)))
-            self.tally.stand(t, ego, decision.columns.get("rule") if "rule" in decision.columns
-                             else None, leader_near(ego, others, truth.gaps))
-            if t >= self.end - _EPS:
-                return "end_time", t
-            step += 1
-            for _ in range(self.k):
-                ego = mode.advance(ego)
-                self.place_maneuvers(sumo, t + self.step_length, others)
-                sumo.step()
-                t = sumo.state_time()
-                ids = sumo.vehicle_ids()
-                if self.ego_id not in ids:
-                    return ("ego_arrived" if self.ego_id in sumo.arrived_ids() else "ego_removed"), t
-                ego = mode.after_step(ego)
-                if mode.arrived(ego):
-                    return "ego_arrived", t
-                others, truth, collided = self.observe(sumo, t, ego, ids)
-                if collided:
-                    break
-                if self.ego_left(ego):
-                    return "ego_left_net", t
-        self.rows.append(trace_row(self.identity, step, t, ego, others, truth, math.nan, {}, True,
-                                   mode.delta_known, sumo.leader(self.ego_id, LEADER_LOOKAHEAD)))
-        return "collision", t
+        if collided:
+            self._collision(sumo)
+        else:
+            self._plan(sumo)
 
-    # -- summary -------------------------------------------------------------------------------
+    def after_step(self, sumo: SumoAdapter) -> None:
+        """SUMO has stepped: read the ego and the others and measure; then decide, at the end of
+        a planning step, and place the ego for the next SUMO step, or end the drive."""
+        self.t = t = sumo.state_time()
+        ids = sumo.vehicle_ids()
+        if self.ego_id not in ids:
+            return self._stop("ego_arrived" if self.ego_id in sumo.arrived_ids() else "ego_removed")
+        self.ego = self.mode.after_step(self.ego)
+        if self.mode.arrived(self.ego):
+            return self._stop("ego_arrived")
+        self.others, self.truth, collided = self.observe(sumo, t, self.ego, ids)
+        if collided:
+            return self._collision(sumo)
+        if self.ego_left(self.ego):
+            return self._stop("ego_left_net")
+        if self.sub == self.k:
+            self._plan(sumo)
+        else:
+            self._place(sumo)
+
+    def _plan(self, sumo: SumoAdapter) -> None:
+        """One planning step: the controller decides, the trace gets its row."""
+        t = self.t
+        decision = self.controller.act(Observation(step=self.step, time=t, ego=self.ego,
+                                                   others=tuple(self.others),
+                                                   signals=sumo.signal_states()))
+        if self.view is not None:
+            self.view.update(self.step, self.ego.state, decision)
+        self.ego, accel, steer_rate = self.mode.action(self.ego, decision)
+        self.rows.append(trace_row(self.identity, self.step, t, self.ego, self.others, self.truth,
+                                   steer_rate, decision.columns, False, self.mode.delta_known,
+                                   sumo.leader(self.ego_id, LEADER_LOOKAHEAD)))
+        self.tally.stand(t, self.ego, decision.columns.get("rule") if "rule" in decision.columns
+                         else None, leader_near(self.ego, self.others, self.truth.gaps))
+        if t >= self.end - _EPS:
+            return self._stop("end_time")
+        self.step += 1
+        self.sub = 0
+        self._place(sumo)
+
+    def _place(self, sumo: SumoAdapter) -> None:
+        """Place the ego and the scripted vehicles for the next SUMO step."""
+        self.ego = self.mode.advance(self.ego)
+        if self.lead:
+            self.place_maneuvers(sumo, self.t + self.step_length, self.others)
+        self.sub += 1
+
+    def _collision(self, sumo: SumoAdapter) -> None:
+        self.rows.append(trace_row(self.identity, self.step, self.t, self.ego, self.others,
+                                   self.truth, math.nan, {}, True, self.mode.delta_known,
+                                   sumo.leader(self.ego_id, LEADER_LOOKAHEAD)))
+        self._stop("collision")
+
+    def _stop(self, reason: str) -> None:
+        """The drive ends: record why and when in the tally."""
+        self.tally.end_reason, self.tally.end_time = reason, self.t
+        self.phase = "ended"
+
+    def check_waiting(self, sumo: SumoAdapter) -> None:
+        """:class:`UserError` where the ego, not on the road after this step, never will be: SUMO
+        dropped it, or the simulation's end came first."""
+        sc = self.scenario
+        t = sumo.state_time()
+        late = sc.ego_depart is not None and t > sc.ego_depart + self.step_length + _EPS
+        if late and self.ego_id not in sumo.pending_ids():
+            raise UserError(f"{sc.route_files[0] if sc.route_files else sc.sumocfg}: the ego "
+                            f"'{self.ego_id}' never departed (depart {sc.ego_depart:g} s): SUMO "
+                            f"dropped it; check its route, departLane and departPos in sumo.log")
+        if t >= self.end - _EPS:
+            when = f"{sc.ego_depart:g} s" if sc.ego_depart is not None else "not a fixed time"
+            raise UserError(f"{sc.sumocfg}: the ego '{self.ego_id}' never departed before the "
+                            f"end at {self.end:g} s (its depart: {when}); SUMO could not insert "
+                            f"it: check departPos/departLane and whether another vehicle "
+                            f"blocks its start")
+
+    # -- results -------------------------------------------------------------------------------
     def summary(self, wall_seconds: float) -> dict:
         return summary_row(self.identity, self.rows, self.tally, self.controller.name, self.ego_id,
                            wall_seconds)
+
+    def keep_incomplete(self) -> None:
+        """Write the rows so far to ``trace.incomplete.csv``: a failure cut the drive short."""
+        if self.rows:
+            with contextlib.suppress(OutputError):  # the failure itself is what to report
+                write_csv_atomic(self.out_dir / "trace.incomplete.csv", self.rows,
+                                 column_order(self.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS))
+
+    def write_results(self, wall_seconds: float) -> RunResult:
+        """The controller's own files, ``trace.csv`` and ``summary.csv`` of an ended drive;
+        :class:`SimulationError` if they cannot be written."""
+        try:
+            self.controller.finish(self.out_dir)
+            trace_path = write_csv_atomic(self.out_dir / "trace.csv", self.rows,
+                                          column_order(self.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS))
+            summary = self.summary(wall_seconds)
+            summary_path = write_csv_atomic(self.out_dir / "summary.csv", [summary],
+                                            SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
+        except OutputError as exc:  # the simulation ran: its results could not be kept (exit 3)
+            raise SimulationError(f"{exc} (the run finished, but no summary.csv was written)") from None
+        return RunResult(summary=summary, trace_path=trace_path, summary_path=summary_path,
+                         scenario=self.scenario)
+
+
+class ActiveInferenceDriver(StepListener):
+    """A SUMO step listener that drives vehicles of a simulation someone else runs with the
+    active inference driver, and writes each one's ``trace.csv`` and ``summary.csv``
+    (``docs/api.md``; ``docs/outputs.md``, One directory per vehicle)::
+
+        traci.start(["sumo", "-c", "x.sumocfg", "--seed", "0"])   # or libsumo.start
+        traci.addStepListener(ActiveInferenceDriver("ego", "out"))
+        while traci.simulation.getMinExpectedNumber() > 0:
+            traci.simulationStep()
+
+    ``vehicles``: one vehicle id or several; each is driven from the SUMO step in which it
+    departs until it arrives (its front bumper at the end of its route: it is then removed from
+    the simulation as arrived), collides (ground truth), leaves the net or is removed; a driven
+    vehicle still in the simulation when its drive ends is removed. Each has its own controller,
+    belief and random generator (``seed``), perceives the others as SUMO's vehicles, and writes
+    into ``out_dir/<vehicle id>/``. The scenario's scripted manoeuvres are triggered by the
+    first vehicle of ``vehicles``.
+
+    What it learns from the simulation, at its first step: the sumocfg (SUMO's
+    ``configuration-file`` option, unless ``sumocfg`` is given), and from it the net, the
+    manoeuvres and each vehicle's ``aif.*`` params; the step length (it must divide the driver's
+    ``dt``); the seed (SUMO's ``seed`` option, unless ``seed`` is given). ``overrides``:
+    parameter name -> value, as ``--set`` gives them, applied after the ``aif.*`` params.
+    ``api``: the ``libsumo`` or ``traci`` module the simulation runs behind (None: libsumo's if
+    one is loaded, else traci's).
+
+    :meth:`step` runs after every SUMO step: it reads the vehicles and measures, decides at the
+    end of a planning step and places the driven vehicles for the next SUMO step. It returns
+    False (SUMO then removes the listener) once every vehicle's drive has ended. :meth:`finish`
+    ends the drives still running (end reason ``end_time``) and writes their results; traci
+    calls it (``cleanUp``) when it closes, libsumo does not. Bad input raises
+    :class:`UserError`, a SUMO failure :class:`SimulationError` with the rows so far kept in
+    ``trace.incomplete.csv``.
+    """
+
+    def __init__(self, vehicles: str | Sequence[str], out_dir, *, seed: int | None = None,
+                 overrides: dict | None = None, sumocfg=None, controller: str = "active_inference",
+                 api=None):
+        ids = (vehicles,) if isinstance(vehicles, str) else tuple(vehicles)
+        if not ids or len(set(ids)) != len(ids):
+            raise UserError(f"ActiveInferenceDriver(vehicles={vehicles!r}): name one vehicle id or "
+                            f"several different ones")
+        for vid in ids:
+            if not isinstance(vid, str) or vid in ("", ".", "..") or "/" in vid or "\0" in vid:
+                raise UserError(f"ActiveInferenceDriver(vehicles=...): vehicle id {vid!r} cannot "
+                                f"name its output directory out_dir/<id>; drive vehicles whose ids "
+                                f"are file names")
+        if seed is not None:
+            _check_seed(seed, "ActiveInferenceDriver(seed=...)")
+        check_encodable(out_dir, "ActiveInferenceDriver(out_dir=...)")
+        self._ids, self._out_dir, self._seed = ids, Path(out_dir), seed
+        self._overrides = [(str(name), value, f"ActiveInferenceDriver(overrides={{{name!r}: ...}})")
+                           for name, value in (overrides or {}).items()]
+        resolve_params(self._overrides)  # bad input now, before the simulation
+        self._sumocfg, self._controller, self._api = sumocfg, controller, api
+        make_controller(controller)
+        self._sumo: SumoAdapter | None = None
+        self._runs: list[_Run] = []
+        self._write = True  # aif-sumo run writes its results itself, after SUMO's log is checked
+        self._claims = contextlib.ExitStack()
+        self._wall0 = _time.perf_counter()
+        self._failed = False
+        #: vehicle id -> its :class:`RunResult`, as each drive ends
+        self.results: dict[str, RunResult] = {}
+
+    @classmethod
+    def _of(cls, sumo: SumoAdapter, runs: list[_Run]) -> "ActiveInferenceDriver":
+        """The listener of ``aif-sumo run``: its own simulation and drives, results written by
+        the runner."""
+        self = cls.__new__(cls)
+        self._sumo, self._runs, self._write, self._failed = sumo, runs, False, False
+        self._claims, self.results = contextlib.ExitStack(), {}
+        return self
+
+    def _attach(self) -> None:
+        sumo = SumoAdapter.attach(self._api)
+        cfg = self._sumocfg or sumo.option("configuration-file")
+        if not cfg:
+            raise UserError("ActiveInferenceDriver: the simulation was started without a "
+                            "sumocfg (-c); pass sumocfg=... naming the configuration whose net, "
+                            "routes and aif.* params it runs")
+        seed = self._seed if self._seed is not None else sumo.seed
+        _check_seed(seed, "SUMO's --seed")
+        runs = []
+        for vid in self._ids:
+            try:
+                scenario = load_scenario(Path(cfg), vid)
+            except UserError as exc:  # load_scenario names the command line's way to choose
+                raise UserError(str(exc).replace(f"--ego {vid}:", f"ActiveInferenceDriver("
+                                                 f"vehicles=...): '{vid}':", 1)) from None
+            out_dir = self._claims.enter_context(claim_directory(self._out_dir / vid,
+                                                                 "ActiveInferenceDriver(out_dir=...)"))
+            for name in _OUTPUT_FILES + ("predictions.npz",):
+                check_kind(out_dir / name, True, "the driver", "remove it, or choose another out_dir")
+            run = _Run(scenario, out_dir, seed, self._controller, self._overrides)
+            run.use_step_length(sumo.step_length)
+            run.lead, run.driven = not runs, frozenset(self._ids)
+            runs.append(run)
+        sumo.scenario = runs[0].scenario
+        self._sumo, self._runs = sumo, runs
+
+    def step(self, t=0) -> bool:
+        """After a SUMO step: advance every drive (see the class docstring). True while a
+        drive has not ended."""
+        if self._failed:
+            return False
+        try:
+            if self._sumo is None:
+                self._attach()
+            sumo = self._sumo
+            for run in self._runs:
+                if run.phase == "waiting":
+                    if run.ego_id in sumo.vehicle_ids():
+                        run.begin(sumo, sumo.read(run.ego_id))
+                elif run.phase == "driving":
+                    run.after_step(sumo)
+                if run.phase == "ended" and self._write and run.ego_id not in self.results:
+                    self._release(run)
+        except BaseException as exc:
+            if self._write:
+                self._failed = True
+                if not isinstance(exc, UserError):
+                    for run in self._runs:
+                        run.keep_incomplete()
+                self._claims.close()
+            raise
+        return any(run.phase != "ended" for run in self._runs)
+
+    def _release(self, run: _Run) -> None:
+        """Give an ended drive's vehicle back (remove it, if the runner placed it) and write its
+        results."""
+        if run.controller.drives_ego and run.ego_id in self._sumo.vehicle_ids():
+            self._sumo.remove(run.ego_id, arrived=run.tally.end_reason == "ego_arrived")
+        self.results[run.ego_id] = run.write_results(_time.perf_counter() - self._wall0)
+
+    def finish(self) -> dict[str, RunResult]:
+        """End the drives still running (at the last SUMO step, end reason ``end_time``) and
+        write their results; return :attr:`results`. Call it when your loop stops before the
+        driven vehicles have arrived."""
+        if self._write and not self._failed:
+            try:
+                for run in self._runs:
+                    if run.phase == "driving":
+                        run._stop("end_time")
+                        self._release(run)
+            finally:
+                self._claims.close()
+        return self.results
+
+    def cleanUp(self) -> None:
+        """traci calls it as it removes the listener (also on ``traci.close()``)."""
+        self.finish()
+
+
+def _check_seed(seed, what: str) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise UserError(f"{what} {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
 
 
 def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
@@ -539,8 +767,7 @@ def run_scenario(sumocfg, out_dir, seed: int = 0, ego: str | None = None,
     :class:`SimulationError` if SUMO fails mid-run. See the module docstring.
     """
     wall0 = _time.perf_counter()
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
-        raise UserError(f"--seed {seed}: must be an integer in [0, {MAX_SEED}] (SUMO's seed range)")
+    _check_seed(seed, "--seed")
     # sumo-gui's own options are fine in a GUI run; ports and outputs never are
     check_encodable(out_dir, "--out")
     check_encodable(Path(sumocfg).absolute(), "SCENARIO")
@@ -563,7 +790,6 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     # directory it holds, so that SUMO finds a regular file of the run's own there
     with open_for_writing(out_dir / "sumo.log"):
         pass
-    trace_columns = None
     if gui:
         check_display()
         options, follow = gui_options(scenario, out_dir)
@@ -573,19 +799,31 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     else:
         sumo = SumoAdapter(scenario.sumocfg, seed, out_dir / "sumo.log", run.sumo_options,
                            scenario=scenario)
+    driver = ActiveInferenceDriver._of(sumo, [run])
     started = False
     try:
         sumo.start()
         started = True  # a load error SUMO reported is the cause, before any warning
         run.use_step_length(sumo.step_length)
-        run.run(sumo)
+        while run.phase != "ended":
+            try:
+                sumo.step()
+            except SimulationError as exc:
+                if run.phase != "waiting":
+                    raise
+                # SUMO reads routes as it inserts vehicles: before the ego is on the road, a
+                # failure is a route or departure that cannot be, i.e. bad input
+                files = ", ".join(str(p) for p in scenario.route_files) or str(scenario.sumocfg)
+                raise UserError(f"{files}: SUMO refused a route or departure before the ego "
+                                f"'{run.ego_id}' departed: {getattr(exc, 'reason', exc)}") from None
+            driver.step()
+            if run.phase == "waiting":
+                run.check_waiting(sumo)
         if run.view is not None:
             run.view.finish(flush=True)
     except BaseException as exc:
-        if run.rows and not isinstance(exc, UserError):
-            trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
-            with contextlib.suppress(OutputError):  # the failure itself is what to report
-                write_csv_atomic(out_dir / "trace.incomplete.csv", run.rows, trace_columns)
+        if not isinstance(exc, UserError):
+            run.keep_incomplete()
         if started and isinstance(exc, (UserError, SimulationError)):
             sumo.close()  # SUMO writes its log as it closes: an input it dropped is the cause
             sumo.check_dropped_input()
@@ -596,14 +834,4 @@ def _run_claimed(run: _Run, scenario: Scenario, out_dir: Path, seed: int, wall0:
     finally:
         sumo.close()
     sumo.check_dropped_input()
-    try:
-        run.controller.finish(out_dir)
-        trace_columns = column_order(run.rows, TRACE_COLUMNS + TRACE_EXTRA_COLUMNS)
-        trace_path = write_csv_atomic(out_dir / "trace.csv", run.rows, trace_columns)
-        summary = run.summary(_time.perf_counter() - wall0)
-        summary_path = write_csv_atomic(out_dir / "summary.csv", [summary],
-                                        SUMMARY_COLUMNS + SUMMARY_EXTRA_COLUMNS)
-    except OutputError as exc:  # the simulation ran: its results could not be kept (exit 3)
-        raise SimulationError(f"{exc} (the run finished, but no summary.csv was written)") from None
-    return RunResult(summary=summary, trace_path=trace_path, summary_path=summary_path,
-                     scenario=scenario)
+    return run.write_results(_time.perf_counter() - wall0)

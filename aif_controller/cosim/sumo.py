@@ -12,6 +12,10 @@ either backend. Only the traci backend draws (:meth:`SumoAdapter.draw_polygon`,
 libsumo runs one simulation per process, and a simulation that failed or was not closed leaves the
 process unusable for another: :class:`SumoAdapter` is a context manager that always closes it.
 
+Attached. :meth:`SumoAdapter.attach` wraps a simulation someone else started (``traci.start`` or
+``libsumo.start`` in a user's own loop, ``docs/api.md``): the adapter reads, places and draws as
+it does for its own, but never starts, steps or closes that simulation; its owner does.
+
 Conventions. SUMO reports a vehicle's *front bumper centre* and its *navigational angle* (deg,
 clockwise from north); the model uses the *footprint centre* and the *mathematical heading* (rad,
 counter-clockwise from east). :func:`front_to_centre` and :func:`centre_to_front` are the only
@@ -151,6 +155,13 @@ def gui_binary() -> str:
     return found
 
 
+def _traci():
+    """The ``traci`` module, imported only for the live view or a user's traci loop."""
+    import traci
+
+    return traci
+
+
 def front_to_centre(x, y, angle_deg, length):
     """SUMO front bumper (m) and navigational angle (deg) -> footprint centre (m), heading (rad)."""
     theta = float(wrap_angle(math.radians(90.0 - angle_deg)))
@@ -198,8 +209,7 @@ class SumoAdapter:
         self._api = libsumo
         self._errors: tuple[type[BaseException], ...] = SUMO_ERRORS
         if backend == "traci":
-            import traci  # only the live view needs it
-
+            traci = _traci()
             self._api = traci
             self._errors = SUMO_ERRORS + (traci.TraCIException, traci.FatalTraCIError)
         self._tls_links: dict[str, list[list[tuple[str, str]]]] | None = None
@@ -209,8 +219,30 @@ class SumoAdapter:
         self._staging_lock = -1  # the flock the staging directory holds while SUMO reads it
         self._captured = None  # (temporary file, saved stderr) while SUMO's stderr is captured
         self._names: dict[str, str] = {}  # staged path -> the user's file
+        self._attached = False  # a simulation someone else started (attach)
 
     # lifecycle -------------------------------------------------------------------------------
+    @classmethod
+    def attach(cls, api=None, scenario=None) -> "SumoAdapter":
+        """An adapter of the simulation already running behind ``api`` (the ``libsumo`` or
+        ``traci`` module; None: libsumo's if it has one loaded, else traci's current connection).
+        Its :meth:`start`, :meth:`step` and the simulation's end belong to whoever started it;
+        :meth:`close` only lets go of it. ``scenario``: the :class:`~.scenario.Scenario` the
+        simulation runs, for the file names in messages."""
+        if api is None:
+            api = libsumo if libsumo.simulation.isLoaded() else _traci()
+        self = cls(scenario.sumocfg if scenario is not None else Path("."), 0, Path(os.devnull),
+                   backend="libsumo" if api is libsumo else "traci", scenario=scenario)
+        self._api = api
+        self._attached = True
+        self._running = True
+        try:
+            self.step_length = float(api.simulation.getDeltaT())
+        except self._errors as exc:
+            raise self.fail(exc, "reading the step length") from None
+        self.seed = int(self.option("seed"))
+        return self
+
     def command(self) -> list[str]:
         binary = "sumo" if self.backend == "libsumo" else gui_binary()
         cmd = [binary, "-c", str(self._load_cfg), "--seed", str(self.seed),
@@ -226,6 +258,8 @@ class SumoAdapter:
         return cmd
 
     def start(self) -> None:
+        if self._attached:
+            raise RuntimeError("an attached simulation is started by its owner")
         if self.scenario is not None and self._staging is None:
             staging, self._staging_lock = held_directory(STAGING_PREFIX)
             self._staging = str(staging)
@@ -297,6 +331,9 @@ class SumoAdapter:
         return text
 
     def close(self) -> None:
+        if self._attached:
+            self._running = False
+            return
         if self._running:
             self._running = False
             try:
@@ -393,6 +430,8 @@ class SumoAdapter:
     # stepping --------------------------------------------------------------------------------
     def step(self) -> None:
         """One SUMO step of ``step_length`` s."""
+        if self._attached:
+            raise RuntimeError("an attached simulation is stepped by its owner")
         self._steps += 1
         try:
             if self._fault_at and self._steps == self._fault_at:
@@ -406,6 +445,13 @@ class SumoAdapter:
         if not self._running:
             return math.nan
         return float(self._api.simulation.getTime()) - self.step_length
+
+    def option(self, name: str) -> str:
+        """The value of SUMO's option ``name`` in this simulation (as SUMO prints it)."""
+        try:
+            return str(self._api.simulation.getOption(name))
+        except self._errors as exc:
+            raise self.fail(exc, f"reading the option '{name}'") from None
 
     def vehicle_ids(self) -> tuple[str, ...]:
         return tuple(self._api.vehicle.getIDList())
@@ -591,6 +637,17 @@ class SumoAdapter:
             self._api.vehicle.setSpeed(vid, max(float(v), 0.0))
         except self._errors as exc:
             raise self.fail(exc, f"placing vehicle '{vid}'") from None
+
+    def remove(self, vid: str, arrived: bool) -> None:
+        """Take ``vid`` out of the simulation: as arrived (SUMO counts it among the arrivals),
+        or vaporized."""
+        constants = self._api.constants
+        try:
+            self._api.vehicle.remove(vid, constants.REMOVE_ARRIVED if arrived
+                                     else constants.REMOVE_VAPORIZED)
+        except self._errors as exc:
+            raise self.fail(exc, f"removing vehicle '{vid}'") from None
+        self._static.pop(vid, None)
 
     def lane_links(self, lane_id: str) -> list[tuple[str, str, str]]:
         """The links out of ``lane_id`` now: (the lane each leads to, its internal lane through
