@@ -17,14 +17,15 @@ from conftest import REPO, SCENARIOS, read_csv, run_ok
 NONCOMPLIANT = SCENARIOS / "lateral_incursion" / "noncompliant.sumocfg"
 COMPLIANT = SCENARIOS / "lateral_incursion" / "compliant.sumocfg"
 
-#: the loop of docs/api.md; {module}, {cfg}, {args} and {steps} are filled in by each test
+#: the loop of docs/api.md; {module}, {cfg}, {options}, {args}, {steps} and {finish} are filled in
+#: by each test
 USER_LOOP = """
 import sys
 import sumolib
 {module}
 from aif_controller import ActiveInferenceDriver
 
-traci.start([sumolib.checkBinary("sumo"), "-c", {cfg!r}, "--seed", "0"])
+traci.start([sumolib.checkBinary("sumo"), "-c", {cfg!r}, "--seed", "0", {options}])
 driver = ActiveInferenceDriver({args})
 traci.addStepListener(driver)
 steps = 0
@@ -38,9 +39,11 @@ MODULES = {"libsumo": "import libsumo as traci", "traci": "import traci"}
 
 
 def user_script(tmp_path: Path, module: str, cfg: Path, args: str, steps: int = 10 ** 6,
-                finish: str = "driver.finish()") -> subprocess.CompletedProcess:
-    code = USER_LOOP.format(module=MODULES[module], cfg=str(cfg), args=args, steps=steps,
-                            finish=finish)
+                finish: str = "driver.finish()", options: str = "") -> subprocess.CompletedProcess:
+    """Run the loop in ``tmp_path``: ``args`` are the listener's, ``options`` SUMO's (Python
+    source), ``steps`` the most SUMO steps the loop makes, ``finish`` its last statement."""
+    code = USER_LOOP.format(module=MODULES[module], cfg=str(cfg), options=options, args=args,
+                            steps=steps, finish=finish)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p))
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=tmp_path, env=env,
@@ -94,6 +97,17 @@ def test_two_vehicles_each_with_its_own_driver_and_trace(tmp_path):
             assert float(mine["other_y"]) == pytest.approx(float(yours["ego_y"]), abs=1e-6)
 
 
+def test_a_vtype_drives_every_vehicle_of_it(tmp_path):
+    # both vehicles of the compliant lateral incursion are of vType "car": as if both were named
+    for name, args in (("named", '["ego", "other"], "named"'), ("typed", 'out_dir="typed", vtype="car"')):
+        proc = user_script(tmp_path, "libsumo", COMPLIANT, args, steps=40)
+        assert proc.returncode == 0, proc.stderr
+    for vid in ("ego", "other"):
+        typed = tmp_path / "typed" / vid / "trace.csv"
+        assert typed.read_bytes() == (tmp_path / "named" / vid / "trace.csv").read_bytes()
+    assert sorted(p.name for p in (tmp_path / "typed").iterdir()) == ["ego", "other"]
+
+
 def test_traci_close_ends_the_drive_and_writes_it(tmp_path):
     # a loop that stops early and closes: traci removes the listener, which writes its results
     proc = user_script(tmp_path, "traci", NONCOMPLIANT, '"ego", "out"', steps=7, finish="")
@@ -110,9 +124,19 @@ def test_a_simulation_without_the_vehicle_is_bad_input(tmp_path):
             "with that id") in proc.stderr
 
 
+def test_a_step_length_that_does_not_divide_dt_is_bad_input(tmp_path):
+    proc = user_script(tmp_path, "libsumo", NONCOMPLIANT, '"ego", "out"', steps=3,
+                       options='"--step-length", "0.15"')
+    assert proc.returncode != 0
+    assert "SUMO runs with step-length 0.15 s" in proc.stderr
+    assert not (tmp_path / "out" / "ego" / "trace.csv").exists()
+
+
 @pytest.mark.parametrize("args,named", [
     (dict(vehicles="a/b", out_dir="out"), "vehicle id 'a/b'"),
     (dict(vehicles=["ego", "ego"], out_dir="out"), "several different ones"),
+    (dict(vehicles="ego", out_dir="out", vtype="car"), "or a vType id"),
+    (dict(vehicles="ego"), "out_dir=None"),
     (dict(vehicles="ego", out_dir="out", seed=-1), "seed=...) -1"),
     (dict(vehicles="ego", out_dir="out", overrides={"no_such": 1}), "overrides={'no_such'"),
     (dict(vehicles="ego", out_dir="out", controller="nope"), "nope"),

@@ -196,7 +196,8 @@ class _SumoEgo:
 
 
 class _Run:
-    """The state of one run between planning steps."""
+    """The drive of one vehicle, the ego: its checks, its state between SUMO steps, its rows and
+    tally."""
 
     def __init__(self, scenario: Scenario, out_dir: Path, seed: int, controller_name: str, overrides):
         self.scenario = scenario
@@ -240,7 +241,7 @@ class _Run:
         #: does this drive trigger and place the scenario's scripted manoeuvres? (one drive of
         #: a simulation does: the first vehicle an ActiveInferenceDriver is given)
         self.lead = True
-        self.driven: frozenset[str] = frozenset()  # the vehicles the listener drives: no manoeuvres
+        self.driven: set[str] | frozenset[str] = frozenset()  # the listener's: no manoeuvres
         self.phase = "waiting"  # then "driving" (begin), then "ended" (_stop)
         # the drive between SUMO steps: the state time (s), the ego, the others and their
         # ground truth as last read, the planning step's index and its SUMO steps placed so far
@@ -601,13 +602,14 @@ class ActiveInferenceDriver(StepListener):
         while traci.simulation.getMinExpectedNumber() > 0:
             traci.simulationStep()
 
-    ``vehicles``: one vehicle id or several; each is driven from the SUMO step in which it
-    departs until it arrives (its front bumper at the end of its route: it is then removed from
-    the simulation as arrived), collides (ground truth), leaves the net or is removed; a driven
-    vehicle still in the simulation when its drive ends is removed. Each has its own controller,
-    belief and random generator (``seed``), perceives the others as SUMO's vehicles, and writes
-    into ``out_dir/<vehicle id>/``. The scenario's scripted manoeuvres are triggered by the
-    first vehicle of ``vehicles``.
+    ``vehicles``: one vehicle id or several, or ``vtype``: a vType id, whose every vehicle is
+    driven. Each is driven from the SUMO step in which it departs until it arrives (its front
+    bumper at the end of its route), collides (ground truth), leaves the net or is removed; a
+    driven vehicle still in the simulation when its drive ends is removed from it (as arrived at
+    the end of its route). Each has its own controller, belief and random generator (``seed``),
+    perceives the others as SUMO's vehicles, and writes into ``out_dir/<vehicle id>/``. The
+    scenario's scripted manoeuvres are triggered by the first vehicle driven (the first of
+    ``vehicles``; with ``vtype``, the first to depart) and never act on a driven vehicle.
 
     What it learns from the simulation, at its first step: the sumocfg (SUMO's
     ``configuration-file`` option, unless ``sumocfg`` is given), and from it the net, the
@@ -618,30 +620,30 @@ class ActiveInferenceDriver(StepListener):
     one is loaded, else traci's).
 
     :meth:`step` runs after every SUMO step: it reads the vehicles and measures, decides at the
-    end of a planning step and places the driven vehicles for the next SUMO step. It returns
-    False (SUMO then removes the listener) once every vehicle's drive has ended. :meth:`finish`
-    ends the drives still running (end reason ``end_time``) and writes their results; traci
-    calls it (``cleanUp``) when it closes, libsumo does not. Bad input raises
+    end of a planning step and places the driven vehicles for the next SUMO step. With
+    ``vehicles`` it returns False (SUMO then removes the listener) once every drive has ended.
+    :meth:`finish` ends the drives still running (end reason ``end_time``) and writes their
+    results; traci calls it (``cleanUp``) when it closes, libsumo does not. Bad input raises
     :class:`UserError`, a SUMO failure :class:`SimulationError` with the rows so far kept in
     ``trace.incomplete.csv``.
     """
 
-    def __init__(self, vehicles: str | Sequence[str], out_dir, *, seed: int | None = None,
-                 overrides: dict | None = None, sumocfg=None, controller: str = "active_inference",
-                 api=None):
+    def __init__(self, vehicles: str | Sequence[str] = (), out_dir=None, *, vtype: str | None = None,
+                 seed: int | None = None, overrides: dict | None = None, sumocfg=None,
+                 controller: str = "active_inference", api=None):
         ids = (vehicles,) if isinstance(vehicles, str) else tuple(vehicles)
-        if not ids or len(set(ids)) != len(ids):
-            raise UserError(f"ActiveInferenceDriver(vehicles={vehicles!r}): name one vehicle id or "
-                            f"several different ones")
+        if bool(ids) == (vtype is not None) or len(set(ids)) != len(ids):
+            raise UserError(f"ActiveInferenceDriver(vehicles={vehicles!r}, vtype={vtype!r}): name "
+                            f"one vehicle id or several different ones, or a vType id")
         for vid in ids:
-            if not isinstance(vid, str) or vid in ("", ".", "..") or "/" in vid or "\0" in vid:
-                raise UserError(f"ActiveInferenceDriver(vehicles=...): vehicle id {vid!r} cannot "
-                                f"name its output directory out_dir/<id>; drive vehicles whose ids "
-                                f"are file names")
+            _check_vehicle_id(vid)
+        if out_dir is None:
+            raise UserError("ActiveInferenceDriver(out_dir=None): name the directory the traces "
+                            "go into")
         if seed is not None:
             _check_seed(seed, "ActiveInferenceDriver(seed=...)")
         check_encodable(out_dir, "ActiveInferenceDriver(out_dir=...)")
-        self._ids, self._out_dir, self._seed = ids, Path(out_dir), seed
+        self._ids, self._vtype, self._out_dir, self._seed = ids, vtype, Path(out_dir), seed
         self._overrides = [(str(name), value, f"ActiveInferenceDriver(overrides={{{name!r}: ...}})")
                            for name, value in (overrides or {}).items()]
         resolve_params(self._overrides)  # bad input now, before the simulation
@@ -649,6 +651,7 @@ class ActiveInferenceDriver(StepListener):
         make_controller(controller)
         self._sumo: SumoAdapter | None = None
         self._runs: list[_Run] = []
+        self._driven: set[str] = set(ids)  # shared by the drives: no manoeuvre acts on these
         self._write = True  # aif-sumo run writes its results itself, after SUMO's log is checked
         self._claims = contextlib.ExitStack()
         self._wall0 = _time.perf_counter()
@@ -662,45 +665,57 @@ class ActiveInferenceDriver(StepListener):
         the runner."""
         self = cls.__new__(cls)
         self._sumo, self._runs, self._write, self._failed = sumo, runs, False, False
-        self._claims, self.results = contextlib.ExitStack(), {}
+        self._vtype, self._claims, self.results = None, contextlib.ExitStack(), {}
         return self
 
     def _attach(self) -> None:
         sumo = SumoAdapter.attach(self._api)
-        cfg = self._sumocfg or sumo.option("configuration-file")
-        if not cfg:
+        self._cfg = self._sumocfg or sumo.option("configuration-file")
+        if not self._cfg:
             raise UserError("ActiveInferenceDriver: the simulation was started without a "
                             "sumocfg (-c); pass sumocfg=... naming the configuration whose net, "
                             "routes and aif.* params it runs")
-        seed = self._seed if self._seed is not None else sumo.seed
-        _check_seed(seed, "SUMO's --seed")
-        runs = []
+        self._seed = self._seed if self._seed is not None else sumo.seed
+        _check_seed(self._seed, "SUMO's --seed")
+        self._sumo = sumo
         for vid in self._ids:
-            try:
-                scenario = load_scenario(Path(cfg), vid)
-            except UserError as exc:  # load_scenario names the command line's way to choose
-                raise UserError(str(exc).replace(f"--ego {vid}:", f"ActiveInferenceDriver("
-                                                 f"vehicles=...): '{vid}':", 1)) from None
-            out_dir = self._claims.enter_context(claim_directory(self._out_dir / vid,
-                                                                 "ActiveInferenceDriver(out_dir=...)"))
-            for name in _OUTPUT_FILES + ("predictions.npz",):
-                check_kind(out_dir / name, True, "the driver", "remove it, or choose another out_dir")
-            run = _Run(scenario, out_dir, seed, self._controller, self._overrides)
-            run.use_step_length(sumo.step_length)
-            run.lead, run.driven = not runs, frozenset(self._ids)
-            runs.append(run)
-        sumo.scenario = runs[0].scenario
-        self._sumo, self._runs = sumo, runs
+            self._add(vid)
+
+    def _add(self, vid: str) -> None:
+        """Drive ``vid`` from its departure on."""
+        try:
+            scenario = load_scenario(Path(self._cfg), vid)
+        except UserError as exc:  # load_scenario names the command line's way to choose
+            how = (f"vehicle '{vid}' of vType '{self._vtype}' is no <vehicle> or <trip> of the "
+                   f"route files (a flow's?): only those are driven yet" if self._vtype else
+                   f"ActiveInferenceDriver(vehicles=...): '{vid}':")
+            raise UserError(str(exc).replace(f"--ego {vid}:", how, 1)) from None
+        out_dir = self._claims.enter_context(claim_directory(self._out_dir / vid,
+                                                             "ActiveInferenceDriver(out_dir=...)"))
+        for name in _OUTPUT_FILES + ("predictions.npz",):
+            check_kind(out_dir / name, True, "the driver", "remove it, or choose another out_dir")
+        run = _Run(scenario, out_dir, self._seed, self._controller, self._overrides)
+        run.use_step_length(self._sumo.step_length)
+        run.lead, run.driven = not self._runs, self._driven
+        if not self._runs:
+            self._sumo.scenario = scenario  # for the file names in SUMO's messages
+        self._driven.add(vid)
+        self._runs.append(run)
 
     def step(self, t=0) -> bool:
-        """After a SUMO step: advance every drive (see the class docstring). True while a
-        drive has not ended."""
+        """After a SUMO step: advance every drive (see the class docstring). False once no
+        drive is left to come."""
         if self._failed:
             return False
         try:
             if self._sumo is None:
                 self._attach()
             sumo = self._sumo
+            if self._vtype is not None:
+                for vid in sumo.departed_ids():
+                    if vid not in self._driven and sumo.read(vid).type_id == self._vtype:
+                        _check_vehicle_id(vid)
+                        self._add(vid)
             for run in self._runs:
                 if run.phase == "waiting":
                     if run.ego_id in sumo.vehicle_ids():
@@ -717,7 +732,10 @@ class ActiveInferenceDriver(StepListener):
                         run.keep_incomplete()
                 self._claims.close()
             raise
-        return any(run.phase != "ended" for run in self._runs)
+        if self._vtype is None and all(run.phase == "ended" for run in self._runs):
+            self._claims.close()
+            return False
+        return True
 
     def _release(self, run: _Run) -> None:
         """Give an ended drive's vehicle back (remove it, if the runner placed it) and write its
@@ -743,6 +761,12 @@ class ActiveInferenceDriver(StepListener):
     def cleanUp(self) -> None:
         """traci calls it as it removes the listener (also on ``traci.close()``)."""
         self.finish()
+
+
+def _check_vehicle_id(vid) -> None:
+    if not isinstance(vid, str) or vid in ("", ".", "..") or "/" in vid or "\0" in vid:
+        raise UserError(f"ActiveInferenceDriver: vehicle id {vid!r} cannot name its output "
+                        f"directory out_dir/<id>; drive vehicles whose ids are file names")
 
 
 def _check_seed(seed, what: str) -> None:
