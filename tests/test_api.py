@@ -17,8 +17,8 @@ from conftest import REPO, SCENARIOS, read_csv, run_ok
 NONCOMPLIANT = SCENARIOS / "lateral_incursion" / "noncompliant.sumocfg"
 COMPLIANT = SCENARIOS / "lateral_incursion" / "compliant.sumocfg"
 
-#: the loop of docs/api.md; {module}, {cfg}, {options}, {args}, {steps} and {finish} are filled in
-#: by each test
+#: the loop of docs/api.md; {module}, {cfg}, {options}, {args}, {steps}, {each_step} and {finish}
+#: are filled in by each test
 USER_LOOP = """
 import sys
 import sumolib
@@ -30,6 +30,7 @@ driver = ActiveInferenceDriver({args})
 traci.addStepListener(driver)
 steps = 0
 while traci.simulation.getMinExpectedNumber() > 0 and steps < {steps}:
+    {each_step}
     traci.simulationStep()
     steps += 1
 {finish}
@@ -39,11 +40,13 @@ MODULES = {"libsumo": "import libsumo as traci", "traci": "import traci"}
 
 
 def user_script(tmp_path: Path, module: str, cfg: Path, args: str, steps: int = 10 ** 6,
-                finish: str = "driver.finish()", options: str = "") -> subprocess.CompletedProcess:
+                finish: str = "driver.finish()", options: str = "",
+                each_step: str = "pass") -> subprocess.CompletedProcess:
     """Run the loop in ``tmp_path``: ``args`` are the listener's, ``options`` SUMO's (Python
-    source), ``steps`` the most SUMO steps the loop makes, ``finish`` its last statement."""
+    source), ``steps`` the most SUMO steps the loop makes, ``each_step`` a statement before
+    each, ``finish`` its last statement."""
     code = USER_LOOP.format(module=MODULES[module], cfg=str(cfg), options=options, args=args,
-                            steps=steps, finish=finish)
+                            steps=steps, finish=finish, each_step=each_step)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p))
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=tmp_path, env=env,
@@ -115,6 +118,20 @@ def test_traci_close_ends_the_drive_and_writes_it(tmp_path):
     rows = read_csv(tmp_path / "out" / "ego" / "trace.csv")
     assert [r["step"] for r in rows] == ["0", "1", "2", "3"]
     assert read_csv(tmp_path / "out" / "ego" / "summary.csv")[0]["end_reason"] == "end_time"
+
+
+def test_a_sumo_failure_mid_drive_keeps_the_rows_so_far(tmp_path):
+    # from the 9th step on SUMO fails to give a vehicle's position, as a failing SUMO would
+    fail = ("if steps == 8:\n"
+            "        def broken(vid): raise traci.TraCIException('no position')\n"
+            "        traci.vehicle.getPosition = broken")
+    proc = user_script(tmp_path, "libsumo", NONCOMPLIANT, '"ego", "out"', each_step=fail)
+    assert proc.returncode != 0
+    kept = tmp_path / "out" / "ego" / "trace.incomplete.csv"
+    assert "SimulationError: SUMO failed at t=0.800 s while reading vehicle 'other': no position" \
+        f" (rows so far kept in {kept.relative_to(tmp_path)})" in proc.stderr
+    assert [r["step"] for r in read_csv(kept)] == ["0", "1", "2", "3"]  # t = 0 to 0.6 s
+    assert not (tmp_path / "out" / "ego" / "trace.csv").exists()
 
 
 def test_a_simulation_without_the_vehicle_is_bad_input(tmp_path):

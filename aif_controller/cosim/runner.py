@@ -731,6 +731,9 @@ class ActiveInferenceDriver(StepListener):
                     for run in self._runs:
                         run.keep_incomplete()
                 self._claims.close()
+                kept = [str(run.out_dir / "trace.incomplete.csv") for run in self._runs if run.rows]
+                if isinstance(exc, SimulationError) and kept:
+                    raise SimulationError(f"{exc} (rows so far kept in {', '.join(kept)})") from None
             raise
         if self._vtype is None and all(run.phase == "ended" for run in self._runs):
             self._claims.close()
