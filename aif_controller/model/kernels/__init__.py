@@ -17,10 +17,13 @@ that the results are the same to the last bit on every CPU (:mod:`.libm`):
 - :mod:`.looming`: the looming observation's gain;
 - :mod:`.warmup`: every kernel compiled on a tiny input.
 
-Every kernel is compiled with ``cache=True``. numba keys a kernel's cache on its own module's
-file only, so a change to a kernel that others in another module inline (``frame``, ``libm``)
-needs the ``__pycache__`` of this package cleared.
+Every kernel is compiled with ``cache=True``, its cache stamped with the sources of every module
+of this package (:mod:`.cache`): a kernel compiles another module's into itself, so that a change
+to any of them recompiles them all.
 """
+from .cache import install as _install_cache
+
+_install_cache()  # before any kernel is declared
 from .libm import libm_arcsin, libm_arctan, libm_arctan2, libm_slip, libm_tan
 from .frame import nearest_aligned, on_lanes, points_box
 from .rng import draw_pcg64, pcg64_state, set_pcg64_state
