@@ -64,7 +64,9 @@ def swerve(offset, **kw):
 
 
 KINDS = {
-    "brake only": dict(accel=brake_from(1.4)),
+    # steering inside its lane is lane keeping, not a steer
+    "brake only": dict(accel=brake_from(1.4), delta=lambda t: 0.02 if 1.6 <= t <= 2.0 else 0.0,
+                       lateral=ramp(1.6, 2.6, 0.9)),
     "brake + steer": dict(accel=brake_from(1.4), delta=lambda t: 0.02 if 1.6 <= t <= 2.0 else 0.0,
                           lateral=ramp(1.6, 2.6, 1.0)),
     # across the lane line and back behind the lead: not a lane change, it did not pass
@@ -74,7 +76,8 @@ KINDS = {
                         delta=lambda t: 0.03 if 1.2 <= t <= 1.6 else 0.0),
     "collision": dict(accel=brake_from(1.4), collision_at=2.4),
     "left the road": swerve(-1.0, accel=brake_from(1.4)),
-    "steer only": dict(delta=lambda t: 0.02 if 1.6 <= t <= 2.0 else 0.0),
+    "steer only": dict(delta=lambda t: 0.02 if 1.6 <= t <= 2.0 else 0.0,
+                       lateral=ramp(1.6, 2.6, 1.0)),
     "neither": dict(),
 }
 
@@ -97,17 +100,26 @@ def test_braking_is_below_the_threshold_and_after_the_onset():
 def test_the_road_edge_is_the_footprints():
     # 0.8 m right of the lane centre the right side is 0.8 + 0.86 = 1.66 m off it: on the road
     # (the edge at 1.825); at 1.0 m it is 1.86 m off: beyond
-    assert ca.strategy(trace(**swerve(-0.8))) == "steer only"
+    assert ca.strategy(trace(**swerve(-0.8))) == "neither"  # in its lane, which has no shoulder
+    assert ca.strategy(trace(**swerve(-0.8, accel=brake_from(1.4)))) == "brake only"
     assert ca.strategy(trace(**swerve(-1.0))) == "left the road"
     # turned 0.3 rad at 0.7 m right of the centre: its rear corner reaches 0.7 + 2.1 sin 0.3 +
     # 0.86 cos 0.3 = 2.14 m, beyond the edge, though the centre and a straight footprint are not
     turned = swerve(-0.7, heading=lambda t: -0.3 if 2.4 <= t <= 3.0 else 0.0)
     assert ca.strategy(trace(**turned)) == "left the road"
-    assert ca.strategy(trace(**swerve(-0.7))) == "steer only"
+    assert ca.strategy(trace(**swerve(-0.7))) == "neither"
     # the far edge of the adjacent lane, 1.5 lane widths (5.475 m) left of the ego's lane centre:
     # the left side at 4.7 + 0.86 m is beyond it, at 4.5 + 0.86 m not
     assert ca.strategy(trace(**swerve(4.7, ego_ahead=True))) == "left the road"
     assert ca.strategy(trace(**swerve(4.5, ego_ahead=True))) == "lane change"
+
+
+def test_leaving_the_lane_is_the_footprints():
+    # 0.9 m left of the lane centre the left side is at 0.9 + 0.86 = 1.76 m, inside the lane
+    # line at 1.825 m; at 1.0 m it is at 1.86 m, across it
+    assert ca.strategy(trace(**swerve(0.9, accel=brake_from(1.4)))) == "brake only"
+    assert ca.strategy(trace(**swerve(1.0, accel=brake_from(1.4)))) == "brake + steer"
+    assert ca.strategy(trace(**swerve(1.0))) == "steer only"
 
 
 def test_the_lane_line_must_be_crossed_by_the_centre():

@@ -268,10 +268,11 @@ def strategy(tr, m: dict | None = None) -> str:
       at ``ego_heading``) lies beyond an edge;
     - ``lane change``: the centre crosses into the adjacent lane (lateral > LANE_WIDTH/2) and,
       at that row or later, is ahead of the lead's centre along the lane;
-    - ``brake + steer``: a brake response and either a steer response or the centre in the
-      adjacent lane at some row (a lane change that does not pass the lead);
-    - ``brake only``: a brake response and neither;
-    - ``steer only``: a steer response or the centre across the lane line, without braking;
+    - ``brake + steer``: a brake response and, at some row, a corner of the footprint beyond
+      its lane's edge (it left its lane, in part or, not passing the lead, whole);
+    - ``brake only``: a brake response, the footprint always within its lane (steering inside
+      the lane is lane keeping, as the published model's "braking without leaving the lane");
+    - ``steer only``: the footprint beyond its lane's edge without braking;
     - ``neither``.
     """
     m = response_measures(tr) if m is None else m
@@ -287,7 +288,8 @@ def strategy(tr, m: dict | None = None) -> str:
     if crossed.size and ahead[crossed[0]:].any():
         return "lane change"
     braked = not math.isnan(m["brake_time"])
-    steered = bool(crossed.size) or not math.isnan(m["steer_time"])
+    steered = bool(((lateral + half_across > 0.5 * LANE_WIDTH)
+                    | (lateral - half_across < -0.5 * LANE_WIDTH)).any())
     if braked:
         return "brake + steer" if steered else "brake only"
     return "steer only" if steered else "neither"
