@@ -33,7 +33,7 @@ import numpy as np
 from ..cosim.scenario import load_scenario
 from ..errors import UserError
 from .batch import STATE_FILE, load_state
-from .plot import _figure, _read_checked, _save, _span
+from .plot import _figure, _read_checked, _road_patches, _save, _span
 
 TRACE = "trace.csv"
 FIGURE = "emotion_map.png"
@@ -168,23 +168,13 @@ def bin_means(x, y, v, cell: float, min_count: int):
 def _road(net_file: Path):
     """Lane polygons and junction shapes ``[(K, 2)]`` (m) of a net."""
     import sumolib
-    from shapely.geometry import LineString
 
     try:
         net = sumolib.net.readNet(str(net_file), withInternal=True)
     except Exception as exc:  # sumolib raises what its XML parser raises
         raise UserError(f"{net_file}: not a SUMO net ({type(exc).__name__}); give the "
                         f"scenario's .net.xml with --net") from None
-    shapes = []
-    for edge in net.getEdges(withInternal=True):
-        for lane in edge.getLanes():
-            poly = LineString(lane.getShape()).buffer(lane.getWidth() / 2, cap_style="flat")
-            if poly.geom_type == "Polygon":
-                shapes.append(np.asarray(poly.exterior.coords))
-    for node in net.getNodes():
-        if len(node.getShape()) >= 3:
-            shapes.append(np.asarray(node.getShape()))
-    return shapes
+    return _road_patches(net, internal=True)
 
 
 def _norm(column: str, shown: np.ndarray):

@@ -202,14 +202,15 @@ def scenario_net(out: Path, scenario: str):
     return None
 
 
-def _road_patches(net):
-    """Lane polygons and junction shapes ``[(x, y)]`` of a sumolib net, or [] without one."""
+def _road_patches(net, internal: bool = False):
+    """Lane polygons and junction shapes ``[(x, y)]`` of a sumolib net (the junctions' internal
+    lanes too with ``internal``, which needs a net read ``withInternal``), or [] without one."""
     if net is None:
         return []
     from shapely.geometry import LineString
 
     shapes = []
-    for edge in net.getEdges(withInternal=False):
+    for edge in net.getEdges(withInternal=internal):
         for lane in edge.getLanes():
             poly = LineString(lane.getShape()).buffer(lane.getWidth() / 2, cap_style="flat")
             if poly.geom_type == "Polygon":
