@@ -33,7 +33,7 @@ import numpy as np
 from ..cosim.scenario import load_scenario
 from ..errors import UserError
 from .batch import STATE_FILE, load_state
-from .plot import _figure, _read_checked, _road_patches, _save, _span
+from .plot import _figure, _plan_axes, _read_checked, _road_patches, _save, _span
 
 TRACE = "trace.csv"
 FIGURE = "emotion_map.png"
@@ -225,12 +225,7 @@ def draw_map(data: MapData, cell: float | None = None, min_count: int = DEFAULT_
         beyond = bool(len(shown)) and float(np.abs(shown).max()) > norm.vmax
         fig.colorbar(art, ax=ax, shrink=0.85, label=unit, extend="both" if beyond else "neither")
         ax.set_title(f"{title}: {how}", fontsize=9)
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        ax.set_aspect("equal", adjustable="box")
-        ax.tick_params(labelsize=7)
-        ax.set_xlabel("x (m)", fontsize=8)
-        ax.set_ylabel("y (m)", fontsize=8)
+        _plan_axes(ax, xlim, ylim)
     runs = len(data.sources)
     fig.suptitle(f"emotion map: {runs} trace{'s' if runs > 1 else ''} on {data.net.name}",
                  fontsize=10)

@@ -202,6 +202,16 @@ def scenario_net(out: Path, scenario: str):
     return None
 
 
+def _plan_axes(ax, xlim, ylim) -> None:
+    """A plan view's axes: ``xlim``, ``ylim`` (m), metres equal on both."""
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal", adjustable="box")
+    ax.tick_params(labelsize=7)
+    ax.set_xlabel("x (m)", fontsize=8)
+    ax.set_ylabel("y (m)", fontsize=8)
+
+
 def _road_patches(net, internal: bool = False):
     """Lane polygons and junction shapes ``[(x, y)]`` of a sumolib net (the junctions' internal
     lanes too with ``internal``, which needs a net read ``withInternal``), or [] without one."""
@@ -342,12 +352,7 @@ def plot_trajectories(out: Path, scenario: str, traces, runs, path: Path, net=No
             _draw_predictions(ax, pred, first)
             title += f", predictions of seed {first.seed.iloc[0]}"
         ax.set_title(title, fontsize=9)
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        ax.set_aspect("equal", adjustable="box")
-        ax.tick_params(labelsize=7)
-        ax.set_xlabel("x (m)", fontsize=8)
-        ax.set_ylabel("y (m)", fontsize=8)
+        _plan_axes(ax, xlim, ylim)
     for ax in axes[len(groups):]:
         ax.set_visible(False)
     from matplotlib.lines import Line2D
