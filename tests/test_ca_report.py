@@ -184,13 +184,14 @@ def _plain_strategy(rows):
             cy = y + sl * 2.1 * math.sin(h) + sw * 0.86 * math.cos(h)
             if not -1.825 <= frame(cx, cy)[1] <= 5.475:
                 off_road = True
+            if not -1.825 <= frame(cx, cy)[1] <= 1.825:
+                steered = True  # a corner beyond its lane's edge: it left its lane
         along, lateral = frame(x, y)
         crossed = crossed or lateral > 1.825
         if crossed and r["other_x"] != "" and along > frame(num(r, "other_x"), num(r, "other_y"))[0]:
             passed = True
         if float(r["time"]) > onset + 1e-9 and r["ego_accel"] != "":
             braked = braked or float(r["ego_accel"]) < -1.0
-            steered = steered or abs(float(r["ego_delta"])) >= 0.0077
     if off_road:
         return "left the road"
     if passed:

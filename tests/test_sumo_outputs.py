@@ -108,7 +108,9 @@ def test_an_interrupted_run_leaves_no_sumo_output(tmp_path):
     cfg = REPO / "scenarios" / BRAKING[0] / f"{BRAKING[1]}.sumocfg"
     proc = subprocess.Popen([sys.executable, "-m", "aif_controller", "run", str(cfg), "--out",
                              str(out), "--sumo-output", "fcd,ssm"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # as from a shell: a test worker's ignored SIGINT is not inherited
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     # SUMO has opened its outputs once their temporary files exist; the driver runs for seconds
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob(".sumo-*.tmp"))) < 2:
