@@ -75,19 +75,8 @@ def prepare(net_name: str, net: Path, n: int, args, run_dir: Path) -> Path:
     (run_dir / "aif.rou.xml").write_text(
         f'<routes>\n  <vType id="{VTYPE}" vClass="passenger" length="{roads.EGO_LENGTH}" '
         f'width="{roads.EGO_WIDTH}"/>\n{vehicles}\n</routes>\n')
-    cfg = run_dir / "run.sumocfg"
-    cfg.write_text(f"""<configuration>
-  <input><net-file value="{net}"/><route-files value="traffic.rou.xml,aif.rou.xml"/></input>
-  <time><begin value="0"/><end value="{end}"/><step-length value="{roads.STEP_LENGTH}"/></time>
-  <processing>
-    <time-to-teleport value="-1"/><collision.action value="warn"/>
-    <collision.mingap-factor value="0"/><collision.check-junctions value="true"/>
-    <default.departspeed value="0"/>
-  </processing>
-  <report><no-step-log value="true"/><no-warnings value="true"/></report>
-</configuration>
-""")
-    return cfg
+    return roads.write_sumocfg(run_dir / "run.sumocfg", net, ("traffic.rou.xml", "aif.rou.xml"),
+                               end, '<no-warnings value="true"/>')
 
 
 def one_run(net_name: str, net: Path, n: int, args) -> dict:

@@ -363,16 +363,22 @@ def prepare_run(net_name: str, net: Path, seed: int, args, run_dir: Path) -> Pat
   </vehicle>
 </routes>
 """)
-    cfg = run_dir / "run.sumocfg"
+    return write_sumocfg(run_dir / "run.sumocfg", net, ("traffic.rou.xml", "ego.rou.xml"), end)
+
+
+def write_sumocfg(cfg: Path, net: Path, route_files, end: float, report: str = "") -> Path:
+    """The sumocfg of a run at ``cfg``: ``net``, the ``route_files`` beside it, from 0 to
+    ``end`` s, no teleports, collisions warned of (junctions included, no gap), insertions at
+    speed 0 unless a route file says otherwise; ``report``: more ``<report>`` options."""
     cfg.write_text(f"""<configuration>
-  <input><net-file value="{net}"/><route-files value="traffic.rou.xml,ego.rou.xml"/></input>
+  <input><net-file value="{net}"/><route-files value="{",".join(route_files)}"/></input>
   <time><begin value="0"/><end value="{end}"/><step-length value="{STEP_LENGTH}"/></time>
   <processing>
     <time-to-teleport value="-1"/><collision.action value="warn"/>
     <collision.mingap-factor value="0"/><collision.check-junctions value="true"/>
     <default.departspeed value="0"/>
   </processing>
-  <report><no-step-log value="true"/></report>
+  <report><no-step-log value="true"/>{report}</report>
 </configuration>
 """)
     return cfg
