@@ -1,6 +1,4 @@
 """``python -m aif_controller`` is the ``aif-sumo`` command."""
-import sys
+from .cli import run
 
-from .cli import main
-
-sys.exit(main())
+run()

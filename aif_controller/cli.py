@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import _thread
 import argparse
+import contextlib
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -329,5 +331,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, previous_int)
 
 
+def run() -> None:
+    """The ``aif-sumo`` command: :func:`main`'s exit code. After a signal the process ends at
+    once, its streams flushed: every result is written or removed by then, and the interpreter's
+    finalisation after an interrupted numba compile can crash (a segmentation fault, seen once in
+    four cold runs interrupted 10 s in), which would turn exit 130 into -11."""
+    code = main()
+    if _signalled:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
